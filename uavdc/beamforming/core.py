@@ -1,0 +1,105 @@
+"""SINR (eq. 5) and the closed-form beamformers: MMSE (exact optimum of P2), DFT codebook
+(ALO) and fixed geometric beams (FBS).
+
+Contract shared by every beamformer: ``H`` is complex (M, K), column k the channel of the k-th
+scheduled GN; ``powers`` (K,) in watts; ``W`` (M, K), column k the receive beam of GN k;
+``noise_power`` sigma^2 in watts.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._checks import check_beams, check_inputs
+
+__all__ = ["sinr", "mmse", "mmse_sinr", "codebook", "fixed", "steering"]
+
+
+def sinr(H: np.ndarray, powers: np.ndarray, W: np.ndarray, noise_power: float) -> np.ndarray:
+    """Eq. (5): gamma_k = P_k |w_k^H h_k|^2 / (sum_{j!=k} P_j |w_k^H h_j|^2 + sigma^2 ||w_k||^2).
+
+    Returns (K,) float. A zero beam gives SINR 0.
+    """
+    H, powers, noise_power = check_inputs(H, powers, noise_power)
+    W = check_beams(W, H)
+    return _sinr(H, powers, W, noise_power)
+
+
+def _sinr(H: np.ndarray, powers: np.ndarray, W: np.ndarray, noise_power: float) -> np.ndarray:
+    gains = np.abs(W.conj().T @ H) ** 2                # [K, K]: row k = beam k, col j = GN j
+    received = gains * powers                          # [K, K] P_j |w_k^H h_j|^2
+    signal = np.diagonal(received)                     # [K]
+    interference = received.sum(axis=1) - signal       # [K]
+    beam_energy = np.einsum("mk,mk->k", W.conj(), W).real  # [K] ||w_k||^2
+    denom = interference + noise_power * beam_energy
+    out = np.zeros_like(signal)
+    np.divide(signal, denom, out=out, where=beam_energy > 0)
+    return out
+
+
+def mmse(H: np.ndarray, powers: np.ndarray, noise_power: float) -> np.ndarray:
+    """The max-SINR (MMSE) receiver, unit-norm columns.
+
+    w_k ∝ R_{-k}^{-1} h_k with R_{-k} = sum_{j!=k} P_j h_j h_j^H + sigma^2 I. By Sherman-Morrison
+    R_{-k}^{-1} h_k ∝ R^{-1} h_k with the full R = H diag(P) H^H + sigma^2 I, so one Hermitian
+    solve serves every GN: O(M^3 + M^2 K).
+    """
+    H, powers, noise_power = check_inputs(H, powers, noise_power)
+    return _mmse(H, powers, noise_power)
+
+
+def _mmse(H: np.ndarray, powers: np.ndarray, noise_power: float) -> np.ndarray:
+    M = H.shape[0]
+    R = (H * powers) @ H.conj().T                      # [M, M] sum_j P_j h_j h_j^H
+    R[np.diag_indices(M)] += noise_power
+    W = np.linalg.solve(R, H)                          # [M, K]
+    norms = np.linalg.norm(W, axis=0)
+    norms[norms == 0] = 1.0
+    return W / norms
+
+
+def mmse_sinr(H: np.ndarray, powers: np.ndarray, noise_power: float) -> np.ndarray:
+    """Optimal SINR without forming the beams: gamma_k* = a_k / (1 - a_k), a_k = P_k h_k^H R^{-1} h_k.
+
+    (Matrix inversion lemma on R = R_{-k} + P_k h_k h_k^H.) Returns (K,).
+    """
+    H, powers, noise_power = check_inputs(H, powers, noise_power)
+    M = H.shape[0]
+    R = (H * powers) @ H.conj().T
+    R[np.diag_indices(M)] += noise_power
+    X = np.linalg.solve(R, H)
+    a = powers * np.einsum("mk,mk->k", H.conj(), X).real
+    return a / np.maximum(1.0 - a, np.finfo(float).tiny)
+
+
+def steering(sin_aoa: np.ndarray, num_antennas: int) -> np.ndarray:
+    """Half-wavelength ULA steering vectors [1, e^{j pi s}, ..., e^{j pi (M-1) s}]^T.
+
+    ``sin_aoa`` any shape S; returns shape (M, *S) complex.
+    """
+    sin_aoa = np.asarray(sin_aoa, dtype=np.float64)
+    m = np.arange(num_antennas).reshape((num_antennas,) + (1,) * sin_aoa.ndim)
+    return np.exp(1j * np.pi * m * sin_aoa)
+
+
+def codebook(num_antennas: int, size: int | None = None) -> np.ndarray:
+    """DFT codebook: ``size`` (default M) unit-norm beams steered at sin(rho_i) = -1 + (2i+1)/size,
+    i = 0..size-1, evenly tiling the visible region [-1, 1). Returns (M, size) complex."""
+    if int(num_antennas) < 1:
+        raise ValueError(f"num_antennas={num_antennas!r}: must be >= 1")
+    size = num_antennas if size is None else int(size)
+    if size < 1:
+        raise ValueError(f"size={size!r}: must be >= 1")
+    centres = -1.0 + (2.0 * np.arange(size) + 1.0) / size
+    return steering(centres, num_antennas) / np.sqrt(num_antennas)
+
+
+def fixed(sin_aoa: np.ndarray, num_antennas: int) -> np.ndarray:
+    """FBS: one unit-norm beam steered at each GN's geometric direction (no channel knowledge,
+    no interference handling). ``sin_aoa`` (K,) = (s_x - q_x) / d; returns (M, K) complex."""
+    sin_aoa = np.asarray(sin_aoa, dtype=np.float64)
+    if sin_aoa.ndim != 1:
+        raise ValueError(f"sin_aoa: expected shape (K,), got {sin_aoa.shape}")
+    if not np.all(np.isfinite(sin_aoa)) or np.any(np.abs(sin_aoa) > 1):
+        raise ValueError("sin_aoa: entries must be finite and in [-1, 1]")
+    return steering(sin_aoa, num_antennas) / np.sqrt(num_antennas)
