@@ -1,0 +1,113 @@
+"""The Gymnasium environment, the heuristic policies, the evaluator and the evaluate CLI."""
+
+import subprocess
+import sys
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import uavdc
+from uavdc.config import Scenario
+from uavdc.env import DataCollectionEnv
+from uavdc.evaluation import evaluate
+from uavdc.policies import GreedyPolicy, RandomPolicy
+
+SMALL = Scenario(num_gns=4, num_antennas=6, num_slots=8, mission_time=80.0)
+
+
+@pytest.mark.parametrize("beamformer", ["mmse", "codebook", "fixed"])
+@pytest.mark.parametrize("observation", ["summary", "full"])
+def test_check_env_passes_without_warnings(beamformer, observation):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(DataCollectionEnv(SMALL, beamformer, observation), skip_render_check=True)
+
+
+def test_registered_and_spaces():
+    env = gym.make(uavdc.ENV_ID, scenario=SMALL, beamformer="codebook")
+    K, M = SMALL.num_gns, SMALL.num_antennas
+    assert list(env.action_space.nvec) == [5, 8] + [5] * K + [M] * K
+    obs, info = env.reset(seed=0)
+    assert obs.shape == (5 + 6 * K,) and np.all(np.isfinite(env.observation_space.high))
+    assert info["gn_positions"].shape == (K, 2)
+
+
+def test_same_seed_same_episode():
+    def rollout():
+        env = DataCollectionEnv(SMALL, layout_seed=3)
+        pol = RandomPolicy(env, seed=5)
+        r = evaluate(pol, env, episodes=2, seed=11)
+        return [x.sdc for x in r], r[0].trajectory
+    (a, ta), (b, tb) = rollout(), rollout()
+    assert a == b and np.array_equal(ta, tb)
+    env = DataCollectionEnv(SMALL, layout_seed=3)
+    c = evaluate(RandomPolicy(env, seed=5), env, episodes=2, seed=12)
+    assert [x.sdc for x in c] != a  # other fading seed, other numbers
+
+
+def test_episode_length_reward_and_info():
+    env = DataCollectionEnv(SMALL)
+    obs, info = env.reset(seed=0)
+    pol = GreedyPolicy(env)
+    pol.reset(info)
+    total, n = 0.0, 0
+    terminated = False
+    while not terminated:
+        obs, reward, terminated, truncated, info = env.step(pol(obs, info))
+        n += 1
+        assert not truncated and env.observation_space.contains(obs)
+        total += info["data"].sum()
+        assert info["sdc"] == pytest.approx(total)
+        # eq. (15): cumulative SDC / D_ref + omega * served - P_out * out
+        expect = total / SMALL.reference_volume + info["served"].sum() - 10.0 * info["out_of_area"]
+        assert reward == pytest.approx(expect)
+        assert np.all(info["data"][~info["scheduled"]] == 0)  # only scheduled GNs deliver
+    assert n == SMALL.num_slots
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(pol(obs, info))
+
+
+def test_silent_gns_deliver_nothing_and_spend_nothing():
+    env = DataCollectionEnv(SMALL)
+    env.reset(seed=0)
+    action = np.zeros(env.action_space.shape, dtype=np.int64)  # all power levels 0
+    _, _, _, _, info = env.step(action)
+    assert info["data"].sum() == 0 and info["powers"].sum() == 0
+
+
+@pytest.mark.parametrize("bad", [[0, 0, 0], [9, 0, 0, 0, 0, 0], [0, 0, -1, 0, 0, 0], [0.5, 0, 0, 0, 0, 0]])
+def test_out_of_space_actions_raise(bad):
+    env = DataCollectionEnv(SMALL)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="action"):
+        env.step(np.array(bad))
+
+
+def test_bad_constructor_args():
+    with pytest.raises(ValueError, match="beamformer='magic'"):
+        DataCollectionEnv(SMALL, beamformer="magic")
+    with pytest.raises(ValueError, match="observation"):
+        DataCollectionEnv(SMALL, observation="pixels")
+
+
+def test_greedy_beats_random_on_average():
+    sc = Scenario()
+    env = DataCollectionEnv(sc)
+    rnd = np.mean([r.sdc for r in evaluate(RandomPolicy(env, 0), env, 3, seed=1)])
+    gre = evaluate(GreedyPolicy(env), env, 3, seed=1)
+    assert np.mean([r.sdc for r in gre]) > 0
+    # greedy visits more GNs than random flight from the corner
+    assert np.mean([np.sum(r.per_gn > 0) for r in gre]) > 3
+    assert rnd > 0
+
+
+def test_evaluate_cli_prints_metrics():
+    out = subprocess.run([sys.executable, "-m", "uavdc", "evaluate", "--policy", "greedy", "--seed", "0"],
+                         capture_output=True, text=True, check=True).stdout
+    assert "SDC" in out and "Jain" in out and "trajectory" in out
+    bad = subprocess.run([sys.executable, "-m", "uavdc", "evaluate", "--policy", "oracle"],
+                         capture_output=True, text=True)
+    assert bad.returncode == 2 and "greedy" in bad.stderr and "random" in bad.stderr

@@ -1,0 +1,202 @@
+"""System model: config validation, geometry, channel, beamformers (closed forms), metrics."""
+
+import math
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+from uavdc import beamforming as bf
+from uavdc import metrics
+from uavdc.channel import Channel
+from uavdc.config import PRESETS, AgentConfig, Scenario
+from uavdc.geometry import Mover, gn_layout
+
+
+def random_instance(rng, M=8, K=3, scale=1e-6):
+    H = scale * (rng.standard_normal((M, K)) + 1j * rng.standard_normal((M, K))) / np.sqrt(2)
+    P = rng.uniform(0.01, 0.1, K)
+    return H, P, 1.6e-12
+
+
+# -- config -----------------------------------------------------------------------------------
+@pytest.mark.parametrize("field,value", [
+    ("num_gns", 0), ("num_antennas", -1), ("num_slots", 0), ("v_min", 0.0), ("v_min", 20.0),
+    ("a_max", 0.0), ("bandwidth", -1.0), ("mission_time", 0.0), ("coverage_radius", 0.0),
+    ("p_max", 0.0), ("area", -5.0), ("num_gns", 2.5), ("p_max", float("nan")), ("power_levels", 1),
+    ("start_x", 2000.0), ("num_gns", True),
+])
+def test_invalid_scenario_names_field_and_value(field, value):
+    with pytest.raises(ValueError) as err:
+        Scenario(**{field: value})
+    assert field in str(err.value) and repr(value) in str(err.value)
+
+
+@pytest.mark.parametrize("field,value", [("episodes", 0), ("lr", -1.0), ("gamma", 1.5),
+                                         ("hidden", (0, 3)), ("observation", "pixels")])
+def test_invalid_agent_config(field, value):
+    with pytest.raises(ValueError, match=field):
+        AgentConfig(**{field: value})
+
+
+def test_defaults_match_design():
+    sc = Scenario()
+    assert (sc.num_gns, sc.num_antennas, sc.num_slots, sc.altitude) == (20, 30, 30, 50.0)
+    assert sc.tau == 10.0
+    # -174 dBm/Hz + 10 log10(80 MHz) + 7 dB = -87.97 dBm
+    assert 10 * math.log10(sc.noise_power * 1e3) == pytest.approx(-87.97, abs=0.01)
+    assert set(PRESETS) == {"smoke", "quick", "paper"} and PRESETS["paper"].agent.episodes == 500
+    with pytest.raises(ValueError, match="unknown scenario field"):
+        sc.replace(num_gnss=3)
+
+
+# -- geometry ---------------------------------------------------------------------------------
+def test_random_moves_respect_speed_acceleration_and_area():
+    sc = Scenario()
+    mover, rng = Mover(sc), np.random.default_rng(0)
+    for _ in range(40):
+        q, v_prev = np.array([sc.start_x, sc.start_y]), None
+        for _n in range(sc.num_slots):
+            res = mover.move(q, v_prev, rng.integers(sc.distance_levels), rng.integers(sc.heading_levels))
+            v = (res.position - q) / sc.tau  # realised velocity
+            speed = np.linalg.norm(v)
+            assert sc.v_min - 1e-6 <= speed <= sc.v_max + 1e-6  # (1)
+            if v_prev is not None:
+                assert np.linalg.norm(v - v_prev) / sc.tau <= sc.a_max + 1e-6  # (2)
+            assert np.all(res.position >= 0) and np.all(res.position <= sc.area)
+            q, v_prev = res.position, v
+
+
+def test_acceleration_projection_and_border():
+    sc = Scenario()
+    mover = Mover(sc)
+    q = np.array([500.0, 500.0])
+    # full reversal at top speed asks |dv| = 34 m/s > a_max tau = 30 m/s: projected
+    res = mover.move(q, np.array([17.0, 0.0]), sc.distance_levels - 1, sc.heading_levels // 2)
+    assert res.acceleration_projected and not res.out_of_area
+    assert np.linalg.norm(res.velocity - [17.0, 0.0]) == pytest.approx(sc.a_max * sc.tau)
+    # at the start corner heading outwards: penalised, kept inside, still admissible
+    res = mover.move(np.zeros(2), None, 0, sc.heading_levels // 2)
+    assert res.out_of_area
+    assert np.all(res.position >= 0) and sc.v_min - 1e-9 <= np.linalg.norm(res.velocity) <= sc.v_max
+
+
+def test_layout_is_seeded():
+    sc = Scenario()
+    a = gn_layout(sc, np.random.default_rng(1))
+    assert a.shape == (20, 2) and np.all((a >= 0) & (a <= sc.area))
+    assert np.array_equal(a, gn_layout(sc, np.random.default_rng(1)))
+
+
+# -- channel ----------------------------------------------------------------------------------
+def test_channel_shape_and_mean_gain():
+    sc = Scenario(num_gns=3)
+    ch, rng = Channel(sc), np.random.default_rng(0)
+    gns = np.array([[100.0, 0.0], [300.0, 400.0], [0.0, 0.0]])
+    gains = []
+    for _ in range(3000):
+        st = ch.draw(np.zeros(2), gns, rng)
+        gains.append(np.sum(np.abs(st.H) ** 2, axis=0))
+    assert st.H.shape == (sc.num_antennas, 3) and st.H.dtype == np.complex128
+    d = np.sqrt(np.sum(gns ** 2, axis=1) + sc.altitude ** 2)
+    chi = sc.beta0 * d ** -sc.pathloss_exponent
+    # E ||h_k||^2 = chi_k / C * M * C = M chi_k
+    np.testing.assert_allclose(np.mean(gains, axis=0), sc.num_antennas * chi, rtol=0.06)
+    np.testing.assert_allclose(st.sin_aoa, gns[:, 0] / d)
+
+
+def test_single_path_channel_is_steering_vector():
+    sc = Scenario(num_paths=1, num_gns=1)
+    st = Channel(sc).draw(np.array([10.0, 20.0]), np.array([[200.0, 20.0]]), np.random.default_rng(3))
+    h = st.H[:, 0]
+    ratio = h / h[0]
+    np.testing.assert_allclose(ratio, bf.steering(st.sin_aoa, sc.num_antennas)[:, 0], atol=1e-12)
+
+
+# -- beamforming ------------------------------------------------------------------------------
+def test_sinr_single_gn_equals_snr():
+    rng = np.random.default_rng(0)
+    H, P, noise = random_instance(rng, M=6, K=1)
+    w = H / np.linalg.norm(H)  # matched filter
+    snr = P[0] * np.linalg.norm(H) ** 2 / noise
+    assert bf.sinr(H, P, w, noise)[0] == pytest.approx(snr, rel=1e-12)
+    assert bf.sinr(H, P, bf.mmse(H, P, noise), noise)[0] == pytest.approx(snr, rel=1e-10)
+
+
+def test_sinr_hand_case():
+    H = np.array([[1.0, 0.0], [0.0, 1.0]], dtype=complex)
+    W = np.array([[1.0, 1.0], [0.0, 1.0]], dtype=complex) / np.array([1.0, np.sqrt(2)])
+    P = np.array([2.0, 3.0])
+    g = bf.sinr(H, P, W, 0.5)
+    # beam 0 = e1: signal 2, no interference, noise 0.5 -> 4; beam 1 = (e1+e2)/sqrt2: 1.5 / (1 + 0.5)
+    np.testing.assert_allclose(g, [4.0, 1.0])
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_mmse_is_generalised_eigen_optimum(seed):
+    rng = np.random.default_rng(seed)
+    H, P, noise = random_instance(rng, M=8, K=4)
+    W = bf.mmse(H, P, noise)
+    np.testing.assert_allclose(np.linalg.norm(W, axis=0), 1.0)
+    got = bf.sinr(H, P, W, noise)
+    for k in range(4):
+        A = P[k] * np.outer(H[:, k], H[:, k].conj())
+        B = sum(P[j] * np.outer(H[:, j], H[:, j].conj()) for j in range(4) if j != k) + noise * np.eye(8)
+        best = scipy.linalg.eigh(A, B, eigvals_only=True)[-1]  # max generalised Rayleigh quotient
+        assert got[k] == pytest.approx(best, rel=1e-8)
+    np.testing.assert_allclose(bf.mmse_sinr(H, P, noise), got, rtol=1e-8)
+    # any other beam does no better
+    other = bf.sinr(H, P, H / np.linalg.norm(H, axis=0), noise)
+    assert np.all(other <= got * (1 + 1e-12))
+
+
+def test_codebook_and_fixed_beams():
+    C = bf.codebook(8)
+    assert C.shape == (8, 8)
+    np.testing.assert_allclose(C.conj().T @ C, np.eye(8), atol=1e-12)  # DFT beams orthonormal
+    assert bf.codebook(8, 16).shape == (8, 16)
+    s = np.array([0.3, -0.5])
+    F = bf.fixed(s, 8)
+    np.testing.assert_allclose(np.linalg.norm(F, axis=0), 1.0)
+    # a beam steered at a LoS GN collects the full array gain M
+    h = bf.steering(s, 8)
+    assert np.abs(F[:, 0].conj() @ h[:, 0]) ** 2 == pytest.approx(8.0)
+
+
+@pytest.mark.parametrize("case", ["nan_H", "inf_P", "neg_P", "shape", "noise", "1d"])
+def test_beamformer_inputs_rejected(case):
+    rng = np.random.default_rng(0)
+    H, P, noise = random_instance(rng)
+    if case == "nan_H":
+        H[0, 0] = np.nan
+    elif case == "inf_P":
+        P[1] = np.inf
+    elif case == "neg_P":
+        P[0] = -1.0
+    elif case == "shape":
+        P = P[:2]
+    elif case == "noise":
+        noise = 0.0
+    elif case == "1d":
+        H = H[:, 0]
+    name = {"nan_H": "H", "inf_P": "powers", "neg_P": "powers", "shape": "powers",
+            "noise": "noise_power", "1d": "H"}[case]
+    for fn in (lambda: bf.mmse(H, P, noise), lambda: bf.sinr(H, P, np.ones_like(H), noise)):
+        with pytest.raises(ValueError, match=name):
+            fn()
+    with pytest.raises(ValueError, match="W"):
+        bf.sinr(*random_instance(rng)[:2], np.full((8, 3), np.nan), 1.0)
+
+
+# -- metrics ----------------------------------------------------------------------------------
+def test_metrics_hand_cases():
+    assert metrics.jain_index(np.full(7, 3.0)) == pytest.approx(1.0)
+    assert metrics.jain_index(np.array([1.0, 0.0, 0.0, 0.0])) == pytest.approx(0.25)
+    assert metrics.jain_index(np.zeros(3)) == 0.0
+    data = np.array([[1.0, 2.0], [3.0, 0.0]])
+    powers = np.array([[0.1, 0.1], [0.2, 0.0]])
+    assert metrics.sdc(data) == 6.0
+    assert metrics.energy_efficiency(data, powers, tau=10.0) == pytest.approx(6.0 / 4.0)
+    assert metrics.fairness_fraction(np.array([4.0, 2.0]), 3.0) == 0.5
+    with pytest.raises(ValueError, match="per_gn"):
+        metrics.jain_index(np.array([1.0, -1.0]))

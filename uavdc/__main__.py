@@ -1,0 +1,149 @@
+"""Command line: ``python -m uavdc {train,evaluate} ...``.
+
+    python -m uavdc train --algorithm rla --preset smoke --seed 0 --out run.json
+    python -m uavdc evaluate --policy greedy --seed 0
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .algorithms import ALGORITHMS
+from .config import PRESETS, get_preset
+from .env import BEAMFORMERS
+
+
+def _parse_overrides(items: list[str], what: str) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for item in items or []:
+        key, sep, raw = item.partition("=")
+        if not sep or not key:
+            raise ValueError(f"--{what} {item!r}: expected KEY=VALUE")
+        try:
+            out[key] = json.loads(raw)
+        except json.JSONDecodeError:
+            out[key] = raw
+    return out
+
+
+def _configs(args):
+    preset = get_preset(args.preset)
+    scenario = preset.scenario.replace(**_parse_overrides(args.set, "set"))
+    agent_changes = _parse_overrides(args.agent_set, "agent-set")
+    if getattr(args, "episodes", None) is not None:
+        agent_changes["episodes"] = args.episodes
+    if getattr(args, "eval_episodes", None) is not None:  # train only
+        agent_changes["eval_episodes"] = args.eval_episodes
+    return scenario, preset.agent.replace(**agent_changes)
+
+
+def _fmt(x: float) -> str:
+    return f"{x:.4g}"
+
+
+def cmd_train(args) -> int:
+    from .training import train
+
+    scenario, agent = _configs(args)
+    if args.seed < 0:
+        raise ValueError(f"seed={args.seed}: must be >= 0")
+
+    def progress(episode: int, row: dict) -> None:
+        if args.verbose and (episode % max(1, agent.episodes // 10) == 0 or episode == agent.episodes):
+            print(f"episode {episode:4d}/{agent.episodes}  reward {_fmt(row['reward'])}  "
+                  f"SDC {row['sdc'] / 1e9:.3f} Gbit  loss {_fmt(row['loss'])}", file=sys.stderr)
+
+    result = train(args.algorithm, scenario, agent, args.seed, beamformer=args.beamformer, progress=progress)
+    record = result.to_dict()
+    record["preset"] = args.preset
+    ev = record["eval"]
+    print(f"{args.algorithm} seed {args.seed} ({args.preset}): {agent.episodes} episodes in "
+          f"{record['timing']['train_seconds']:.1f} s; greedy eval over {ev['episodes']} episodes: "
+          f"SDC {ev['sdc'] / 1e9:.3f} Gbit, EE {ev['energy_efficiency'] / 1e9:.3f} Gbit/J, Jain {ev['jain']:.3f}")
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text(json.dumps(record, indent=1))
+        print(f"wrote {args.out}")
+    if args.checkpoint:
+        result.save_checkpoint(args.checkpoint)
+        print(f"wrote {args.checkpoint}")
+    return 0
+
+
+def cmd_evaluate(args) -> int:
+    from .env import DataCollectionEnv
+    from .evaluation import evaluate, summarise
+    from .policies import make_policy
+
+    scenario, agent = _configs(args)
+    env = DataCollectionEnv(scenario, args.beamformer or "mmse", agent.observation, layout_seed=args.seed)
+    policy = make_policy(args.policy, env, seed=args.seed)
+    results = evaluate(policy, env, args.eval_count, seed=args.seed)
+    for i, r in enumerate(results):
+        print(f"episode {i}: SDC {r.sdc / 1e9:.3f} Gbit  EE {r.energy_efficiency / 1e9:.3f} Gbit/J  "
+              f"Jain {r.jain:.3f}  served {int(np.sum(r.per_gn > 0))}/{scenario.num_gns}  "
+              f"border hits {r.out_of_area}")
+    s = summarise(results)
+    print(f"mean over {len(results)} episodes: SDC {s['sdc'] / 1e9:.3f} Gbit  "
+          f"EE {s['energy_efficiency'] / 1e9:.3f} Gbit/J  Jain {s['jain']:.3f}")
+    print("trajectory (episode 0): " + " ".join(f"({x:.0f},{y:.0f})" for x, y in results[0].trajectory))
+    if args.out:
+        s["gn_positions"] = env.gn_positions.tolist()
+        Path(args.out).write_text(json.dumps({"policy": args.policy, "seed": args.seed, "eval": s,
+                                              "scenario": scenario.to_dict()}, indent=1))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m uavdc", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    def common(p):
+        p.add_argument("--preset", default="smoke", choices=sorted(PRESETS), help="named preset (default smoke)")
+        p.add_argument("--seed", type=int, default=0, help="run seed: GN layout, fading, network init")
+        p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                       help="override a Scenario field, e.g. --set num_gns=10 (repeatable)")
+        p.add_argument("--agent-set", action="append", default=[], metavar="FIELD=VALUE",
+                       help="override an AgentConfig field, e.g. --agent-set lr=1e-3 (repeatable)")
+        p.add_argument("--beamformer", choices=BEAMFORMERS, default=None,
+                       help="override the beamformer (e.g. sca for RLA's inner loop)")
+        p.add_argument("--out", default=None, help="write the run record as JSON here")
+
+    t = sub.add_parser("train", help="train one algorithm and evaluate its greedy policy")
+    common(t)
+    t.add_argument("--algorithm", required=True, help=f"one of {sorted(ALGORITHMS)}")
+    t.add_argument("--episodes", type=int, default=None, help="training episodes (default: preset's)")
+    t.add_argument("--eval-episodes", type=int, default=None, help="greedy evaluation episodes")
+    t.add_argument("--checkpoint", default=None, help="save the trained agent here (.pt)")
+    t.add_argument("-v", "--verbose", action="store_true", help="print training progress")
+    t.set_defaults(func=cmd_train)
+
+    e = sub.add_parser("evaluate", help="evaluate a heuristic policy (random, greedy)")
+    common(e)
+    e.add_argument("--policy", default="greedy", help="random or greedy")
+    e.add_argument("--episodes", dest="eval_count", type=int, default=3, help="evaluation episodes")
+    e.set_defaults(func=cmd_evaluate)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except ValueError as exc:  # bad input: a clear message, no traceback
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except FloatingPointError as exc:
+        print(f"error: training diverged: {exc}", file=sys.stderr)
+        return 3
+
+
+if __name__ == "__main__":
+    sys.exit(main())

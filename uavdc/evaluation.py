@@ -1,0 +1,94 @@
+"""One evaluator for every policy, learned or heuristic: raw per-episode results."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from . import metrics
+
+__all__ = ["EpisodeResult", "evaluate", "summarise"]
+
+
+@dataclass
+class EpisodeResult:
+    reward: float  # undiscounted return
+    sdc: float  # [bit]
+    energy_efficiency: float  # [bit/J]
+    jain: float
+    fairness_fraction: float  # share of GNs with total >= D_th
+    per_gn: np.ndarray  # (K,) [bit]
+    trajectory: np.ndarray  # (N+1, 2) [m], q[0] = start
+    out_of_area: int  # moves that hit the border
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"reward": self.reward, "sdc": self.sdc, "energy_efficiency": self.energy_efficiency,
+                "jain": self.jain, "fairness_fraction": self.fairness_fraction,
+                "per_gn": self.per_gn.tolist(), "trajectory": self.trajectory.tolist(),
+                "out_of_area": self.out_of_area, **self.extra}
+
+
+def run_episode(env, policy, *, seed: int | None = None, on_step=None) -> EpisodeResult:
+    """Roll out one episode. ``on_step(obs, action, reward, next_obs, terminated, info)`` is
+    called after every step (the trainer stores transitions and updates there)."""
+    base = env.unwrapped
+    sc = base.scenario
+    obs, info = env.reset(seed=seed)
+    if hasattr(policy, "reset"):
+        policy.reset(info)
+    N, K = sc.num_slots, sc.num_gns
+    data = np.zeros((N, K))
+    powers = np.zeros((N, K))
+    trajectory = np.zeros((N + 1, 2))
+    trajectory[0] = info["position"]
+    ret, outs, n = 0.0, 0, 0
+    done = False
+    while not done:
+        action = policy(obs, info)
+        next_obs, reward, terminated, truncated, info = env.step(action)
+        if on_step is not None:
+            on_step(obs, action, reward, next_obs, terminated, info)
+        data[n], powers[n] = info["data"], info["powers"]
+        n += 1
+        trajectory[n] = info["position"]
+        ret += reward
+        outs += int(info["out_of_area"])
+        obs = next_obs
+        done = terminated or truncated
+    per_gn = data[:n].sum(axis=0)
+    return EpisodeResult(
+        reward=ret, sdc=metrics.sdc(data[:n]),
+        energy_efficiency=metrics.energy_efficiency(data[:n], powers[:n], sc.tau),
+        jain=metrics.jain_index(per_gn), fairness_fraction=metrics.fairness_fraction(per_gn, sc.fairness_floor),
+        per_gn=per_gn, trajectory=trajectory[: n + 1], out_of_area=outs)
+
+
+def evaluate(policy, env, episodes: int, seed: int) -> list[EpisodeResult]:
+    """Run ``episodes`` episodes; the first reset is seeded with ``seed`` (fresh fading), the rest
+    continue its stream. Returns the raw per-episode results."""
+    if int(episodes) < 1:
+        raise ValueError(f"episodes={episodes!r}: must be >= 1")
+    return [run_episode(env, policy, seed=seed if i == 0 else None) for i in range(int(episodes))]
+
+
+def summarise(results: list[EpisodeResult]) -> dict[str, Any]:
+    """Means over episodes plus the per-episode lists, the per-GN mean totals and the first
+    episode's trajectory (JSON-ready)."""
+    def col(name):
+        return [float(getattr(r, name)) for r in results]
+    return {
+        "episodes": len(results),
+        "sdc": float(np.mean(col("sdc"))),
+        "energy_efficiency": float(np.mean(col("energy_efficiency"))),
+        "jain": float(np.mean(col("jain"))),
+        "fairness_fraction": float(np.mean(col("fairness_fraction"))),
+        "reward": float(np.mean(col("reward"))),
+        "sdc_per_episode": col("sdc"),
+        "energy_efficiency_per_episode": col("energy_efficiency"),
+        "jain_per_episode": col("jain"),
+        "per_gn": np.mean([r.per_gn for r in results], axis=0).tolist(),
+        "trajectory": results[0].trajectory.tolist(),
+    }
