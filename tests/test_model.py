@@ -95,22 +95,22 @@ def test_channel_shape_and_mean_gain():
     gns = np.array([[100.0, 0.0], [300.0, 400.0], [0.0, 0.0]])
     gains = []
     for _ in range(3000):
-        st = ch.draw(np.zeros(2), gns, rng)
-        gains.append(np.sum(np.abs(st.H) ** 2, axis=0))
-    assert st.H.shape == (sc.num_antennas, 3) and st.H.dtype == np.complex128
+        links, H = ch.draw(np.zeros(2), gns, rng)
+        gains.append(np.sum(np.abs(H) ** 2, axis=0))
+    assert H.shape == (sc.num_antennas, 3) and H.dtype == np.complex128
+    assert ch.fading(links, rng, subset=np.array([2])).shape == (sc.num_antennas, 1)
     d = np.sqrt(np.sum(gns ** 2, axis=1) + sc.altitude ** 2)
     chi = sc.beta0 * d ** -sc.pathloss_exponent
     # E ||h_k||^2 = chi_k / C * M * C = M chi_k
     np.testing.assert_allclose(np.mean(gains, axis=0), sc.num_antennas * chi, rtol=0.06)
-    np.testing.assert_allclose(st.sin_aoa, gns[:, 0] / d)
+    np.testing.assert_allclose(links.sin_aoa, gns[:, 0] / d)
 
 
 def test_single_path_channel_is_steering_vector():
     sc = Scenario(num_paths=1, num_gns=1)
-    st = Channel(sc).draw(np.array([10.0, 20.0]), np.array([[200.0, 20.0]]), np.random.default_rng(3))
-    h = st.H[:, 0]
-    ratio = h / h[0]
-    np.testing.assert_allclose(ratio, bf.steering(st.sin_aoa, sc.num_antennas)[:, 0], atol=1e-12)
+    links, H = Channel(sc).draw(np.array([10.0, 20.0]), np.array([[200.0, 20.0]]), np.random.default_rng(3))
+    ratio = H[:, 0] / H[0, 0]
+    np.testing.assert_allclose(ratio, bf.steering(links.sin_aoa, sc.num_antennas)[:, 0], atol=1e-12)
 
 
 # -- beamforming ------------------------------------------------------------------------------

@@ -17,7 +17,7 @@ import numpy as np
 
 from .config import Scenario
 
-__all__ = ["ChannelState", "Channel", "distances"]
+__all__ = ["Links", "Channel", "distances"]
 
 
 def distances(position: np.ndarray, gn_positions: np.ndarray, altitude: float) -> np.ndarray:
@@ -28,32 +28,51 @@ def distances(position: np.ndarray, gn_positions: np.ndarray, altitude: float) -
 
 
 @dataclass(frozen=True)
-class ChannelState:
-    H: np.ndarray  # [M, K] complex channel matrix H_UAV[n]
-    large_scale: np.ndarray  # [K] chi_k (linear power gain)
+class Links:
+    """Large-scale, deterministic part of the channel for one UAV position (all K GNs)."""
+
     distance: np.ndarray  # [K] 3-D distance [m]
-    sin_aoa: np.ndarray  # [K] sin of the geometric AoA of path 1
+    large_scale: np.ndarray  # [K] chi_k = beta_0 d_k^-alpha (linear power gain)
+    sin_aoa: np.ndarray  # [K] sin of the geometric AoA of path 1, (s_x - q_x) / d
 
 
 class Channel:
-    """Draws H_UAV[n] for a UAV position; all randomness from the Generator passed in."""
+    """Draws H_UAV[n]; all randomness from the Generator passed in.
+
+    ``links(q, s)`` gives the large-scale part for all GNs; ``fading(links, rng, subset)`` draws
+    the columns of H for the GNs in ``subset`` only. The environment asks for the transmitting
+    GNs alone: the others neither transmit nor interfere, so their fading would never be used.
+    """
 
     def __init__(self, scenario: Scenario):
         self.scenario = scenario
-        self._m = np.arange(scenario.num_antennas, dtype=np.float64)  # [M]
+        self._pi_m = np.pi * np.arange(scenario.num_antennas, dtype=np.float64)[:, None]  # [M, 1]
         self._spread = np.deg2rad(scenario.aoa_spread_deg)
 
-    def draw(self, position: np.ndarray, gn_positions: np.ndarray, rng: np.random.Generator) -> ChannelState:
+    def links(self, position: np.ndarray, gn_positions: np.ndarray) -> Links:
         sc = self.scenario
-        K, C = gn_positions.shape[0], sc.num_paths
-        d = distances(position, gn_positions, sc.altitude)                      # [K]
-        chi = sc.beta0 * d ** (-sc.pathloss_exponent)                            # [K]
-        sin_geo = (gn_positions[:, 0] - position[0]) / d                         # [K]
-        rho = np.repeat(np.arcsin(sin_geo)[:, None], C, axis=1)                  # [K, C]
+        d = distances(position, gn_positions, sc.altitude)
+        return Links(distance=d, large_scale=sc.beta0 * d ** (-sc.pathloss_exponent),
+                     sin_aoa=(gn_positions[:, 0] - position[0]) / d)
+
+    def fading(self, links: Links, rng: np.random.Generator, subset: np.ndarray | None = None) -> np.ndarray:
+        """Columns of H for ``subset`` (default all GNs): [M, |subset|] complex."""
+        C, M = self.scenario.num_paths, self.scenario.num_antennas
+        idx = np.arange(links.distance.size) if subset is None else np.asarray(subset, dtype=np.intp)
+        S = idx.size
+        rho = np.repeat(np.arcsin(links.sin_aoa[idx])[:, None], C, axis=1)     # [S, C]
         if C > 1:
-            rho[:, 1:] += rng.uniform(-self._spread, self._spread, size=(K, C - 1))
-        # Theta: [M, K, C]; phase pi * m * sin(rho)
-        theta = np.exp(1j * np.pi * self._m[:, None, None] * np.sin(rho)[None])
-        xi = (rng.standard_normal((K, C)) + 1j * rng.standard_normal((K, C))) * np.sqrt(0.5)  # CN(0,1)
-        H = np.einsum("mkc,kc->mk", theta, xi) * np.sqrt(chi / C)                # [M, K]
-        return ChannelState(H=H, large_scale=chi, distance=d, sin_aoa=sin_geo)
+            rho[:, 1:] += rng.uniform(-self._spread, self._spread, size=(S, C - 1))
+        xi = (rng.standard_normal((S, C)) + 1j * rng.standard_normal((S, C))) * np.sqrt(0.5)  # CN(0,1)
+        # Theta: [M, S*C] steering vectors e^{j pi m sin(rho)} from cos/sin (cheaper than a
+        # complex exp); then h_k = sqrt(chi_k / C) * sum_c theta_kc xi_kc
+        phase = self._pi_m * np.sin(rho).reshape(1, -1)                        # [M, S*C]
+        theta = np.empty(phase.shape, dtype=np.complex128)
+        theta.real, theta.imag = np.cos(phase), np.sin(phase)
+        return (theta * xi.reshape(1, -1)).reshape(M, S, C).sum(axis=2) * np.sqrt(links.large_scale[idx] / C)
+
+    def draw(self, position: np.ndarray, gn_positions: np.ndarray, rng: np.random.Generator,
+             subset: np.ndarray | None = None) -> tuple[Links, np.ndarray]:
+        """Both parts at once: ``(links, H[:, subset])``."""
+        links = self.links(position, gn_positions)
+        return links, self.fading(links, rng, subset)

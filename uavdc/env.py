@@ -10,7 +10,7 @@ from gymnasium import spaces
 
 from . import beamforming as bf
 from .beamforming.core import _mmse, _sinr
-from .channel import Channel, ChannelState
+from .channel import Channel, Links
 from .config import OBSERVATION_MODES, Scenario
 from .geometry import Mover, gn_layout
 
@@ -48,11 +48,13 @@ class DataCollectionEnv(gym.Env):
 
     ``Box`` with finite bounds, float32. ``summary`` (default, 5 + 6K entries):
     UAV position q / L (2), previous velocity v / V_max (2), elapsed fraction n / N (1), then
-    per GN: position s_k / L (2K), channel gain (full-power MRC SNR in dB mapped from
-    [-30, 50] dB to [0, 1]) (K), sin of the geometric AoA (K), coverage flag (K), data delivered so
-    far D_k / (D_k + D_ref) (K). ``full`` appends Re and Im of every channel entry, normalised
-    by sqrt(sigma^2 / P_max) and squashed x / (1 + |x|) (2MK). The channel features describe
-    the channel at the current position with the last fading draw.
+    per GN: position s_k / L (2K), large-scale channel gain at the current position (expected
+    full-power MRC SNR 10 log10(P_max M chi_k / sigma^2) mapped from [-30, 50] dB to [0, 1]) (K),
+    sin of the geometric AoA (K), coverage flag (K), data delivered so far D_k / (D_k + D_ref) (K).
+    Small-scale fading is left out of ``summary`` on purpose: it is redrawn every slot, so the
+    last draw says nothing about the next slot's channel. ``full`` appends Re and Im of every
+    entry of the last slot's M x K channel (all GNs), normalised by sqrt(sigma^2 / P_max) and
+    squashed x / (1 + |x|) (2MK), the paper's state taken literally.
 
     ## Rewards
 
@@ -105,6 +107,7 @@ class DataCollectionEnv(gym.Env):
         self._power_table = np.linspace(0.0, sc.p_max, sc.power_levels)  # [G] W
         self._noise = sc.noise_power
         self._d_ref = sc.reference_volume
+        self._gain_scale = sc.p_max * M / self._noise  # chi -> expected full-power MRC SNR
         self._codebook = bf.codebook(M, sc.num_codebook_beams) if beamformer == "codebook" else None
 
         nvec = [sc.distance_levels, sc.heading_levels] + [sc.power_levels] * K
@@ -130,7 +133,8 @@ class DataCollectionEnv(gym.Env):
         self._delivered = np.zeros(K)
         self._served = np.zeros(K, dtype=bool)
         self._sdc = 0.0
-        self._state: ChannelState | None = None
+        self._links: Links | None = None
+        self._H_all: np.ndarray | None = None  # [M, K] last full channel ('full' observations only)
         self._scheduled = np.zeros(K, dtype=bool)
 
     # -- Gymnasium API -----------------------------------------------------------------------
@@ -142,15 +146,17 @@ class DataCollectionEnv(gym.Env):
         self._velocity = None
         self._delivered = np.zeros(sc.num_gns)
         self._sdc = 0.0
-        self._state = self.channel.draw(self._position, self.gn_positions, self.np_random)
-        self._scheduled = self._state.distance <= sc.coverage_radius
+        self._links = self.channel.links(self._position, self.gn_positions)
+        if self.observation_mode == "full":
+            self._H_all = self.channel.fading(self._links, self.np_random)
+        self._scheduled = self._links.distance <= sc.coverage_radius
         self._served = np.zeros(sc.num_gns, dtype=bool)
         info = {"position": self._position.copy(), "gn_positions": self.gn_positions.copy(),
                 "served": self._served.copy(), "scheduled": self._scheduled.copy()}
         return self._observe(), info
 
     def step(self, action):
-        if self._state is None:
+        if self._links is None:
             raise RuntimeError("step() called before reset()")
         if self._n >= self.scenario.num_slots:
             raise RuntimeError("step() called after the episode terminated; call reset()")
@@ -160,23 +166,27 @@ class DataCollectionEnv(gym.Env):
 
         move = self.mover.move(self._position, self._velocity, int(a[0]), int(a[1]))
         self._position, self._velocity = move.position, move.velocity
-        state = self.channel.draw(self._position, self.gn_positions, self.np_random)
-        scheduled = state.distance <= sc.coverage_radius                         # [K] 1_k[n]
+        links = self.channel.links(self._position, self.gn_positions)
+        scheduled = links.distance <= sc.coverage_radius                         # [K] 1_k[n]
         requested = self._power_table[a[2:2 + K]]                                # [K] W
         tx = np.flatnonzero(scheduled & (requested > 0))                         # transmitting GNs
+        if self.observation_mode == "full":
+            self._H_all = self.channel.fading(links, self.np_random)             # [M, K]
 
         data = np.zeros(K)                                                       # [K] bit
         powers = np.zeros(K)
         info: dict[str, Any] = {}
         if tx.size:
-            H, P = state.H[:, tx], requested[tx]                                 # [M, |tx|], [|tx|]
-            W = self._beams(H, P, state, tx, a, info)
+            H = (self._H_all[:, tx] if self._H_all is not None
+                 else self.channel.fading(links, self.np_random, tx))            # [M, |tx|]
+            P = requested[tx]                                                    # [|tx|] W
+            W = self._beams(H, P, links, tx, a, info)
             gamma = _sinr(H, P, W, self._noise)                                  # eq. (5)
             data[tx] = sc.tau * sc.bandwidth * np.log2(1.0 + gamma)              # eqs. (6), (7)
             powers[tx] = P
 
         self._n += 1
-        self._state, self._scheduled = state, scheduled
+        self._links, self._scheduled = links, scheduled
         self._served |= scheduled
         self._delivered += data
         self._sdc += float(data.sum())
@@ -202,7 +212,7 @@ class DataCollectionEnv(gym.Env):
                              f"(action space {self.action_space})")
         return a
 
-    def _beams(self, H, P, state: ChannelState, tx, a, info) -> np.ndarray:
+    def _beams(self, H, P, links: Links, tx, a, info) -> np.ndarray:
         if self.beamformer == "mmse":
             return _mmse(H, P, self._noise)
         if self.beamformer == "sca":
@@ -212,20 +222,19 @@ class DataCollectionEnv(gym.Env):
         if self.beamformer == "codebook":
             K = self.scenario.num_gns
             return self._codebook[:, a[2 + K:][tx]]
-        return bf.fixed(state.sin_aoa[tx], self.scenario.num_antennas)
+        return bf.fixed(links.sin_aoa[tx], self.scenario.num_antennas)
 
     def _observe(self) -> np.ndarray:
-        sc, st = self.scenario, self._state
+        sc, links = self.scenario, self._links
         vel = self._velocity if self._velocity is not None else np.zeros(2)
-        gain = np.sum(np.abs(st.H) ** 2, axis=0) * (sc.p_max / self._noise)   # [K] MRC SNR
-        gain_db = 10.0 * np.log10(np.maximum(gain, 1e-30))
+        gain_db = 10.0 * np.log10(links.large_scale * self._gain_scale)       # [K] expected MRC SNR
         gain_feat = np.clip((gain_db - _GAIN_DB_LO) / (_GAIN_DB_HI - _GAIN_DB_LO), 0.0, 1.0)
         parts = [self._position / sc.area, np.clip(vel / sc.v_max, -1.0, 1.0),
                  [self._n / sc.num_slots], self._static_obs, gain_feat,
-                 np.clip(st.sin_aoa, -1.0, 1.0), self._scheduled.astype(np.float64),
+                 np.clip(links.sin_aoa, -1.0, 1.0), self._scheduled.astype(np.float64),
                  self._delivered / (self._delivered + self._d_ref)]
         if self.observation_mode == "full":
-            z = st.H.T.reshape(-1) * np.sqrt(sc.p_max / self._noise)           # [K*M]
+            z = self._H_all.T.reshape(-1) * np.sqrt(sc.p_max / self._noise)    # [K*M]
             parts += [z.real / (1.0 + np.abs(z.real)), z.imag / (1.0 + np.abs(z.imag))]
         obs = np.concatenate(parts).astype(np.float32)
         return np.clip(obs, self.observation_space.low, self.observation_space.high)

@@ -13,11 +13,12 @@ v_d = (Delta / tau) (cos theta, sin theta). If v_d breaks (2), it is first pulle
 along the segment between them until ||v - v[n-1]|| = a_max tau (the nearest point of the
 acceleration disc on that segment; it keeps the speed within bounds because both ends are
 admissible and a_max tau >= V_max + V_min is enforced by the scenario). If the move would leave
-the area, the penalty P_out is flagged and the velocity is replaced by the admissible velocity
-closest to v_d on a fixed candidate grid (1 deg x 13 speeds) that satisfies (1), (2) and keeps the
-UAV inside: it slides along the border instead of crossing it. Such a velocity always exists
-under the scenario's validation (a V_min move towards the far half of the area is always
-admissible).
+the area, the penalty P_out is flagged and the UAV slides along the border instead of crossing
+it: the move is clipped componentwise to the area (the closest in-area velocity); if that breaks
+(1) or (2) (in a corner, say), the velocity becomes the admissible one closest to v_d on a fixed
+candidate grid (1 deg x 13 speeds) that satisfies (1), (2) and keeps the UAV inside. Such a
+velocity always exists under the scenario's validation (a V_min move towards the far half of
+the area is always admissible).
 """
 
 from __future__ import annotations
@@ -84,22 +85,37 @@ class Mover:
                 v = prev_velocity + dv * (limit / dv_norm)
                 accel_projected = True
         new_pos = position + v * tau
-        out = bool(np.any(new_pos < 0.0) or np.any(new_pos > area))
+        out = not (0.0 <= new_pos[0] <= area and 0.0 <= new_pos[1] <= area)
         if out:
-            v = self._closest_admissible(position, prev_velocity, v_req)
+            # slide along the border: the box projection of the move (componentwise clip) is the
+            # admissible-in-area velocity closest to v; keep it if it also satisfies (1) and (2)
+            v = (np.clip(new_pos, 0.0, area) - position) / tau
+            if not self._admissible(v, prev_velocity):
+                v = self._closest_admissible(position, prev_velocity, v_req)
             new_pos = np.clip(position + v * tau, 0.0, area)
         return MoveResult(new_pos, v, v_req, accel_projected, out)
+
+    def _admissible(self, v: np.ndarray, prev_velocity: np.ndarray | None) -> bool:
+        sc = self.scenario
+        speed = float(np.hypot(v[0], v[1]))
+        if not sc.v_min - _SLACK <= speed <= sc.v_max + _SLACK:
+            return False
+        if prev_velocity is None:
+            return True
+        return float(np.hypot(v[0] - prev_velocity[0], v[1] - prev_velocity[1])) <= sc.a_max * sc.tau + _SLACK
 
     def _closest_admissible(self, position: np.ndarray, prev_velocity: np.ndarray | None,
                             v_req: np.ndarray) -> np.ndarray:
         sc = self.scenario
-        cand = self._candidates  # speeds already within [V_min, V_max]
+        cand = self._candidates  # [C, 2], speeds already within [V_min, V_max]
         nxt = position + cand * sc.tau
         ok = np.all((nxt >= -_SLACK) & (nxt <= sc.area + _SLACK), axis=1)
         if prev_velocity is not None:
-            ok &= np.linalg.norm(cand - prev_velocity, axis=1) <= sc.a_max * sc.tau + _SLACK
+            dv = cand - prev_velocity
+            ok &= np.einsum("ij,ij->i", dv, dv) <= (sc.a_max * sc.tau + _SLACK) ** 2
         if not ok.any():  # unreachable under Scenario validation; fail loudly rather than break (1)/(2)
             raise RuntimeError(f"no admissible velocity from position {position} with v[n-1]={prev_velocity}")
         idx = np.flatnonzero(ok)
-        best = idx[np.argmin(np.sum((cand[idx] - v_req) ** 2, axis=1))]
+        diff = cand[idx] - v_req
+        best = idx[np.argmin(np.einsum("ij,ij->i", diff, diff))]
         return cand[best].copy()
