@@ -57,7 +57,8 @@ def cmd_train(args) -> int:
     def progress(episode: int, row: dict) -> None:
         if args.verbose and (episode % max(1, agent.episodes // 10) == 0 or episode == agent.episodes):
             print(f"episode {episode:4d}/{agent.episodes}  reward {_fmt(row['reward'])}  "
-                  f"SDC {row['sdc'] / 1e9:.3f} Gbit  loss {_fmt(row['loss'])}", file=sys.stderr)
+                  f"SDC {row['sdc'] / 1e9:.3f} Gbit  loss {_fmt(row['loss']) if row['loss'] is not None else '-'}",
+                  file=sys.stderr)
 
     result = train(args.algorithm, scenario, agent, args.seed, beamformer=args.beamformer, progress=progress)
     record = result.to_dict()

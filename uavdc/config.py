@@ -273,7 +273,7 @@ PRESETS: dict[str, Preset] = {
     "smoke": Preset(
         "smoke",
         Scenario(num_slots=10, mission_time=100.0),
-        AgentConfig(episodes=3, hidden=(64, 64), batch_size=32, eval_episodes=2,
+        AgentConfig(episodes=3, hidden=(64, 64), batch_size=16, eval_episodes=2,
                     buffer_capacity=5_000),
         seeds=2,
     ),

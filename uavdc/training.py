@@ -35,7 +35,7 @@ class TrainResult:
     seed: int
     scenario: Scenario
     agent_config: AgentConfig
-    history: dict[str, list[float]]  # one entry per training episode
+    history: dict[str, list]  # one entry per training episode; loss None before the first update
     evaluation: list[EpisodeResult]  # greedy policy (noise off) on fresh fading
     gn_positions: np.ndarray  # (K, 2) [m]
     timing: dict[str, float]
@@ -130,7 +130,7 @@ def train(algorithm: str, scenario: Scenario, agent_config: AgentConfig, seed: i
                 losses.clear()
                 ep = run_episode(env, explore, seed=train_seed if episode == 1 else None, on_step=learn)
                 row = {"reward": ep.reward, "sdc": ep.sdc, "energy_efficiency": ep.energy_efficiency,
-                       "jain": ep.jain, "loss": float(np.mean(losses)) if losses else float("nan"),
+                       "jain": ep.jain, "loss": float(np.mean(losses)) if losses else None,
                        "exploration": float(agent.exploration)}
                 for key, value in row.items():
                     history[key].append(value)

@@ -1,12 +1,23 @@
 """Receive beamformers behind one contract (see :mod:`uavdc.beamforming.core`).
 
 - :func:`mmse`: closed-form max-SINR receiver, the exact optimum of (P2); RLA's default.
-- :func:`sca`: the paper's SCA with semidefinite relaxation (eqs. 17-20) in cvxpy + Clarabel.
+- :func:`sca`: the paper's SCA with semidefinite relaxation (eqs. 17-20) in cvxpy + Clarabel
+  (module :mod:`uavdc.beamforming.sca_sdr`).
 - :func:`codebook`: DFT beams for ALO; :func:`fixed`: geometric beams for FBS.
 - :func:`sinr`: eq. (5) for any beams.
+
+``sca`` and ``SCAInfo`` are imported on first use: cvxpy takes ~0.6 s to import and only the
+SCA inner loop needs it.
 """
 
 from .core import codebook, fixed, mmse, mmse_sinr, sinr, steering
-from .sca import SCAInfo, sca
 
 __all__ = ["sinr", "mmse", "mmse_sinr", "sca", "SCAInfo", "codebook", "fixed", "steering"]
+
+
+def __getattr__(name: str):
+    if name in ("sca", "SCAInfo"):
+        from . import sca_sdr
+
+        return getattr(sca_sdr, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

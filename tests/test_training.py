@@ -1,0 +1,118 @@
+"""Training: every algorithm through the CLI, determinism, bad input, learning."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from uavdc.algorithms import ALGORITHMS
+from uavdc.config import AgentConfig, Scenario, get_preset
+from uavdc.env import DataCollectionEnv
+from uavdc.evaluation import evaluate
+from uavdc.policies import RandomPolicy
+from uavdc.training import config_from_dict, train
+
+
+def cli(*args, check=True):
+    return subprocess.run([sys.executable, "-m", "uavdc", *args], capture_output=True, text=True, check=check)
+
+
+@pytest.mark.parametrize("algorithm", sorted(set(ALGORITHMS) - {"rla_sca"}))
+def test_every_algorithm_runs_through_the_cli(algorithm, tmp_path):
+    out = tmp_path / "run.json"
+    res = cli("train", "--algorithm", algorithm, "--preset", "smoke", "--seed", "0", "--out", str(out))
+    assert "SDC" in res.stdout
+    rec = json.loads(out.read_text())
+    sc = get_preset("smoke").scenario
+    assert rec["algorithm"] == algorithm and rec["seed"] == 0
+    assert rec["scenario"] == sc.to_dict()
+    episodes = get_preset("smoke").agent.episodes if ALGORITHMS[algorithm].learner else 0
+    assert len(rec["history"]["reward"]) == len(rec["history"]["sdc"]) == episodes
+    ev = rec["eval"]
+    assert ev["sdc"] >= 0 and ev["energy_efficiency"] >= 0 and 0 <= ev["jain"] <= 1
+    assert len(ev["trajectory"]) == sc.num_slots + 1 and len(ev["trajectory"][0]) == 2
+    assert len(ev["gn_positions"]) == sc.num_gns
+
+
+def test_rla_with_sca_inner_loop_runs():
+    sc = Scenario(num_gns=3, num_antennas=4, num_slots=4, mission_time=40.0, area=300.0)
+    res = train("rla", sc, AgentConfig(episodes=1, eval_episodes=1, hidden=(16, 16), batch_size=2), 0,
+                beamformer="sca")
+    assert len(res.history["sdc"]) == 1 and res.evaluation[0].sdc >= 0
+
+
+def test_same_seed_identical_json(tmp_path):
+    a, b = tmp_path / "a.json", tmp_path / "b.json"
+    for path in (a, b):
+        cli("train", "--algorithm", "rla", "--preset", "smoke", "--seed", "3", "--out", str(path))
+    ra, rb = json.loads(a.read_text()), json.loads(b.read_text())
+    for rec in (ra, rb):
+        rec.pop("timing")
+    assert ra == rb
+    c = tmp_path / "c.json"
+    cli("train", "--algorithm", "rla", "--preset", "smoke", "--seed", "4", "--out", str(c))
+    assert json.loads(c.read_text())["eval"]["sdc"] != ra["eval"]["sdc"]
+
+
+def test_unknown_algorithm_lists_valid_names():
+    res = cli("train", "--algorithm", "ppo", check=False)
+    assert res.returncode == 2
+    for name in ALGORITHMS:
+        assert name in res.stderr
+
+
+@pytest.mark.parametrize("flag", [["--episodes", "0"], ["--episodes", "-3"], ["--eval-episodes", "0"]])
+def test_non_positive_budget_is_an_error(flag):
+    res = cli("train", "--algorithm", "rla", *flag, check=False)
+    assert res.returncode == 2 and "episodes" in res.stderr and "must be >= 1" in res.stderr
+
+
+def test_bad_override_names_field():
+    res = cli("train", "--algorithm", "rla", "--set", "num_antennas=0", check=False)
+    assert res.returncode == 2 and "num_antennas=0" in res.stderr
+
+
+def test_diverging_training_stops_with_clear_error():
+    # a reward of -1e300 overflows float32 replay storage: the loss turns non-finite
+    res = cli("train", "--algorithm", "rla", "--set", "out_penalty=1e300", check=False)
+    assert res.returncode == 3 and "non-finite loss" in res.stderr
+
+
+def test_checkpoint_round_trip(tmp_path):
+    from uavdc.agents import FDQNAgent
+
+    preset = get_preset("smoke")
+    res = train("rla", preset.scenario, preset.agent, 0)
+    path = tmp_path / "agent.pt"
+    res.save_checkpoint(path)
+    loaded = FDQNAgent.load(path)
+    env = DataCollectionEnv(preset.scenario, layout_seed=0)
+    obs, _ = env.reset(seed=1)
+    assert np.array_equal(loaded.act(obs, explore=False), res.agent.act(obs, explore=False))
+
+
+def test_config_round_trip():
+    preset = get_preset("quick")
+    sc, ag = config_from_dict(preset.scenario.to_dict(), preset.agent.to_dict())
+    assert sc == preset.scenario and ag == preset.agent
+    with pytest.raises(ValueError, match="unknown config field"):
+        config_from_dict({"warp": 9}, {})
+
+
+# a small world where flying matters: 5 GNs in 600 m x 600 m, coverage 150 m
+LEARNING_SCENARIO = Scenario(area=600.0, num_gns=5, num_antennas=8, coverage_radius=150.0,
+                             num_slots=20, mission_time=200.0)
+
+
+@pytest.mark.slow
+def test_rla_learns_to_beat_random():
+    agent = get_preset("quick").agent
+    learned, rand = [], []
+    for seed in range(3):
+        res = train("rla", LEARNING_SCENARIO, agent, seed)
+        learned.append(np.mean([r.sdc for r in res.evaluation]))
+        env = DataCollectionEnv(LEARNING_SCENARIO, layout_seed=seed)
+        rand.append(np.mean([r.sdc for r in evaluate(RandomPolicy(env, seed), env, agent.eval_episodes, seed)]))
+    assert np.mean(learned) > 1.3 * np.mean(rand), (learned, rand)
