@@ -1,0 +1,124 @@
+# The whole reproduction: `dvc repro` runs every sweep, then rebuilds reports/ from results/.
+#
+# Sweep stages run `python -m sweeps.run FIGURE` with the params of params.yaml. A sweep
+# resumes from the MLflow database at <project>/mlflow.db (a fixed path resolved from the code,
+# whatever directory dvc is started from; not a DVC output, so DVC never deletes it) and
+# exports results/<figure>.csv at the end. Their outputs are committed to git (cache: false)
+# and persist (persist: true: DVC does not delete them before re-running the stage, so an
+# interrupted re-run leaves the last export in place). DVC runs the stages one at a time, so
+# the stages never write the SQLite database concurrently; runs that several figures share
+# (the default point) are computed by the first stage and resumed by the others.
+#
+# params.yaml `seeds: 0` means the preset's own seed count: the command then omits --seeds
+# (the `$(test ...)` fragment), since sweeps.run accepts only --seeds >= 1.
+stages:
+  fig_training:
+    cmd: python -m sweeps.run fig_training --preset ${preset} --workers ${workers} $(test ${seeds} -gt 0 && echo --seeds ${seeds})
+    deps:
+      - uavdc
+      - sweeps
+    params:
+      - preset
+      - seeds
+      - workers
+    outs:
+      - results/fig_training.csv:
+          cache: false
+          persist: true
+      - results/fig_training_history.csv:
+          cache: false
+          persist: true
+
+  fig_antenna:
+    cmd: python -m sweeps.run fig_antenna --preset ${preset} --workers ${workers} $(test ${seeds} -gt 0 && echo --seeds ${seeds})
+    deps:
+      - uavdc
+      - sweeps
+    params:
+      - preset
+      - seeds
+      - workers
+    outs:
+      - results/fig_antenna.csv:
+          cache: false
+          persist: true
+
+  # fig_power and fig_energy are the same runs (companion figures): one stage runs them once
+  # and owns both exports. (A separate fig_energy stage would list the same jobs again and
+  # own a file that this stage's command also writes; DVC forbids overlapping outputs.)
+  fig_power:
+    cmd: python -m sweeps.run fig_power --preset ${preset} --workers ${workers} $(test ${seeds} -gt 0 && echo --seeds ${seeds})
+    deps:
+      - uavdc
+      - sweeps
+    params:
+      - preset
+      - seeds
+      - workers
+    outs:
+      - results/fig_power.csv:
+          cache: false
+          persist: true
+      - results/fig_energy.csv:
+          cache: false
+          persist: true
+
+  fig_jain:
+    cmd: python -m sweeps.run fig_jain --preset ${preset} --workers ${workers} $(test ${seeds} -gt 0 && echo --seeds ${seeds})
+    deps:
+      - uavdc
+      - sweeps
+    params:
+      - preset
+      - seeds
+      - workers
+    outs:
+      - results/fig_jain.csv:
+          cache: false
+          persist: true
+
+  fig_trajectory:
+    cmd: python -m sweeps.run fig_trajectory --preset ${preset} --workers ${workers} $(test ${seeds} -gt 0 && echo --seeds ${seeds})
+    deps:
+      - uavdc
+      - sweeps
+    params:
+      - preset
+      - seeds
+      - workers
+    outs:
+      - results/fig_trajectory.csv:
+          cache: false
+          persist: true
+      - results/fig_trajectory_path.csv:
+          cache: false
+          persist: true
+      - results/fig_trajectory_gns.csv:
+          cache: false
+          persist: true
+
+  # Figures and REPORT.md from the exports. Not persisted: DVC clears them first, so the
+  # folder holds exactly what this build drew. The code deps are listed file by file, since
+  # the outputs live inside reports/.
+  report:
+    cmd: python -m reports.build --results results --out reports
+    deps:
+      - results/fig_training.csv
+      - results/fig_training_history.csv
+      - results/fig_antenna.csv
+      - results/fig_power.csv
+      - results/fig_energy.csv
+      - results/fig_jain.csv
+      - results/fig_trajectory.csv
+      - results/fig_trajectory_path.csv
+      - results/fig_trajectory_gns.csv
+      - reports/__init__.py
+      - reports/aggregate.py
+      - reports/claims.py
+      - reports/plots.py
+      - reports/build.py
+    outs:
+      - reports/figures:
+          cache: false
+      - reports/REPORT.md:
+          cache: false

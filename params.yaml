@@ -1,0 +1,15 @@
+# Parameters of the DVC pipeline (dvc.yaml). Change them here, or per experiment:
+#   dvc exp run -S preset=quick
+# Every sweep stage depends on all three, so changing one re-runs the sweeps; runs already in
+# the MLflow database (<project>/mlflow.db) are resumed, not recomputed.
+
+# Budget preset of uavdc.config.PRESETS: smoke (seconds per run, for CI), quick (minutes per
+# figure on 2 cores), paper (E_max = 500 episodes, 10 seeds: the paper's budget).
+preset: quick
+
+# Seeds per grid point and algorithm, seeds 0..seeds-1. 0 = the preset's own default
+# (smoke 2, quick 3, paper 10), so switching the preset alone gives that preset's seeds.
+seeds: 0
+
+# Worker processes of a sweep (joblib, loky). Does not change any result.
+workers: 2

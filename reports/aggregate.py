@@ -1,0 +1,258 @@
+"""Seed averages and bootstrap confidence intervals: pure functions, pandas in, pandas out.
+
+Every function here takes the sweep's exported tables (or a slice of them) and returns a new
+table; nothing reads files, draws or keeps state. Interval estimates take an explicit
+``random_state`` so a rebuild draws the same bands (STYLE.md, "Reports are pure functions over
+tables").
+
+Input tables (the sweep export, ``results/*.csv``):
+
+- *runs*: one row per finished run, at least ``algorithm, seed`` and the metric columns
+  ``sdc`` [bit], ``energy_efficiency`` [bit/J], ``jain`` [-], plus the grid columns ``M``,
+  ``P_max`` [W], ``K`` and the ``preset`` label.
+- *history*: one row per training episode, ``algorithm, seed, episode, reward, sdc``.
+"""
+
+from __future__ import annotations
+
+import re
+from typing import Sequence
+
+import numpy as np
+import pandas as pd
+
+__all__ = [
+    "PAPER_ALGORITHMS", "BENCHMARKS", "PROPOSED", "REFERENCE_ALGORITHMS", "ALGORITHM_LABELS",
+    "ALGORITHM_ORDER", "GRID_COLUMNS", "METRICS", "N_RESAMPLES", "CONFIDENCE", "RANDOM_STATE",
+    "algorithm_label", "order_algorithms", "bootstrap_mean_ci", "seed_summary", "sweep_summary",
+    "smooth_history", "training_curve", "final_window", "select_preset", "pick_trajectory",
+    "si_scale",
+]
+
+PAPER_ALGORITHMS = ("rla", "alo", "ddqn_alo", "fbs")
+"""the four algorithms every comparison figure of the paper shows"""
+PROPOSED = ("rla", "alo")
+"""the paper's proposals"""
+BENCHMARKS = ("ddqn_alo", "fbs")
+"""the paper's benchmarks"""
+REFERENCE_ALGORITHMS = ("random", "greedy")
+"""heuristic reference lines (not in the paper), drawn dashed and grey"""
+ALGORITHM_LABELS = {"rla": "RLA", "rla_sca": "RLA (SCA)", "alo": "ALO", "ddqn_alo": "DDQN-ALO",
+                    "fbs": "FBS", "random": "random (ref.)", "greedy": "greedy (ref.)"}
+ALGORITHM_ORDER = ("rla", "rla_sca", "alo", "ddqn_alo", "fbs", "greedy", "random")
+"""legend and table order; unknown algorithms follow, alphabetically"""
+
+GRID_COLUMNS = ("M", "P_max", "K")
+"""the columns that locate a run's scenario on the figures' x-axes"""
+METRICS = ("sdc", "energy_efficiency", "jain")
+"""evaluation metrics of a run: [bit], [bit/J], [-]"""
+
+N_RESAMPLES = 2000
+"""bootstrap resamples per interval"""
+CONFIDENCE = 0.95
+"""two-sided coverage of the percentile bootstrap interval"""
+RANDOM_STATE = 0
+"""bootstrap seed: the same seed for every group, so a band never depends on other groups"""
+
+_PRESET_RANK = {"paper": 0, "quick": 1, "smoke": 2}
+
+
+def algorithm_label(name: str) -> str:
+    """Display label of an algorithm key (``ddqn_alo`` -> ``DDQN-ALO``); unknown keys as is."""
+    return ALGORITHM_LABELS.get(name, name)
+
+
+def order_algorithms(names: Sequence[str]) -> list[str]:
+    """Distinct ``names`` in :data:`ALGORITHM_ORDER`, unknown ones after, alphabetically."""
+    names = list(dict.fromkeys(names))
+    known = [a for a in ALGORITHM_ORDER if a in names]
+    return known + sorted(a for a in names if a not in ALGORITHM_ORDER)
+
+
+def bootstrap_mean_ci(samples: np.ndarray, *, n_resamples: int = N_RESAMPLES,
+                      confidence: float = CONFIDENCE,
+                      random_state: int = RANDOM_STATE) -> tuple[np.ndarray, np.ndarray]:
+    """Percentile bootstrap interval of the mean, row by row.
+
+    ``samples``: ``[G, n]`` float, one row per group, one column per seed (no NaN). Returns
+    ``(low, high)``, each ``[G]``. The resample indices (``[n_resamples, n]``) are drawn once
+    from ``np.random.default_rng(random_state)`` and shared by all rows, so a row's interval
+    depends only on its own values. With ``n == 1`` there is no spread to resample: both bounds
+    are NaN. Bounds are clipped to the row's ``[min, max]`` (where the bootstrap mean lies
+    anyway), so equal values give an interval collapsed exactly onto them.
+    """
+    samples = np.asarray(samples, dtype=float)  # [G, n]
+    g, n = samples.shape
+    if n < 2:
+        nan = np.full(g, np.nan)
+        return nan, nan.copy()
+    rng = np.random.default_rng(random_state)
+    idx = rng.integers(0, n, size=(n_resamples, n))  # [R, n] seed indices per resample
+    counts = (idx[:, :, None] == np.arange(n)).sum(axis=1)  # [R, n] draws of each seed
+    # resampled means [G, R]: an elementwise product summed along seeds, in row chunks (not a
+    # matmul, whose rounding depends on G), so a row's result never depends on the others
+    rows = max(1, 2**22 // (n_resamples * n))
+    boot = np.concatenate([(samples[i:i + rows, None, :] * counts).sum(axis=-1) / n
+                           for i in range(0, g, rows)]) if g else np.empty((0, n_resamples))
+    alpha = 1.0 - confidence
+    low, high = np.quantile(boot, [alpha / 2, 1 - alpha / 2], axis=1)  # [G] each
+    lo_clip, hi_clip = samples.min(axis=1), samples.max(axis=1)
+    return np.clip(low, lo_clip, hi_clip), np.clip(high, lo_clip, hi_clip)
+
+
+def seed_summary(runs: pd.DataFrame, by: Sequence[str], value: str, *,
+                 n_resamples: int = N_RESAMPLES, confidence: float = CONFIDENCE,
+                 random_state: int = RANDOM_STATE) -> pd.DataFrame:
+    """Mean over seeds with a bootstrap CI, per group.
+
+    ``runs``: columns ``by`` + ``seed`` + ``value``. Rows whose ``value`` is NaN are dropped;
+    several rows of one (group, seed) are averaged first, so each seed counts once. Returns one
+    row per group, sorted by ``by``: the ``by`` columns, ``mean``, ``ci_low``, ``ci_high`` (see
+    :func:`bootstrap_mean_ci`; NaN with one seed), ``std`` (across seeds, ddof=1) and
+    ``n_seeds``.
+    """
+    by = list(by)
+    cols = [*by, "mean", "ci_low", "ci_high", "std", "n_seeds"]
+    data = runs.dropna(subset=[value])
+    if data.empty:
+        return pd.DataFrame(columns=cols)
+    per_seed = data.groupby([*by, "seed"], sort=True)[value].mean().reset_index()
+    out = []
+    for key, grp in per_seed.groupby(by, sort=True):
+        key = key if isinstance(key, tuple) else (key,)
+        out.append((key, grp[value].to_numpy(dtype=float)))
+    rows = []
+    for n in sorted({len(v) for _, v in out}):  # one vectorised bootstrap per seed count
+        group = [(k, v) for k, v in out if len(v) == n]
+        mat = np.stack([v for _, v in group])  # [G, n]
+        low, high = bootstrap_mean_ci(mat, n_resamples=n_resamples, confidence=confidence,
+                                      random_state=random_state)
+        std = mat.std(axis=1, ddof=1) if n > 1 else np.full(len(group), np.nan)
+        for (k, _), m, lo, hi, s in zip(group, mat.mean(axis=1), low, high, std):
+            rows.append((*k, m, lo, hi, s, n))
+    return pd.DataFrame(rows, columns=cols).sort_values(by, kind="stable").reset_index(drop=True)
+
+
+def sweep_summary(runs: pd.DataFrame, x: str, metrics: Sequence[str] = METRICS,
+                  **bootstrap) -> pd.DataFrame:
+    """Per algorithm and grid value ``x``: mean and CI of each metric over seeds.
+
+    ``runs``: the runs table of one figure. Returns the long table ``metric, algorithm, x,
+    mean, ci_low, ci_high, std, n_seeds``, one row per (metric, algorithm, x); metrics absent
+    from ``runs`` are skipped.
+    """
+    parts = [seed_summary(runs, ["algorithm", x], m, **bootstrap).assign(metric=m)
+             for m in metrics if m in runs.columns]
+    if not parts:
+        return pd.DataFrame(columns=["metric", "algorithm", x, "mean", "ci_low", "ci_high",
+                                     "std", "n_seeds"])
+    out = pd.concat(parts, ignore_index=True)
+    return out[["metric", *[c for c in out.columns if c != "metric"]]]
+
+
+def smooth_history(history: pd.DataFrame, value: str, window: int = 1) -> pd.DataFrame:
+    """Trailing moving average of ``value`` over ``window`` episodes, per (algorithm, seed).
+
+    ``history``: columns ``algorithm, seed, episode, value``. Episode ``e`` becomes the mean of
+    episodes ``e-window+1 .. e`` (fewer at the start: ``min_periods=1``); ``window=1`` returns
+    the values unchanged. Returns a copy sorted by algorithm, seed, episode.
+    """
+    if window < 1:
+        raise ValueError(f"window={window!r}: must be >= 1")
+    out = history.sort_values(["algorithm", "seed", "episode"], kind="stable").copy()
+    out[value] = (out.groupby(["algorithm", "seed"], sort=False)[value]
+                  .transform(lambda s: s.rolling(window, min_periods=1).mean()))
+    return out.reset_index(drop=True)
+
+
+def training_curve(history: pd.DataFrame, value: str, window: int = 1,
+                   **bootstrap) -> pd.DataFrame:
+    """Learning curve: per algorithm and episode, the mean over seeds of ``value`` smoothed by
+    :func:`smooth_history` (smoothing first, per seed, then the seed bootstrap).
+
+    Returns ``algorithm, episode, mean, ci_low, ci_high, std, n_seeds``.
+    """
+    smoothed = smooth_history(history, value, window)
+    return seed_summary(smoothed, ["algorithm", "episode"], value, **bootstrap)
+
+
+def final_window(history: pd.DataFrame, value: str, fraction: float = 0.1,
+                 **bootstrap) -> pd.DataFrame:
+    """Per algorithm: the mean over seeds of ``value`` averaged over the last ``fraction`` of
+    training episodes (at least one episode; the window is ``ceil(fraction * E_max)`` episodes
+    with ``E_max`` the algorithm's largest episode number).
+
+    Returns ``algorithm, mean, ci_low, ci_high, std, n_seeds, window``.
+    """
+    if not 0 < fraction <= 1:
+        raise ValueError(f"fraction={fraction!r}: must lie in (0, 1]")
+    parts = []
+    for alg, grp in history.groupby("algorithm", sort=True):
+        e_max = int(grp["episode"].max())
+        w = max(1, int(np.ceil(fraction * e_max)))
+        tail = grp[grp["episode"] > e_max - w]
+        parts.append(seed_summary(tail, ["algorithm"], value, **bootstrap).assign(window=w))
+    if not parts:
+        return pd.DataFrame(columns=["algorithm", "mean", "ci_low", "ci_high", "std", "n_seeds",
+                                     "window"])
+    return pd.concat(parts, ignore_index=True)
+
+
+def select_preset(runs: pd.DataFrame) -> tuple[pd.DataFrame, str | None, list[str]]:
+    """Keep the rows of one preset, so seeds of different budgets are never averaged together.
+
+    The preset kept is the one with the most rows; ties go to the larger budget (``paper`` >
+    ``quick`` > ``smoke`` > others, alphabetically). Returns ``(rows, kept, dropped)``; a table
+    without a ``preset`` column is returned whole with ``kept=None``.
+    """
+    if "preset" not in runs.columns or runs.empty:
+        return runs, None, []
+    counts = runs["preset"].astype(str).value_counts()
+    def rank(p: str) -> tuple:  # labels with overrides look like quick+<hash> / quick-<hash>
+        return -counts[p], _PRESET_RANK.get(re.split(r"[+-]", p)[0], 9), p
+
+    ranked = sorted(counts.index, key=rank)
+    kept = ranked[0]
+    return runs[runs["preset"].astype(str) == kept].reset_index(drop=True), kept, sorted(ranked[1:])
+
+
+def pick_trajectory(path: pd.DataFrame, gns: pd.DataFrame | None, algorithm: str = "rla"
+                    ) -> tuple[pd.DataFrame, pd.DataFrame, str, int] | None:
+    """The trajectory to draw: ``algorithm``'s lowest seed (if ``algorithm`` is absent, the
+    first algorithm in :data:`ALGORITHM_ORDER` that is present).
+
+    ``path``: ``algorithm, seed, step, x, y, ...``; ``gns``: ``seed, gn, x, y`` (None or empty:
+    no GNs). Returns ``(path rows sorted by step, GN rows of that seed, algorithm, seed)``, or
+    None when ``path`` is empty.
+    """
+    if path is None or path.empty:
+        return None
+    present = order_algorithms(path["algorithm"].astype(str))
+    alg = algorithm if algorithm in present else present[0]
+    rows = path[path["algorithm"].astype(str) == alg]
+    seed = int(rows["seed"].min())
+    one = rows[rows["seed"] == seed].sort_values("step", kind="stable").reset_index(drop=True)
+    if gns is None or gns.empty:
+        nodes = pd.DataFrame(columns=["seed", "gn", "x", "y"])
+    else:
+        nodes = gns[gns["seed"] == seed].sort_values("gn", kind="stable").reset_index(drop=True)
+    return one, nodes, alg, seed
+
+
+_SI = ((1e12, "T"), (1e9, "G"), (1e6, "M"), (1e3, "k"), (1.0, ""))
+
+
+def si_scale(values: Sequence[float] | np.ndarray | pd.Series, unit: str) -> tuple[float, str]:
+    """A divisor and unit label that put the largest ``|value|`` in ``[1, 1000)``.
+
+    ``si_scale([3.2e11], "bit") == (1e9, "Gbit")``; empty or all-NaN input gives ``(1, unit)``.
+    """
+    arr = np.abs(np.asarray(values, dtype=float))
+    arr = arr[np.isfinite(arr)]
+    if arr.size == 0 or arr.max() == 0:
+        return 1.0, unit
+    top = arr.max()
+    for factor, prefix in _SI:
+        if top >= factor:
+            return factor, prefix + unit
+    return 1.0, unit

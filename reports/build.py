@@ -1,0 +1,529 @@
+"""Build the report: ``python -m reports.build [--results DIR] [--out DIR]``.
+
+Reads the sweep export (``results/*.csv``), writes ``<out>/figures/*.png`` and
+``<out>/REPORT.md``. Any input may be missing (a user ran only some figures): what exists is
+built, what is missing is listed in the report, nothing crashes on it. Output is deterministic:
+the bootstrap seed is fixed and PNGs are written without timestamps or version metadata, so the
+same tables give the same bytes (REPORT.md differs only in its provenance: date and commit;
+``SOURCE_DATE_EPOCH`` fixes the date).
+
+Defaults are resolved from this file, not the working directory: ``<project>/results`` and
+``<project>/reports``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import os
+import platform
+import subprocess
+import sys
+from dataclasses import dataclass, field
+from importlib import metadata
+from pathlib import Path
+from typing import Callable, Sequence
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402  (after the backend is chosen)
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+import seaborn as sns  # noqa: E402
+
+from . import aggregate as agg  # noqa: E402
+from . import plots  # noqa: E402
+from .claims import ClaimResult, evaluate_claims  # noqa: E402
+
+__all__ = ["ROOT", "FIGURES", "INPUTS", "Inputs", "load_results", "training_window", "build",
+           "render_report", "provenance", "main"]
+
+ROOT = Path(__file__).resolve().parents[1]
+"""the project root (the folder holding ``reports/``)"""
+
+_RUN_COLUMNS = {"algorithm", "seed", "sdc", "energy_efficiency", "jain"}
+INPUTS: dict[str, set[str]] = {
+    "fig_training": _RUN_COLUMNS,
+    "fig_training_history": {"algorithm", "seed", "episode", "reward", "sdc"},
+    "fig_antenna": _RUN_COLUMNS | {"M"},
+    "fig_power": _RUN_COLUMNS | {"P_max"},
+    "fig_energy": _RUN_COLUMNS | {"P_max"},
+    "fig_jain": _RUN_COLUMNS | {"K"},
+    "fig_trajectory": _RUN_COLUMNS,
+    "fig_trajectory_path": {"algorithm", "seed", "step", "x", "y", "altitude", "coverage_radius",
+                            "area"},
+    "fig_trajectory_gns": {"seed", "gn", "x", "y"},
+}
+"""input table (``results/<name>.csv``) -> the columns the report reads"""
+_RUN_TABLES = ("fig_training", "fig_antenna", "fig_power", "fig_energy", "fig_jain",
+               "fig_trajectory")
+"""tables of one row per run, filtered to one preset"""
+
+FIGURES = ("fig_training_reward", "fig_training_sdc", "fig_antenna", "fig_power", "fig_energy",
+           "fig_jain", "fig_trajectory_2d", "fig_trajectory_3d")
+"""every PNG the report can contain, ``<out>/figures/<name>.png``"""
+
+_SAVE = {"dpi": 150, "bbox_inches": "tight", "metadata": {"Software": None}}
+_RC = {"svg.hashsalt": "uavdc", "figure.max_open_warning": 0}
+
+
+# -- inputs ---------------------------------------------------------------------------------
+
+@dataclass
+class Inputs:
+    tables: dict[str, pd.DataFrame] = field(default_factory=dict)
+    """name -> table, for the usable inputs only"""
+    problems: dict[str, str] = field(default_factory=dict)
+    """name -> why it is not usable (missing, empty, unreadable, lacks columns)"""
+    presets: dict[str, tuple[str | None, list[str]]] = field(default_factory=dict)
+    """runs table -> (preset kept, presets dropped), see :func:`aggregate.select_preset`"""
+
+    def get(self, name: str) -> pd.DataFrame | None:
+        return self.tables.get(name)
+
+
+def load_results(results_dir: Path) -> Inputs:
+    """Read every known input of ``results_dir``; runs tables keep one preset each."""
+    inputs = Inputs()
+    for name, needed in INPUTS.items():
+        path = Path(results_dir) / f"{name}.csv"
+        if not path.is_file():
+            inputs.problems[name] = "missing"
+            continue
+        try:
+            table = pd.read_csv(path)
+        except (pd.errors.EmptyDataError, pd.errors.ParserError, UnicodeDecodeError) as exc:
+            inputs.problems[name] = f"unreadable ({type(exc).__name__})"
+            continue
+        lacking = sorted(needed - set(table.columns))
+        if lacking:
+            inputs.problems[name] = f"lacks columns {', '.join(lacking)}"
+            continue
+        if table.empty:
+            inputs.problems[name] = "no rows"
+            continue
+        if "algorithm" in table.columns:
+            table["algorithm"] = table["algorithm"].astype(str)
+        if name in _RUN_TABLES:
+            table, kept, dropped = agg.select_preset(table)
+            inputs.presets[name] = (kept, dropped)
+        inputs.tables[name] = table
+    return inputs
+
+
+def training_window(e_max: int) -> int:
+    """Moving-average window of the training curves: ``E_max // 20`` episodes, between 1 and
+    25 (500 episodes -> 25, 60 -> 3, 3 -> 1)."""
+    return int(min(25, max(1, e_max // 20)))
+
+
+# -- formatting -----------------------------------------------------------------------------
+
+def _num(v, digits: int = 4) -> str:
+    if isinstance(v, (bool, np.bool_)):
+        return "yes" if v else "no"
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    if isinstance(v, (float, np.floating)):
+        return "–" if not np.isfinite(v) else f"{v:.{digits}g}"
+    return str(v)
+
+
+def _md_table(header: Sequence[str], rows: Sequence[Sequence]) -> str:
+    out = ["| " + " | ".join(map(str, header)) + " |", "|" + "---|" * len(header)]
+    out += ["| " + " | ".join(_num(c) if not isinstance(c, str) else c for c in r) + " |"
+            for r in rows]
+    return "\n".join(out)
+
+
+def _cell(row: pd.Series, scale: float) -> str:
+    mean = _num(row["mean"] / scale)
+    if not np.isfinite(row["ci_low"]):
+        return f"{mean} (n={int(row['n_seeds'])}, no CI)"
+    return (f"{mean} [{_num(row['ci_low'] / scale)}, {_num(row['ci_high'] / scale)}] "
+            f"(n={int(row['n_seeds'])})")
+
+
+def _summary_table(summary: pd.DataFrame, x: str | None, scale: float, x_label: str) -> str:
+    """Rows: grid values of ``x`` (or one row); columns: algorithms; cells mean [CI] (n)."""
+    algs = agg.order_algorithms(summary["algorithm"])
+    keys = sorted(summary[x].unique()) if x else [None]
+    rows = []
+    for k in keys:
+        sub = summary if x is None else summary[summary[x] == k]
+        by_alg = {a: r for a, r in zip(sub["algorithm"], (r for _, r in sub.iterrows()))}
+        rows.append([_num(k) if x else "–",
+                     *[_cell(by_alg[a], scale) if a in by_alg else "–" for a in algs]])
+    return _md_table([x_label, *[agg.algorithm_label(a) for a in algs]], rows)
+
+
+def _metrics_table(runs: pd.DataFrame, **bootstrap) -> str:
+    """Rows: SDC, EE, Jain (SI-scaled units); columns: algorithms; cells mean [CI] (n)."""
+    algs = agg.order_algorithms(runs["algorithm"])
+    rows = []
+    for metric, unit in (("sdc", "bit"), ("energy_efficiency", "bit/J"), ("jain", "")):
+        s = agg.seed_summary(runs, ["algorithm"], metric, **bootstrap)
+        scale, scaled = agg.si_scale(s["mean"], unit) if unit else (1.0, "-")
+        by = {a: r for a, r in zip(s["algorithm"], (r for _, r in s.iterrows()))}
+        rows.append([f"{metric} [{scaled}]",
+                     *[_cell(by[a], scale) if a in by else "–" for a in algs]])
+    return _md_table(["metric", *map(agg.algorithm_label, algs)], rows)
+
+
+def _frame_table(df: pd.DataFrame) -> str:
+    return _md_table(list(df.columns), [list(r) for r in df.itertuples(index=False)])
+
+
+# -- figures --------------------------------------------------------------------------------
+
+@dataclass
+class Section:
+    """One figure of the report: its PNG (None if not built), caption and tables."""
+    name: str
+    title: str
+    png: str | None = None
+    caption: str = ""
+    tables: list[tuple[str, str]] = field(default_factory=list)
+    """(heading, markdown table)"""
+    missing: str = ""
+    """why the figure was not built"""
+
+
+def _save(fig: plt.Figure, figures_dir: Path, name: str) -> str:
+    fig.savefig(figures_dir / f"{name}.png", **_SAVE)
+    plt.close(fig)
+    return f"figures/{name}.png"
+
+
+def _seed_note(summary: pd.DataFrame) -> str:
+    n = sorted(set(int(v) for v in summary["n_seeds"]))
+    return f"{n[0]} seeds" if len(n) == 1 else f"{n[0]}-{n[-1]} seeds"
+
+
+def _preset_note(inputs: Inputs, name: str) -> str:
+    kept, dropped = inputs.presets.get(name, (None, []))
+    note = f"preset {kept}" if kept else "preset unknown"
+    return note + (f"; rows of {', '.join(dropped)} ignored" if dropped else "")
+
+
+def _sweep_section(inputs: Inputs, figures_dir: Path, name: str, source: str, x: str,
+                   metric: str, unit: str, title: str,
+                   draw: Callable[..., plt.Axes], axis_name: str, **bootstrap) -> Section:
+    sec = Section(name, title)
+    runs = inputs.get(source)
+    if runs is None:
+        sec.missing = f"results/{source}.csv {inputs.problems.get(source, 'missing')}"
+        return sec
+    summary = agg.sweep_summary(runs, x, (metric,), **bootstrap)
+    scale, scaled_unit = agg.si_scale(summary["mean"], unit) if unit else (1.0, "-")
+    fig, ax = plt.subplots(figsize=(6.0, 4.0))
+    draw(summary, ax=ax)
+    ax.set_title(f"{title} ({_preset_note(inputs, source).split(';')[0]}, {_seed_note(summary)})",
+                 fontsize="medium")
+    sec.png = _save(fig, figures_dir, name)
+    sec.caption = (f"Mean over seeds; band: 95% percentile-bootstrap CI over seeds "
+                   f"({agg.N_RESAMPLES} resamples, fixed seed). Source: `results/{source}.csv`, "
+                   f"{_preset_note(inputs, source)}.")
+    sec.tables.append((f"{metric} [{scaled_unit}]: mean [95% CI] (n = seeds)",
+                       _summary_table(summary, x, scale, axis_name)))
+    return sec
+
+
+def _training_sections(inputs: Inputs, figures_dir: Path, **bootstrap) -> list[Section]:
+    history, runs = inputs.get("fig_training_history"), inputs.get("fig_training")
+    secs = [Section("fig_training_reward", "Training reward vs episode"),
+            Section("fig_training_sdc", "SDC vs training episode")]
+    if history is None:
+        why = f"results/fig_training_history.csv {inputs.problems.get('fig_training_history')}"
+        for s in secs:
+            s.missing = why
+    else:
+        e_max = int(history["episode"].max())
+        window = training_window(e_max)
+        for sec, metric in zip(secs, ("reward", "sdc")):
+            curve = agg.training_curve(history, metric, window, **bootstrap)
+            fig, ax = plt.subplots(figsize=(6.0, 4.0))
+            plots.plot_training(curve, metric, ax=ax, window=window)
+            ax.set_title(f"{sec.title} ({_seed_note(curve)})", fontsize="medium")
+            sec.png = _save(fig, figures_dir, sec.name)
+            sec.caption = (f"Per seed, a trailing {window}-episode moving average (window = "
+                           f"E_max // 20 clipped to 1..25, E_max = {e_max}); then the mean over "
+                           f"seeds with a 95% bootstrap band. Source: "
+                           f"`results/fig_training_history.csv`.")
+            tail = agg.final_window(history, metric, 0.1, **bootstrap)
+            scale, unit = agg.si_scale(tail["mean"], "bit") if metric == "sdc" else (1.0, "-")
+            w = int(tail["window"].max()) if len(tail) else 0
+            sec.tables.append((f"{metric} [{unit}] averaged over the last {w} episodes: "
+                               f"mean [95% CI] (n = seeds)",
+                               _summary_table(tail, None, scale, "final window")))
+    if runs is not None:
+        secs[1].tables.append(("Greedy evaluation after training (`results/fig_training.csv`, "
+                               f"{_preset_note(inputs, 'fig_training')}): mean [95% CI] (n)",
+                               _metrics_table(runs, **bootstrap)))
+    return secs
+
+
+def _trajectory_sections(inputs: Inputs, figures_dir: Path, **bootstrap) -> list[Section]:
+    secs = [Section("fig_trajectory_2d", "RLA trajectory, top view"),
+            Section("fig_trajectory_3d", "RLA trajectory, 3-D")]
+    picked = agg.pick_trajectory(inputs.get("fig_trajectory_path"),
+                                 inputs.get("fig_trajectory_gns"))
+    if picked is None:
+        for s in secs:
+            s.missing = ("results/fig_trajectory_path.csv "
+                         f"{inputs.problems.get('fig_trajectory_path')}")
+        return secs
+    path, gns, alg, seed = picked
+    n_seeds = inputs.get("fig_trajectory_path").query("algorithm == @alg")["seed"].nunique()
+    label = agg.algorithm_label(alg)
+    title = f"{label} trajectory, seed {seed} (lowest of {n_seeds})"
+    r_h = plots.horizontal_coverage_radius(path)
+    note = "" if alg == "rla" else f" RLA is absent from the path table, so {label} is shown."
+    if gns.empty:
+        note += " No GN positions for this seed (`results/fig_trajectory_gns.csv` " \
+                f"{inputs.problems.get('fig_trajectory_gns', 'has none for it')})."
+    runs = inputs.get("fig_trajectory")
+    if runs is not None:
+        row = runs[(runs["algorithm"] == alg) & (runs["seed"] == seed)]
+        if len(row):
+            r = row.iloc[0]
+            sdc_scale, sdc_unit = agg.si_scale([r["sdc"]], "bit")
+            note += (f" This run: SDC {_num(r['sdc'] / sdc_scale)} {sdc_unit}, "
+                     f"Jain {_num(r['jain'], 3)}.")
+    for sec, draw, kw in ((secs[0], plots.plot_trajectory_2d, {}),
+                          (secs[1], plots.plot_trajectory_3d, {"projection": "3d"})):
+        fig = plt.figure(figsize=(7.0, 5.0) if kw else (7.5, 5.5))
+        ax = fig.add_subplot(111, **kw)
+        draw(path, gns, ax=ax, algorithm=alg)
+        ax.set_title(title, fontsize="medium")
+        sec.title = title + (", top view" if not kw else ", 3-D")
+        sec.png = _save(fig, figures_dir, sec.name)
+        what = (f"Circles: where the UAV at altitude {path['altitude'].median():g} m is "
+                f"within d_th = {path['coverage_radius'].median():g} m (3-D) of a GN, i.e. "
+                f"horizontal radius {r_h:.0f} m (clipped to the flying area, dashed)."
+                if not kw else "GNs on the ground (z = 0), the trajectory at its altitude and "
+                "its ground projection (dotted).")
+        sec.caption = (f"Greedy evaluation trajectory ({len(path)} positions, the first one "
+                       f"the start). "
+                       + what + note)
+    if runs is not None:
+        secs[0].tables.append(("Evaluation of every trajectory run (`results/fig_trajectory.csv`, "
+                               f"{_preset_note(inputs, 'fig_trajectory')}): mean [95% CI] (n)",
+                               _metrics_table(runs, **bootstrap)))
+    return secs
+
+
+# -- provenance -----------------------------------------------------------------------------
+
+def _git(root: Path, *args: str) -> str | None:
+    try:
+        out = subprocess.run(["git", "-C", str(root), *args], capture_output=True, text=True,
+                             timeout=10, check=True)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return out.stdout.strip()
+
+
+def provenance(root: Path = ROOT) -> dict[str, str]:
+    """Commit, date (UTC; ``SOURCE_DATE_EPOCH`` if set) and package versions."""
+    commit = _git(root, "rev-parse", "HEAD")
+    if commit:
+        dirty = _git(root, "status", "--porcelain", "--untracked-files=no")
+        commit += " (with uncommitted changes to tracked files)" if dirty else ""
+    epoch = os.environ.get("SOURCE_DATE_EPOCH")
+    now = (dt.datetime.fromtimestamp(int(epoch), dt.timezone.utc) if epoch and epoch.isdigit()
+           else dt.datetime.now(dt.timezone.utc))
+    versions = {"python": platform.python_version()}
+    for pkg in ("uavdc", "numpy", "pandas", "matplotlib", "seaborn", "torch", "mlflow", "dvc"):
+        try:
+            versions[pkg] = metadata.version(pkg)
+        except metadata.PackageNotFoundError:  # uavdc runs from the checkout: the commit says
+            pass
+    return {"commit": commit or "unknown (no git repository)",
+            "date": now.strftime("%Y-%m-%d %H:%M UTC"),
+            "versions": ", ".join(f"{k} {v}" for k, v in versions.items())}
+
+
+# -- the report -----------------------------------------------------------------------------
+
+def _claims_md(claims: list[ClaimResult]) -> str:
+    out = ["## Paper claims", "",
+           "Each claim of DESIGN.md section 5, tested on the seed means of the runs above. "
+           "`not evaluated`: the data cannot decide (a figure or an algorithm is missing, or a "
+           "grid has one point); a part that fails makes a claim fail even when other parts "
+           "are missing.", ""]
+    out.append(_md_table(["claim", "statement", "verdict"],
+                         [[str(c.number), c.statement, f"**{c.verdict}**"] for c in claims]))
+    for c in claims:
+        out += ["", f"### Claim {c.number}: {c.verdict}", "", f"> {c.statement}", "",
+                f"**Rule.** {c.rule}", "", f"**Result.** {c.explanation}", ""]
+        if not c.numbers.empty:
+            table = _frame_table(c.numbers)
+            if len(c.numbers) > 12:
+                out += ["<details><summary>The numbers "
+                        f"({len(c.numbers)} rows)</summary>", "", table, "", "</details>"]
+            else:
+                out.append(table)
+    return "\n".join(out)
+
+
+def _disagreements(claims: list[ClaimResult], inputs: Inputs) -> list[str]:
+    lines = []
+    for c in claims:
+        if c.holds is False:
+            lines.append(f"- **Claim {c.number} does not hold here.** {c.statement} "
+                         f"Our data: {c.explanation}.")
+    for c in claims:
+        if c.holds is None:
+            lines.append(f"- Claim {c.number} could not be evaluated: {c.explanation}.")
+    presets = sorted({k for k, _ in inputs.presets.values() if k})
+    if presets and presets != ["paper"]:
+        hist = inputs.get("fig_training_history")
+        budget = (f" (E_max = {int(hist['episode'].max())} training episodes, against the "
+                  f"paper's 500)") if hist is not None else ""
+        lines.append(f"- These runs use preset(s) {', '.join(presets)}{budget}, not the paper "
+                     "preset: a smaller training budget and fewer seeds than the paper, so "
+                     "verdicts may change with the full budget.")
+    return lines
+
+
+def render_report(sections: list[Section], claims: list[ClaimResult], inputs: Inputs,
+                  prov: dict[str, str]) -> str:
+    """The REPORT.md text: pure function of the sections, claims, inputs and provenance."""
+    counts = {v: sum(c.verdict == v for c in claims)
+              for v in ("holds", "does not hold", "not evaluated")}
+    built = [s for s in sections if s.png]
+    lines = ["# Reproduction report: UAV-enabled data collection via Rainbow learning", "",
+             "Generated by `python -m reports.build` (stage `report` of `dvc.yaml`); do not edit "
+             "by hand. The paper's figures are empty boxes, so there are no published numbers "
+             "to match: this report checks the paper's qualitative claims against our runs.", "",
+             "## Summary", "",
+             f"- Figures built: {len(built)} of {len(sections)}.",
+             f"- Paper claims: {counts['holds']} hold, {counts['does not hold']} do not hold, "
+             f"{counts['not evaluated']} not evaluated (of {len(claims)}).",
+             f"- Presets in the data: {_presets_line(inputs)}.",
+             f"- Seeds: {_seeds_line(inputs)}."]
+    if inputs.problems:
+        lines.append("- Missing inputs: " + "; ".join(
+            f"`results/{k}.csv` {v}" for k, v in inputs.problems.items()) + ".")
+    lines += ["", "## Where this reproduction disagrees with the paper", ""]
+    dis = _disagreements(claims, inputs)
+    lines += dis or ["- Nowhere: every claim of the paper holds on these runs."]
+    lines += ["", "## Figures", ""]
+    for s in sections:
+        lines += [f"### {s.title}", ""]
+        if not s.png:
+            lines += [f"*`{s.name}.png` not built: {s.missing}.*", ""]
+            continue
+        lines += [f"![{s.name}]({s.png})", "", f"*{s.caption}*", ""]
+        for heading, table in s.tables:
+            lines += [f"{heading}:", "", table, ""]
+    lines += [_claims_md(claims), "", "## Provenance", "",
+              f"- Presets: {_presets_line(inputs)}.",
+              f"- Seeds: {_seeds_line(inputs)}.",
+              f"- Runs: {_runs_line(inputs)}.",
+              f"- Git commit: {prov['commit']}.",
+              f"- Built: {prov['date']}.",
+              f"- Packages: {prov['versions']}.",
+              f"- Statistics: mean over seeds; 95% percentile bootstrap over seeds, "
+              f"{agg.N_RESAMPLES} resamples, `random_state={agg.RANDOM_STATE}`.", ""]
+    return "\n".join(lines)
+
+
+def _presets_line(inputs: Inputs) -> str:
+    if not inputs.presets:
+        return "none (no runs tables)"
+    if len(set(map(repr, inputs.presets.values()))) == 1:
+        kept, dropped = next(iter(inputs.presets.values()))
+        return f"{kept or 'unknown'} (every runs table)" + (
+            f"; rows of {', '.join(dropped)} ignored" if dropped else "")
+    parts = []
+    for name, (kept, dropped) in inputs.presets.items():
+        parts.append(f"{name}: {kept or 'unknown'}" + (f" (ignored: {', '.join(dropped)})"
+                                                       if dropped else ""))
+    return "; ".join(parts)
+
+
+def _seeds_line(inputs: Inputs) -> str:
+    parts = []
+    for name in (*_RUN_TABLES, "fig_training_history", "fig_trajectory_path"):
+        t = inputs.get(name)
+        if t is not None:
+            seeds = sorted(int(s) for s in t["seed"].unique())
+            parts.append(f"{name} {_ranges(seeds)}")
+    return "; ".join(parts) if parts else "none"
+
+
+def _runs_line(inputs: Inputs) -> str:
+    parts = [f"{name} {len(inputs.get(name))}" for name in _RUN_TABLES
+             if inputs.get(name) is not None]
+    return ", ".join(parts) if parts else "none"
+
+
+def _ranges(values: list[int]) -> str:
+    if not values:
+        return "none"
+    out, start, prev = [], values[0], values[0]
+    for v in [*values[1:], None]:
+        if v is not None and v == prev + 1:
+            prev = v
+            continue
+        out.append(str(start) if start == prev else f"{start}-{prev}")
+        if v is not None:
+            start = prev = v
+    return ",".join(out)
+
+
+def build(results_dir: Path = ROOT / "results", out_dir: Path = ROOT / "reports",
+          **bootstrap) -> Path:
+    """Write ``<out_dir>/figures/*.png`` and ``<out_dir>/REPORT.md``; return the report path.
+
+    Figures whose inputs are missing are not drawn, and a stale PNG of that name is removed,
+    so the folder always matches the report.
+    """
+    results_dir, out_dir = Path(results_dir), Path(out_dir)
+    figures_dir = out_dir / "figures"
+    figures_dir.mkdir(parents=True, exist_ok=True)
+    inputs = load_results(results_dir)
+    with plt.rc_context(_RC), sns.axes_style("whitegrid"), sns.plotting_context("notebook", 0.9):
+        sections = [
+            *_training_sections(inputs, figures_dir, **bootstrap),
+            _sweep_section(inputs, figures_dir, "fig_antenna", "fig_antenna", "M", "sdc", "bit",
+                           "SDC vs receive antennas M", plots.plot_antenna, "M", **bootstrap),
+            _sweep_section(inputs, figures_dir, "fig_power", "fig_power", "P_max", "sdc", "bit",
+                           "SDC vs power cap P_max", plots.plot_power, "P_max [W]", **bootstrap),
+            _sweep_section(inputs, figures_dir, "fig_energy",
+                           "fig_energy" if inputs.get("fig_energy") is not None else "fig_power",
+                           "P_max", "energy_efficiency", "bit/J",
+                           "Energy efficiency vs power cap P_max", plots.plot_energy,
+                           "P_max [W]", **bootstrap),
+            _sweep_section(inputs, figures_dir, "fig_jain", "fig_jain", "K", "jain", "",
+                           "Jain index vs ground nodes K", plots.plot_jain, "K", **bootstrap),
+            *_trajectory_sections(inputs, figures_dir, **bootstrap),
+        ]
+    for s in sections:
+        if s.png is None:
+            (figures_dir / f"{s.name}.png").unlink(missing_ok=True)
+    claims = evaluate_claims(inputs.tables)
+    report = out_dir / "REPORT.md"
+    report.write_text(render_report(sections, claims, inputs, provenance(ROOT)), encoding="utf-8")
+    return report
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m reports.build",
+                                     description=__doc__.split("\n")[0])
+    parser.add_argument("--results", type=Path, default=ROOT / "results",
+                        help="folder with the sweep export results/*.csv (default: %(default)s)")
+    parser.add_argument("--out", type=Path, default=ROOT / "reports",
+                        help="writes OUT/REPORT.md and OUT/figures/*.png (default: %(default)s)")
+    args = parser.parse_args(argv)
+    report = build(args.results, args.out)
+    print(f"wrote {report} and {report.parent / 'figures'}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,225 @@
+"""The paper's figures, redrawn: one function per figure, ``f(table, ax=None) -> Axes``.
+
+Plot functions draw; they compute nothing beyond unit scaling. Lines and bands come from the
+summary tables of :mod:`reports.aggregate` (``mean``, ``ci_low``, ``ci_high`` per algorithm and
+x value), so the bands in a figure are exactly the intervals in the report's tables. Colours
+are seaborn's colour-blind palette, fixed per algorithm so that an algorithm looks the same in
+every figure; the heuristic references (``random``, ``greedy``) are dashed grey lines.
+"""
+
+from __future__ import annotations
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+import seaborn as sns
+from matplotlib.axes import Axes
+from matplotlib.patches import Circle, Rectangle
+from matplotlib.ticker import FixedLocator, FuncFormatter, NullLocator
+
+from .aggregate import REFERENCE_ALGORITHMS, algorithm_label, order_algorithms, si_scale
+
+__all__ = ["algorithm_style", "plot_lines", "plot_training", "plot_antenna", "plot_power",
+           "plot_energy", "plot_jain", "plot_trajectory_2d", "plot_trajectory_3d",
+           "horizontal_coverage_radius"]
+
+_PALETTE = sns.color_palette("colorblind", 10)
+_COLOURS = {"rla": _PALETTE[0], "alo": _PALETTE[1], "ddqn_alo": _PALETTE[2], "fbs": _PALETTE[3],
+            "rla_sca": _PALETTE[4]}
+_REFERENCE_STYLE = {"random": {"color": "0.55", "linestyle": (0, (5, 3)), "marker": None},
+                    "greedy": {"color": "0.3", "linestyle": (0, (5, 2, 1, 2)), "marker": None}}
+_MARKERS = {"rla": "o", "alo": "s", "ddqn_alo": "^", "fbs": "D", "rla_sca": "v"}
+_BAND_ALPHA = 0.2
+
+
+def algorithm_style(name: str) -> dict:
+    """``color``, ``linestyle``, ``marker`` and ``label`` of an algorithm's line."""
+    if name in _REFERENCE_STYLE:
+        return {**_REFERENCE_STYLE[name], "label": algorithm_label(name)}
+    colour = _COLOURS.get(name)
+    if colour is None:  # unknown algorithm: a free palette colour, stable per name
+        free = [c for c in _PALETTE[5:] if c != _PALETTE[7]]
+        colour = free[sum(map(ord, name)) % len(free)]
+    return {"color": colour, "linestyle": "-", "marker": _MARKERS.get(name, "o"),
+            "label": algorithm_label(name)}
+
+
+def _axes(ax: Axes | None, **subplot) -> Axes:
+    if ax is not None:
+        return ax
+    _, ax = plt.subplots(figsize=(6.0, 4.0), subplot_kw=subplot or None)
+    return ax
+
+
+def _metric(summary: pd.DataFrame, metric: str) -> pd.DataFrame:
+    return summary[summary["metric"] == metric] if "metric" in summary.columns else summary
+
+
+def plot_lines(summary: pd.DataFrame, x: str, *, ax: Axes | None = None, scale: float = 1.0,
+               xlabel: str = "", ylabel: str = "", logx: bool = False,
+               markers: bool = True) -> Axes:
+    """One line per algorithm through ``mean / scale`` against ``x``, with the band
+    ``[ci_low, ci_high] / scale`` (no band where a CI is NaN, i.e. a single seed).
+
+    ``summary``: columns ``algorithm, x, mean, ci_low, ci_high``, one row per (algorithm, x).
+    """
+    ax = _axes(ax)
+    for alg in order_algorithms(summary["algorithm"]):
+        d = summary[summary["algorithm"] == alg].sort_values(x)
+        st = algorithm_style(alg)
+        ref = alg in REFERENCE_ALGORITHMS
+        sns.lineplot(x=d[x].to_numpy(float), y=d["mean"].to_numpy(float) / scale, ax=ax,
+                     color=st["color"], linestyle=st["linestyle"], label=st["label"],
+                     marker=st["marker"] if markers else None, markersize=5, errorbar=None,
+                     linewidth=1.2 if ref else 1.8, zorder=2 if ref else 3)
+        lo, hi = d["ci_low"].to_numpy(float) / scale, d["ci_high"].to_numpy(float) / scale
+        if np.isfinite(lo).any():
+            ax.fill_between(d[x].to_numpy(float), lo, hi, color=st["color"], linewidth=0,
+                            alpha=_BAND_ALPHA * (0.6 if ref else 1.0))
+    if logx:
+        ax.set_xscale("log")
+    grid = np.unique(summary[x].to_numpy(float))
+    if 0 < len(grid) <= 12:
+        ax.xaxis.set_major_locator(FixedLocator(grid))
+        ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+        ax.xaxis.set_minor_locator(NullLocator())
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    if len(summary):
+        ax.legend(frameon=True, fontsize="small")
+    return ax
+
+
+def plot_training(curve: pd.DataFrame, metric: str = "reward", ax: Axes | None = None,
+                  window: int = 1) -> Axes:
+    """Learning curve: ``metric`` (``reward`` [-] or ``sdc`` [bit]) against the training episode.
+
+    ``curve``: :func:`reports.aggregate.training_curve` output (``algorithm, episode, mean,
+    ci_low, ci_high``); ``window`` is only named in the axis label.
+    """
+    if metric == "sdc":
+        scale, unit = si_scale(curve["mean"], "bit")
+        ylabel = f"SDC per episode [{unit}]"
+    else:
+        scale, ylabel = 1.0, "episode reward [-]"
+    if window > 1:
+        ylabel += f"\n({window}-episode moving average)"
+    return plot_lines(curve, "episode", ax=ax, scale=scale, xlabel="training episode",
+                      ylabel=ylabel, markers=False)
+
+
+def plot_antenna(summary: pd.DataFrame, ax: Axes | None = None) -> Axes:
+    """SDC [Gbit-scaled] against the number of receive antennas M (``sweep_summary(.., "M")``)."""
+    d = _metric(summary, "sdc")
+    scale, unit = si_scale(d["ci_high"].fillna(d["mean"]), "bit")
+    return plot_lines(d, "M", ax=ax, scale=scale, xlabel="receive antennas M",
+                      ylabel=f"sum data collected (SDC) [{unit}]")
+
+
+def plot_power(summary: pd.DataFrame, ax: Axes | None = None) -> Axes:
+    """SDC against the GN power cap P_max [W], log x-axis (``sweep_summary(.., "P_max")``)."""
+    d = _metric(summary, "sdc")
+    scale, unit = si_scale(d["ci_high"].fillna(d["mean"]), "bit")
+    return plot_lines(d, "P_max", ax=ax, scale=scale, xlabel="GN power cap $P_{max}$ [W]",
+                      ylabel=f"sum data collected (SDC) [{unit}]", logx=True)
+
+
+def plot_energy(summary: pd.DataFrame, ax: Axes | None = None) -> Axes:
+    """Energy efficiency [bit/J, SI-scaled] against P_max [W], log x-axis."""
+    d = _metric(summary, "energy_efficiency")
+    scale, unit = si_scale(d["ci_high"].fillna(d["mean"]), "bit/J")
+    return plot_lines(d, "P_max", ax=ax, scale=scale, xlabel="GN power cap $P_{max}$ [W]",
+                      ylabel=f"energy efficiency [{unit}]", logx=True)
+
+
+def plot_jain(summary: pd.DataFrame, ax: Axes | None = None) -> Axes:
+    """Jain fairness index [-] against the number of GNs K; y-axis fixed to [0, 1.02]."""
+    ax = plot_lines(_metric(summary, "jain"), "K", ax=ax, xlabel="ground nodes K",
+                    ylabel="Jain fairness index [-]")
+    ax.set_ylim(0.0, 1.02)
+    return ax
+
+
+def horizontal_coverage_radius(path: pd.DataFrame) -> float:
+    """Horizontal radius [m] around a GN inside which the UAV schedules it:
+    ``sqrt(d_th^2 - H^2)`` with ``d_th`` the path's ``coverage_radius`` (a 3-D distance) and
+    ``H`` its median ``altitude``; 0 if the UAV flies above ``d_th``."""
+    d_th = float(path["coverage_radius"].median())
+    h = float(path["altitude"].median())
+    return float(np.sqrt(max(d_th**2 - h**2, 0.0)))
+
+
+def _endpoints(ax: Axes, xs, ys, zs=None) -> None:
+    kw3 = {} if zs is None else {"zs": [zs[0]]}
+    ax.scatter([xs[0]], [ys[0]], marker="^", s=80, color=_PALETTE[2], edgecolor="black",
+               zorder=5, label="start", **kw3)
+    kw3 = {} if zs is None else {"zs": [zs[-1]]}
+    ax.scatter([xs[-1]], [ys[-1]], marker="s", s=70, color=_PALETTE[3], edgecolor="black",
+               zorder=5, label="end", **kw3)
+
+
+def plot_trajectory_2d(path: pd.DataFrame, gns: pd.DataFrame, ax: Axes | None = None,
+                       algorithm: str = "rla") -> Axes:
+    """Top view of one trajectory over the GNs.
+
+    ``path``: one trajectory, ``step, x, y, altitude, coverage_radius, area`` [m] (the lowest
+    step is the start); ``gns``: ``gn, x, y`` [m]. Each GN gets the circle (horizontal radius
+    :func:`horizontal_coverage_radius`) inside which the UAV schedules it; the square is the
+    flying area.
+    """
+    ax = _axes(ax)
+    path = path.sort_values("step")
+    area = float(path["area"].max())
+    r = horizontal_coverage_radius(path)
+    bounds = ax.add_patch(Rectangle((0, 0), area, area, fill=False, edgecolor="0.4",
+                                    linewidth=1.0, linestyle="--", label="flying area"))
+    for i, (gx, gy) in enumerate(zip(gns["x"], gns["y"])):
+        for patch in (Circle((gx, gy), r, facecolor=_PALETTE[0], alpha=0.06, edgecolor="none"),
+                      Circle((gx, gy), r, fill=False, edgecolor="0.6", linewidth=0.6,
+                             linestyle=":", label="coverage ($d_{th}$)" if i == 0 else None)):
+            ax.add_patch(patch).set_clip_path(bounds)  # the UAV never leaves the area
+    ax.scatter(gns["x"], gns["y"], marker="o", s=22, color="black", zorder=4, label="GN")
+    st = algorithm_style(algorithm)
+    ax.plot(path["x"], path["y"], color=st["color"], marker=".", markersize=5, linewidth=1.6,
+            zorder=3, label=f"{st['label']} trajectory")
+    _endpoints(ax, path["x"].to_numpy(), path["y"].to_numpy())
+    pad = 0.04 * area
+    ax.set_xlim(-pad, area + pad)
+    ax.set_ylim(-pad, area + pad)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small", frameon=True)
+    return ax
+
+
+def plot_trajectory_3d(path: pd.DataFrame, gns: pd.DataFrame, ax: Axes | None = None,
+                       algorithm: str = "rla") -> Axes:
+    """3-D view: the trajectory at its altitude [m], its ground shadow, the GNs at z = 0.
+
+    Tables as in :func:`plot_trajectory_2d`; ``ax`` must be a 3-D Axes (``projection="3d"``)
+    or None.
+    """
+    ax = _axes(ax, projection="3d")
+    path = path.sort_values("step")
+    xs, ys, zs = (path[c].to_numpy(float) for c in ("x", "y", "altitude"))
+    area = float(path["area"].max())
+    st = algorithm_style(algorithm)
+    ax.scatter(gns["x"], gns["y"], np.zeros(len(gns)), marker="o", s=14, color="black",
+               label="GN", depthshade=False)
+    ax.plot(xs, ys, np.zeros_like(zs), color="0.6", linestyle=":", linewidth=1.0,
+            label="ground projection")
+    ax.plot(xs, ys, zs, color=st["color"], marker=".", markersize=4, linewidth=1.8,
+            label=f"{st['label']} trajectory")
+    for i in (0, len(xs) - 1):
+        ax.plot([xs[i]] * 2, [ys[i]] * 2, [0, zs[i]], color="0.5", linewidth=0.6)
+    _endpoints(ax, xs, ys, zs)
+    ax.set_xlim(0, area)
+    ax.set_ylim(0, area)
+    ax.set_zlim(0, max(float(zs.max()) * 1.3, 1.0))
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("altitude [m]")
+    ax.view_init(elev=25, azim=-60)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, 0.0), ncol=3, fontsize="small")
+    return ax

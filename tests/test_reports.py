@@ -1,0 +1,343 @@
+"""reports/: aggregation on hand-computable tables, the claim rules on tables built to pass and
+to fail, and the whole build on a small synthetic results set."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from reports import aggregate as agg
+from reports import claims as cl
+from reports.build import FIGURES, build, load_results, main, training_window
+
+ALGS = ("rla", "alo", "ddqn_alo", "fbs")
+# SDC level per algorithm [bit], Jain per algorithm: claim-consistent ordering
+BASE_SDC = {"rla": 4.0e11, "alo": 3.6e11, "ddqn_alo": 2.5e11, "fbs": 2.0e11, "random": 0.5e11,
+            "greedy": 1.5e11, "rla_sca": 4.1e11}
+BASE_JAIN = {"rla": 0.85, "alo": 0.8, "ddqn_alo": 0.6, "fbs": 0.55, "random": 0.4, "greedy": 0.5,
+             "rla_sca": 0.86}
+DEFAULT = {"M": 30, "P_max": 0.1, "K": 20}
+
+
+def _runs(figure: str, x: str | None, grid, algorithms=(*ALGS, "random", "greedy"),
+          seeds=(0, 1, 2), preset="smoke") -> pd.DataFrame:
+    """A claim-consistent runs table: SDC rises with M and P_max, EE falls with P_max."""
+    rows = []
+    for v in (grid if x else [None]):
+        point = dict(DEFAULT, **({x: v} if x else {}))
+        for alg in algorithms:
+            for s in seeds:
+                noise = 1.0 + 0.01 * (s - 1)
+                gain = (point["M"] / 30) ** 0.5 * (point["P_max"] / 0.1) ** 0.2
+                sdc = BASE_SDC[alg] * gain * noise
+                energy = point["P_max"] * 0.6 * 10 * 30 * point["K"]  # [J]
+                rows.append({"figure": figure, "algorithm": alg, "seed": s, **point, "sdc": sdc,
+                             "energy_efficiency": sdc / energy,
+                             "jain": min(1.0, BASE_JAIN[alg] * noise), "preset": preset,
+                             "run_key": f"{alg}-{s}-{point['M']}-{point['P_max']}-{point['K']}",
+                             "run_id": f"id{len(rows)}"})
+    return pd.DataFrame(rows)
+
+
+def _history(algorithms=ALGS, seeds=(0, 1, 2), episodes=40) -> pd.DataFrame:
+    rows = []
+    final = {"rla": 100.0, "alo": 95.0, "ddqn_alo": 60.0, "fbs": 50.0}
+    for alg in algorithms:
+        for s in seeds:
+            for e in range(1, episodes + 1):
+                frac = 1 - np.exp(-e / 8)
+                rows.append({"algorithm": alg, "seed": s, "episode": e,
+                             "reward": final[alg] * frac + s, "sdc": BASE_SDC[alg] * frac})
+    return pd.DataFrame(rows)
+
+
+def _trajectory(seeds=(1, 2), steps=10):
+    path, gns = [], []
+    for s in seeds:
+        for n in range(steps + 1):
+            path.append({"algorithm": "rla", "seed": s, "step": n, "x": 60.0 * n,
+                         "y": 40.0 * n + 10 * s, "altitude": 50.0, "coverage_radius": 200.0,
+                         "area": 1000.0})
+        rng = np.random.default_rng(s)
+        for g in range(6):
+            gns.append({"seed": s, "gn": g, "x": rng.uniform(0, 1000), "y": rng.uniform(0, 1000)})
+    return pd.DataFrame(path), pd.DataFrame(gns)
+
+
+def write_results(folder, skip=()) -> dict[str, pd.DataFrame]:
+    """The whole synthetic export, ``results/<name>.csv``, minus ``skip``."""
+    folder.mkdir(parents=True, exist_ok=True)
+    power = _runs("fig_power", "P_max", (0.01, 0.1, 0.2))
+    path, gns = _trajectory()
+    tables = {
+        "fig_training": _runs("fig_training", None, None, algorithms=(*ALGS, "rla_sca")),
+        "fig_training_history": _history(),
+        "fig_antenna": _runs("fig_antenna", "M", (10, 30, 50)),
+        "fig_power": power,
+        "fig_energy": power.assign(figure="fig_energy"),
+        "fig_jain": _runs("fig_jain", "K", (10, 20, 30)),
+        "fig_trajectory": _runs("fig_trajectory", None, None, algorithms=("rla",), seeds=(1, 2)),
+        "fig_trajectory_path": path,
+        "fig_trajectory_gns": gns,
+    }
+    for name, t in tables.items():
+        if name not in skip:
+            t.to_csv(folder / f"{name}.csv", index=False)
+    return tables
+
+
+# -- aggregation --------------------------------------------------------------------------
+
+def test_seed_summary_hand_computed():
+    runs = pd.DataFrame({"algorithm": ["a"] * 3 + ["b"] * 2, "seed": [0, 1, 2, 0, 1],
+                         "x": [1, 1, 1, 1, 1], "v": [1.0, 2.0, 6.0, 5.0, 5.0]})
+    s = agg.seed_summary(runs, ["algorithm", "x"], "v").set_index("algorithm")
+    assert s.at["a", "mean"] == pytest.approx(3.0)
+    assert s.at["a", "n_seeds"] == 3 and s.at["b", "n_seeds"] == 2
+    assert s.at["a", "std"] == pytest.approx(np.std([1, 2, 6], ddof=1))
+    assert s.at["a", "ci_low"] <= 3.0 <= s.at["a", "ci_high"]
+    assert 1.0 <= s.at["a", "ci_low"] < s.at["a", "ci_high"] <= 6.0
+    # all seeds equal: the interval collapses onto the value
+    assert s.at["b", "mean"] == s.at["b", "ci_low"] == s.at["b", "ci_high"] == 5.0
+
+
+def test_seed_summary_counts_seeds_once_and_drops_nan():
+    runs = pd.DataFrame({"algorithm": ["a"] * 4, "seed": [0, 0, 1, 2],
+                         "v": [1.0, 3.0, 4.0, np.nan]})
+    s = agg.seed_summary(runs, ["algorithm"], "v")
+    assert s.loc[0, "n_seeds"] == 2  # seed 0 twice -> averaged (2.0); seed 2 NaN -> dropped
+    assert s.loc[0, "mean"] == pytest.approx(3.0)
+
+
+def test_single_seed_has_no_interval():
+    s = agg.seed_summary(pd.DataFrame({"algorithm": ["a"], "seed": [0], "v": [2.0]}),
+                         ["algorithm"], "v")
+    assert s.loc[0, "mean"] == 2.0 and s.loc[0, "n_seeds"] == 1
+    assert np.isnan(s.loc[0, "ci_low"]) and np.isnan(s.loc[0, "ci_high"])
+
+
+def test_bootstrap_is_deterministic_and_group_independent():
+    x = np.random.default_rng(0).normal(size=(1, 8))
+    a = agg.bootstrap_mean_ci(x, random_state=7)
+    b = agg.bootstrap_mean_ci(np.vstack([x, np.zeros((1, 8))]), random_state=7)
+    assert a[0][0] == b[0][0] and a[1][0] == b[1][0]
+    c = agg.bootstrap_mean_ci(x, random_state=8)
+    assert (a[0][0], a[1][0]) != (c[0][0], c[1][0])
+
+
+def test_bootstrap_matches_a_loop():
+    rng = np.random.default_rng(3)
+    x = rng.normal(size=(3, 5))
+    low, high = agg.bootstrap_mean_ci(x, n_resamples=500, random_state=11)
+    idx = np.random.default_rng(11).integers(0, 5, size=(500, 5))
+    for g in range(3):
+        means = x[g][idx].mean(axis=1)
+        assert low[g] == pytest.approx(np.quantile(means, 0.025))
+        assert high[g] == pytest.approx(np.quantile(means, 0.975))
+
+
+def test_sweep_summary_long_table():
+    s = agg.sweep_summary(_runs("fig_antenna", "M", (10, 30)), "M")
+    assert set(s["metric"]) == set(agg.METRICS)
+    assert len(s) == 3 * 6 * 2 and (s["n_seeds"] == 3).all()
+
+
+def test_training_curve_and_smoothing():
+    hist = pd.DataFrame({"algorithm": "a", "seed": [0, 0, 0, 1, 1, 1], "episode": [1, 2, 3] * 2,
+                         "reward": [0.0, 2.0, 4.0, 2.0, 4.0, 6.0]})
+    sm = agg.smooth_history(hist, "reward", window=2)
+    assert list(sm["reward"]) == [0.0, 1.0, 3.0, 2.0, 3.0, 5.0]
+    curve = agg.training_curve(hist, "reward", window=1)
+    assert list(curve["mean"]) == [1.0, 3.0, 5.0] and (curve["n_seeds"] == 2).all()
+    tail = agg.final_window(hist, "reward", fraction=0.5)  # ceil(1.5) = 2 episodes: 2..3
+    assert tail.loc[0, "window"] == 2 and tail.loc[0, "mean"] == pytest.approx((3 + 5) / 2)
+
+
+def test_select_preset_keeps_the_largest_and_reports_dropped():
+    runs = pd.concat([_runs("f", None, None, preset="quick"),
+                      _runs("f", None, None, preset="smoke", seeds=(0,))])
+    kept, name, dropped = agg.select_preset(runs)
+    assert name == "quick" and dropped == ["smoke"] and set(kept["preset"]) == {"quick"}
+
+
+def test_si_scale():
+    assert agg.si_scale([3.2e11, 1.0], "bit") == (1e9, "Gbit")
+    assert agg.si_scale([5.0e7], "bit/J") == (1e6, "Mbit/J")
+    assert agg.si_scale([0.5], "bit") == (1.0, "bit")
+    assert agg.si_scale([], "bit") == (1.0, "bit")
+
+
+def test_pick_trajectory_lowest_seed():
+    path, gns = _trajectory(seeds=(3, 1))
+    p, g, alg, seed = agg.pick_trajectory(path, gns)
+    assert (alg, seed) == ("rla", 1) and set(p["seed"]) == {1} and set(g["seed"]) == {1}
+    assert list(p["step"]) == sorted(p["step"])
+    assert agg.pick_trajectory(path.iloc[:0], gns) is None
+
+
+# -- claims -------------------------------------------------------------------------------
+
+def _synthetic() -> dict[str, pd.DataFrame]:
+    power = _runs("fig_power", "P_max", (0.01, 0.1, 0.2))
+    return {"fig_training": _runs("fig_training", None, None),
+            "fig_training_history": _history(),
+            "fig_antenna": _runs("fig_antenna", "M", (10, 30, 50)),
+            "fig_power": power, "fig_energy": power.assign(figure="fig_energy"),
+            "fig_jain": _runs("fig_jain", "K", (10, 20, 30))}
+
+
+def test_all_claims_hold_on_consistent_data():
+    res = cl.evaluate_claims(_synthetic())
+    assert [c.number for c in res] == [1, 2, 3, 4, 5]
+    for c in res:
+        assert c.holds is True, (c.number, c.explanation)
+        assert not c.numbers.empty and c.explanation and c.rule
+
+
+def test_claim_1_fails_when_alo_reward_far_or_sdc_higher():
+    hist = _history()
+    hist.loc[hist["algorithm"] == "alo", "reward"] *= 0.5  # 50% below RLA
+    c = cl.claim_1(hist, _runs("fig_training", None, None))
+    assert c.holds is False and "away from RLA" in c.explanation
+    runs = _runs("fig_training", None, None)
+    runs.loc[runs["algorithm"] == "alo", "sdc"] *= 2  # ALO beats RLA on SDC
+    assert cl.claim_1(_history(), runs).holds is False
+
+
+def test_claim_1_undecided_without_history():
+    c = cl.claim_1(None, _runs("fig_training", None, None))
+    assert c.holds is None and "training history" in c.explanation
+
+
+def test_claim_2_fails_at_one_grid_point():
+    t = _synthetic()
+    jain = t["fig_jain"]
+    jain.loc[(jain["algorithm"] == "fbs") & (jain["K"] == 30), "jain"] = 0.99
+    c = cl.claim_2({"fig_jain": jain})
+    assert c.holds is False
+    bad = c.numbers[~c.numbers["holds"]]
+    assert list(bad["metric"]) == ["jain"] and list(bad["K"]) == [30]
+
+
+def test_claim_2_counts_shared_runs_once():
+    t = _synthetic()
+    c = cl.claim_2({"fig_power": t["fig_power"], "fig_energy": t["fig_energy"]})
+    assert len(c.numbers) == 3 * 3  # 3 grid points x 3 metrics, not doubled
+
+
+def test_claim_2_undecided_without_benchmarks():
+    runs = _runs("fig_antenna", "M", (10, 30), algorithms=("rla", "alo"))
+    assert cl.claim_2({"fig_antenna": runs}).holds is None
+
+
+def test_claim_3_fails_when_sdc_falls_with_m():
+    runs = _runs("fig_antenna", "M", (10, 30, 50))
+    mask = runs["algorithm"] == "fbs"
+    runs.loc[mask, "sdc"] = runs.loc[mask, "sdc"] * (60 - runs.loc[mask, "M"]) ** 2  # falls with M
+    c = cl.claim_3(runs, _runs("fig_power", "P_max", (0.01, 0.1)))
+    assert c.holds is False and "FBS" in c.explanation
+    row = c.numbers.set_index(["figure", "algorithm"]).loc[("fig_antenna", "FBS")]
+    assert row["spearman"] == pytest.approx(-1.0) and row["down_steps"] == 2
+
+
+def test_claim_3_undecided_with_one_figure_missing():
+    c = cl.claim_3(_runs("fig_antenna", "M", (10, 30, 50)), None)
+    assert c.holds is None and "fig_power" in c.explanation
+
+
+def test_claim_4_fails_when_ee_grows():
+    runs = _runs("fig_energy", "P_max", (0.01, 0.1, 0.2))
+    runs["energy_efficiency"] = runs["P_max"] * 1e8
+    assert cl.claim_4(runs).holds is False
+    assert cl.claim_4(_runs("fig_energy", "P_max", (0.01, 0.1, 0.2))).holds is True
+
+
+def test_claim_5_threshold_and_benchmarks():
+    runs = _runs("fig_jain", "K", (10, 20))
+    assert cl.claim_5(runs).holds is True
+    low = runs.copy()
+    low.loc[low["algorithm"] == "alo", "jain"] = 0.4  # below the 0.5 threshold
+    c = cl.claim_5(low)
+    assert c.holds is False and "0.5" in c.rule
+    beaten = runs.copy()
+    beaten.loc[beaten["algorithm"] == "ddqn_alo", "jain"] = 0.95  # a benchmark is fairer
+    assert cl.claim_5(beaten).holds is False
+    assert cl.claim_5(None).holds is None
+
+
+# -- the build ----------------------------------------------------------------------------
+
+def test_build_writes_every_figure_and_the_report(tmp_path):
+    write_results(tmp_path / "results")
+    report = build(tmp_path / "results", tmp_path / "out", n_resamples=200)
+    for name in FIGURES:
+        png = tmp_path / "out" / "figures" / f"{name}.png"
+        assert png.is_file() and png.stat().st_size > 1000, name
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        assert f"figures/{name}.png" in report.read_text()
+    text = report.read_text()
+    for heading in ("## Paper claims", "## Provenance", "## Where this reproduction disagrees",
+                    "Claim 1", "Claim 5", "(n=3)", "Git commit"):
+        assert heading in text
+    assert "Missing inputs" not in text
+    assert "seed 1 (lowest of 2)" in text  # the trajectory names its seed
+
+
+def test_build_is_deterministic(tmp_path):
+    write_results(tmp_path / "results")
+    build(tmp_path / "results", tmp_path / "a", n_resamples=200)
+    build(tmp_path / "results", tmp_path / "b", n_resamples=200)
+    for name in FIGURES:
+        a = (tmp_path / "a" / "figures" / f"{name}.png").read_bytes()
+        assert a == (tmp_path / "b" / "figures" / f"{name}.png").read_bytes(), name
+
+
+def test_build_with_missing_inputs(tmp_path):
+    write_results(tmp_path / "results", skip=("fig_jain", "fig_training_history",
+                                              "fig_trajectory_path", "fig_energy"))
+    (tmp_path / "results" / "fig_antenna.csv").write_text("")  # empty file
+    out = tmp_path / "out"
+    (out / "figures").mkdir(parents=True)
+    (out / "figures" / "fig_jain.png").write_bytes(b"stale")
+    text = build(tmp_path / "results", out, n_resamples=100).read_text()
+    built = {p.stem for p in (out / "figures").glob("*.png")}
+    # fig_energy falls back on fig_power (the same runs)
+    assert built == {"fig_power", "fig_energy"}
+    assert "`results/fig_jain.csv` missing" in text
+    assert "fig_antenna.csv` unreadable" in text
+    assert "not built" in text and "not evaluated" in text
+
+
+def test_build_with_no_results_at_all(tmp_path):
+    text = build(tmp_path / "nothing", tmp_path / "out").read_text()
+    assert "Figures built: 0 of 8" in text
+    assert text.count("not evaluated") >= 5
+
+
+def test_report_flags_disagreement(tmp_path):
+    tables = write_results(tmp_path / "results")
+    runs = tables["fig_energy"]
+    runs["energy_efficiency"] = runs["P_max"] * 1e8  # EE grows with P_max: claim 4 fails
+    runs.to_csv(tmp_path / "results" / "fig_energy.csv", index=False)
+    text = build(tmp_path / "results", tmp_path / "out", n_resamples=100).read_text()
+    assert "**Claim 4 does not hold here.**" in text
+    assert "smoke" in text and "not the paper preset" in text
+
+
+def test_cli(tmp_path):
+    write_results(tmp_path / "results", skip=("fig_trajectory_gns",))
+    assert main(["--results", str(tmp_path / "results"), "--out", str(tmp_path / "o")]) == 0
+    assert (tmp_path / "o" / "REPORT.md").is_file()
+    assert (tmp_path / "o" / "figures" / "fig_trajectory_2d.png").is_file()
+
+
+def test_training_window():
+    assert [training_window(e) for e in (3, 60, 500, 5000)] == [1, 3, 25, 25]
+
+
+def test_load_results_problems(tmp_path):
+    (tmp_path / "fig_jain.csv").write_text("algorithm,seed\nrla,0\n")
+    inputs = load_results(tmp_path)
+    assert inputs.problems["fig_jain"].startswith("lacks columns")
+    assert inputs.problems["fig_power"] == "missing" and not inputs.tables
