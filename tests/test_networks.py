@@ -1,0 +1,160 @@
+"""NoisyLinear and BranchingQNetwork: noise, determinism, dueling aggregation, padding."""
+
+import math
+
+import pytest
+import torch
+import torch.nn.functional as F
+
+from uavdc.agents.networks import BranchingQNetwork, NoisyLinear, _scaled_noise
+
+SIZES = [5, 8, 5, 5, 3]
+
+
+def gen(seed=0):
+    return torch.Generator().manual_seed(seed)
+
+
+# -- NoisyLinear ---------------------------------------------------------------------------
+def test_noisy_init_ranges():
+    layer = NoisyLinear(16, 4, sigma0=0.5, generator=gen())
+    bound = 1 / math.sqrt(16)
+    assert layer.weight_mu.abs().max() <= bound and layer.bias_mu.abs().max() <= bound
+    assert torch.allclose(layer.weight_sigma, torch.full((4, 16), 0.5 * bound))
+    assert torch.allclose(layer.bias_sigma, torch.full((4,), 0.5 * bound))
+
+
+def test_noise_is_sign_sqrt_of_a_gaussian():
+    z = torch.randn(1000, generator=gen(4))
+    torch.testing.assert_close(_scaled_noise(1000, gen(4)), z.sign() * z.abs().sqrt())
+    eps = NoisyLinear(2000, 1, generator=gen()).epsilon_in
+    assert 0.9 < (eps ** 4).mean() < 1.1                      # E[f(z)^4] = E[z^2] = 1
+    assert (eps.abs() < 0.5).float().mean() > 0.1             # not just +-1
+
+
+def test_noise_is_factorised():
+    layer = NoisyLinear(7, 3, generator=gen())
+    assert layer.epsilon_in.shape == (7,)
+    assert layer.epsilon_out.shape == (3,)
+    assert torch.equal(layer.weight_epsilon, torch.outer(layer.epsilon_out, layer.epsilon_in))
+
+
+def test_noisy_eval_mode_uses_means_only():
+    layer = NoisyLinear(6, 4, generator=gen()).eval()
+    x = torch.randn(5, 6, generator=gen(1))
+    y1 = layer(x)
+    layer.reset_noise()
+    y2 = layer(x)
+    assert torch.equal(y1, y2)
+    assert torch.allclose(y1, F.linear(x, layer.weight_mu, layer.bias_mu))
+
+
+def test_noisy_train_mode_is_noisy():
+    layer = NoisyLinear(6, 4, generator=gen())
+    x = torch.randn(5, 6, generator=gen(1))
+    y1 = layer(x)
+    assert torch.equal(y1, layer(x))                   # same noise until resampled
+    layer.reset_noise()
+    y2 = layer(x)
+    assert not torch.allclose(y1, y2)
+    assert not torch.allclose(y1, layer.eval()(x))
+    w = layer.weight_mu + layer.weight_sigma * torch.outer(layer.epsilon_out, layer.epsilon_in)
+    b = layer.bias_mu + layer.bias_sigma * layer.epsilon_out
+    assert torch.allclose(layer.train()(x), F.linear(x, w, b))
+
+
+def test_noise_comes_from_the_generator_not_global_rng():
+    a, b = NoisyLinear(5, 3, generator=gen(7)), NoisyLinear(5, 3, generator=gen(7))
+    state = torch.get_rng_state()
+    a.reset_noise()
+    b.reset_noise()
+    assert torch.equal(torch.get_rng_state(), state)
+    for (name, pa), (_, pb) in zip(a.state_dict().items(), b.state_dict().items()):
+        assert torch.equal(pa, pb), name
+
+
+def test_noisy_gradients_reach_mu_and_sigma():
+    layer = NoisyLinear(4, 2, generator=gen())
+    layer(torch.ones(3, 4)).sum().backward()
+    assert layer.weight_mu.grad is not None and layer.weight_sigma.grad is not None
+    # d/d sigma_ij = eps_ij * d/d mu_ij for the factorised noise
+    assert torch.allclose(layer.weight_sigma.grad, layer.weight_mu.grad * layer.weight_epsilon)
+
+
+# -- BranchingQNetwork ---------------------------------------------------------------------
+@pytest.mark.parametrize("dueling", [True, False])
+@pytest.mark.parametrize("noisy", [True, False])
+def test_output_shape_and_padding(dueling, noisy):
+    net = BranchingQNetwork(10, SIZES, hidden=(16, 16), dueling=dueling, noisy=noisy, generator=gen())
+    q = net(torch.randn(4, 10, generator=gen(1)))
+    assert q.shape == (4, len(SIZES), max(SIZES))
+    for b, n in enumerate(SIZES):
+        assert torch.isfinite(q[:, b, :n]).all()
+        assert torch.isneginf(q[:, b, n:]).all()
+    assert (q.argmax(2) < torch.tensor(SIZES)).all()
+
+
+def test_dueling_mean_over_actions_equals_value():
+    net = BranchingQNetwork(10, SIZES, hidden=(16, 16), dueling=True, generator=gen())
+    x = torch.randn(6, 10, generator=gen(1))
+    q = net(x)
+    value, adv = net.value_and_advantages(x)
+    for b, n in enumerate(SIZES):
+        assert torch.allclose(q[:, b, :n].mean(1), value, atol=1e-5)
+        expected = value[:, None] + adv[:, b, :n] - adv[:, b, :n].mean(1, keepdim=True)
+        assert torch.allclose(q[:, b, :n], expected, atol=1e-5)
+
+
+@pytest.mark.parametrize("dueling", [True, False])
+def test_forward_pair_matches_forward(dueling):
+    net = BranchingQNetwork(10, SIZES, hidden=(16, 16), dueling=dueling, noisy=True, generator=gen())
+    obs, next_obs = torch.randn(6, 10, generator=gen(1)), torch.randn(4, 10, generator=gen(2))
+    actions = torch.stack([torch.randint(0, n, (6,), generator=gen(3)) for n in SIZES], 1)  # [6, nb]
+    q_taken, q_next = net.forward_pair(obs, actions, next_obs)
+    expected = net(obs).gather(2, actions.unsqueeze(2)).squeeze(2)
+    torch.testing.assert_close(q_taken, expected)
+    torch.testing.assert_close(q_next, net(next_obs))
+    assert q_taken.requires_grad and not q_next.requires_grad
+
+
+def test_plain_heads_are_the_head_outputs():
+    net = BranchingQNetwork(10, SIZES, hidden=(16, 16), dueling=False, generator=gen())
+    x = torch.randn(3, 10, generator=gen(1))
+    flat = net.head(F.relu(net.fc2(F.relu(net.fc1(x)))))
+    assert torch.allclose(net(x)[:, net.action_mask], flat)
+
+
+def test_noisy_network_layers_and_eval_determinism():
+    net = BranchingQNetwork(10, SIZES, hidden=(16, 16), noisy=True, generator=gen())
+    assert all(isinstance(m, NoisyLinear) for m in (net.fc1, net.fc2, net.head))
+    assert len(net.sigma_parameters()) == 6
+    x = torch.randn(3, 10, generator=gen(1))
+    train_q = net(x)
+    net.reset_noise()
+    assert not torch.allclose(train_q[torch.isfinite(train_q)], net(x)[torch.isfinite(train_q)])
+    net.eval()
+    q1 = net(x)
+    net.reset_noise()
+    assert torch.equal(q1, net(x))
+
+
+def test_same_generator_seed_same_network():
+    a = BranchingQNetwork(10, SIZES, hidden=(16, 16), noisy=True, generator=gen(3))
+    b = BranchingQNetwork(10, SIZES, hidden=(16, 16), noisy=True, generator=gen(3))
+    x = torch.randn(3, 10)
+    assert torch.equal(a(x), b(x))
+
+
+def test_gradients_finite_through_padding():
+    net = BranchingQNetwork(10, SIZES, hidden=(16, 16), generator=gen())
+    q = net(torch.randn(4, 10, generator=gen(1)))
+    actions = torch.zeros(4, len(SIZES), 1, dtype=torch.int64)
+    q.gather(2, actions).sum().backward()
+    assert all(torch.isfinite(p.grad).all() for p in net.parameters())
+
+
+def test_bad_arguments():
+    with pytest.raises(ValueError, match="branch_sizes"):
+        BranchingQNetwork(10, [])
+    with pytest.raises(ValueError, match="branch_sizes"):
+        BranchingQNetwork(10, [3, 0])

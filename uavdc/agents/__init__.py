@@ -1,0 +1,12 @@
+"""Outer-loop learners: networks, replay buffers and the FDQN / DDQN agents."""
+
+from .base import BranchingAgent
+from .ddqn import DDQNAgent
+from .fdqn import FDQNAgent
+from .networks import BranchingQNetwork, NoisyLinear
+from .replay import PrioritizedReplay, ReplaySamples, SumTree, UniformReplay
+
+__all__ = [
+    "BranchingAgent", "FDQNAgent", "DDQNAgent", "BranchingQNetwork", "NoisyLinear",
+    "SumTree", "ReplaySamples", "PrioritizedReplay", "UniformReplay",
+]

@@ -1,0 +1,291 @@
+"""Shared machinery of the branching value-based agents (FDQN and the DDQN benchmark).
+
+Target (BDQ, Tavakoli et al. 2018, with the double-DQN argmax of van Hasselt et al. 2016):
+
+    a*_b = argmax_a Q_b(s', a; theta)                     online net picks, per branch
+    y    = r + gamma * (1 - done) * mean_b Q_b(s', a*_b; theta')   target net evaluates
+    L    = mean_batch w_i * mean_b Huber(y_i - Q_b(s_i, a_ib; theta))
+
+One target y is shared by every branch because the environment returns one reward for the
+joint action: each branch's Q_b estimates the value of the whole joint action, not a share of
+it. Averaging the branches' next-state values (rather than summing them, or giving each branch
+its own max) keeps the target on the scale of one return whatever the number of branches
+(2 + K, or 2 + 2K for ALO: up to 62), and BDQ found the mean operator the most stable of the variants it
+tried. The loss averages over branches for the same reason; the prioritised-replay priority
+of a transition is the branch mean of |y - Q_b| (+ eps).
+
+Loss: Huber (smooth L1, delta = 1) weighted by the importance weights. The reward (cumulative
+SDC so far plus a coverage bonus) makes early TD errors large; the linear tail of the Huber
+loss keeps one bad transition from dominating a minibatch, and Adam rescales the gradient
+anyway, so the bounded tail costs little speed.
+
+Each update clips the gradient to global norm ``grad_clip`` (``clip_grad_norm_`` semantics);
+the loss and the gradient norm reach Python in one ``tolist()``, and a non-finite value raises
+``FloatingPointError`` naming the update before the optimiser step.
+
+Schedules run on environment steps (calls to ``store``): PER beta goes linearly from
+``per_beta0`` to 1 over ``total_steps``; DDQN's epsilon from ``eps_start`` to ``eps_end`` over
+``eps_decay_fraction * total_steps``. The soft target update theta' <- tau theta + (1-tau)
+theta' runs every ``target_update_interval`` gradient updates. How often ``update`` is called
+(``train_every``) is the trainer's business.
+
+Randomness: ``seed`` seeds one ``torch.Generator`` (initial weights and all noise) and, via
+``numpy.random.SeedSequence(seed).spawn(2)``, two numpy generators (replay sampling,
+exploration). No global RNG is read after construction, so two agents with one seed fed the
+same transitions take the same actions and report the same losses.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Sequence
+from typing import Any, ClassVar, Self
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from ..config import AgentConfig
+from .networks import BranchingQNetwork
+from .replay import PrioritizedReplay, UniformReplay
+
+__all__ = ["BranchingAgent"]
+
+
+def _check_count(name: str, value: Any, minimum: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+        raise ValueError(f"{name}={value!r}: must be an integer >= {minimum}")
+
+
+class BranchingAgent:
+    """Double-DQN learner over a :class:`BranchingQNetwork`; subclasses pick the variant.
+
+    Subclasses set ``dueling``, ``noisy`` and ``prioritized`` and implement ``act`` and
+    ``exploration``.
+
+    ``learning_starts`` (keyword) overrides ``config.learning_starts``, whose 0 means "the
+    caller decides" (the trainer passes one episode, N); ``update`` does nothing until the
+    buffer holds ``max(learning_starts, batch_size)`` transitions. ``state_dict`` / ``save``
+    cover the networks, the optimiser, the counters and every RNG state, not the replay buffer.
+    """
+
+    dueling: ClassVar[bool]
+    noisy: ClassVar[bool]
+    prioritized: ClassVar[bool]
+
+    def __init__(self, obs_dim: int, branch_sizes: Sequence[int], config: AgentConfig,
+                 total_steps: int, seed: int, *, learning_starts: int | None = None) -> None:
+        _check_count("obs_dim", obs_dim, 1)
+        sizes = [int(n) for n in branch_sizes]
+        if not sizes or min(sizes) < 1:
+            raise ValueError(f"branch_sizes={list(branch_sizes)!r}: need >= 1 branch, each of size >= 1")
+        _check_count("total_steps", total_steps, 1)
+        _check_count("seed", seed, 0)
+        if learning_starts is not None:
+            _check_count("learning_starts", learning_starts, 0)
+        self.obs_dim = int(obs_dim)
+        self.branch_sizes = tuple(sizes)
+        self.n_branches = len(sizes)
+        self._sizes = np.asarray(sizes, dtype=np.int64)                    # [nb]
+        self.config = config
+        self.total_steps = int(total_steps)
+        self.seed = int(seed)
+        if learning_starts is None:
+            learning_starts = config.learning_starts
+        self.learning_starts = int(learning_starts)
+
+        # -- randomness -------------------------------------------------------------------
+        self.generator = torch.Generator().manual_seed(self.seed)
+        replay_seq, explore_seq = np.random.SeedSequence(self.seed).spawn(2)
+        self.rng = np.random.default_rng(explore_seq)
+
+        # -- networks and optimiser ---------------------------------------------------------
+        def network() -> BranchingQNetwork:
+            return BranchingQNetwork(self.obs_dim, sizes, config.hidden, dueling=self.dueling,
+                                     noisy=self.noisy, sigma0=config.noisy_sigma0,
+                                     generator=self.generator)
+
+        self.online = network()
+        self.target = network()
+        self.target.load_state_dict(self.online.state_dict())
+        self.target.requires_grad_(False)
+        self._online_params = list(self.online.parameters())
+        self._target_params = list(self.target.parameters())
+        self.optimizer = torch.optim.Adam(self._online_params, lr=config.lr, fused=True)
+
+        # -- replay -----------------------------------------------------------------------
+        replay_rng = np.random.default_rng(replay_seq)
+        if self.prioritized:
+            self.buffer: PrioritizedReplay | UniformReplay = PrioritizedReplay(
+                config.buffer_capacity, self.obs_dim, self.n_branches, config.per_alpha,
+                rng=replay_rng, eps=config.per_eps)
+        else:
+            self.buffer = UniformReplay(config.buffer_capacity, self.obs_dim, self.n_branches,
+                                        rng=replay_rng)
+
+        self.steps = 0
+        """transitions stored (environment steps); drives the beta and epsilon schedules"""
+        self.updates = 0
+        """gradient updates done"""
+        self._fresh_noise = False
+        """the online net's noise sample is unused by any action (set by ``update``)"""
+
+    # -- acting ---------------------------------------------------------------------------
+    def act(self, obs: np.ndarray, explore: bool = True) -> np.ndarray:
+        """One action per branch, int64 ``(n_branches,)``."""
+        raise NotImplementedError
+
+    @property
+    def exploration(self) -> float:
+        raise NotImplementedError
+
+    def _greedy(self, obs: np.ndarray) -> np.ndarray:
+        """argmax_a Q_b(obs, a) per branch with the online net in its current mode."""
+        x = torch.as_tensor(obs, dtype=torch.float32).view(1, self.obs_dim)   # [1, obs_dim]
+        with torch.no_grad():
+            return self.online(x)[0].argmax(-1).numpy()                         # [nb] int64
+
+    # -- learning -------------------------------------------------------------------------
+    @property
+    def beta(self) -> float:
+        """PER importance exponent, linear from ``per_beta0`` to 1 over ``total_steps``."""
+        frac = min(1.0, self.steps / self.total_steps)
+        return self.config.per_beta0 + (1.0 - self.config.per_beta0) * frac
+
+    def store(self, obs: np.ndarray, action: np.ndarray, reward: float, next_obs: np.ndarray,
+              terminated: bool) -> None:
+        """Add one transition; ``terminated`` (not truncated) cuts the bootstrap."""
+        if not math.isfinite(reward):
+            raise FloatingPointError(f"non-finite reward {reward!r} at environment step {self.steps}")
+        action = np.asarray(action)
+        if action.shape != (self.n_branches,) or (action < 0).any() or (action >= self._sizes).any():
+            raise ValueError(f"action={action!r}: need one index per branch, 0 <= a_b < "
+                             f"branch_sizes[b]={list(self.branch_sizes)}")
+        self.buffer.add(obs, action, reward, next_obs, terminated)
+        self.steps += 1
+
+    def update(self) -> float | None:
+        """One gradient step on a minibatch; None until the buffer holds enough transitions."""
+        cfg = self.config
+        batch_size = cfg.batch_size
+        if len(self.buffer) < max(self.learning_starts, batch_size):
+            return None
+        batch = self.buffer.sample(batch_size, self.beta)
+        obs = torch.from_numpy(batch.obs)                                  # [B, obs_dim]
+        next_obs = torch.from_numpy(batch.next_obs)                        # [B, obs_dim]
+        actions = torch.from_numpy(batch.actions)                          # [B, nb]
+        rewards = torch.from_numpy(batch.rewards)                          # [B]
+        dones = torch.from_numpy(batch.dones)                              # [B]
+        weights = torch.from_numpy(batch.weights)                          # [B]
+
+        if not self.online.training:
+            self.online.train()
+        if self.noisy:
+            self.online.reset_noise()
+            self.target.reset_noise()
+            self._fresh_noise = True
+
+        q_sa, q_next_online = self.online.forward_pair(obs, actions, next_obs)  # [B, nb], [B, nb, G]
+        target = self.td_target(rewards, dones, next_obs, q_next_online)   # [B]
+        target = target.unsqueeze(1).expand_as(q_sa)                       # [B, nb]
+        elementwise = F.smooth_l1_loss(q_sa, target, reduction="none")     # [B, nb]
+        loss = (elementwise.mean(1) * weights).mean()
+
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        grads = [p.grad for p in self._online_params]
+        grad_norm = torch.linalg.vector_norm(torch.stack(torch._foreach_norm(grads)))
+        loss_value, grad_norm_value = torch.stack([loss.detach(), grad_norm]).tolist()  # one sync
+        if not (math.isfinite(loss_value) and math.isfinite(grad_norm_value)):
+            raise FloatingPointError(
+                f"non-finite loss {loss_value} (gradient norm {grad_norm_value}) at update "
+                f"{self.updates + 1} (environment step {self.steps}); parameters left unchanged; "
+                f"check rewards, observations and the learning rate")
+        if grad_norm_value > cfg.grad_clip:                                # clip_grad_norm_ semantics
+            torch._foreach_mul_(grads, cfg.grad_clip / (grad_norm_value + 1e-6))
+        self.optimizer.step()
+        self.updates += 1
+
+        if self.prioritized:
+            td_abs = (target - q_sa.detach()).abs_().mean(1)               # [B]
+            self.buffer.update_priorities(batch.indices, td_abs.numpy())
+        if self.updates % cfg.target_update_interval == 0:
+            self.soft_update()
+        return loss_value
+
+    @torch.no_grad()
+    def td_target(self, rewards: torch.Tensor, dones: torch.Tensor, next_obs: torch.Tensor,
+                  q_next_online: torch.Tensor | None = None) -> torch.Tensor:
+        """y = r + gamma (1 - done) mean_b Q'_b(s', argmax_a Q_b(s', a)), shape ``[B]``.
+
+        Uses both networks in their current mode and noise (``update`` resamples it first);
+        ``q_next_online`` ``[B, nb, G]`` is the online net's Q(s') if already computed.
+        """
+        if q_next_online is None:
+            q_next_online = self.online(next_obs)                          # [B, nb, G]
+        a_next = q_next_online.argmax(2, keepdim=True)                     # [B, nb, 1]
+        q_next = self.target(next_obs).gather(2, a_next).squeeze(2)        # [B, nb]
+        return torch.addcmul(rewards, 1.0 - dones, q_next.mean(1), value=self.config.gamma)  # [B]
+
+    @torch.no_grad()
+    def soft_update(self) -> None:
+        """theta' <- tau theta + (1 - tau) theta' on every parameter."""
+        torch._foreach_lerp_(self._target_params, self._online_params, self.config.target_tau)
+
+    # -- persistence ----------------------------------------------------------------------
+    def state_dict(self) -> dict[str, Any]:
+        """Networks, optimiser, counters and RNG states (not the replay buffer)."""
+        return {
+            "online": self.online.state_dict(),
+            "target": self.target.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "steps": self.steps,
+            "updates": self.updates,
+            "fresh_noise": self._fresh_noise,
+            "torch_rng": self.generator.get_state(),
+            "explore_rng": self.rng.bit_generator.state,
+            "replay_rng": self.buffer.rng.bit_generator.state,
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.online.load_state_dict(state["online"])
+        self.target.load_state_dict(state["target"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.steps = int(state["steps"])
+        self.updates = int(state["updates"])
+        self._fresh_noise = bool(state["fresh_noise"])
+        self.generator.set_state(state["torch_rng"])
+        self.rng.bit_generator.state = state["explore_rng"]
+        self.buffer.rng.bit_generator.state = state["replay_rng"]
+
+    def save(self, path: str | os.PathLike[str]) -> None:
+        """Write the construction arguments and ``state_dict()`` to ``path`` (torch format)."""
+        torch.save({
+            "algorithm": type(self).__name__,
+            "obs_dim": self.obs_dim,
+            "branch_sizes": list(self.branch_sizes),
+            "config": self.config.to_dict(),
+            "total_steps": self.total_steps,
+            "seed": self.seed,
+            "learning_starts": self.learning_starts,
+            "state": self.state_dict(),
+        }, path)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str], *, config: AgentConfig | None = None) -> Self:
+        """Rebuild an agent saved by :meth:`save` (``torch.load(weights_only=True)``).
+
+        ``config`` overrides the saved configuration (it must describe the same networks).
+        The replay buffer is not saved: a loaded agent starts with an empty one.
+        """
+        payload = torch.load(path, weights_only=True)
+        if payload["algorithm"] != cls.__name__:
+            raise ValueError(f"{os.fspath(path)!r} holds a {payload['algorithm']}, "
+                             f"not a {cls.__name__}")
+        if config is None:
+            config = AgentConfig().replace(**payload["config"])
+        agent = cls(payload["obs_dim"], payload["branch_sizes"], config, payload["total_steps"],
+                    payload["seed"], learning_starts=payload["learning_starts"])
+        agent.load_state_dict(payload["state"])
+        return agent

@@ -1,0 +1,258 @@
+"""Q-networks of the outer loop: factorised noisy linear layers and the branching dueling net.
+
+``BranchingQNetwork`` is the BDQ-style network of DESIGN.md section 3 (Tavakoli et al. 2018;
+Tianshou's ``BranchingNet``): a shared trunk of two hidden ReLU layers and, per action branch
+b, Q_b(s, a) = V(s) + A_b(s, a) - mean_a' A_b(s, a'). Branches may have different sizes; the
+output is padded to ``[B, n_branches, G]`` with G = max branch size, padding entries -inf so an
+argmax never picks them (and a gather of a real action never reads them).
+
+All randomness (initial weights, noise) comes from one ``torch.Generator``, passed in or owned
+by the network, never torch's global RNG, so two networks built from equally seeded
+generators are identical and draw identical noise.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+__all__ = ["NoisyLinear", "BranchingQNetwork"]
+
+
+def _own_generator() -> torch.Generator:
+    """A generator seeded once from torch's global RNG (only at construction)."""
+    seed = int(torch.randint(0, 2**62, ()).item())
+    return torch.Generator().manual_seed(seed)
+
+
+def _scaled_noise(n: int, generator: torch.Generator) -> torch.Tensor:
+    """f(x) = sign(x) sqrt(|x|) of x ~ N(0, 1)^n (Fortunato et al. 2018, factorised noise)."""
+    x = torch.randn(n, generator=generator)                            # [n]
+    return x.abs().sqrt_().mul_(x.sign())
+
+
+class NoisyLinear(nn.Module):
+    """Linear layer with factorised Gaussian noise (Fortunato et al. 2018, NoisyNet).
+
+    y = (mu_W + sigma_W * eps_W) x + mu_b + sigma_b * eps_out with eps_W = eps_out eps_in^T,
+    eps_in = f(z_in) ``[in]``, eps_out = f(z_out) ``[out]``, z ~ N(0, 1), f(x) = sign(x)
+    sqrt(|x|): only ``in + out`` Gaussian draws per resample. Initialisation:
+    mu ~ U(-1/sqrt(p), 1/sqrt(p)), sigma = sigma0/sqrt(p), p = ``in_features``.
+
+    In training mode the forward uses the current noise; ``reset_noise()`` draws a new sample.
+    In eval mode (``module.eval()``) it uses the means only, deterministically.
+    """
+
+    def __init__(self, in_features: int, out_features: int, sigma0: float = 0.5,
+                 generator: torch.Generator | None = None) -> None:
+        super().__init__()
+        if in_features < 1 or out_features < 1:
+            raise ValueError(f"in_features={in_features}, out_features={out_features}: must be >= 1")
+        if not sigma0 >= 0:
+            raise ValueError(f"sigma0={sigma0!r}: must be >= 0")
+        self.in_features = in_features
+        self.out_features = out_features
+        self.sigma0 = float(sigma0)
+        self.generator = generator if generator is not None else _own_generator()
+        self.weight_mu = nn.Parameter(torch.empty(out_features, in_features))    # [out, in]
+        self.weight_sigma = nn.Parameter(torch.empty(out_features, in_features))  # [out, in]
+        self.bias_mu = nn.Parameter(torch.empty(out_features))                    # [out]
+        self.bias_sigma = nn.Parameter(torch.empty(out_features))                 # [out]
+        self.register_buffer("epsilon_in", torch.zeros(in_features))              # [in]
+        self.register_buffer("epsilon_out", torch.zeros(out_features))            # [out]
+        self.reset_parameters()
+        self.reset_noise()
+
+    def reset_parameters(self) -> None:
+        bound = 1.0 / math.sqrt(self.in_features)
+        with torch.no_grad():
+            self.weight_mu.uniform_(-bound, bound, generator=self.generator)
+            self.bias_mu.uniform_(-bound, bound, generator=self.generator)
+            self.weight_sigma.fill_(self.sigma0 * bound)
+            self.bias_sigma.fill_(self.sigma0 * bound)
+
+    @torch.no_grad()
+    def reset_noise(self) -> None:
+        """Resample eps_in and eps_out from ``self.generator``."""
+        self.set_noise(_scaled_noise(self.in_features + self.out_features, self.generator))
+
+    def set_noise(self, noise: torch.Tensor) -> None:
+        """Use ``noise`` ``[in + out]``, already scaled by f, as (eps_in, eps_out)."""
+        self.epsilon_in.copy_(noise[: self.in_features])
+        self.epsilon_out.copy_(noise[self.in_features:])
+
+    @property
+    def weight_epsilon(self) -> torch.Tensor:
+        """eps_W = eps_out eps_in^T ``[out, in]``, built when needed (not stored)."""
+        return torch.outer(self.epsilon_out, self.epsilon_in)
+
+    def weight_and_bias(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """The effective weight ``[out, in]`` and bias ``[out]`` in the current mode."""
+        if not self.training:
+            return self.weight_mu, self.bias_mu
+        weight = torch.addcmul(self.weight_mu, self.weight_sigma, self.weight_epsilon)  # [out, in]
+        bias = torch.addcmul(self.bias_mu, self.bias_sigma, self.epsilon_out)           # [out]
+        return weight, bias
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:                # [B, in] -> [B, out]
+        return F.linear(x, *self.weight_and_bias())
+
+    def extra_repr(self) -> str:
+        return f"in_features={self.in_features}, out_features={self.out_features}, sigma0={self.sigma0}"
+
+
+def _linear(in_features: int, out_features: int, generator: torch.Generator) -> nn.Linear:
+    """``nn.Linear`` with PyTorch's default init bound 1/sqrt(in), drawn from ``generator``."""
+    layer = nn.utils.skip_init(nn.Linear, in_features, out_features)
+    bound = 1.0 / math.sqrt(in_features)
+    with torch.no_grad():
+        layer.weight.uniform_(-bound, bound, generator=generator)
+        layer.bias.uniform_(-bound, bound, generator=generator)
+    return layer
+
+
+class BranchingQNetwork(nn.Module):
+    """Branching (dueling) Q-network: one Q vector per action branch.
+
+    Layers: ``fc1`` (obs_dim -> hidden[0]) and ``fc2`` (hidden[0] -> hidden[1]) with ReLU form
+    the shared trunk; ``head`` is one linear layer to ``1 + sum(branch_sizes)`` outputs when
+    ``dueling`` (output 0 is V, the rest are the advantages of all branches side by side) or
+    ``sum(branch_sizes)`` plain Q-values otherwise. With ``noisy=True`` all three layers are
+    :class:`NoisyLinear` (NoisyNet puts noise in every layer); otherwise ``nn.Linear``.
+
+    Aggregation without a Python loop over branches: the head output, with one -inf column
+    appended, is gathered by a precomputed index ``pad_index`` ``[n_branches * G]`` into the
+    padded layout (padding entries read the -inf column); for dueling, one small matmul with
+    ``centre`` ``[n_head, n_branches]`` gives V - mean(A_b) per branch, broadcast over actions.
+    (A dense map straight to the padded layout would cost B * n_head * n_branches * G
+    multiply-adds, 32M per forward for ALO's 42 branches padded to 30.) The loss needs only
+    the Q of the taken actions: :meth:`forward_pair` gathers those from the head output
+    directly (``branch_offset + a_b``), so the backward never touches the padded tensor.
+
+    ``forward(obs)`` maps ``[B, obs_dim]`` to ``[B, n_branches, G]``; entries ``a >=
+    branch_sizes[b]`` are -inf (``action_mask`` ``[n_branches, G]`` is True on real actions).
+    """
+
+    def __init__(self, obs_dim: int, branch_sizes: Sequence[int], hidden: Sequence[int] = (256, 256),
+                 dueling: bool = True, noisy: bool = False, sigma0: float = 0.5,
+                 generator: torch.Generator | None = None) -> None:
+        super().__init__()
+        sizes = [int(n) for n in branch_sizes]
+        if obs_dim < 1:
+            raise ValueError(f"obs_dim={obs_dim}: must be >= 1")
+        if not sizes or min(sizes) < 1:
+            raise ValueError(f"branch_sizes={list(branch_sizes)}: need at least one branch, each >= 1")
+        if len(hidden) != 2 or min(hidden) < 1:
+            raise ValueError(f"hidden={tuple(hidden)}: must be two positive widths")
+        self.obs_dim = obs_dim
+        self.branch_sizes = tuple(sizes)
+        self.n_branches = len(sizes)
+        self.max_size = max(sizes)
+        self.dueling = dueling
+        self.noisy = noisy
+        self.generator = generator if generator is not None else _own_generator()
+
+        def layer(n_in: int, n_out: int) -> nn.Module:
+            if noisy:
+                return NoisyLinear(n_in, n_out, sigma0, self.generator)
+            return _linear(n_in, n_out, self.generator)
+
+        n_flat = sum(sizes)
+        n_head = 1 + n_flat if dueling else n_flat
+        self.fc1 = layer(obs_dim, hidden[0])
+        self.fc2 = layer(hidden[0], hidden[1])
+        self.head = layer(hidden[1], n_head)
+        self._noise_size = obs_dim + hidden[0] + hidden[0] + hidden[1] + hidden[1] + n_head
+
+        # Index and centring matrix, built once (the only loop over branches).
+        G, nb = self.max_size, self.n_branches
+        pad_index = torch.full((nb, G), n_head, dtype=torch.int64)         # [nb, G]; n_head: -inf column
+        centre = torch.zeros(n_head, nb)                                   # [n_head, nb]
+        mask = torch.zeros(nb, G, dtype=torch.bool)                        # [nb, G]
+        branch_offset = torch.zeros(nb, dtype=torch.int64)                 # [nb] head column of a = 0
+        offset = 1 if dueling else 0
+        for b, n in enumerate(sizes):
+            branch_offset[b] = offset
+            pad_index[b, :n] = torch.arange(offset, offset + n)
+            if dueling:
+                centre[0, b] = 1.0                                         # + V
+                centre[offset:offset + n, b] = -1.0 / n                    # - mean(A_b)
+            mask[b, :n] = True
+            offset += n
+        self.register_buffer("pad_index", pad_index.reshape(nb * G), persistent=False)
+        self.register_buffer("centre", centre, persistent=False)
+        self.register_buffer("branch_offset", branch_offset, persistent=False)
+        self.register_buffer("action_mask", mask, persistent=False)
+
+    def _trunk(self, obs: torch.Tensor) -> torch.Tensor:                 # [B, obs_dim] -> [B, H]
+        return F.relu(self.fc2(F.relu(self.fc1(obs))))
+
+    def _layer_weights(self) -> list[tuple[torch.Tensor, torch.Tensor]]:
+        """(weight, bias) of fc1, fc2, head in the current mode (noise applied once)."""
+        return [layer.weight_and_bias() if isinstance(layer, NoisyLinear) else (layer.weight, layer.bias)
+                for layer in (self.fc1, self.fc2, self.head)]
+
+    def _head(self, obs: torch.Tensor, weights: list[tuple[torch.Tensor, torch.Tensor]]) -> torch.Tensor:
+        (w1, b1), (w2, b2), (w3, b3) = weights
+        h = F.relu(F.linear(obs, w1, b1))                                  # [B, H1]
+        h = F.relu(F.linear(h, w2, b2))                                    # [B, H2]
+        return F.linear(h, w3, b3)                                         # [B, n_head]
+
+    def _q(self, out: torch.Tensor) -> torch.Tensor:                     # [B, n_head] -> [B, nb, G]
+        q = self._padded(out, float("-inf"))                               # [B, nb, G]
+        if self.dueling:
+            q = q + (out @ self.centre).unsqueeze(2)                       # + (V - mean A_b) [B, nb, 1]
+        return q
+
+    def _padded(self, out: torch.Tensor, pad_value: float) -> torch.Tensor:
+        """Head output ``[B, n_head]`` rearranged to ``[B, nb, G]``, padding = ``pad_value``."""
+        padded = F.pad(out, (0, 1), value=pad_value).index_select(1, self.pad_index)  # [B, nb * G]
+        return padded.view(-1, self.n_branches, self.max_size)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:                # [B, obs_dim] -> [B, nb, G]
+        return self._q(self._head(obs, self._layer_weights()))
+
+    def forward_pair(self, obs: torch.Tensor, actions: torch.Tensor,
+                     next_obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Q_b(obs, actions_b) ``[B, nb]`` with autograd, and Q(next_obs) ``[B', nb, G]``
+        without, from one noise sample (the noisy weights are built once). ``actions`` is
+        int64 ``[B, nb]``. Cheaper than one forward of ``cat([obs, next_obs])``, whose backward
+        would run over both halves."""
+        weights = self._layer_weights()
+        out = self._head(obs, weights)                                     # [B, n_head]
+        q_taken = out.gather(1, actions + self.branch_offset)              # [B, nb]
+        if self.dueling:
+            q_taken = q_taken + out @ self.centre                          # + (V - mean_a A_b)
+        with torch.no_grad():
+            q_next = self._q(self._head(next_obs, weights))                # [B', nb, G]
+        return q_taken, q_next
+
+    def value_and_advantages(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The dueling streams before aggregation: V ``[B]`` and A ``[B, nb, G]`` (0 on padding)."""
+        if not self.dueling:
+            raise ValueError("value_and_advantages: network was built with dueling=False")
+        out = self.head(self._trunk(obs))                                  # [B, 1 + sum sizes]
+        return out[:, 0], self._padded(out, 0.0)
+
+    @torch.no_grad()
+    def reset_noise(self) -> None:
+        """Resample the noise of every :class:`NoisyLinear` layer (no-op when not noisy).
+
+        One Gaussian draw for the whole network, split over the layers in order."""
+        if not self.noisy:
+            return
+        layers = (self.fc1, self.fc2, self.head)
+        noise = _scaled_noise(self._noise_size, self.generator)           # [sum(in + out)]
+        start = 0
+        for layer in layers:
+            stop = start + layer.in_features + layer.out_features
+            layer.set_noise(noise[start:stop])
+            start = stop
+
+    def sigma_parameters(self) -> list[nn.Parameter]:
+        """The noise scales (weight and bias sigma) of the noisy layers; empty when not noisy."""
+        return [p for name, p in self.named_parameters() if name.endswith("_sigma")]

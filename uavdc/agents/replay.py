@@ -1,0 +1,229 @@
+"""Replay buffers: a vectorised sum tree, proportional prioritised replay and uniform replay.
+
+Transitions live in preallocated numpy arrays (no allocation per stored step); a sample is a
+typed :class:`ReplaySamples` record of fresh arrays, which ``torch.from_numpy`` wraps without a
+copy. Both buffers draw from a ``numpy.random.Generator`` they are given, never numpy's global
+state.
+
+Prioritised replay (Schaul et al. 2016, proportional variant): transition i is drawn with
+probability P(i) = p_i / sum_j p_j, p_i = (|delta_i| + eps)^alpha; a new transition gets the
+largest priority seen so far so it is replayed at least once soon. The minibatch is
+stratified: the total mass is cut into ``batch_size`` equal segments and one prefix sum is
+drawn uniformly in each. Importance weights w_i = (N P(i))^-beta are divided by their
+maximum over the minibatch, so they only ever scale the loss down.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+__all__ = ["SumTree", "ReplaySamples", "PrioritizedReplay", "UniformReplay"]
+
+
+class SumTree:
+    """Binary sum tree over ``capacity`` non-negative leaves, array-backed.
+
+    ``tree[1]`` is the root; node i has children 2i and 2i+1; leaf j sits at ``size + j`` with
+    ``size`` the capacity rounded up to a power of two (unused leaves hold 0). Batch
+    operations loop over the tree depth only (about 17 levels for 100,000 leaves), never over
+    the batch.
+    """
+
+    def __init__(self, capacity: int) -> None:
+        if capacity < 1:
+            raise ValueError(f"capacity={capacity}: must be >= 1")
+        self.capacity = int(capacity)
+        self._leaf0 = 1 << max(0, (self.capacity - 1).bit_length())   # first leaf's node index
+        self._depth = self._leaf0.bit_length() - 1                     # levels below the root
+        self._tree = np.zeros(2 * self._leaf0, dtype=np.float64)       # [2 * leaf0]
+
+    @property
+    def total(self) -> float:
+        """Sum of all leaves."""
+        return float(self._tree[1])
+
+    @property
+    def max(self) -> float:
+        """Largest leaf (O(capacity); not on the sampling path)."""
+        return float(self._tree[self._leaf0:self._leaf0 + self.capacity].max())
+
+    def __getitem__(self, indices: np.ndarray | int) -> np.ndarray | float:
+        """Leaf value(s) at data index(es)."""
+        return self._tree[self._leaf0 + np.asarray(indices)]
+
+    def set(self, index: int, priority: float) -> None:
+        """Set one leaf (the per-step path: plain Python over the depth, no array allocation)."""
+        tree = self._tree
+        node = self._leaf0 + index
+        tree[node] = priority
+        node >>= 1
+        while node:
+            tree[node] = tree[2 * node] + tree[2 * node + 1]
+            node >>= 1
+
+    def update(self, indices: np.ndarray, priorities: np.ndarray) -> None:
+        """Set leaves ``indices`` ``[B]`` to ``priorities`` ``[B]`` (duplicates: the last wins)."""
+        indices = np.asarray(indices, dtype=np.int64)
+        if indices.size and (indices.min() < 0 or indices.max() >= self.capacity):
+            raise IndexError(f"indices must lie in [0, {self.capacity}); "
+                             f"got {indices.min()}..{indices.max()}")
+        tree = self._tree
+        nodes = indices + self._leaf0                                  # [B]
+        tree[nodes] = priorities
+        level = self._leaf0 >> 1                                       # first node of the parents' level
+        # Parents are recomputed from their children, so duplicate indices are harmless. A level
+        # with no more nodes than the batch is recomputed whole with one slice (cheaper).
+        while level and level > nodes.size:
+            nodes >>= 1
+            tree[nodes] = tree[2 * nodes] + tree[2 * nodes + 1]
+            level >>= 1
+        while level:
+            tree[level:2 * level] = tree[2 * level:4 * level:2] + tree[2 * level + 1:4 * level:2]
+            level >>= 1
+
+    def find(self, prefix_sums: np.ndarray) -> np.ndarray:
+        """Data index i of each prefix sum v ``[B]``: the leaf with cumsum[i-1] <= v < cumsum[i]."""
+        values = np.array(prefix_sums, dtype=np.float64)               # [B], a copy we consume
+        nodes = np.ones(values.shape, dtype=np.int64)                  # [B], start at the root
+        for _ in range(self._depth):
+            nodes <<= 1                                                # left child
+            left_sum = self._tree[nodes]                               # [B]
+            go_right = values >= left_sum                              # [B] bool
+            np.subtract(values, left_sum, out=values, where=go_right)
+            nodes += go_right
+        return nodes - self._leaf0
+
+
+class ReplaySamples(NamedTuple):
+    """One minibatch. B = batch size."""
+
+    obs: np.ndarray
+    """[B, obs_dim] float32"""
+    actions: np.ndarray
+    """[B, n_branches] int64"""
+    rewards: np.ndarray
+    """[B] float32"""
+    next_obs: np.ndarray
+    """[B, obs_dim] float32"""
+    dones: np.ndarray
+    """[B] float32, 1.0 where the episode terminated at next_obs"""
+    weights: np.ndarray
+    """[B] float32 importance weights (all ones for uniform replay)"""
+    indices: np.ndarray
+    """[B] int64 buffer slots, for ``update_priorities``"""
+
+
+class _Storage:
+    """Circular preallocated transition storage shared by both buffers."""
+
+    def __init__(self, capacity: int, obs_dim: int, n_branches: int, rng: np.random.Generator) -> None:
+        if capacity < 1:
+            raise ValueError(f"capacity={capacity}: must be >= 1")
+        if obs_dim < 1 or n_branches < 1:
+            raise ValueError(f"obs_dim={obs_dim}, n_branches={n_branches}: must be >= 1")
+        if not isinstance(rng, np.random.Generator):
+            raise TypeError(f"rng={rng!r}: must be a numpy.random.Generator")
+        self.capacity = int(capacity)
+        self.rng = rng
+        self.obs = np.zeros((capacity, obs_dim), dtype=np.float32)        # [C, obs_dim]
+        self.next_obs = np.zeros((capacity, obs_dim), dtype=np.float32)   # [C, obs_dim]
+        self.actions = np.zeros((capacity, n_branches), dtype=np.int64)   # [C, n_branches]
+        self.rewards = np.zeros(capacity, dtype=np.float32)               # [C]
+        self.dones = np.zeros(capacity, dtype=np.float32)                 # [C]
+        self._pos = 0
+        self._size = 0
+
+    def __len__(self) -> int:
+        return self._size
+
+    def _write(self, obs: np.ndarray, action: np.ndarray, reward: float, next_obs: np.ndarray,
+               done: bool) -> int:
+        i = self._pos
+        self.obs[i] = obs
+        self.actions[i] = action
+        self.rewards[i] = reward
+        self.next_obs[i] = next_obs
+        self.dones[i] = float(done)
+        self._pos = (i + 1) % self.capacity
+        self._size = min(self._size + 1, self.capacity)
+        return i
+
+    def _gather(self, indices: np.ndarray, weights: np.ndarray) -> ReplaySamples:
+        return ReplaySamples(
+            obs=self.obs[indices], actions=self.actions[indices], rewards=self.rewards[indices],
+            next_obs=self.next_obs[indices], dones=self.dones[indices], weights=weights,
+            indices=indices,
+        )
+
+    def _check_sample(self, batch_size: int) -> None:
+        if self._size == 0:
+            raise ValueError("cannot sample from an empty replay buffer")
+        if batch_size < 1:
+            raise ValueError(f"batch_size={batch_size}: must be >= 1")
+
+
+class UniformReplay(_Storage):
+    """Uniform replay with replacement; ``sample`` returns unit weights."""
+
+    def __init__(self, capacity: int, obs_dim: int, n_branches: int, *,
+                 rng: np.random.Generator) -> None:
+        super().__init__(capacity, obs_dim, n_branches, rng)
+
+    def add(self, obs: np.ndarray, action: np.ndarray, reward: float, next_obs: np.ndarray,
+            done: bool) -> None:
+        self._write(obs, action, reward, next_obs, done)
+
+    def sample(self, batch_size: int, beta: float = 1.0) -> ReplaySamples:
+        """``batch_size`` transitions drawn uniformly with replacement (``beta`` is ignored)."""
+        self._check_sample(batch_size)
+        indices = self.rng.integers(0, self._size, size=batch_size)   # [B] int64
+        return self._gather(indices, np.ones(batch_size, dtype=np.float32))
+
+    def update_priorities(self, indices: np.ndarray, td_abs: np.ndarray) -> None:
+        """No-op, so the agent's update reads the same for both buffers."""
+
+
+class PrioritizedReplay(_Storage):
+    """Proportional prioritised replay over a :class:`SumTree` (see the module docstring)."""
+
+    def __init__(self, capacity: int, obs_dim: int, n_branches: int, alpha: float = 0.6, *,
+                 rng: np.random.Generator, eps: float = 1e-6) -> None:
+        super().__init__(capacity, obs_dim, n_branches, rng)
+        if not alpha >= 0:
+            raise ValueError(f"alpha={alpha!r}: must be >= 0")
+        if not eps >= 0:
+            raise ValueError(f"eps={eps!r}: must be >= 0")
+        self.alpha = float(alpha)
+        self.eps = float(eps)
+        self.tree = SumTree(capacity)
+        self.max_priority = 1.0
+        """largest p = (|delta| + eps)^alpha seen so far; given to every new transition"""
+
+    def add(self, obs: np.ndarray, action: np.ndarray, reward: float, next_obs: np.ndarray,
+            done: bool) -> None:
+        i = self._write(obs, action, reward, next_obs, done)
+        self.tree.set(i, self.max_priority)
+
+    def sample(self, batch_size: int, beta: float = 1.0) -> ReplaySamples:
+        """Stratified proportional sample with importance weights (N P(i))^-beta / max."""
+        self._check_sample(batch_size)
+        total = self.tree.total
+        segment = total / batch_size
+        prefix = (np.arange(batch_size) + self.rng.random(batch_size)) * segment   # [B]
+        indices = self.tree.find(prefix)                               # [B]
+        # Float rounding in the tree can walk past the last stored leaf; clamp to it.
+        np.minimum(indices, self._size - 1, out=indices)
+        probs = self.tree[indices] / total                             # [B] P(i)
+        weights = (self._size * probs) ** (-beta)                      # [B]
+        weights /= weights.max()
+        return self._gather(indices, weights.astype(np.float32))
+
+    def update_priorities(self, indices: np.ndarray, td_abs: np.ndarray) -> None:
+        """Set p_i = (|delta_i| + eps)^alpha for the sampled ``indices`` ``[B]``."""
+        priorities = (np.asarray(td_abs, dtype=np.float64) + self.eps) ** self.alpha   # [B]
+        if not np.all(np.isfinite(priorities)):
+            raise FloatingPointError(f"non-finite TD error in update_priorities: {td_abs!r}")
+        self.tree.update(indices, priorities)
+        self.max_priority = max(self.max_priority, float(priorities.max()))
