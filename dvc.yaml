@@ -9,11 +9,10 @@
 # the stages never write the SQLite database concurrently; runs that several figures share
 # (the default point) are computed by the first stage and resumed by the others.
 #
-# params.yaml `seeds: 0` means the preset's own seed count: the command then omits --seeds
-# (the `$(test ...)` fragment), since sweeps.run accepts only --seeds >= 1.
+# params.yaml `seeds: 0` means the preset's own seed count (sweeps.run reads --seeds 0 so).
 stages:
   fig_training:
-    cmd: python -m sweeps.run fig_training --preset ${preset} --workers ${workers} $(test ${seeds} -gt 0 && echo --seeds ${seeds})
+    cmd: python -m sweeps.run fig_training --preset ${preset} --workers ${workers} --seeds ${seeds}
     deps:
       - uavdc
       - sweeps
@@ -30,7 +29,7 @@ stages:
           persist: true
 
   fig_antenna:
-    cmd: python -m sweeps.run fig_antenna --preset ${preset} --workers ${workers} $(test ${seeds} -gt 0 && echo --seeds ${seeds})
+    cmd: python -m sweeps.run fig_antenna --preset ${preset} --workers ${workers} --seeds ${seeds}
     deps:
       - uavdc
       - sweeps
@@ -47,7 +46,7 @@ stages:
   # and owns both exports. (A separate fig_energy stage would list the same jobs again and
   # own a file that this stage's command also writes; DVC forbids overlapping outputs.)
   fig_power:
-    cmd: python -m sweeps.run fig_power --preset ${preset} --workers ${workers} $(test ${seeds} -gt 0 && echo --seeds ${seeds})
+    cmd: python -m sweeps.run fig_power --preset ${preset} --workers ${workers} --seeds ${seeds}
     deps:
       - uavdc
       - sweeps
@@ -64,7 +63,7 @@ stages:
           persist: true
 
   fig_jain:
-    cmd: python -m sweeps.run fig_jain --preset ${preset} --workers ${workers} $(test ${seeds} -gt 0 && echo --seeds ${seeds})
+    cmd: python -m sweeps.run fig_jain --preset ${preset} --workers ${workers} --seeds ${seeds}
     deps:
       - uavdc
       - sweeps
@@ -78,7 +77,7 @@ stages:
           persist: true
 
   fig_trajectory:
-    cmd: python -m sweeps.run fig_trajectory --preset ${preset} --workers ${workers} $(test ${seeds} -gt 0 && echo --seeds ${seeds})
+    cmd: python -m sweeps.run fig_trajectory --preset ${preset} --workers ${workers} --seeds ${seeds}
     deps:
       - uavdc
       - sweeps

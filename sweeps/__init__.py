@@ -1,0 +1,10 @@
+"""sweeps: the paper's figures as job lists, run over worker processes, recorded in MLflow.
+
+``python -m sweeps.run FIGURE`` runs a figure; ``python -m sweeps.export FIGURE`` rebuilds its
+CSV tables from MLflow. See ``sweeps/README_SECTION.md``.
+"""
+
+from .figures import FIGURES, resolve_figures
+from .jobs import Job, expand_jobs, run_key
+
+__all__ = ["FIGURES", "Job", "expand_jobs", "resolve_figures", "run_key"]

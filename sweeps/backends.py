@@ -1,0 +1,219 @@
+"""Where jobs run: joblib's loky worker processes on this machine, or a Dask cluster through
+joblib's dask backend.
+
+:func:`run_jobs` yields ``(job, outcome)`` in completion order while the workers go on, so the
+parent logs each run as soon as it is done. A worker process that dies (segfault, OOM kill)
+breaks the pool: the jobs not yet returned run again in a fresh pool, and the job that breaks
+it is found and recorded as failed (see :func:`run_jobs`).
+
+Dask and local tracking stores (see :func:`check_tracking_for_cluster`): the parent logs every
+run, so workers never touch the store; still, a sweep whose workers are on other machines must
+record to a tracking server, and a ``sqlite:``/``file:`` URI is refused for it.
+"""
+
+from __future__ import annotations
+
+import ipaddress
+import socket
+from contextlib import contextmanager
+from typing import Any, Iterable, Iterator
+from urllib.parse import urlsplit
+
+from .tracking import is_server_uri
+from .worker import DEFAULT_RUNNER, execute
+
+__all__ = ["BACKENDS", "BackendError", "run_jobs", "dask_client", "scheduler_host",
+           "is_loopback", "check_tracking_for_cluster"]
+
+BACKENDS = ("loky", "dask")
+
+
+class BackendError(RuntimeError):
+    """The execution backend cannot be used (unreachable scheduler, ...)."""
+
+
+def scheduler_host(address: str) -> str:
+    """``tcp://10.0.0.5:8786`` -> ``10.0.0.5``; ``inproc://...`` -> ``localhost``."""
+    if address.startswith("inproc://"):
+        return "localhost"
+    parts = urlsplit(address if "://" in address else f"tcp://{address}")
+    return parts.hostname or ""
+
+
+def is_loopback(host: str) -> bool:
+    if host in ("localhost", "ip6-localhost"):
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def check_tracking_for_cluster(tracking_uri: str, scheduler: str | None,
+                               worker_addresses: Iterable[str] = ()) -> None:
+    """Refuse a local tracking store (``sqlite:``, ``file:``, a path) for a sweep that is not
+    confined to this machine: a scheduler address, or any worker address, that is not loopback.
+    (A scheduler bound to 127.0.0.1 can only have workers on this host.)"""
+    if is_server_uri(tracking_uri):
+        return
+    remote = [a for a in ([scheduler] if scheduler else []) + list(worker_addresses)
+              if not is_loopback(scheduler_host(a))]
+    if remote:
+        raise ValueError(
+            f"--tracking-uri={tracking_uri}: a local store cannot record a sweep on remote Dask "
+            f"workers ({', '.join(remote)}); start a tracking server (mlflow server --host 0.0.0.0 "
+            f"--port 5000 --backend-store-uri sqlite:///mlflow.db --artifacts-destination "
+            f"./mlartifacts) and pass --tracking-uri http://HOST:5000")
+
+
+def probe_scheduler(address: str, timeout: float) -> None:
+    """Fail within ``timeout`` seconds unless a Dask scheduler completes the handshake at
+    ``address`` (``distributed.Client``'s own timeout covers the TCP connect but not the
+    handshake, so a port that accepts and never answers would hang it)."""
+    import asyncio
+
+    from distributed.comm import connect
+
+    async def handshake() -> None:
+        comm = await connect(address, timeout=timeout)
+        await comm.close()
+
+    try:
+        asyncio.run(asyncio.wait_for(handshake(), timeout))
+    except (OSError, asyncio.TimeoutError, TimeoutError, ValueError) as exc:
+        raise BackendError(f"--scheduler={address}: Dask scheduler unreachable within {timeout:g} s "
+                           f"({type(exc).__name__}: {exc or 'no handshake'}). Start one with "
+                           f"`dask scheduler` and workers with `dask worker {address}`.") from None
+
+
+@contextmanager
+def dask_client(scheduler: str | None, workers: int, timeout: float) -> Iterator[Any]:
+    """A ``distributed.Client`` on ``scheduler``, or on a loopback ``LocalCluster`` of
+    ``workers`` single-threaded processes when no scheduler is given."""
+    from distributed import Client, LocalCluster
+
+    cluster = None
+    try:
+        if scheduler is None:
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                   host="127.0.0.1", dashboard_address=None)
+            address = cluster.scheduler_address
+        else:
+            probe_scheduler(scheduler, timeout)
+            address = scheduler
+        try:
+            client = Client(address, timeout=timeout)
+        except (OSError, TimeoutError) as exc:
+            raise BackendError(f"--scheduler={scheduler}: Dask scheduler unreachable within "
+                               f"{timeout:g} s ({exc}). Start one with `dask scheduler` and "
+                               f"workers with `dask worker {scheduler}`.") from None
+        try:
+            yield client
+        finally:
+            client.close()
+    finally:
+        if cluster is not None:
+            cluster.close()
+
+
+def worker_addresses(client: Any) -> list[str]:
+    try:
+        info = client.scheduler_info(n_workers=-1)  # newer distributed lists 5 by default
+    except TypeError:
+        info = client.scheduler_info()
+    return list(info.get("workers", {}))
+
+
+def _crashed(job: Any, exc: BaseException) -> dict[str, Any]:
+    import time
+
+    now = time.time()
+    return {"run_key": job.run_key, "ok": False, "result": None,
+            "error": f"worker pool failed on this job (did its process die?): {type(exc).__name__}: {exc}",
+            "traceback": None,
+            "start_time": now, "end_time": now, "compute_seconds": 0.0,
+            "host": socket.gethostname(), "pid": None, "versions": {}}
+
+
+THREAD_ENV = {name: "1" for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
+                                     "BLIS_NUM_THREADS", "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS")}
+"""set in every loky worker before it imports numpy or torch (each job also calls
+``threadpool_limits(1)`` itself, which covers Dask workers)"""
+
+
+def _loky_executor(workers: int) -> Any:
+    from joblib.externals.loky import get_reusable_executor
+
+    return get_reusable_executor(max_workers=workers, timeout=300, env=THREAD_ENV)
+
+
+def _loky_round(jobs: list, workers: int, runner: str) -> Iterator[dict]:
+    """All of ``jobs`` on joblib's loky process pool (``joblib.externals.loky``, the executor
+    joblib's loky backend drives). It is used directly rather than through ``joblib.Parallel``
+    because ``Parallel(n_jobs=1)`` runs in the calling process: here every job runs in a worker
+    process whatever ``--workers`` is, so a dying job never takes the sweep with it and the
+    parent never imports torch. Yields every outcome that came back, then raises the pool's
+    error if some did not."""
+    from concurrent.futures import as_completed
+
+    executor = _loky_executor(workers)
+    futures = [executor.submit(execute, job, runner) for job in jobs]
+    error: BaseException | None = None
+    drained = False
+    try:
+        for future in as_completed(futures):
+            if future.exception() is None:
+                yield future.result()
+            else:
+                error = error or future.exception()
+        drained = True
+    finally:
+        if not drained:  # interrupted or closed early: leave no job running behind the sweep
+            executor.shutdown(wait=False, kill_workers=True)  # (fails the queued futures too)
+    if error is not None:
+        raise error
+
+
+def _dask_round(jobs: list, runner: str) -> Iterator[dict]:
+    """All of ``jobs`` on the active ``distributed.Client`` through joblib's dask backend."""
+    from joblib import Parallel, delayed, parallel_config
+
+    with parallel_config(backend="dask"):
+        yield from Parallel(n_jobs=-1, return_as="generator_unordered", batch_size=1)(
+            delayed(execute)(job, runner) for job in jobs)
+
+
+def run_jobs(jobs: Iterable[Any], *, backend: str = "loky", workers: int = 2,
+             runner: str = DEFAULT_RUNNER) -> Iterator[tuple[Any, dict]]:
+    """Run ``jobs`` and yield ``(job, outcome)`` as each completes. ``backend="dask"`` needs an
+    active ``distributed.Client`` (see :func:`dask_client`); its parallelism is the cluster's.
+
+    A broken pool (a worker died) costs only the jobs it was running: what is left runs again
+    in a fresh pool; if a pool breaks before returning anything, the next jobs run one at a
+    time until the one that breaks it is found, recorded as failed, and the rest goes back to
+    running in parallel."""
+    if backend not in BACKENDS:
+        raise ValueError(f"--backend={backend!r}: valid: {', '.join(BACKENDS)}")
+    pending = {job.run_key: job for job in jobs}
+    isolate = False
+    while pending:
+        batch = [next(iter(pending.values()))] if isolate else list(pending.values())
+        progressed = False
+        outcomes = _loky_round(batch, workers, runner) if backend == "loky" else _dask_round(batch, runner)
+        crash: Exception | None = None
+        try:
+            for outcome in outcomes:
+                progressed = True
+                yield pending.pop(outcome["run_key"]), outcome
+        except Exception as exc:  # noqa: BLE001 - the pool broke, not a job (jobs never raise)
+            crash = exc
+        finally:
+            outcomes.close()
+        if crash is None:
+            continue
+        if len(batch) == 1:
+            if batch[0].run_key in pending:
+                yield pending.pop(batch[0].run_key), _crashed(batch[0], crash)
+            isolate = False
+        elif not progressed:
+            isolate = True

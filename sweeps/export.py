@@ -1,0 +1,172 @@
+"""Tidy CSV tables for the report, rebuilt from MLflow alone.
+
+``python -m sweeps.export FIGURE [FIGURE ...] [--preset P]`` reads the FINISHED runs of the
+experiment tagged ``figure.<FIGURE>`` and ``preset.<P>`` (the newest run per ``run_key`` when
+``--force`` made several) and writes, under ``results/`` at the project root by default:
+
+- ``<figure>.csv``: one row per run, columns :data:`RESULT_COLUMNS`;
+- ``fig_training_history.csv``: ``algorithm, seed, episode, reward, sdc`` (episode 1..E);
+- ``fig_trajectory_path.csv``: ``algorithm, seed, step, x, y, altitude, coverage_radius, area``
+  (step n = 1.. is the paper's q[n], q[1] the start) and ``fig_trajectory_gns.csv``:
+  ``seed, gn, x, y`` (gn k = 1..K).
+
+``sweeps.run`` calls :func:`export_figures` at the end of every sweep.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any, Sequence
+
+import pandas as pd
+
+from .figures import FIGURES, resolve_figures
+from .tracking import DEFAULT_EXPERIMENT, Tracker, TrackingError, default_tracking_uri, project_root
+
+__all__ = ["RESULT_COLUMNS", "HISTORY_COLUMNS", "PATH_COLUMNS", "GN_COLUMNS",
+           "default_results_dir", "finished_runs_for", "export_figure", "export_figures", "main"]
+
+RESULT_COLUMNS = ["figure", "algorithm", "seed", "M", "P_max", "K", "sdc", "energy_efficiency",
+                  "jain", "preset", "run_key", "run_id"]
+HISTORY_COLUMNS = ["algorithm", "seed", "episode", "reward", "sdc"]
+PATH_COLUMNS = ["algorithm", "seed", "step", "x", "y", "altitude", "coverage_radius", "area"]
+GN_COLUMNS = ["seed", "gn", "x", "y"]
+
+
+def default_results_dir() -> Path:
+    return project_root() / "results"
+
+
+def finished_runs_for(tracker: Tracker, figure: str, preset: str) -> list:
+    """FINISHED runs tagged with ``figure`` and ``preset``, newest per run_key, in a stable
+    order (algorithm, M, P_max, K, seed)."""
+    runs = tracker.search(f"attributes.status = 'FINISHED' and tags.`figure.{figure}` = 'true' "
+                          f"and tags.`preset.{preset}` = 'true'")
+    newest: dict[str, Any] = {}
+    for run in runs:
+        key = run.data.tags.get("run_key", run.info.run_id)
+        if key not in newest or (run.info.end_time or 0) > (newest[key].info.end_time or 0):
+            newest[key] = run
+    return sorted(newest.values(), key=lambda r: (
+        r.data.tags.get("algorithm", ""), _num(r, "scenario.num_antennas", int),
+        _num(r, "scenario.p_max", float), _num(r, "scenario.num_gns", int),
+        _num(r, "seed", int)))
+
+
+def _num(run: Any, param: str, kind: type) -> Any:
+    return kind(run.data.params[param])
+
+
+def _result_row(run: Any, figure: str, preset: str) -> dict[str, Any]:
+    m = run.data.metrics
+    return {"figure": figure, "algorithm": run.data.tags["algorithm"], "seed": _num(run, "seed", int),
+            "M": _num(run, "scenario.num_antennas", int), "P_max": _num(run, "scenario.p_max", float),
+            "K": _num(run, "scenario.num_gns", int), "sdc": m.get("sdc"),
+            "energy_efficiency": m.get("energy_efficiency"), "jain": m.get("jain"),
+            "preset": preset, "run_key": run.data.tags["run_key"], "run_id": run.info.run_id}
+
+
+def _history_rows(tracker: Tracker, run: Any) -> list[dict[str, Any]]:
+    series = {name: {m.step: m.value for m in tracker.client.get_metric_history(run.info.run_id, f"train/{name}")}
+              for name in ("reward", "sdc")}
+    algorithm, seed = run.data.tags["algorithm"], _num(run, "seed", int)
+    return [{"algorithm": algorithm, "seed": seed, "episode": episode,
+             "reward": series["reward"].get(episode), "sdc": series["sdc"].get(episode)}
+            for episode in sorted(set(series["reward"]) | set(series["sdc"]))]
+
+
+def _trajectory(tracker: Tracker, run: Any) -> dict[str, Any]:
+    os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")
+    with tempfile.TemporaryDirectory() as tmp:
+        path = tracker.client.download_artifacts(run.info.run_id, "trajectory.json", tmp)
+        return json.loads(Path(path).read_text())
+
+
+def _write(frame: pd.DataFrame, path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    frame.to_csv(tmp, index=False)
+    tmp.replace(path)  # a reader never sees half a table
+    return path
+
+
+def export_figure(tracker: Tracker, figure: str, preset: str, results_dir: Path) -> dict[Path, int]:
+    """Write ``figure``'s tables; returns ``{path: rows}`` (empty, writing nothing, when the
+    figure has no finished run with this preset)."""
+    if figure not in FIGURES:
+        raise ValueError(f"figure={figure!r}: unknown figure; valid: {', '.join(FIGURES)}")
+    runs = finished_runs_for(tracker, figure, preset)
+    out: dict[Path, int] = {}
+    if not runs:  # never replace another preset's tables with empty ones
+        return out
+    rows = pd.DataFrame([_result_row(r, figure, preset) for r in runs], columns=RESULT_COLUMNS)
+    out[_write(rows, results_dir / f"{figure}.csv")] = len(rows)
+    if figure == "fig_training":
+        history = pd.DataFrame([row for r in runs for row in _history_rows(tracker, r)],
+                               columns=HISTORY_COLUMNS)
+        out[_write(history, results_dir / "fig_training_history.csv")] = len(history)
+    if figure == "fig_trajectory":
+        path_rows, gn_rows = [], {}
+        for run in runs:
+            data, seed = _trajectory(tracker, run), _num(run, "seed", int)
+            path_rows += [{"algorithm": run.data.tags["algorithm"], "seed": seed, "step": step,
+                           "x": x, "y": y, "altitude": data["altitude"],
+                           "coverage_radius": data["coverage_radius"], "area": data["area"]}
+                          for step, (x, y) in enumerate(data["trajectory"], start=1)]
+            for gn, (x, y) in enumerate(data["gn_positions"], start=1):
+                gn_rows[(seed, gn)] = {"seed": seed, "gn": gn, "x": x, "y": y}  # one layout per seed
+        out[_write(pd.DataFrame(path_rows, columns=PATH_COLUMNS),
+                   results_dir / "fig_trajectory_path.csv")] = len(path_rows)
+        gns = pd.DataFrame([gn_rows[k] for k in sorted(gn_rows)], columns=GN_COLUMNS)
+        out[_write(gns, results_dir / "fig_trajectory_gns.csv")] = len(gns)
+    return out
+
+
+def export_figures(tracker: Tracker, figures: Sequence[str], preset: str,
+                   results_dir: Path | None = None) -> dict[Path, int]:
+    results_dir = Path(results_dir) if results_dir is not None else default_results_dir()
+    out: dict[Path, int] = {}
+    for figure in figures:
+        out.update(export_figure(tracker, figure, preset, results_dir))
+    return out
+
+
+def presets_with_runs(tracker: Tracker, figure: str) -> list[str]:
+    runs = tracker.search(f"attributes.status = 'FINISHED' and tags.`figure.{figure}` = 'true'")
+    return sorted({t[len("preset."):] for r in runs for t in r.data.tags if t.startswith("preset.")})
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m sweeps.export", description=__doc__.split("\n\n")[0],
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("figures", nargs="+", metavar="FIGURE", help=f"one of {', '.join(FIGURES)}, or all")
+    parser.add_argument("--preset", default="paper", help="preset tag to export (default: paper)")
+    parser.add_argument("--tracking-uri", default=None, help="default: sqlite:///<project root>/mlflow.db")
+    parser.add_argument("--experiment", default=DEFAULT_EXPERIMENT, help="default: %(default)s")
+    parser.add_argument("--results-dir", type=Path, default=None, help="default: <project root>/results")
+    parser.add_argument("--connect-timeout", type=float, default=5.0, help="seconds (default: %(default)s)")
+    args = parser.parse_args(argv)
+    try:
+        figures = resolve_figures(args.figures)
+        tracker = Tracker(args.tracking_uri or default_tracking_uri(), args.experiment,
+                          timeout=args.connect_timeout)
+        written = export_figures(tracker, figures, args.preset, args.results_dir)
+    except (ValueError, TrackingError) as exc:
+        parser.exit(2, f"{parser.prog}: error: {exc}\n")
+    for path, rows in written.items():
+        print(f"{path}: {rows} rows")
+    for figure in figures:
+        if (args.results_dir or default_results_dir()) / f"{figure}.csv" not in written:
+            others = [p for p in presets_with_runs(tracker, figure) if p != args.preset]
+            print(f"warning: no finished runs of {figure} with preset {args.preset!r}, nothing written"
+                  + (f"; presets with runs: {', '.join(others)}" if others else ""), file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,213 @@
+"""A sweep is an explicit list of jobs (DESIGN.md section 4, STYLE.md "Sweeps are an explicit
+list of jobs").
+
+A :class:`Job` is one training-and-evaluation run: algorithm, scenario, agent configuration and
+seed, plus the figures and preset it is recorded under. Its ``run_key`` hashes the canonical
+configuration only (not the figure, not the preset name), so a configuration that several
+figures share, such as the default point, is one job that knows all its figures.
+
+Everything here is pure: building a job list touches neither MLflow nor worker processes, and
+every bad input raises ``ValueError`` naming the field and the value before any job starts.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+from dataclasses import dataclass
+from functools import cached_property
+from typing import Any, Iterable, Mapping, Sequence
+
+from uavdc.config import AgentConfig, Scenario, get_preset
+
+from .figures import FIGURES, GRID_COLUMNS, resolve_figures
+
+__all__ = ["SCHEMA_VERSION", "Job", "run_key", "canonical_config", "expand_jobs",
+           "valid_algorithms", "parse_value", "parse_overrides", "parse_grid"]
+
+SCHEMA_VERSION = 1
+"""bumped when the meaning of a configuration changes, so old runs stop matching new jobs"""
+
+
+def canonical_config(algorithm: str, scenario: Scenario, agent: AgentConfig, seed: int) -> dict:
+    """What a run's result depends on, as plain JSON data."""
+    return {"schema": SCHEMA_VERSION, "algorithm": algorithm, "seed": seed,
+            "scenario": scenario.to_dict(), "agent": agent.to_dict()}
+
+
+def run_key(algorithm: str, scenario: Scenario, agent: AgentConfig, seed: int) -> str:
+    """sha256 (hex) of the canonical JSON of the configuration."""
+    text = json.dumps(canonical_config(algorithm, scenario, agent, seed), sort_keys=True,
+                      separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+@dataclass(frozen=True)
+class Job:
+    algorithm: str
+    scenario: Scenario
+    agent: AgentConfig
+    seed: int
+    preset: str
+    """preset label recorded as a tag (the preset name, ``name-<hash>`` with overrides)"""
+    figures: tuple[str, ...]
+    """every figure this run belongs to"""
+
+    @cached_property
+    def run_key(self) -> str:
+        return run_key(self.algorithm, self.scenario, self.agent, self.seed)
+
+    @property
+    def grid_point(self) -> dict[str, Any]:
+        """``{"M": ..., "P_max": ..., "K": ...}``: the values the figures' x-axes read."""
+        return {column: getattr(self.scenario, name) for name, column in GRID_COLUMNS.items()}
+
+    @property
+    def name(self) -> str:
+        g = self.grid_point
+        return f"{self.algorithm}-s{self.seed}-M{g['M']}-P{g['P_max']:g}-K{g['K']}"
+
+    def to_json(self) -> dict[str, Any]:
+        return {"run_key": self.run_key, "algorithm": self.algorithm, "seed": self.seed,
+                "figures": list(self.figures), "preset": self.preset, **self.grid_point,
+                "scenario": self.scenario.to_dict(), "agent": self.agent.to_dict()}
+
+
+# -- parsing CLI values -----------------------------------------------------------------------
+
+_FIELD_TYPES = {cls: {f.name: str(f.type) for f in dataclasses.fields(cls)}
+                for cls in (Scenario, AgentConfig)}
+
+
+def parse_value(text: str) -> Any:
+    """A CLI literal: JSON (``30``, ``0.1``, ``true``, ``[64, 64]``, ``"x"``), else the string."""
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError:
+        return text
+
+
+def _coerce(cls: type, name: str, value: Any) -> Any:
+    """Make ``value`` fit the declared type where that loses nothing (``1`` for a float field is
+    ``1.0``, a list for a tuple field is a tuple) so equal configurations hash equally; anything
+    else is left for the dataclass's own validation to reject with its message."""
+    kind = _FIELD_TYPES[cls][name]
+    if kind == "float" and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    if kind.startswith("tuple") and isinstance(value, list):
+        return tuple(value)
+    return value
+
+
+def parse_overrides(items: Iterable[str]) -> dict[str, Any]:
+    """``["num_slots=20", "agent.episodes=5"]`` -> ``{"scenario.num_slots": 20,
+    "agent.episodes": 5}``. A bare field name is looked up in Scenario, then AgentConfig."""
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, raw = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise ValueError(f"--set {item!r}: expected FIELD=VALUE, e.g. --set num_slots=20")
+        section, dot, name = key.rpartition(".")
+        if not dot:
+            section = ("scenario" if name in _FIELD_TYPES[Scenario]
+                       else "agent" if name in _FIELD_TYPES[AgentConfig] else "")
+        cls = {"scenario": Scenario, "agent": AgentConfig}.get(section)
+        if cls is None or name not in _FIELD_TYPES[cls]:
+            raise ValueError(f"--set {key}={raw}: unknown field {key!r}; valid: scenario fields "
+                             f"{sorted(_FIELD_TYPES[Scenario])}, agent fields "
+                             f"{sorted(_FIELD_TYPES[AgentConfig])}")
+        out[f"{section}.{name}"] = _coerce(cls, name, parse_value(raw.strip()))
+    return out
+
+
+def parse_grid(text: str) -> list[Any]:
+    """``"10,20,60"`` -> ``[10, 20, 60]``."""
+    values = [parse_value(tok.strip()) for tok in text.split(",") if tok.strip()]
+    if not values:
+        raise ValueError(f"--grid={text!r}: give at least one value, e.g. --grid 10,20,30")
+    return values
+
+
+# -- expansion -------------------------------------------------------------------------------
+
+def valid_algorithms() -> list[str]:
+    """Names in the algorithm registry ``uavdc.algorithms.ALGORITHMS``."""
+    from uavdc.algorithms import ALGORITHMS
+    return sorted(ALGORITHMS)
+
+
+def preset_label(preset: str, overrides: Mapping[str, Any]) -> str:
+    """The preset name, or ``name-<8 hex>`` when ``--set`` changed its configuration, so runs of
+    a modified preset are never exported as if they were the named one."""
+    if not overrides:
+        return preset
+    digest = hashlib.sha256(json.dumps(dict(overrides), sort_keys=True).encode()).hexdigest()
+    return f"{preset}-{digest[:8]}"
+
+
+def _build(make, what: str) -> Any:
+    try:
+        return make()
+    except ValueError as exc:
+        raise ValueError(f"{what}: {exc}") from None
+
+
+def expand_jobs(figures: Sequence[str], preset: str = "paper", *, seeds: int | None = None,
+                algorithms: Sequence[str] | None = None, grid: Sequence[Any] | None = None,
+                overrides: Mapping[str, Any] | None = None) -> list[Job]:
+    """The job list of ``figures`` under ``preset``: grid x algorithms x seeds ``0..seeds-1``.
+
+    ``algorithms`` replaces every figure's own list (fig_trajectory included); ``grid`` replaces
+    the x values of the (single) grid figure asked for; ``overrides`` (``"scenario.f"`` /
+    ``"agent.f"`` -> value) change the preset's base configuration. Jobs with the same run key
+    are merged, their figures united. Order: figure, grid value, algorithm, seed.
+    """
+    names = resolve_figures(figures)
+    base = get_preset(preset)
+    if seeds is None:
+        seeds = base.seeds
+    if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 1:
+        raise ValueError(f"--seeds={seeds!r}: must be an integer >= 1")
+    if algorithms is not None:
+        algorithms = list(dict.fromkeys(algorithms))
+        if not algorithms:
+            raise ValueError("--algorithms: give at least one algorithm; valid: "
+                             + ", ".join(valid_algorithms()))
+        valid = valid_algorithms()
+        for name in algorithms:
+            if name not in valid:
+                raise ValueError(f"algorithm={name!r}: unknown algorithm; valid: {', '.join(valid)}")
+
+    overrides = dict(overrides or {})
+    scenario_changes = {k.split(".", 1)[1]: v for k, v in overrides.items() if k.startswith("scenario.")}
+    agent_changes = {k.split(".", 1)[1]: v for k, v in overrides.items() if k.startswith("agent.")}
+    scenario = _build(lambda: base.scenario.replace(**scenario_changes), "--set")
+    agent = _build(lambda: base.agent.replace(**agent_changes), "--set")
+    label = preset_label(base.name, overrides)
+
+    grid_fields = {FIGURES[n].field for n in names if FIGURES[n].field is not None}
+    if grid is not None and len(grid_fields) != 1:
+        raise ValueError(f"--grid: needs exactly one grid figure (fig_antenna, fig_power/fig_energy "
+                         f"or fig_jain); got {', '.join(names)}")
+
+    jobs: dict[str, Job] = {}
+    for fig_name in names:
+        fig = FIGURES[fig_name]
+        if fig.field is None:
+            points = [scenario]
+        else:
+            values = fig.values(base.name) if grid is None else grid
+            points = [_build(lambda v=v: scenario.replace(**{fig.field: _coerce(Scenario, fig.field, v)}),
+                             f"{fig_name} grid {GRID_COLUMNS[fig.field]}={v!r}") for v in values]
+        for point in points:
+            for algorithm in (algorithms or fig.algorithms):
+                for seed in range(seeds):
+                    job = Job(algorithm, point, agent, seed, label, (fig_name,))
+                    seen = jobs.get(job.run_key)
+                    if seen is not None:
+                        merged = set(seen.figures) | {fig_name}
+                        job = dataclasses.replace(seen, figures=tuple(f for f in FIGURES if f in merged))
+                    jobs[job.run_key] = job
+    return list(jobs.values())

@@ -1,0 +1,307 @@
+"""``python -m sweeps.run FIGURE``: a figure's grid x algorithms x seeds as a job list, run over
+worker processes, every run recorded in MLflow, resumable, exported as CSV at the end.
+
+Order of work, so bad input or an unusable store fails before any job starts:
+
+1. expand the job list (:func:`sweeps.jobs.expand_jobs`: figures, preset, seeds, algorithms,
+   grid and ``--set`` values are all validated here); ``--dry-run`` prints it and stops;
+2. open the tracking store and the experiment in this process (:class:`sweeps.tracking.Tracker`;
+   a server is probed first), connect the Dask scheduler if asked;
+3. skip jobs with a FINISHED run of the same ``run_key`` (unless ``--force``);
+4. fan out (:func:`sweeps.backends.run_jobs`) and log each outcome as it returns;
+5. export the figures' CSVs, print a table, exit 1 if any job failed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import sys
+import time
+from contextlib import ExitStack
+from dataclasses import dataclass, field
+from importlib.util import find_spec
+from pathlib import Path
+from statistics import mean
+from typing import Any, Sequence, TextIO
+
+from uavdc.config import PRESETS
+
+from .backends import (BACKENDS, BackendError, check_tracking_for_cluster, dask_client, run_jobs,
+                       worker_addresses)
+from .export import export_figures
+from .figures import FIGURES, resolve_figures
+from .jobs import Job, expand_jobs, parse_grid, parse_overrides
+from .tracking import DEFAULT_EXPERIMENT, Tracker, TrackingError, default_tracking_uri, sweep_context
+from .worker import DEFAULT_RUNNER
+
+__all__ = ["SweepReport", "sweep", "check_options", "main", "build_parser"]
+
+
+@dataclass
+class SweepReport:
+    """What one invocation did. Times in seconds (wall clock, this process)."""
+
+    jobs: list[Job]
+    skipped: dict[str, Any] = field(default_factory=dict)
+    """run_key -> the FINISHED run found before fan-out"""
+    finished: dict[str, dict] = field(default_factory=dict)
+    """run_key -> {"run_id", "metrics", "compute_seconds"} for runs this sweep finished"""
+    failed: dict[str, dict] = field(default_factory=dict)
+    """run_key -> {"run_id", "error"}"""
+    setup_seconds: float = 0.0
+    """start of :func:`sweep` to the fan-out (store, experiment, resume query)"""
+    run_seconds: float = 0.0
+    """fan-out to the last run logged"""
+    first_result_seconds: float | None = None
+    """fan-out to the first outcome back (pool start, imports, first job)"""
+    log_seconds: float = 0.0
+    """time this process spent logging outcomes to MLflow, all runs together"""
+    export_seconds: float = 0.0
+    exported: dict[Path, int] = field(default_factory=dict)
+    interrupted: bool = False
+
+    @property
+    def ok(self) -> bool:
+        return not self.failed and not self.interrupted
+
+
+def _table(report: SweepReport) -> str:
+    rows = [("algorithm", "jobs", "skipped", "finished", "failed", "mean sdc", "mean compute [s]")]
+    for algorithm in dict.fromkeys(j.algorithm for j in report.jobs):
+        keys = [j.run_key for j in report.jobs if j.algorithm == algorithm]
+        done = [report.finished[k] for k in keys if k in report.finished]
+        sdc = [d["metrics"].get("sdc") for d in done]
+        sdc += [report.skipped[k].data.metrics.get("sdc") for k in keys if k in report.skipped]
+        sdc = [v for v in sdc if v is not None]
+        rows.append((algorithm, str(len(keys)), str(sum(k in report.skipped for k in keys)),
+                     str(len(done)), str(sum(k in report.failed for k in keys)),
+                     f"{mean(sdc):.4g}" if sdc else "-",
+                     f"{mean(d['compute_seconds'] for d in done):.2f}" if done else "-"))
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    lines = ["  ".join(c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in enumerate(zip(r, widths)))
+             for r in rows]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    return "\n".join(lines)
+
+
+def check_options(*, workers: int, backend: str, scheduler: str | None, connect_timeout: float,
+                  runner: str) -> None:
+    """The execution options, checked before anything is opened (``ValueError`` naming them)."""
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"--workers={workers!r}: must be an integer >= 1")
+    if backend not in BACKENDS:
+        raise ValueError(f"--backend={backend!r}: valid: {', '.join(BACKENDS)}")
+    if scheduler is not None and backend != "dask":
+        raise ValueError(f"--scheduler={scheduler}: needs --backend dask")
+    if not connect_timeout > 0:
+        raise ValueError(f"--connect-timeout={connect_timeout!r}: must be > 0")
+    _check_runner(runner)
+
+
+def _check_runner(spec: str) -> None:
+    """Fail in the parent, not in every worker, for a runner that cannot be found (the module is
+    located, not imported: the parent never needs torch)."""
+    module, sep, attr = spec.partition(":")
+    if not sep or not module or not attr:
+        raise ValueError(f"--runner={spec!r}: expected MODULE:FUNCTION, e.g. {DEFAULT_RUNNER}")
+    try:
+        found = find_spec(module)
+    except (ImportError, ValueError):
+        found = None
+    if found is None:
+        raise ValueError(f"--runner={spec!r}: module {module!r} not found")
+
+
+def sweep(figures: Sequence[str], *, preset: str = "paper", seeds: int | None = None,
+          algorithms: Sequence[str] | None = None, grid: Sequence[Any] | None = None,
+          overrides: dict[str, Any] | None = None, workers: int = 2, backend: str = "loky",
+          scheduler: str | None = None, tracking_uri: str | None = None,
+          experiment: str = DEFAULT_EXPERIMENT, results_dir: Path | None = None,
+          force: bool = False, connect_timeout: float = 5.0, runner: str = DEFAULT_RUNNER,
+          progress: bool = True, out: TextIO | None = None) -> SweepReport:
+    """Run a sweep (see the module docstring). Raises ``ValueError`` for bad input and
+    :class:`TrackingError` / :class:`BackendError` for an unusable store or scheduler, all
+    before any job starts; a failing job does not raise, it is in ``report.failed``."""
+    from tqdm import tqdm
+
+    t0 = time.perf_counter()
+    out = out or sys.stdout
+    check_options(workers=workers, backend=backend, scheduler=scheduler,
+                  connect_timeout=connect_timeout, runner=runner)
+    jobs = expand_jobs(figures, preset, seeds=seeds, algorithms=algorithms, grid=grid,
+                       overrides=overrides)
+    names = resolve_figures(figures)
+    uri = tracking_uri or default_tracking_uri()
+    if backend == "dask":
+        check_tracking_for_cluster(uri, scheduler)
+    report = SweepReport(jobs)
+
+    with ExitStack() as stack:
+        tracker = Tracker(uri, experiment, timeout=connect_timeout)
+        if backend == "dask":
+            client = stack.enter_context(dask_client(scheduler, workers, connect_timeout))
+            check_tracking_for_cluster(uri, scheduler, worker_addresses(client))
+        finished = {} if force else tracker.finished_runs()
+        pending = []
+        for job in jobs:
+            runs = finished.get(job.run_key)
+            if runs:
+                run = max(runs, key=lambda r: r.info.end_time or 0)
+                tracker.add_membership(run, job)
+                report.skipped[job.run_key] = run
+            else:
+                pending.append(job)
+        reaped = tracker.reap_orphans(j.run_key for j in pending)
+        context = sweep_context(backend)
+        where = scheduler or ("a local Dask cluster" if backend == "dask" else f"{workers} loky workers")
+        print(f"sweep {','.join(names)} preset={jobs[0].preset}: {len(jobs)} jobs, "
+              f"{len(report.skipped)} already finished, {len(pending)} to run on {where}; "
+              f"tracking {uri} experiment {experiment!r}"
+              + (f"; {reaped} orphaned RUNNING run(s) marked KILLED" if reaped else ""), file=out)
+        report.setup_seconds = time.perf_counter() - t0
+
+        t1 = time.perf_counter()
+        bar = tqdm(total=len(pending), unit="run", desc="sweep", file=sys.stderr,
+                   dynamic_ncols=True, disable=not progress or not pending)
+        bar.set_postfix(done=0, failed=0)
+        outcomes = run_jobs(pending, backend=backend, workers=workers, runner=runner)
+        try:
+            for job, outcome in outcomes:
+                t_log = time.perf_counter()
+                if report.first_result_seconds is None:
+                    report.first_result_seconds = t_log - t1
+                try:
+                    run_id, status, error = tracker.log_outcome(job, outcome, context)
+                except Exception as exc:  # noqa: BLE001 - the store refused the run itself
+                    run_id, status, error = None, "FAILED", f"tracking store: {type(exc).__name__}: {exc}"
+                report.log_seconds += time.perf_counter() - t_log
+                if status == "FINISHED":
+                    ev = outcome["result"]["eval"]
+                    report.finished[job.run_key] = {
+                        "run_id": run_id, "compute_seconds": outcome["compute_seconds"],
+                        "metrics": {k: ev.get(k) for k in ("sdc", "energy_efficiency", "jain")}}
+                else:
+                    report.failed[job.run_key] = {"run_id": run_id, "error": error}
+                bar.update(1)
+                bar.set_postfix(done=len(report.finished), failed=len(report.failed))
+        except KeyboardInterrupt:
+            report.interrupted = True
+        finally:
+            outcomes.close()  # interrupted: stop the workers (finished runs are all logged)
+            bar.close()
+            report.run_seconds = time.perf_counter() - t1
+            # export what has finished, after failures and interruptions too
+            t_export = time.perf_counter()
+            try:
+                report.exported = export_figures(tracker, names, jobs[0].preset, results_dir)
+            except Exception as exc:  # noqa: BLE001 - never hide the sweep's own outcome
+                print(f"warning: export failed: {type(exc).__name__}: {exc}", file=out)
+            report.export_seconds = time.perf_counter() - t_export
+
+    print(_table(report), file=out)
+    for key, info in report.failed.items():
+        job = next(j for j in jobs if j.run_key == key)
+        print(f"FAILED {job.name} run_key={key[:12]} run_id={info['run_id']}: "
+              f"{(info['error'] or '').splitlines()[-1] if info['error'] else ''}", file=out)
+    print(f"{len(report.finished)} finished, {len(report.failed)} failed, {len(report.skipped)} "
+          f"skipped in {report.setup_seconds + report.run_seconds:.1f} s"
+          + ("; interrupted" if report.interrupted else ""), file=out)
+    for path, rows in report.exported.items():
+        print(f"  {path} ({rows} rows)", file=out)
+    return report
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m sweeps.run", description=__doc__.split("\n\n")[0],
+        epilog="Examples:\n  python -m sweeps.run fig_antenna --preset quick\n"
+               "  python -m sweeps.run all --preset smoke --dry-run\n"
+               "  python -m sweeps.run fig_power --backend dask --scheduler tcp://10.0.0.5:8786 "
+               "--tracking-uri http://10.0.0.5:5000",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("figures", nargs="+", metavar="FIGURE",
+                        help=f"one or more of {', '.join(FIGURES)}, or all")
+    parser.add_argument("--preset", default="paper", help=f"one of {', '.join(PRESETS)} (default: paper)")
+    parser.add_argument("--seeds", type=int, default=None,
+                        help="seeds 0..N-1 (default, or 0: the preset's; paper 10)")
+    parser.add_argument("--algorithms", default=None,
+                        help="comma list replacing every figure's algorithms (default: rla,alo,"
+                             "ddqn_alo,fbs; rla for fig_trajectory)")
+    parser.add_argument("--grid", default=None, help="comma list replacing the x values of the one "
+                        "grid figure asked for, e.g. --grid 10,20,60 for fig_antenna")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="FIELD=VALUE",
+                        help="change a Scenario or AgentConfig field of the preset (repeatable), "
+                             "e.g. --set num_slots=20 --set agent.episodes=50; runs are tagged "
+                             "preset <name>-<hash>")
+    parser.add_argument("--workers", type=int, default=2, help="loky processes, or LocalCluster "
+                        "workers for --backend dask without --scheduler (default: 2)")
+    parser.add_argument("--backend", choices=BACKENDS, default="loky", help="default: loky")
+    parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                        help="Dask scheduler, tcp://HOST:PORT (with --backend dask; default: a "
+                             "loopback LocalCluster)")
+    parser.add_argument("--tracking-uri", default=None,
+                        help="MLflow tracking URI (default: sqlite:///<project root>/mlflow.db)")
+    parser.add_argument("--experiment", default=DEFAULT_EXPERIMENT, help="default: %(default)s")
+    parser.add_argument("--results-dir", type=Path, default=None, help="default: <project root>/results")
+    parser.add_argument("--force", action="store_true", help="rerun jobs that already have a FINISHED run")
+    parser.add_argument("--dry-run", action="store_true", help="print the job list (JSON lines), run nothing")
+    parser.add_argument("--connect-timeout", type=float, default=5.0,
+                        help="seconds to reach the tracking server or scheduler (default: %(default)s)")
+    parser.add_argument("--runner", default=DEFAULT_RUNNER, metavar="MODULE:FUNCTION",
+                        help="function that runs one job (default: %(default)s)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return parser
+
+
+def _terminate(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if __name__ == "__main__":  # the CLI: SIGTERM (a batch scheduler's stop) ends like Ctrl-C,
+        signal.signal(signal.SIGTERM, _terminate)  # exporting what finished
+
+    def fail(message: str) -> int:
+        print(f"{parser.prog}: error: {message}", file=sys.stderr)
+        return 2
+
+    try:
+        algorithms = ([a.strip() for a in args.algorithms.split(",") if a.strip()]
+                      if args.algorithms is not None else None)
+        grid = parse_grid(args.grid) if args.grid is not None else None
+        overrides = parse_overrides(args.overrides)
+        if args.dry_run:
+            check_options(workers=args.workers, backend=args.backend, scheduler=args.scheduler,
+                          connect_timeout=args.connect_timeout, runner=args.runner)
+            jobs = expand_jobs(args.figures, args.preset, seeds=args.seeds or None, algorithms=algorithms,
+                               grid=grid, overrides=overrides)
+            try:
+                for job in jobs:
+                    print(json.dumps(job.to_json()))
+                sys.stdout.flush()
+            except BrokenPipeError:  # `| head`: stop quietly
+                os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+                return 0
+            shared = sum(len(j.figures) > 1 for j in jobs)
+            print(f"{len(jobs)} jobs ({shared} shared by several figures)", file=sys.stderr)
+            return 0
+        report = sweep(args.figures, preset=args.preset, seeds=args.seeds or None, algorithms=algorithms,
+                       grid=grid, overrides=overrides, workers=args.workers, backend=args.backend,
+                       scheduler=args.scheduler, tracking_uri=args.tracking_uri,
+                       experiment=args.experiment, results_dir=args.results_dir, force=args.force,
+                       connect_timeout=args.connect_timeout, runner=args.runner,
+                       progress=not args.no_progress)
+    except (ValueError, TrackingError, BackendError) as exc:
+        return fail(str(exc))
+    if report.interrupted:
+        return 130
+    return 0 if report.ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

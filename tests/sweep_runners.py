@@ -1,0 +1,74 @@
+"""Stand-ins for ``uavdc.training.run`` with the same signature and result contract, for the
+harness's own tests (``--runner sweep_runners:NAME``; ``tests/conftest.py`` puts this folder on
+PYTHONPATH so sweep subprocesses and their workers can import it). They live under tests/ on
+purpose: numbers they return are not results and must never reach a real tracking store.
+
+``fake_run`` computes nothing (microseconds) and returns deterministic numbers from the job's
+configuration; the others add a delay, a failure or a dying worker on top of it or of the real
+runner.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import time
+from typing import Any
+
+import numpy as np
+
+__all__ = ["fake_run", "sleepy_run", "fail_odd_seeds", "die_on_seed_one", "slow_real_run"]
+
+HEURISTICS = ("random", "greedy")
+
+
+def fake_run(algorithm: str, scenario: Any, agent: Any, seed: int) -> dict[str, Any]:
+    """A result dict shaped like ``uavdc.training.run``'s, seeded by the whole configuration."""
+    key = json.dumps([algorithm, scenario.to_dict(), agent.to_dict(), seed], sort_keys=True)
+    rng = np.random.default_rng(int(hashlib.sha256(key.encode()).hexdigest()[:16], 16))
+    episodes = 0 if algorithm in HEURISTICS else agent.episodes
+    k, n = scenario.num_gns, scenario.num_slots
+    per_gn = rng.uniform(1e6, 1e8, size=k)
+    sdc = float(per_gn.sum())
+    series = lambda: rng.normal(size=episodes).tolist()  # noqa: E731
+    return {
+        "algorithm": algorithm, "seed": seed, "scenario": scenario.to_dict(), "agent": agent.to_dict(),
+        "history": {name: series() for name in ("reward", "sdc", "energy_efficiency", "jain", "loss",
+                                                "exploration")},
+        "eval": {"sdc": sdc, "energy_efficiency": sdc / (scenario.p_max * scenario.mission_time * k),
+                 "jain": float(per_gn.sum() ** 2 / (k * (per_gn ** 2).sum())),
+                 "sdc_per_episode": (rng.uniform(0.9, 1.1, size=agent.eval_episodes) * sdc).tolist(),
+                 "per_gn": per_gn.tolist(),
+                 "trajectory": rng.uniform(0, scenario.area, size=(n + 1, 2)).tolist(),
+                 "gn_positions": rng.uniform(0, scenario.area, size=(k, 2)).tolist()},
+        "timing": {"train_seconds": 0.0, "eval_seconds": 0.0, "env_steps": episodes * n},
+    }
+
+
+def sleepy_run(algorithm: str, scenario: Any, agent: Any, seed: int) -> dict[str, Any]:
+    """``fake_run`` after 0.3 s, so a sweep lasts long enough to be killed mid-way."""
+    time.sleep(0.3)
+    return fake_run(algorithm, scenario, agent, seed)
+
+
+def fail_odd_seeds(algorithm: str, scenario: Any, agent: Any, seed: int) -> dict[str, Any]:
+    """Raises for odd seeds, ``fake_run`` otherwise."""
+    if seed % 2:
+        raise RuntimeError(f"injected failure for seed {seed}")
+    return fake_run(algorithm, scenario, agent, seed)
+
+
+def die_on_seed_one(algorithm: str, scenario: Any, agent: Any, seed: int) -> dict[str, Any]:
+    """The worker process exits abruptly for seed 1 (as on a segfault or an OOM kill)."""
+    if seed == 1:
+        os._exit(3)
+    return fake_run(algorithm, scenario, agent, seed)
+
+
+def slow_real_run(algorithm: str, scenario: Any, agent: Any, seed: int) -> dict[str, Any]:
+    """The real ``uavdc.training.run`` after 0.3 s."""
+    from uavdc.training import run
+
+    time.sleep(0.3)
+    return run(algorithm, scenario, agent, seed)
