@@ -6,8 +6,9 @@ and report the rate gap.
     python -m benchmarks.sca_timing --sdr      # also the paper-literal expansion point
 
 Channels: 1e-6 * CN(0, I), sigma^2 = 1.6e-12 W, powers set for single-user SNRs given by
-``--snr`` (dB). Times are wall-clock medians; the first ``sca`` call of a shape includes cvxpy's
-one-off compilation and is reported separately.
+``--snr`` (dB) (:func:`benchmarks.bench_beamforming.draw_inputs`, the inputs of the suite's
+``sca_vs_mmse_time_ratio``). Times are wall-clock medians; the first ``sca`` call of a shape
+includes cvxpy's one-off compilation and is reported separately.
 """
 
 from __future__ import annotations
@@ -19,16 +20,12 @@ import numpy as np
 
 from uavdc.beamforming import mmse, sca, sinr
 
-NOISE = 1.6e-12
-
-
-def _median_time(fn, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times))
+try:
+    from ._common import median_seconds as _median_time
+    from .bench_beamforming import NOISE, draw_inputs
+except ImportError:                                   # run as a script: python benchmarks/sca_timing.py
+    from benchmarks._common import median_seconds as _median_time
+    from benchmarks.bench_beamforming import NOISE, draw_inputs
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -43,8 +40,7 @@ def main(argv: list[str] | None = None) -> None:
 
     rng = np.random.default_rng(args.seed)
     M, K = args.antennas, len(args.snr)
-    H = 1e-6 * (rng.standard_normal((M, K)) + 1j * rng.standard_normal((M, K))) / np.sqrt(2)
-    P = 10 ** (np.asarray(args.snr) / 10) * NOISE / np.linalg.norm(H, axis=0) ** 2
+    H, P = draw_inputs(M, rng, tuple(args.snr))
 
     rate = lambda W: np.log2(1 + sinr(H, P, W, NOISE))  # noqa: E731
     r_opt = rate(mmse(H, P, NOISE))

@@ -5,6 +5,7 @@ import pytest
 import torch
 
 from uavdc.agents import DDQNAgent, FDQNAgent
+from uavdc.agents.optim import FusedAdam
 from uavdc.config import AgentConfig
 
 OBS_DIM = 6
@@ -246,3 +247,72 @@ def test_bad_arguments():
         DDQNAgent(OBS_DIM, [], CONFIG, 10, 0)
     with pytest.raises(ValueError, match="learning_starts"):
         DDQNAgent(OBS_DIM, SIZES, CONFIG, 10, 0, learning_starts=-1)
+
+
+# -- the fast update is the textbook one ---------------------------------------------------
+@pytest.mark.parametrize("cls", AGENTS)
+@pytest.mark.parametrize("grad_clip", [10.0, 1e-3])              # 1e-3: the clipping path
+def test_update_matches_an_autograd_reference(cls, grad_clip):
+    """One update equals the same step written with autograd, clip_grad_norm_ and
+    torch.optim.Adam(fused=True), on the same batch and noise."""
+    config = CONFIG.replace(grad_clip=grad_clip)
+    agent, ref = make(cls, seed=2, config=config), make(cls, seed=2, config=config)
+    for obs, next_obs, reward, done in transitions(CONFIG.batch_size + 3):
+        for a in (agent, ref):
+            a.store(obs, np.zeros(len(SIZES), dtype=np.int64), reward, next_obs, done)
+    loss = agent.update()
+
+    batch = ref.buffer.sample(CONFIG.batch_size, ref.beta)          # the same draw
+    ref.online.train()
+    ref.online.reset_noise()
+    ref.target.reset_noise()
+    obs, next_obs = torch.from_numpy(batch.obs), torch.from_numpy(batch.next_obs)
+    q_sa, q_next = ref.online.forward_pair(obs, torch.from_numpy(batch.actions), next_obs)
+    with torch.no_grad():
+        q_target = ref.target(next_obs).gather(2, q_next.argmax(2, keepdim=True)).squeeze(2)
+        y = torch.from_numpy(batch.rewards) + config.gamma * (1 - torch.from_numpy(batch.dones)) * q_target.mean(1)
+    elementwise = torch.nn.functional.smooth_l1_loss(q_sa, y[:, None].expand_as(q_sa), reduction="none")
+    loss_ref = (elementwise.mean(1) * torch.from_numpy(batch.weights)).mean()
+    params = list(ref.online.parameters())
+    optimizer = torch.optim.Adam(params, lr=config.lr, fused=True)
+    loss_ref.backward()
+    torch.nn.utils.clip_grad_norm_(params, grad_clip)
+    optimizer.step()
+
+    assert np.isclose(loss, loss_ref.item(), rtol=1e-6)
+    for p, r in zip(agent.online.parameters(), params):
+        torch.testing.assert_close(p, r, rtol=1e-5, atol=1e-7)
+    if cls is FDQNAgent:
+        td = (q_sa.detach() - y[:, None]).abs().mean(1).numpy()
+        leaves = agent.buffer.tree[batch.indices]
+        last = {i: k for k, i in enumerate(batch.indices)}           # duplicates: the last wins
+        expected = [(td[k] + config.per_eps) ** config.per_alpha for k in last.values()]
+        np.testing.assert_allclose(agent.buffer.tree[np.array(list(last))], expected, rtol=1e-5)
+        assert leaves.shape == batch.indices.shape
+
+
+# -- FusedAdam -----------------------------------------------------------------------------
+def test_fused_adam_is_torch_adam_bit_for_bit():
+    g = torch.Generator().manual_seed(0)
+    shapes = [(5, 3), (5,), (2, 5)]
+    ours = [torch.nn.Parameter(torch.randn(*s, generator=g)) for s in shapes]
+    theirs = [torch.nn.Parameter(p.detach().clone()) for p in ours]
+    scaled = [torch.nn.Parameter(p.detach().clone()) for p in ours]
+    a, b, c = FusedAdam(ours, lr=5e-3), torch.optim.Adam(theirs, lr=5e-3, fused=True), FusedAdam(scaled, lr=5e-3)
+    for _ in range(5):
+        grads = [torch.randn(*s, generator=g) for s in shapes]
+        a.step([x.clone() for x in grads])
+        for p, x in zip(theirs, grads):
+            p.grad = x.clone()
+        b.step()
+        c.step([4 * x for x in grads], grad_scale=4.0)                # divided in the kernel
+    for p, q, r in zip(ours, theirs, scaled):
+        assert torch.equal(p, q) and torch.equal(p, r)
+    # the state dicts are interchangeable
+    d = torch.optim.Adam([torch.nn.Parameter(p.detach().clone()) for p in ours], lr=1.0, fused=True)
+    d.load_state_dict(a.state_dict())
+    e = FusedAdam([torch.nn.Parameter(p.detach().clone()) for p in ours], lr=1.0)
+    e.load_state_dict(b.state_dict())
+    assert d.param_groups[0]["lr"] == e.lr == 5e-3 and float(e._step) == 5.0
+    for i in range(len(shapes)):
+        torch.testing.assert_close(d.state[d.param_groups[0]["params"][i]]["exp_avg_sq"], e.exp_avg_sqs[i])

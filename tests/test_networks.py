@@ -2,6 +2,8 @@
 
 import math
 
+import numpy as np
+
 import pytest
 import torch
 import torch.nn.functional as F
@@ -158,3 +160,73 @@ def test_bad_arguments():
         BranchingQNetwork(10, [])
     with pytest.raises(ValueError, match="branch_sizes"):
         BranchingQNetwork(10, [3, 0])
+
+
+# -- the agents' fast paths ------------------------------------------------------------------
+def pairs(weights):
+    return list(zip(weights[0::2], weights[1::2]))
+
+
+def test_noise_is_one_buffer_viewed_by_the_layers():
+    net = BranchingQNetwork(10, SIZES, hidden=(16, 16), noisy=True, generator=gen())
+    before = [m.epsilon_in.clone() for m in net.layers]
+    net.reset_noise()
+    assert all(not torch.equal(m.epsilon_in, b) for m, b in zip(net.layers, before))
+    assert all(m.epsilon_in.untyped_storage().data_ptr() == net.noise.untyped_storage().data_ptr()
+               for m in net.layers)
+    torch.testing.assert_close(net.noise, torch.cat([t for m in net.layers for t in (m.epsilon_in, m.epsilon_out)]))
+    other = BranchingQNetwork(10, SIZES, hidden=(16, 16), noisy=True, generator=gen(5))
+    other.load_state_dict(net.state_dict())                     # loads into the views
+    torch.testing.assert_close(other.noise, net.noise)
+    net.double()                                                # a conversion keeps them tied
+    net.reset_noise()
+    torch.testing.assert_close(net.noise, torch.cat([t for m in net.layers for t in (m.epsilon_in, m.epsilon_out)]))
+    assert net.noise.dtype == torch.float64
+
+
+@pytest.mark.parametrize("noisy", [True, False])
+def test_effective_weights_are_the_layer_weights(noisy):
+    net = BranchingQNetwork(10, SIZES, hidden=(16, 16), noisy=noisy, generator=gen())
+    for mode in (True, False):
+        net.train(mode)
+        weights, noise = net.effective_weights()
+        expected = [t for w_b in net.layer_weights() for t in w_b]
+        for w, e in zip(weights, expected):
+            torch.testing.assert_close(w, e)
+        assert (noise is not None) == (noisy and mode)
+
+
+@pytest.mark.parametrize("dueling", [True, False])
+@pytest.mark.parametrize("noisy", [True, False])
+def test_greedy_one_matches_forward(dueling, noisy):
+    net = BranchingQNetwork(10, SIZES, hidden=(16, 16), dueling=dueling, noisy=noisy, generator=gen())
+    x = torch.randn(20, 10, generator=gen(1))
+    for mode in (True, False):
+        net.train(mode)
+        with torch.inference_mode():
+            one = [net.greedy_one(row) for row in x]
+        assert all(a.dtype == np.int64 for a in one)
+        np.testing.assert_array_equal(np.stack(one), net(x).argmax(2).numpy())
+
+
+@pytest.mark.parametrize("dueling", [True, False])
+@pytest.mark.parametrize("noisy", [True, False])
+def test_train_forward_and_backward_match_autograd(dueling, noisy):
+    net = BranchingQNetwork(10, SIZES, hidden=(16, 16), dueling=dueling, noisy=noisy, generator=gen())
+    obs, next_obs = torch.randn(6, 10, generator=gen(1)), torch.randn(6, 10, generator=gen(2))
+    actions = torch.stack([torch.randint(0, n, (6,), generator=gen(3)) for n in SIZES], 1)  # [6, nb]
+    grad_q = torch.randn(6, len(SIZES), generator=gen(4))
+    weights, noise = net.effective_weights()
+    with torch.no_grad():
+        q, next_actions, saved = net.train_forward(obs, next_obs, actions, pairs(weights))
+        grads = net.backward_taken(grad_q, saved, pairs(weights))
+    if noise is not None:
+        grads = [g for pair in zip(grads, torch._foreach_mul(grads, noise)) for g in pair]
+    # autograd through the module's own forward (noisy composition included)
+    q_ref, q_next_ref = net.forward_pair(obs, actions, next_obs)
+    reference = torch.autograd.grad(q_ref, list(net.parameters()), grad_q)
+    torch.testing.assert_close(q, q_ref.detach())
+    torch.testing.assert_close(next_actions, q_next_ref.argmax(2))
+    assert len(grads) == len(reference)
+    for g, r in zip(grads, reference):
+        torch.testing.assert_close(g, r, rtol=1e-5, atol=1e-6)

@@ -130,9 +130,9 @@ def test_empty_buffer_cannot_sample():
         PrioritizedReplay(4, 3, 2, rng=np.random.default_rng(0)).sample(2)
 
 
-def test_tree_matches_brute_force_on_random_updates():
+@pytest.mark.parametrize("capacity", [1000, 20_000])       # 20,000: above the coarse level
+def test_tree_matches_brute_force_on_random_updates(capacity):
     rng = np.random.default_rng(0)
-    capacity = 1000
     tree, leaves = SumTree(capacity), np.zeros(capacity)
     for batch in (1, 7, 64, 300):
         for _ in range(5):
@@ -144,3 +144,14 @@ def test_tree_matches_brute_force_on_random_updates():
     cumsum = np.cumsum(leaves)
     prefix = rng.random(500) * cumsum[-1] * (1 - 1e-9)
     np.testing.assert_array_equal(tree.find(prefix), np.searchsorted(cumsum, prefix, side="right"))
+
+
+def test_internal_nodes_are_exact_sums_of_their_children():
+    rng = np.random.default_rng(1)
+    tree = SumTree(20_000)                                    # fancy-indexed and sliced levels
+    for batch in (1, 64, 64, 500):
+        tree.update(rng.integers(0, 20_000, batch), rng.random(batch))
+    tree.set(19_999, 0.25)
+    t = tree._tree
+    np.testing.assert_array_equal(t[1:tree._leaf0], t[2:2 * tree._leaf0:2] + t[3:2 * tree._leaf0:2])
+

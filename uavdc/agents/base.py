@@ -23,6 +23,23 @@ Each update clips the gradient to global norm ``grad_clip`` (``clip_grad_norm_``
 the loss and the gradient norm reach Python in one ``tolist()``, and a non-finite value raises
 ``FloatingPointError`` naming the update before the optimiser step.
 
+How an update is computed (the numbers are those of the textbook autograd step, checked by
+``tests/test_agents.py::test_update_matches_an_autograd_reference``; at the default sizes the
+step is bound by memory traffic and per-op overhead, not by arithmetic):
+
+- the noisy weights W = mu + sigma * eps of each network are built once per update, outside
+  autograd (``BranchingQNetwork.effective_weights``);
+- the online net runs once over ``[s; s']`` (``train_forward``): Q(s, a) for the loss and
+  the double-DQN argmax at s'; the target net scores that argmax;
+- the backward is written out (``backward_taken``: three linear layers, two ReLUs, the gather
+  and the dueling centring), and the chain rule through the noisy composition gives
+  dL/dmu = dL/dW, dL/dsigma = dL/dW * eps in one ``_foreach_mul``;
+- Adam is the fused kernel called directly (:class:`~uavdc.agents.optim.FusedAdam`, the same
+  numbers as ``torch.optim.Adam(fused=True)``), and the clipping factor is applied inside it.
+
+Acting computes Q for one observation without building the noisy weights
+(``NoisyLinear.forward_one``), under ``torch.inference_mode``.
+
 Schedules run on environment steps (calls to ``store``): PER beta goes linearly from
 ``per_beta0`` to 1 over ``total_steps``; DDQN's epsilon from ``eps_start`` to ``eps_end`` over
 ``eps_decay_fraction * total_steps``. The soft target update theta' <- tau theta + (1-tau)
@@ -48,6 +65,7 @@ import torch.nn.functional as F
 
 from ..config import AgentConfig
 from .networks import BranchingQNetwork
+from .optim import FusedAdam
 from .replay import PrioritizedReplay, UniformReplay
 
 __all__ = ["BranchingAgent"]
@@ -112,7 +130,7 @@ class BranchingAgent:
         self.target.requires_grad_(False)
         self._online_params = list(self.online.parameters())
         self._target_params = list(self.target.parameters())
-        self.optimizer = torch.optim.Adam(self._online_params, lr=config.lr, fused=True)
+        self.optimizer = FusedAdam(self._online_params, lr=config.lr)     # = torch.optim.Adam(fused=True)
 
         # -- replay -----------------------------------------------------------------------
         replay_rng = np.random.default_rng(replay_seq)
@@ -142,9 +160,9 @@ class BranchingAgent:
 
     def _greedy(self, obs: np.ndarray) -> np.ndarray:
         """argmax_a Q_b(obs, a) per branch with the online net in its current mode."""
-        x = torch.as_tensor(obs, dtype=torch.float32).view(1, self.obs_dim)   # [1, obs_dim]
-        with torch.no_grad():
-            return self.online(x)[0].argmax(-1).numpy()                         # [nb] int64
+        x = torch.as_tensor(obs, dtype=torch.float32).view(self.obs_dim)     # [obs_dim]
+        with torch.inference_mode():
+            return self.online.greedy_one(x)                                   # [nb] int64
 
     # -- learning -------------------------------------------------------------------------
     @property
@@ -165,6 +183,7 @@ class BranchingAgent:
         self.buffer.add(obs, action, reward, next_obs, terminated)
         self.steps += 1
 
+    @torch.no_grad()
     def update(self) -> float | None:
         """One gradient step on a minibatch; None until the buffer holds enough transitions."""
         cfg = self.config
@@ -177,7 +196,7 @@ class BranchingAgent:
         actions = torch.from_numpy(batch.actions)                          # [B, nb]
         rewards = torch.from_numpy(batch.rewards)                          # [B]
         dones = torch.from_numpy(batch.dones)                              # [B]
-        weights = torch.from_numpy(batch.weights)                          # [B]
+        is_weights = torch.from_numpy(batch.weights)                       # [B] importance weights
 
         if not self.online.training:
             self.online.train()
@@ -186,29 +205,38 @@ class BranchingAgent:
             self.target.reset_noise()
             self._fresh_noise = True
 
-        q_sa, q_next_online = self.online.forward_pair(obs, actions, next_obs)  # [B, nb], [B, nb, G]
-        target = self.td_target(rewards, dones, next_obs, q_next_online)   # [B]
-        target = target.unsqueeze(1).expand_as(q_sa)                       # [B, nb]
-        elementwise = F.smooth_l1_loss(q_sa, target, reduction="none")     # [B, nb]
-        loss = (elementwise.mean(1) * weights).mean()
-
-        self.optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        grads = [p.grad for p in self._online_params]
-        grad_norm = torch.linalg.vector_norm(torch.stack(torch._foreach_norm(grads)))
-        loss_value, grad_norm_value = torch.stack([loss.detach(), grad_norm]).tolist()  # one sync
+        # Online net, one pass over [s; s']: Q(s, a) and the double-DQN argmax at s', from one
+        # build of the noisy weights; the target net scores the argmax. The backward is
+        # written out (BranchingQNetwork.backward_taken), so no autograd graph is recorded.
+        weights, noise = self.online.effective_weights()                  # [W1, b1, W2, b2, W3, b3]
+        layers = list(zip(weights[0::2], weights[1::2]))
+        q_sa, next_actions, saved = self.online.train_forward(obs, next_obs, actions, layers)  # [B, nb] x 2
+        target = self.td_target(rewards, dones, next_obs, next_actions).unsqueeze(1)  # [B, 1]
+        elementwise = F.smooth_l1_loss(q_sa, target.expand_as(q_sa), reduction="none")  # [B, nb]
+        loss = (elementwise.mean(1) * is_weights).mean()
+        # dL/dQ_b(s, a_b) = w_i / (B nb) * Huber'(Q - y), Huber' = clamp(Q - y, -1, 1)
+        diff = q_sa - target                                               # [B, nb]
+        grad_q = diff.clamp(-1.0, 1.0).mul_(is_weights.unsqueeze(1)).div_(diff.numel())
+        grads = self.online.backward_taken(grad_q, saved, layers)         # dL/d[W1, b1, ...]
+        if noise is not None:
+            # W = mu + sigma * eps: dL/dmu = dL/dW, dL/dsigma = dL/dW * eps; interleaved in the
+            # order of parameters() (weight_mu, weight_sigma, bias_mu, bias_sigma per layer)
+            grads = [g for pair in zip(grads, torch._foreach_mul(grads, noise)) for g in pair]
+        # the loss and the per-tensor gradient norms reach Python in one tolist()
+        loss_value, *norms = torch.stack([loss, *torch._foreach_norm(grads)]).tolist()
+        grad_norm_value = math.hypot(*norms)
         if not (math.isfinite(loss_value) and math.isfinite(grad_norm_value)):
             raise FloatingPointError(
                 f"non-finite loss {loss_value} (gradient norm {grad_norm_value}) at update "
                 f"{self.updates + 1} (environment step {self.steps}); parameters left unchanged; "
                 f"check rewards, observations and the learning rate")
-        if grad_norm_value > cfg.grad_clip:                                # clip_grad_norm_ semantics
-            torch._foreach_mul_(grads, cfg.grad_clip / (grad_norm_value + 1e-6))
-        self.optimizer.step()
+        # clip_grad_norm_ semantics (g * max_norm / (norm + 1e-6)), applied inside the Adam kernel
+        clip = (grad_norm_value + 1e-6) / cfg.grad_clip if grad_norm_value > cfg.grad_clip else None
+        self.optimizer.step(grads, grad_scale=clip)
         self.updates += 1
 
         if self.prioritized:
-            td_abs = (target - q_sa.detach()).abs_().mean(1)               # [B]
+            td_abs = diff.abs_().mean(1)                                   # [B] |Q - y|
             self.buffer.update_priorities(batch.indices, td_abs.numpy())
         if self.updates % cfg.target_update_interval == 0:
             self.soft_update()
@@ -216,16 +244,17 @@ class BranchingAgent:
 
     @torch.no_grad()
     def td_target(self, rewards: torch.Tensor, dones: torch.Tensor, next_obs: torch.Tensor,
-                  q_next_online: torch.Tensor | None = None) -> torch.Tensor:
+                  next_actions: torch.Tensor | None = None) -> torch.Tensor:
         """y = r + gamma (1 - done) mean_b Q'_b(s', argmax_a Q_b(s', a)), shape ``[B]``.
 
         Uses both networks in their current mode and noise (``update`` resamples it first);
-        ``q_next_online`` ``[B, nb, G]`` is the online net's Q(s') if already computed.
+        ``next_actions`` ``[B, nb]`` is the online net's argmax at s' if already computed.
         """
-        if q_next_online is None:
-            q_next_online = self.online(next_obs)                          # [B, nb, G]
-        a_next = q_next_online.argmax(2, keepdim=True)                     # [B, nb, 1]
-        q_next = self.target(next_obs).gather(2, a_next).squeeze(2)        # [B, nb]
+        if next_actions is None:
+            next_actions = self.online.greedy(self.online.head_output(next_obs))   # [B, nb]
+        weights, _ = self.target.effective_weights()
+        out = self.target.head_output(next_obs, list(zip(weights[0::2], weights[1::2])))  # [B, n_head]
+        q_next = self.target.q_taken(out, next_actions)                   # [B, nb]
         return torch.addcmul(rewards, 1.0 - dones, q_next.mean(1), value=self.config.gamma)  # [B]
 
     @torch.no_grad()

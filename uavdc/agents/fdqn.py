@@ -25,6 +25,11 @@ class FDQNAgent(BranchingAgent):
     ``train_every > 1``), so every exploring step sees new noise at the cost of one draw per
     step. ``explore=False`` switches the network to eval mode and acts on the noise-free means.
 
+    Acting never builds the noisy weights (``NoisyLinear.forward_one``: two matrix-vector
+    products over mu and sigma). Caching the weights composed in ``update`` would not help:
+    in the training loop every action follows an optimiser step that changed mu and sigma,
+    and the next update draws new noise, so a cache would never be hit.
+
     ``exploration`` is the mean |sigma| over all noise scales (weights and biases) of the
     online network: it starts near sigma0/sqrt(fan_in) and shows how much noise is left.
     """

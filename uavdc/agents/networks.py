@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
@@ -29,10 +30,11 @@ def _own_generator() -> torch.Generator:
     return torch.Generator().manual_seed(seed)
 
 
-def _scaled_noise(n: int, generator: torch.Generator) -> torch.Tensor:
-    """f(x) = sign(x) sqrt(|x|) of x ~ N(0, 1)^n (Fortunato et al. 2018, factorised noise)."""
-    x = torch.randn(n, generator=generator)                            # [n]
-    return x.abs().sqrt_().mul_(x.sign())
+def _scaled_noise(n: int, generator: torch.Generator, out: torch.Tensor | None = None) -> torch.Tensor:
+    """f(x) = sign(x) sqrt(|x|) of x ~ N(0, 1)^n (Fortunato et al. 2018, factorised noise),
+    written into ``out`` ``[n]`` when given."""
+    x = torch.randn(n, generator=generator, out=out)                   # [n]
+    return torch.copysign(x.abs().sqrt_(), x, out=x)
 
 
 class NoisyLinear(nn.Module):
@@ -101,6 +103,17 @@ class NoisyLinear(nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:                # [B, in] -> [B, out]
         return F.linear(x, *self.weight_and_bias())
 
+    def forward_one(self, x: torch.Tensor) -> torch.Tensor:            # [in] -> [out]
+        """The forward of one input without building the noisy weight: the factorised noise
+        gives (sigma_W * eps_out eps_in^T) x = eps_out * (sigma_W (eps_in * x)), two
+        matrix-vector products over mu and sigma instead of composing an ``[out, in]`` weight.
+        Equal to ``forward(x[None])[0]`` up to float rounding (for acting, not for gradients)."""
+        y = torch.addmv(self.bias_mu, self.weight_mu, x)                  # [out]
+        if self.training:
+            s = torch.addmv(self.bias_sigma, self.weight_sigma, x * self.epsilon_in)  # [out]
+            y.addcmul_(s, self.epsilon_out)
+        return y
+
     def extra_repr(self) -> str:
         return f"in_features={self.in_features}, out_features={self.out_features}, sigma0={self.sigma0}"
 
@@ -166,7 +179,8 @@ class BranchingQNetwork(nn.Module):
         self.fc1 = layer(obs_dim, hidden[0])
         self.fc2 = layer(hidden[0], hidden[1])
         self.head = layer(hidden[1], n_head)
-        self._noise_size = obs_dim + hidden[0] + hidden[0] + hidden[1] + hidden[1] + n_head
+        self.layers = (self.fc1, self.fc2, self.head)
+        self._tie_noise()
 
         # Index and centring matrix, built once (the only loop over branches).
         G, nb = self.max_size, self.n_branches
@@ -184,23 +198,132 @@ class BranchingQNetwork(nn.Module):
             mask[b, :n] = True
             offset += n
         self.register_buffer("pad_index", pad_index.reshape(nb * G), persistent=False)
+        self._pad_index = pad_index.reshape(nb * G).numpy()               # for greedy_one
         self.register_buffer("centre", centre, persistent=False)
         self.register_buffer("branch_offset", branch_offset, persistent=False)
         self.register_buffer("action_mask", mask, persistent=False)
 
+    def _tie_noise(self) -> None:
+        """One noise vector ``noise`` for the whole network [sum(in + out)], of which each
+        layer's eps_in and eps_out are views, so a resample is one draw written in place."""
+        if not self.noisy:
+            return
+        noise = torch.cat([t for m in self.layers for t in (m.epsilon_in, m.epsilon_out)])
+        self.register_buffer("noise", noise, persistent=False)
+        start = 0
+        for m in self.layers:
+            m.epsilon_in = noise[start:start + m.in_features]
+            m.epsilon_out = noise[start + m.in_features:start + m.in_features + m.out_features]
+            start += m.in_features + m.out_features
+
+    def _apply(self, fn, recurse: bool = True):                          # .to(), .double(), ...
+        super()._apply(fn, recurse)
+        self._tie_noise()                                                  # conversions copy buffers
+        return self
+
     def _trunk(self, obs: torch.Tensor) -> torch.Tensor:                 # [B, obs_dim] -> [B, H]
         return F.relu(self.fc2(F.relu(self.fc1(obs))))
 
-    def _layer_weights(self) -> list[tuple[torch.Tensor, torch.Tensor]]:
-        """(weight, bias) of fc1, fc2, head in the current mode (noise applied once)."""
-        return [layer.weight_and_bias() if isinstance(layer, NoisyLinear) else (layer.weight, layer.bias)
-                for layer in (self.fc1, self.fc2, self.head)]
+    def layer_weights(self) -> list[tuple[torch.Tensor, torch.Tensor]]:
+        """(weight, bias) of fc1, fc2, head in the current mode (noise applied once), with
+        autograd through the noisy composition (what ``forward`` uses)."""
+        return [m.weight_and_bias() if self.noisy else (m.weight, m.bias) for m in self.layers]
 
-    def _head(self, obs: torch.Tensor, weights: list[tuple[torch.Tensor, torch.Tensor]]) -> torch.Tensor:
-        (w1, b1), (w2, b2), (w3, b3) = weights
+    def effective_weights(self) -> tuple[list[torch.Tensor], list[torch.Tensor] | None]:
+        """The weights and biases ``[W1, b1, W2, b2, W3, b3]`` in the current mode and, for
+        noisy layers in training mode, the noise they were built with.
+
+        Noisy, training: W = mu_W + sigma_W * eps_W and b = mu_b + sigma_b * eps_out (one
+        ``_foreach_addcmul`` for all six, outside autograd), returned with ``[eps_W1, eps_out1,
+        ...]``. By the chain rule dL/dmu = dL/dW and dL/dsigma = dL/dW * eps, so a caller can
+        differentiate with respect to the returned tensors and map the gradients back to the
+        parameters (``update`` does) without autograd recording the composition. Otherwise
+        the parameters themselves (mu in eval mode) and ``None``.
+        """
+        if not self.noisy:
+            return [t for m in self.layers for t in (m.weight, m.bias)], None
+        mus = [t for m in self.layers for t in (m.weight_mu, m.bias_mu)]
+        if not self.training:
+            return mus, None
+        sigmas = [t for m in self.layers for t in (m.weight_sigma, m.bias_sigma)]
+        noise = [t for m in self.layers for t in (m.weight_epsilon, m.epsilon_out)]
+        with torch.no_grad():
+            return torch._foreach_addcmul(mus, sigmas, noise), noise
+
+    def head_output(self, obs: torch.Tensor,
+                    weights: list[tuple[torch.Tensor, torch.Tensor]] | None = None) -> torch.Tensor:
+        """The head's raw output ``[B, n_head]`` (V then the advantages when dueling), with
+        ``weights`` from :meth:`layer_weights` (built here when not given)."""
+        (w1, b1), (w2, b2), (w3, b3) = self.layer_weights() if weights is None else weights
         h = F.relu(F.linear(obs, w1, b1))                                  # [B, H1]
         h = F.relu(F.linear(h, w2, b2))                                    # [B, H2]
         return F.linear(h, w3, b3)                                         # [B, n_head]
+
+    def q_taken(self, out: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """Q_b(s, a_b) ``[B, nb]`` of int64 ``actions`` ``[B, nb]`` from the head output
+        ``out`` ``[B, n_head]``: one gather, plus V - mean_a A_b when dueling (the padded
+        ``[B, nb, G]`` tensor is never built)."""
+        q = out.gather(1, actions + self.branch_offset)                    # [B, nb]
+        if self.dueling:
+            q = q + out @ self.centre                                      # + (V - mean_a A_b)
+        return q
+
+    def greedy(self, out: torch.Tensor) -> torch.Tensor:                 # [B, n_head] -> [B, nb]
+        """argmax_a Q_b(s, a) per branch (int64) from the head output. With dueling, Q_b and
+        A_b differ by V - mean_a A_b, constant over a, so the argmax is taken on A_b alone."""
+        return self._padded(out, float("-inf")).argmax(2)
+
+    def greedy_one(self, obs: torch.Tensor) -> np.ndarray:               # [obs_dim] -> [nb]
+        """:meth:`greedy` for one observation in the current mode, as int64 numpy: the layers
+        through :meth:`NoisyLinear.forward_one` (no noisy weight is built), the per-branch
+        argmax in numpy (cheaper than torch's at this size). For acting: call it under
+        ``torch.inference_mode()``."""
+        x = obs
+        for i, m in enumerate(self.layers):
+            x = m.forward_one(x) if self.noisy else torch.addmv(m.bias, m.weight, x)
+            if i < 2:
+                x = x.relu_()
+        padded = np.append(x.numpy(), -np.inf)[self._pad_index]          # [nb * G]
+        return padded.reshape(self.n_branches, self.max_size).argmax(1)
+
+    def train_forward(self, obs: torch.Tensor, next_obs: torch.Tensor, actions: torch.Tensor,
+                      layers: list[tuple[torch.Tensor, torch.Tensor]]
+                      ) -> tuple[torch.Tensor, torch.Tensor, tuple[torch.Tensor, ...]]:
+        """The update's forward, one pass over ``[obs; next_obs]`` ``[2B, obs_dim]`` with
+        ``layers`` = (weight, bias) x 3: Q_b(s, a_b) ``[B, nb]`` of int64 ``actions`` ``[B, nb]``,
+        the double-DQN argmax_a Q_b(s', a) ``[B, nb]``, and what :meth:`backward_taken` needs.
+        No autograd graph (call it under ``torch.no_grad()``)."""
+        B = obs.shape[0]
+        (w1, b1), (w2, b2), (w3, b3) = layers
+        x = torch.cat([obs, next_obs])                                     # [2B, obs_dim]
+        h1 = F.relu(F.linear(x, w1, b1))                                   # [2B, H1]
+        h2 = F.relu(F.linear(h1, w2, b2))                                  # [2B, H2]
+        out = F.linear(h2, w3, b3)                                         # [2B, n_head]
+        columns = actions + self.branch_offset                             # [B, nb] head column of a_b
+        q = out[:B].gather(1, columns)                                     # [B, nb]
+        if self.dueling:
+            q += out[:B] @ self.centre                                     # + (V - mean_a A_b)
+        return q, self.greedy(out[B:]), (x[:B], h1[:B], h2[:B], columns)
+
+    def backward_taken(self, grad_q: torch.Tensor, saved: tuple[torch.Tensor, ...],
+                       layers: list[tuple[torch.Tensor, torch.Tensor]]) -> list[torch.Tensor]:
+        """The gradients ``[dW1, db1, dW2, db2, dW3, db3]`` of a loss L with respect to
+        ``layers``, from dL/dQ_b(s, a_b) ``grad_q`` ``[B, nb]`` and ``saved`` by
+        :meth:`train_forward`: the backward of its obs half written out (three linear layers,
+        two ReLUs, the gather and the dueling centring), the same kernels autograd runs without
+        its per-node bookkeeping, which at these sizes costs about a quarter of the backward.
+        ``tests/test_networks.py`` checks it against autograd."""
+        x, h1, h2, columns = saved
+        (w1, _), (w2, _), (w3, _) = layers
+        if self.dueling:
+            grad_out = grad_q @ self.centre.t()                            # [B, n_head] via V - mean A_b
+        else:
+            grad_out = grad_q.new_zeros(grad_q.shape[0], self.centre.shape[0])
+        grad_out.scatter_add_(1, columns, grad_q)                          # via the gather
+        grad_h2 = torch.ops.aten.threshold_backward(grad_out @ w3, h2, 0)  # [B, H2], ReLU'
+        grad_h1 = torch.ops.aten.threshold_backward(grad_h2 @ w2, h1, 0)   # [B, H1]
+        return [grad_h1.t() @ x, grad_h1.sum(0), grad_h2.t() @ h1, grad_h2.sum(0),
+                grad_out.t() @ h2, grad_out.sum(0)]
 
     def _q(self, out: torch.Tensor) -> torch.Tensor:                     # [B, n_head] -> [B, nb, G]
         q = self._padded(out, float("-inf"))                               # [B, nb, G]
@@ -214,7 +337,7 @@ class BranchingQNetwork(nn.Module):
         return padded.view(-1, self.n_branches, self.max_size)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:                # [B, obs_dim] -> [B, nb, G]
-        return self._q(self._head(obs, self._layer_weights()))
+        return self._q(self.head_output(obs))
 
     def forward_pair(self, obs: torch.Tensor, actions: torch.Tensor,
                      next_obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -222,13 +345,10 @@ class BranchingQNetwork(nn.Module):
         without, from one noise sample (the noisy weights are built once). ``actions`` is
         int64 ``[B, nb]``. Cheaper than one forward of ``cat([obs, next_obs])``, whose backward
         would run over both halves."""
-        weights = self._layer_weights()
-        out = self._head(obs, weights)                                     # [B, n_head]
-        q_taken = out.gather(1, actions + self.branch_offset)              # [B, nb]
-        if self.dueling:
-            q_taken = q_taken + out @ self.centre                          # + (V - mean_a A_b)
+        weights = self.layer_weights()
+        q_taken = self.q_taken(self.head_output(obs, weights), actions)   # [B, nb]
         with torch.no_grad():
-            q_next = self._q(self._head(next_obs, weights))                # [B', nb, G]
+            q_next = self._q(self.head_output(next_obs, weights))          # [B', nb, G]
         return q_taken, q_next
 
     def value_and_advantages(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -242,16 +362,10 @@ class BranchingQNetwork(nn.Module):
     def reset_noise(self) -> None:
         """Resample the noise of every :class:`NoisyLinear` layer (no-op when not noisy).
 
-        One Gaussian draw for the whole network, split over the layers in order."""
-        if not self.noisy:
-            return
-        layers = (self.fc1, self.fc2, self.head)
-        noise = _scaled_noise(self._noise_size, self.generator)           # [sum(in + out)]
-        start = 0
-        for layer in layers:
-            stop = start + layer.in_features + layer.out_features
-            layer.set_noise(noise[start:stop])
-            start = stop
+        One Gaussian draw for the whole network, written in place into ``noise``, of which
+        the layers' (eps_in, eps_out) are consecutive views."""
+        if self.noisy:
+            _scaled_noise(self.noise.numel(), self.generator, out=self.noise)   # [sum(in + out)]
 
     def sigma_parameters(self) -> list[nn.Parameter]:
         """The noise scales (weight and bias sigma) of the noisy layers; empty when not noisy."""

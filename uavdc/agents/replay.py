@@ -28,8 +28,14 @@ class SumTree:
     ``tree[1]`` is the root; node i has children 2i and 2i+1; leaf j sits at ``size + j`` with
     ``size`` the capacity rounded up to a power of two (unused leaves hold 0). Batch
     operations loop over the tree depth only (about 17 levels for 100,000 leaves), never over
-    the batch.
+    the batch, and treat the levels of at most ``COARSE`` nodes as one: ``find`` searches the
+    cumulative sums of that level (``np.searchsorted``) instead of descending to it, and
+    ``update`` recomputes those levels whole with slices. Fewer numpy calls; every internal
+    node is still the exact sum of its two children, recomputed, never accumulated.
     """
+
+    COARSE = 2048
+    """nodes of the coarse level (a power of two); smaller trees search their leaves directly"""
 
     def __init__(self, capacity: int) -> None:
         if capacity < 1:
@@ -38,6 +44,10 @@ class SumTree:
         self._leaf0 = 1 << max(0, (self.capacity - 1).bit_length())   # first leaf's node index
         self._depth = self._leaf0.bit_length() - 1                     # levels below the root
         self._tree = np.zeros(2 * self._leaf0, dtype=np.float64)       # [2 * leaf0]
+        self._pairs = self._tree.reshape(-1, 2)                        # [leaf0, 2]: children of node n
+        self._coarse = min(self.COARSE, self._leaf0)                   # first node of the coarse level
+        self._below = (self._leaf0 // self._coarse).bit_length() - 1   # levels from it to the leaves
+        self._cumsum = np.zeros(self._coarse + 1)                      # [coarse + 1], 0 then cumsums
 
     @property
     def total(self) -> float:
@@ -69,15 +79,16 @@ class SumTree:
         if indices.size and (indices.min() < 0 or indices.max() >= self.capacity):
             raise IndexError(f"indices must lie in [0, {self.capacity}); "
                              f"got {indices.min()}..{indices.max()}")
-        tree = self._tree
+        tree, pairs = self._tree, self._pairs
         nodes = indices + self._leaf0                                  # [B]
         tree[nodes] = priorities
         level = self._leaf0 >> 1                                       # first node of the parents' level
         # Parents are recomputed from their children, so duplicate indices are harmless. A level
-        # with no more nodes than the batch is recomputed whole with one slice (cheaper).
-        while level and level > nodes.size:
+        # of no more nodes than the batch or the coarse level is recomputed whole with one slice.
+        while level > max(nodes.size, self._coarse >> 1):
             nodes >>= 1
-            tree[nodes] = tree[2 * nodes] + tree[2 * nodes + 1]
+            children = pairs[nodes]                                    # [B, 2]
+            tree[nodes] = children[:, 0] + children[:, 1]
             level >>= 1
         while level:
             tree[level:2 * level] = tree[2 * level:4 * level:2] + tree[2 * level + 1:4 * level:2]
@@ -86,8 +97,14 @@ class SumTree:
     def find(self, prefix_sums: np.ndarray) -> np.ndarray:
         """Data index i of each prefix sum v ``[B]``: the leaf with cumsum[i-1] <= v < cumsum[i]."""
         values = np.array(prefix_sums, dtype=np.float64)               # [B], a copy we consume
-        nodes = np.ones(values.shape, dtype=np.int64)                  # [B], start at the root
-        for _ in range(self._depth):
+        # the coarse level: the node k with cum[k] <= v < cum[k + 1], cum[k] = sum of nodes < k
+        coarse, cum = self._coarse, self._cumsum
+        np.cumsum(self._tree[coarse:2 * coarse], out=cum[1:])
+        k = np.searchsorted(cum[1:], values, side="right")             # [B]
+        np.minimum(k, coarse - 1, out=k)                               # v >= total: the last node
+        values -= cum[k]
+        nodes = k + coarse                                             # [B]
+        for _ in range(self._below):                                   # descend to the leaves
             nodes <<= 1                                                # left child
             left_sum = self._tree[nodes]                               # [B]
             go_right = values >= left_sum                              # [B] bool

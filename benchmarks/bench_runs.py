@@ -1,0 +1,154 @@
+"""Whole runs: seconds per paper-preset run per algorithm, the paper preset in hours, and the
+peak memory of one run.
+
+``seconds_per_paper_run`` is an extrapolation, not a full run: a few episodes of the paper
+preset (default scenario, E_max = 500 episodes of N = 30 slots, 10 evaluation episodes) through
+``uavdc.training.train``, timed per episode with its ``progress`` callback, then
+
+    T = (time to the end of episode 3: set-up, and the episodes before updates start)
+        + (500 - 3) x (mean time of a learning episode) + 10 x (time of one eval episode).
+
+(Updates start once the replay holds max(N, batch) = 64 transitions, in episode 3.) The
+per-step cost does not grow with the buffer's fill (sampling is O(log capacity)), so the
+extrapolation is linear. The schedules (PER beta, DDQN epsilon) run over the shortened budget,
+which makes DDQN's early steps a little cheaper (random branches skip no work, though).
+
+``paper_preset_hours`` = 520 runs, 130 per algorithm, on 2 workers: 130 x sum of the four
+``seconds_per_paper_run`` / worker scaling (the steady-state figure of ``worker_scaling``,
+or 2 if it was not measured), against the issue's 2 h. The runs of the other grid points
+(M, P_max and K varied) are taken to cost what the default point costs.
+
+``peak_rss_mb_per_run``: one RLA run of the paper preset with a reduced episode count in a
+fresh interpreter, which reports its own peak RSS at exit (``VmHWM`` of ``/proc/self/status``:
+``getrusage``'s ``ru_maxrss`` would not do, it survives ``execve`` and so starts at the RSS of
+the benchmark process that forked it), at two episode counts past the start of the updates (the first update allocates the
+gradients, Adam's state and the allocator's working set: about 10 MB at once); the slope
+between them gives the growth per episode, and the extrapolation to E_max grows by at least
+what the replay writes per episode. The replay buffer
+(capacity 100,000, preallocated with ``np.zeros``, whose pages become resident only when
+written) grows by N transitions per episode: a paper run writes 15,000 of its 100,000 slots.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+from typing import Any
+
+from uavdc.algorithms import PAPER_ALGORITHMS
+from uavdc.config import get_preset
+
+from ._common import measurement, pick
+
+PAPER_RUNS = 520
+"""unique runs of the paper preset (DESIGN.md section 4), split evenly over 4 algorithms"""
+TARGET_HOURS = 2.0
+"""issue 6"""
+MEMORY_TARGET_MB = 1024.0
+"""issue 3: under 1 GB"""
+
+
+def paper_run_seconds(algorithm: str, episodes: int, eval_episodes: int, seed: int = 0) -> dict[str, float]:
+    """Extrapolated wall time of one paper-preset run of ``algorithm`` (see the module doc)."""
+    from uavdc.training import train
+
+    preset = get_preset("paper")
+    agent = preset.agent.replace(episodes=episodes, eval_episodes=eval_episodes)
+    stamps: list[float] = []
+    t0 = time.perf_counter()
+    result = train(algorithm, preset.scenario, agent, seed, progress=lambda e, row: stamps.append(time.perf_counter()))
+    head = stamps[2] - t0                                             # set-up + episodes 1-3
+    learn = (stamps[-1] - stamps[2]) / (len(stamps) - 3)              # one learning episode
+    eval_ep = result.timing["eval_seconds"] / eval_episodes
+    E, V = preset.agent.episodes, preset.agent.eval_episodes
+    return {"seconds": head + (E - 3) * learn + V * eval_ep, "head_s": head, "learning_episode_s": learn,
+            "eval_episode_s": eval_ep, "measured_s": time.perf_counter() - t0}
+
+
+_RSS_CHILD = """
+import json, resource, sys
+from uavdc.config import get_preset
+from uavdc.training import train
+algorithm, episodes = sys.argv[1], int(sys.argv[2])
+if episodes > 0:
+    p = get_preset("paper")
+    train(algorithm, p.scenario, p.agent.replace(episodes=episodes, eval_episodes=1), 0)
+try:    # the peak of this process image; ru_maxrss survives execve and starts at the parent's RSS
+    with open("/proc/self/status") as f:
+        peak = next(int(line.split()[1]) for line in f if line.startswith("VmHWM:")) / 1024
+except OSError:
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+print(json.dumps({"peak_rss_mb": peak}))
+"""
+
+
+def peak_rss_mb(algorithm: str, episodes: int) -> float:
+    """Peak RSS [MB] of a fresh interpreter that trains ``algorithm`` for ``episodes`` paper
+    episodes (0: imports only)."""
+    out = subprocess.run([sys.executable, "-c", _RSS_CHILD, algorithm, str(episodes)],
+                         capture_output=True, text=True, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])["peak_rss_mb"]
+
+
+def replay_mb(algorithm: str, transitions: int) -> float:
+    """Bytes of the replay storage for ``transitions`` slots [MB]: obs and next obs (float32),
+    one int64 action per branch, reward and done (float32), and for FDQN one float64 leaf."""
+    from uavdc.algorithms import get_algorithm
+    from uavdc.env import DataCollectionEnv
+
+    preset = get_preset("paper")
+    env = DataCollectionEnv(preset.scenario, get_algorithm(algorithm).beamformer, preset.agent.observation)
+    obs_dim, branches = env.observation_space.shape[0], len(env.action_space.nvec)
+    per = 2 * 4 * obs_dim + 8 * branches + 4 + 4 + (8 if get_algorithm(algorithm).learner == "fdqn" else 0)
+    return transitions * per / 2**20
+
+
+def run(budget: str, results: dict[str, Any]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    episodes, eval_episodes = pick(budget, (4, 1), (10, 2), (25, 3))
+    per_alg: dict[str, Any] = {}
+    for algorithm in PAPER_ALGORITHMS:
+        r = paper_run_seconds(algorithm, episodes, eval_episodes)
+        per_alg[algorithm] = measurement(
+            r["seconds"], "s", baseline="issue 6 budget per run (2 h x 2 workers / 520 runs)",
+            baseline_value=TARGET_HOURS * 3600 * 2 / PAPER_RUNS,
+            note=f"EXTRAPOLATED from {episodes} episodes ({r['measured_s']:.1f} s measured)",
+            learning_episode_s=r["learning_episode_s"], eval_episode_s=r["eval_episode_s"], head_s=r["head_s"])
+    out["seconds_per_paper_run"] = per_alg
+
+    scaling = results.get("worker_scaling", {}).get("steady_state")
+    assumed = scaling is None or scaling != scaling                   # missing or NaN
+    scaling = 2.0 if assumed else scaling
+    total = PAPER_RUNS / len(PAPER_ALGORITHMS) * sum(m["value"] for m in per_alg.values())
+    hours = total / scaling / 3600
+    out["paper_preset_hours"] = measurement(
+        hours, "h", baseline="issue 6 target", baseline_value=TARGET_HOURS,
+        note=(f"520 runs (130 per algorithm) on 2 workers, worker scaling {scaling:.2f}"
+              + (" (assumed: not measured)" if assumed else " (measured, steady state)")
+              + "; extrapolated from seconds_per_paper_run"),
+        cpu_hours=total / 3600, worker_scaling_used=scaling)
+
+    if budget == "tiny":
+        return out
+    small, large = pick(budget, None, (10, 30), (20, 80))          # both after updates start
+    imports = peak_rss_mb("rla", 0)
+    rss_small, rss_large = peak_rss_mb("rla", small), peak_rss_mb("rla", large)
+    slope = (rss_large - rss_small) / (large - small)
+    E, N = get_preset("paper").agent.episodes, get_preset("paper").scenario.num_slots
+    # grow by the measured slope, but at least by what the replay writes per episode
+    at_paper = rss_large + max(slope, replay_mb("rla", N)) * (E - large)
+    full_replay = replay_mb("rla", get_preset("paper").agent.buffer_capacity)
+    out["peak_rss_mb_per_run"] = measurement(
+        rss_large, "MB", baseline="issue 3 target (1 GB)", baseline_value=MEMORY_TARGET_MB,
+        note=(f"RLA, paper preset, {large} episodes (+1 eval); {rss_small:.0f} MB at {small}; "
+              f"{slope * 1024:.0f} kB/episode measured (replay: {replay_mb('rla', N) * 1024:.0f}) -> "
+              f"{at_paper:.0f} MB at E={E} (extrapolated); "
+              f"replay 100k slots = {full_replay:.0f} MB if full, a paper run writes {E * N} of them "
+              f"({replay_mb('rla', E * N):.1f} MB)"),
+        episodes=large, rss_small_mb=rss_small, episodes_small=small, imports_only_mb=imports,
+        mb_per_episode=slope, extrapolated_mb_at_paper_episodes=at_paper,
+        replay_full_mb=full_replay, replay_written_mb_at_paper_episodes=replay_mb("rla", E * N),
+        replay_mb_per_episode=replay_mb("rla", N))
+    return out

@@ -1,0 +1,39 @@
+"""The benchmark suite runs through its CLI on the tiny budget and reports the documented keys.
+
+Timings are never asserted (the numbers of the tiny budget mean nothing anyway)."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+from benchmarks.suite import KEYS
+
+ROOT = Path(__file__).resolve().parents[1]
+MEASUREMENT = {"value", "unit", "baseline", "baseline_value", "ratio", "note"}
+
+
+def test_tiny_suite_reports_every_key(tmp_path):
+    out = tmp_path / "bench.json"
+    proc = subprocess.run([sys.executable, "-m", "benchmarks", "--budget", "tiny", "--out", str(out)],
+                          cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert "train_steps_per_s" in proc.stdout                      # the printed table
+    record = json.loads(out.read_text())
+    expected = {key for keys in KEYS.values() for key in keys} - {"peak_rss_mb_per_run"}
+    assert set(record["results"]) == expected
+    assert set(record["seconds"]) == set(KEYS)
+    for key in ("env_steps_per_s", "train_steps_per_s", "paper_preset_hours"):
+        assert MEASUREMENT <= set(record["results"][key]), key
+        assert record["results"][key]["value"] > 0
+    for key in ("sca_vs_mmse_time_ratio", "sca_mmse_rate_gap"):
+        assert set(record["results"][key]) == {"M=8", "M=30"}
+    assert set(record["results"]["seconds_per_paper_run"]) == {"rla", "alo", "ddqn_alo", "fbs"}
+    assert "EXTRAPOLATED" in record["results"]["seconds_per_paper_run"]["rla"]["note"]
+    assert record["results"]["train_steps_per_s"]["ratio"] > 0      # against the bare-MLP floor
+
+
+def test_unknown_group_is_an_error():
+    proc = subprocess.run([sys.executable, "-m", "benchmarks", "--budget", "tiny", "--only", "nope"],
+                          cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and "nope" in proc.stderr
