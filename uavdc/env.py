@@ -228,13 +228,15 @@ class DataCollectionEnv(gym.Env):
         sc, links = self.scenario, self._links
         vel = self._velocity if self._velocity is not None else np.zeros(2)
         gain_db = 10.0 * np.log10(links.large_scale * self._gain_scale)       # [K] expected MRC SNR
-        gain_feat = np.clip((gain_db - _GAIN_DB_LO) / (_GAIN_DB_HI - _GAIN_DB_LO), 0.0, 1.0)
-        parts = [self._position / sc.area, np.clip(vel / sc.v_max, -1.0, 1.0),
+        gain_feat = (gain_db - _GAIN_DB_LO) / (_GAIN_DB_HI - _GAIN_DB_LO)
+        parts = [self._position / sc.area, vel / sc.v_max,
                  [self._n / sc.num_slots], self._static_obs, gain_feat,
-                 np.clip(links.sin_aoa, -1.0, 1.0), self._scheduled.astype(np.float64),
+                 links.sin_aoa, self._scheduled.astype(np.float64),
                  self._delivered / (self._delivered + self._d_ref)]
         if self.observation_mode == "full":
             z = self._H_all.T.reshape(-1) * np.sqrt(sc.p_max / self._noise)    # [K*M]
             parts += [z.real / (1.0 + np.abs(z.real)), z.imag / (1.0 + np.abs(z.imag))]
         obs = np.concatenate(parts).astype(np.float32)
+        # one clip bounds every feature to the Box (gain feature to [0, 1], velocity and angle
+        # to [-1, 1]; the rest are in range by construction)
         return np.clip(obs, self.observation_space.low, self.observation_space.high)

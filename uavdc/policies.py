@@ -8,6 +8,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from .beamforming import codebook_directions
 from .env import DataCollectionEnv
 
 __all__ = ["Policy", "RandomPolicy", "GreedyPolicy", "POLICIES", "make_policy"]
@@ -42,7 +43,9 @@ class GreedyPolicy:
         self._nvec = self.env.action_space.nvec
         self._full = sc.power_levels - 1
         self._delivered = np.zeros(sc.num_gns)
-        self._cb_sin = (-1.0 + (2.0 * np.arange(sc.num_codebook_beams) + 1.0) / sc.num_codebook_beams)
+        self._cb_sin = codebook_directions(sc.num_codebook_beams)  # [|W|]
+        headings = self.env.mover.headings
+        self._heading_angles = np.arctan2(headings[:, 1], headings[:, 0])  # [Hd] rad
 
     def reset(self, info: dict[str, Any]) -> None:
         self._delivered = np.zeros(self.env.scenario.num_gns)
@@ -57,16 +60,13 @@ class GreedyPolicy:
         target = int(np.argmin(np.where(pending, dist, np.inf))) if pending.any() else int(np.argmin(self._delivered))
         offset = gns[target] - q
         heading = np.arctan2(offset[1], offset[0])
-        mover = env.mover
-        angles = np.arctan2(mover.headings[:, 1], mover.headings[:, 0])
-        h_level = int(np.argmin(np.abs(np.angle(np.exp(1j * (angles - heading))))))
-        d_level = int(np.argmin(np.abs(mover.distances - np.linalg.norm(offset))))
+        h_level = int(np.argmin(np.abs(np.angle(np.exp(1j * (self._heading_angles - heading))))))
+        d_level = int(np.argmin(np.abs(env.mover.distances - np.linalg.norm(offset))))
         action = np.zeros(self._nvec.shape, dtype=np.int64)
         action[0], action[1] = d_level, h_level
         action[2:2 + sc.num_gns] = self._full
         if env.beamformer == "codebook":
-            d3 = np.sqrt(dist ** 2 + sc.altitude ** 2)
-            sin_aoa = (gns[:, 0] - q[0]) / d3
+            sin_aoa = env.channel.links(q, gns).sin_aoa                          # [K]
             action[2 + sc.num_gns:] = np.argmin(np.abs(sin_aoa[:, None] - self._cb_sin[None]), axis=1)
         return action
 

@@ -10,9 +10,9 @@
 SCA inner loop needs it.
 """
 
-from .core import codebook, fixed, mmse, mmse_sinr, sinr, steering
+from .core import codebook, codebook_directions, fixed, mmse, mmse_sinr, sinr, steering
 
-__all__ = ["sinr", "mmse", "mmse_sinr", "sca", "SCAInfo", "codebook", "fixed", "steering"]
+__all__ = ["sinr", "mmse", "mmse_sinr", "sca", "SCAInfo", "codebook", "codebook_directions", "fixed", "steering"]
 
 
 def __getattr__(name: str):

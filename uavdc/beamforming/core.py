@@ -12,7 +12,7 @@ import numpy as np
 
 from ._checks import check_beams, check_inputs
 
-__all__ = ["sinr", "mmse", "mmse_sinr", "codebook", "fixed", "steering"]
+__all__ = ["sinr", "mmse", "mmse_sinr", "codebook", "codebook_directions", "fixed", "steering"]
 
 
 def sinr(H: np.ndarray, powers: np.ndarray, W: np.ndarray, noise_power: float) -> np.ndarray:
@@ -48,11 +48,15 @@ def mmse(H: np.ndarray, powers: np.ndarray, noise_power: float) -> np.ndarray:
     return _mmse(H, powers, noise_power)
 
 
-def _mmse(H: np.ndarray, powers: np.ndarray, noise_power: float) -> np.ndarray:
-    M = H.shape[0]
+def _covariance(H: np.ndarray, powers: np.ndarray, noise_power: float) -> np.ndarray:
+    """R = H diag(P) H^H + sigma^2 I: [M, M] received covariance of the scheduled GNs."""
     R = (H * powers) @ H.conj().T                      # [M, M] sum_j P_j h_j h_j^H
-    R[np.diag_indices(M)] += noise_power
-    W = np.linalg.solve(R, H)                          # [M, K]
+    R[np.diag_indices(H.shape[0])] += noise_power
+    return R
+
+
+def _mmse(H: np.ndarray, powers: np.ndarray, noise_power: float) -> np.ndarray:
+    W = np.linalg.solve(_covariance(H, powers, noise_power), H)  # [M, K]
     norms = np.linalg.norm(W, axis=0)
     norms[norms == 0] = 1.0
     return W / norms
@@ -64,10 +68,7 @@ def mmse_sinr(H: np.ndarray, powers: np.ndarray, noise_power: float) -> np.ndarr
     (Matrix inversion lemma on R = R_{-k} + P_k h_k h_k^H.) Returns (K,).
     """
     H, powers, noise_power = check_inputs(H, powers, noise_power)
-    M = H.shape[0]
-    R = (H * powers) @ H.conj().T
-    R[np.diag_indices(M)] += noise_power
-    X = np.linalg.solve(R, H)
+    X = np.linalg.solve(_covariance(H, powers, noise_power), H)  # [M, K] R^{-1} h_k
     a = powers * np.einsum("mk,mk->k", H.conj(), X).real
     return a / np.maximum(1.0 - a, np.finfo(float).tiny)
 
@@ -90,8 +91,12 @@ def codebook(num_antennas: int, size: int | None = None) -> np.ndarray:
     size = num_antennas if size is None else int(size)
     if size < 1:
         raise ValueError(f"size={size!r}: must be >= 1")
-    centres = -1.0 + (2.0 * np.arange(size) + 1.0) / size
-    return steering(centres, num_antennas) / np.sqrt(num_antennas)
+    return steering(codebook_directions(size), num_antennas) / np.sqrt(num_antennas)
+
+
+def codebook_directions(size: int) -> np.ndarray:
+    """sin(rho_i) = -1 + (2i+1)/size, i = 0..size-1: where the DFT codebook's beams point. (size,)"""
+    return -1.0 + (2.0 * np.arange(size) + 1.0) / size
 
 
 def fixed(sin_aoa: np.ndarray, num_antennas: int) -> np.ndarray:
