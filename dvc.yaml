@@ -96,6 +96,31 @@ stages:
           cache: false
           persist: true
 
+  # Not a figure of the paper: RLA with the MMSE inner loop against the SCA + SDR inner loop,
+  # paired by seed, on the small preset of params.yaml `inner_loop`.
+  fig_inner_loop:
+    cmd: python -m sweeps.run fig_inner_loop --preset ${inner_loop.preset} --workers ${workers} --seeds ${inner_loop.seeds}
+    deps:
+      - uavdc
+      - sweeps
+    params:
+      - inner_loop
+      - workers
+    outs:
+      - results/fig_inner_loop.csv:
+          cache: false
+          persist: true
+
+  # The diagnostic tables the report's analysis cites (no training: seconds).
+  diagnostics:
+    cmd: python -m reports.diagnostics --seeds 10
+    deps:
+      - uavdc
+      - reports/diagnostics.py
+    outs:
+      - results/diag_codebook.csv:
+          cache: false
+
   # Figures and REPORT.md from the exports. Not persisted: DVC clears them first, so the
   # folder holds exactly what this build drew. The code deps are listed file by file, since
   # the outputs live inside reports/.
@@ -111,6 +136,9 @@ stages:
       - results/fig_trajectory.csv
       - results/fig_trajectory_path.csv
       - results/fig_trajectory_gns.csv
+      - results/fig_inner_loop.csv
+      - results/diag_codebook.csv
+      - reports/findings.md
       - reports/__init__.py
       - reports/aggregate.py
       - reports/claims.py

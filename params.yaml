@@ -13,3 +13,10 @@ seeds: 0
 
 # Worker processes of a sweep (joblib, loky). Does not change any result.
 workers: 2
+
+# RLA's inner loop, closed-form MMSE against the paper's SCA + SDR (stage fig_inner_loop, not a
+# figure of the paper). SCA costs ~15 ms a call against MMSE's ~40 us, so this comparison runs
+# on a small preset of its own, whatever `preset` above says.
+inner_loop:
+  preset: quick
+  seeds: 5

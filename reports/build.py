@@ -55,15 +55,25 @@ INPUTS: dict[str, set[str]] = {
     "fig_trajectory_path": {"algorithm", "seed", "step", "x", "y", "altitude", "coverage_radius",
                             "area"},
     "fig_trajectory_gns": {"seed", "gn", "x", "y"},
+    "fig_inner_loop": _RUN_COLUMNS | {"train_seconds"},
+    "diag_codebook": {"seed", "variant", "sdc", "energy_efficiency", "jain"},
 }
 """input table (``results/<name>.csv``) -> the columns the report reads"""
 _RUN_TABLES = ("fig_training", "fig_antenna", "fig_power", "fig_energy", "fig_jain",
-               "fig_trajectory")
+               "fig_trajectory", "fig_inner_loop")
 """tables of one row per run, filtered to one preset"""
 
 FIGURES = ("fig_training_reward", "fig_training_sdc", "fig_antenna", "fig_power", "fig_energy",
-           "fig_jain", "fig_trajectory_2d", "fig_trajectory_3d")
+           "fig_jain", "fig_trajectory_2d", "fig_trajectory_3d", "fig_inner_loop")
 """every PNG the report can contain, ``<out>/figures/<name>.png``"""
+
+_EXTRA_TABLES = ("fig_inner_loop",)
+"""runs tables of comparisons the paper does not make, on a small preset of their own (not
+counted when the report says whether the paper's figures ran on the paper preset)"""
+
+FINDINGS = "findings.md"
+"""hand-written analysis beside REPORT.md (``<out>/findings.md``), included verbatim: why a
+claim fails, with the evidence; the generated parts never interpret, this file does"""
 
 _SAVE = {"dpi": 150, "bbox_inches": "tight", "metadata": {"Software": None}}
 _RC = {"svg.hashsalt": "uavdc", "figure.max_open_warning": 0}
@@ -244,8 +254,12 @@ def _training_sections(inputs: Inputs, figures_dir: Path, **bootstrap) -> list[S
         window = training_window(e_max)
         for sec, metric in zip(secs, ("reward", "sdc")):
             curve = agg.training_curve(history, metric, window, **bootstrap)
+            refs = None  # the heuristics do not train: their evaluation SDC as a level line
+            if metric == "sdc" and runs is not None:
+                refs = agg.seed_summary(runs[runs["algorithm"].isin(agg.REFERENCE_ALGORITHMS)],
+                                        ["algorithm"], "sdc", **bootstrap)
             fig, ax = plt.subplots(figsize=(6.0, 4.0))
-            plots.plot_training(curve, metric, ax=ax, window=window)
+            plots.plot_training(curve, metric, ax=ax, window=window, references=refs)
             ax.set_title(f"{sec.title} ({_seed_note(curve)})", fontsize="medium")
             sec.png = _save(fig, figures_dir, sec.name)
             sec.caption = (f"Per seed, a trailing {window}-episode moving average (window = "
@@ -317,6 +331,93 @@ def _trajectory_sections(inputs: Inputs, figures_dir: Path, **bootstrap) -> list
 
 # -- provenance -----------------------------------------------------------------------------
 
+def _inner_loop_section(inputs: Inputs, figures_dir: Path, **bootstrap) -> Section:
+    """RLA with the MMSE inner loop against the SCA + SDR inner loop, paired by seed."""
+    sec = Section("fig_inner_loop", "Inner loop: closed-form MMSE vs SCA + SDR inside RLA")
+    runs = inputs.get("fig_inner_loop")
+    if runs is None:
+        sec.missing = f"results/fig_inner_loop.csv {inputs.problems.get('fig_inner_loop', 'missing')}"
+        return sec
+    wide = runs.pivot_table(index="seed", columns="algorithm", values=["sdc", "train_seconds"],
+                            aggfunc="mean")
+    if not {("sdc", "rla"), ("sdc", "rla_sca")} <= set(wide.columns):
+        sec.missing = "results/fig_inner_loop.csv lacks one of rla, rla_sca"
+        return sec
+    wide = wide.dropna(subset=[("sdc", "rla"), ("sdc", "rla_sca")])
+    sdc_m, sdc_s = wide[("sdc", "rla")].to_numpy(float), wide[("sdc", "rla_sca")].to_numpy(float)
+    t_m, t_s = (wide[("train_seconds", a)].to_numpy(float) for a in ("rla", "rla_sca"))
+    rel = (sdc_s - sdc_m) / np.abs(sdc_m)  # per seed, SCA relative to MMSE
+    scale, unit = agg.si_scale(np.concatenate([sdc_m, sdc_s]), "bit")
+
+    fig, (left, right) = plt.subplots(1, 2, figsize=(8.5, 3.8))
+    lo, hi = float(min(sdc_m.min(), sdc_s.min())) / scale, float(max(sdc_m.max(), sdc_s.max())) / scale
+    pad = 0.05 * (hi - lo or 1.0)
+    left.plot([lo - pad, hi + pad], [lo - pad, hi + pad], color="0.6", linestyle=":", linewidth=1)
+    left.scatter(sdc_m / scale, sdc_s / scale, color=plots.algorithm_style("rla_sca")["color"],
+                 edgecolor="black", zorder=3)
+    left.set_xlabel(f"evaluation SDC, MMSE inner loop [{unit}]")
+    left.set_ylabel(f"evaluation SDC, SCA + SDR inner loop [{unit}]")
+    left.set_title("same seed, same SDC?", fontsize="medium")
+    idx = np.arange(len(t_m))
+    for off, t, alg in ((-0.2, t_m, "rla"), (0.2, t_s, "rla_sca")):
+        st = plots.algorithm_style(alg)
+        right.bar(idx + off, t, width=0.4, color=st["color"], label=st["label"])
+    right.set_yscale("log")
+    right.set_xticks(idx, [str(int(s)) for s in wide.index])
+    right.set_xlabel("seed")
+    right.set_ylabel("training wall time [s]")
+    right.set_title("how much faster?", fontsize="medium")
+    right.legend(fontsize="small")
+    kept = inputs.presets.get("fig_inner_loop", (None, []))[0]
+    fig.suptitle(f"RLA inner loop (preset {kept}, {len(idx)} seeds)", fontsize="medium")
+    fig.tight_layout()
+    sec.png = _save(fig, figures_dir, sec.name)
+    point = runs.iloc[0]
+    sec.caption = (f"Each seed trains RLA twice, identical but for the beamformer of the inner "
+                   f"loop (M = {int(point['M'])}, K = {int(point['K'])}, P_max = "
+                   f"{point['P_max']:g} W), and evaluates the greedy policy on the same fresh "
+                   f"fading. Left: evaluation SDC, one dot per seed (dotted: equal). Right: "
+                   f"training wall time per run (log scale). Source: `results/fig_inner_loop.csv`, "
+                   f"{_preset_note(inputs, 'fig_inner_loop')}.")
+    rows = [[str(int(seed)), _num(a / scale), _num(b / scale), f"{r:+.2e}", _num(ta, 3),
+             _num(tb, 3), _num(tb / ta, 3)]
+            for seed, a, b, r, ta, tb in zip(wide.index, sdc_m, sdc_s, rel, t_m, t_s)]
+    ratio = t_s / t_m
+    rows.append(["all", _num(sdc_m.mean() / scale), _num(sdc_s.mean() / scale),
+                 f"max abs {np.abs(rel).max():.2e}", _num(t_m.mean(), 3), _num(t_s.mean(), 3),
+                 f"{np.median(ratio):.3g} (median)"])
+    sec.tables.append((f"Per seed: evaluation SDC [{unit}], relative SDC difference (SCA - MMSE) "
+                       f"/ MMSE, training seconds and their ratio",
+                       _md_table(["seed", "SDC, MMSE", "SDC, SCA + SDR", "rel. difference",
+                                  "train s, MMSE", "train s, SCA", "SCA / MMSE time"], rows)))
+    return sec
+
+
+def _diagnostics_md(inputs: Inputs, **bootstrap) -> str:
+    """The diagnostic tables of ``python -m reports.diagnostics`` (empty if not run)."""
+    diag = inputs.get("diag_codebook")
+    if diag is None:
+        return ""
+    order = list(dict.fromkeys(diag["variant"]))
+    rows = []
+    for metric, unit in (("sdc", "bit"), ("energy_efficiency", "bit/J"), ("jain", "")):
+        s = agg.seed_summary(diag, ["variant"], metric, **bootstrap)
+        scale, scaled = agg.si_scale(s["mean"], unit) if unit else (1.0, "-")
+        by = {v: r for v, r in zip(s["variant"], (r for _, r in s.iterrows()))}
+        rows.append([f"{metric} [{scaled}]", *[_cell(by[v], scale) if v in by else "–"
+                                               for v in order]])
+    return "\n".join([
+        "## Diagnostic: one flight, five families of beams", "",
+        "Generated from `results/diag_codebook.csv` (`python -m reports.diagnostics`, stage "
+        "`diagnostics`): the greedy reference's flight (nearest unserved GN, full power; random "
+        "flight for the last column) on the default scenario, so that only the receive beams "
+        "differ; no training, 10 evaluation episodes per layout seed; mean [95% CI] (n = "
+        "seeds). `aimed from q[n]`: each GN's DFT beam is the one nearest its direction from "
+        "where the slot's move ends, i.e. where the GNs transmit; `aimed from q[n-1]`: from where "
+        "the UAV was when the beams were chosen.", "",
+        _md_table(["metric", *order], rows)])
+
+
 def _git(root: Path, *args: str) -> str | None:
     try:
         out = subprocess.run(["git", "-C", str(root), *args], capture_output=True, text=True,
@@ -378,7 +479,8 @@ def _disagreements(claims: list[ClaimResult], inputs: Inputs) -> list[str]:
     for c in claims:
         if c.holds is None:
             lines.append(f"- Claim {c.number} could not be evaluated: {c.explanation}.")
-    presets = sorted({k for k, _ in inputs.presets.values() if k})
+    presets = sorted({k for name, (k, _) in inputs.presets.items()
+                      if k and name not in _EXTRA_TABLES})
     if presets and presets != ["paper"]:
         hist = inputs.get("fig_training_history")
         budget = (f" (E_max = {int(hist['episode'].max())} training episodes, against the "
@@ -390,8 +492,9 @@ def _disagreements(claims: list[ClaimResult], inputs: Inputs) -> list[str]:
 
 
 def render_report(sections: list[Section], claims: list[ClaimResult], inputs: Inputs,
-                  prov: dict[str, str]) -> str:
-    """The REPORT.md text: pure function of the sections, claims, inputs and provenance."""
+                  prov: dict[str, str], findings: str = "") -> str:
+    """The REPORT.md text: pure function of the sections, claims, inputs, provenance and the
+    hand-written ``findings`` (markdown, may be empty)."""
     counts = {v: sum(c.verdict == v for c in claims)
               for v in ("holds", "does not hold", "not evaluated")}
     built = [s for s in sections if s.png]
@@ -411,6 +514,13 @@ def render_report(sections: list[Section], claims: list[ClaimResult], inputs: In
     lines += ["", "## Where this reproduction disagrees with the paper", ""]
     dis = _disagreements(claims, inputs)
     lines += dis or ["- Nowhere: every claim of the paper holds on these runs."]
+    if findings:
+        lines += ["", "## Why: analysis of the disagreements", "",
+                  f"*Written by hand in `reports/{FINDINGS}` from the evidence it cites; "
+                  "included here verbatim.*", "", findings.strip()]
+    diag = _diagnostics_md(inputs)
+    if diag:
+        lines += ["", diag]
     lines += ["", "## Figures", ""]
     for s in sections:
         lines += [f"### {s.title}", ""]
@@ -502,13 +612,17 @@ def build(results_dir: Path = ROOT / "results", out_dir: Path = ROOT / "reports"
             _sweep_section(inputs, figures_dir, "fig_jain", "fig_jain", "K", "jain", "",
                            "Jain index vs ground nodes K", plots.plot_jain, "K", **bootstrap),
             *_trajectory_sections(inputs, figures_dir, **bootstrap),
+            _inner_loop_section(inputs, figures_dir, **bootstrap),
         ]
     for s in sections:
         if s.png is None:
             (figures_dir / f"{s.name}.png").unlink(missing_ok=True)
     claims = evaluate_claims(inputs.tables)
     report = out_dir / "REPORT.md"
-    report.write_text(render_report(sections, claims, inputs, provenance(ROOT)), encoding="utf-8")
+    findings_path = out_dir / FINDINGS
+    findings = findings_path.read_text(encoding="utf-8") if findings_path.is_file() else ""
+    report.write_text(render_report(sections, claims, inputs, provenance(ROOT), findings),
+                      encoding="utf-8")
     return report
 
 

@@ -91,21 +91,31 @@ def plot_lines(summary: pd.DataFrame, x: str, *, ax: Axes | None = None, scale: 
 
 
 def plot_training(curve: pd.DataFrame, metric: str = "reward", ax: Axes | None = None,
-                  window: int = 1) -> Axes:
+                  window: int = 1, references: pd.DataFrame | None = None) -> Axes:
     """Learning curve: ``metric`` (``reward`` [-] or ``sdc`` [bit]) against the training episode.
 
     ``curve``: :func:`reports.aggregate.training_curve` output (``algorithm, episode, mean,
-    ci_low, ci_high``); ``window`` is only named in the axis label.
+    ci_low, ci_high``); ``window`` is only named in the axis label. ``references``: optional
+    ``algorithm, mean`` rows (same unit as ``metric``) drawn as horizontal lines, for the
+    heuristics that do not train (their evaluation value).
     """
+    refs = references if references is not None else pd.DataFrame(columns=["algorithm", "mean"])
     if metric == "sdc":
-        scale, unit = si_scale(curve["mean"], "bit")
+        scale, unit = si_scale(pd.concat([curve["mean"], refs["mean"]]), "bit")
         ylabel = f"SDC per episode [{unit}]"
     else:
         scale, ylabel = 1.0, "episode reward [-]"
     if window > 1:
         ylabel += f"\n({window}-episode moving average)"
-    return plot_lines(curve, "episode", ax=ax, scale=scale, xlabel="training episode",
-                      ylabel=ylabel, markers=False)
+    ax = plot_lines(curve, "episode", ax=ax, scale=scale, xlabel="training episode",
+                    ylabel=ylabel, markers=False)
+    for alg, value in zip(refs["algorithm"], refs["mean"]):
+        st = algorithm_style(alg)
+        ax.axhline(float(value) / scale, color=st["color"], linestyle=st["linestyle"],
+                   linewidth=1.2, zorder=2, label=f"{st['label']}, evaluation")
+    if len(refs):
+        ax.legend(frameon=True, fontsize="small")
+    return ax
 
 
 def plot_antenna(summary: pd.DataFrame, ax: Axes | None = None) -> Axes:

@@ -32,7 +32,7 @@ __all__ = ["RESULT_COLUMNS", "HISTORY_COLUMNS", "PATH_COLUMNS", "GN_COLUMNS",
            "default_results_dir", "finished_runs_for", "export_figure", "export_figures", "main"]
 
 RESULT_COLUMNS = ["figure", "algorithm", "seed", "M", "P_max", "K", "sdc", "energy_efficiency",
-                  "jain", "preset", "run_key", "run_id"]
+                  "jain", "train_seconds", "eval_seconds", "preset", "run_key", "run_id"]
 HISTORY_COLUMNS = ["algorithm", "seed", "episode", "reward", "sdc"]
 PATH_COLUMNS = ["algorithm", "seed", "step", "x", "y", "altitude", "coverage_radius", "area"]
 GN_COLUMNS = ["seed", "gn", "x", "y"]
@@ -68,6 +68,9 @@ def _result_row(run: Any, figure: str, preset: str) -> dict[str, Any]:
             "M": _num(run, "scenario.num_antennas", int), "P_max": _num(run, "scenario.p_max", float),
             "K": _num(run, "scenario.num_gns", int), "sdc": m.get("sdc"),
             "energy_efficiency": m.get("energy_efficiency"), "jain": m.get("jain"),
+            # wall seconds of training / evaluation in the worker (measurements, not results:
+            # they vary run to run; fig_inner_loop compares them)
+            "train_seconds": m.get("train_seconds"), "eval_seconds": m.get("eval_seconds"),
             "preset": preset, "run_key": run.data.tags["run_key"], "run_id": run.info.run_id}
 
 

@@ -10,10 +10,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["Figure", "FIGURES", "PAPER_ALGORITHMS", "GRID_COLUMNS", "resolve_figures"]
+__all__ = ["Figure", "FIGURES", "PAPER_ALGORITHMS", "REFERENCE_ALGORITHMS", "GRID_COLUMNS", "resolve_figures"]
 
 PAPER_ALGORITHMS = ("rla", "alo", "ddqn_alo", "fbs")
 """the algorithms every comparison figure of the paper shows"""
+
+REFERENCE_ALGORITHMS = ("random", "greedy")
+"""heuristic references drawn beside them (no training: a run is its evaluation, ~1 s)"""
 
 GRID_COLUMNS = {"num_antennas": "M", "p_max": "P_max", "num_gns": "K"}
 """scenario field -> its column (and symbol) in the exported tables"""
@@ -30,8 +33,12 @@ class Figure:
     smoke_grid: tuple[float, ...] = ()
     """x values for the smoke preset (a whole ``all`` sweep stays ~30 runs)"""
     algorithms: tuple[str, ...] = PAPER_ALGORITHMS
+    references: tuple[str, ...] = REFERENCE_ALGORITHMS
+    """heuristic reference lines run with the figure (``--algorithms`` replaces both lists)"""
     companions: tuple[str, ...] = ()
     """figures drawn from exactly the same runs"""
+    in_paper: bool = True
+    """a figure of the paper; ``all`` means these (the extra comparisons run by name)"""
 
     def values(self, preset: str) -> tuple[float, ...]:
         """The grid for ``preset``; ``()`` for a figure without an x-axis over the scenario."""
@@ -53,17 +60,22 @@ FIGURES: dict[str, Figure] = {f.name: f for f in (
     Figure("fig_jain", "Jain index vs K (ground nodes)", "num_gns",
            (10, 15, 20, 25, 30), (10, 20)),
     Figure("fig_trajectory", "2-D and 3-D trajectory of one RLA run per seed",
-           algorithms=("rla",)),
+           algorithms=("rla",), references=()),
+    # Not in the paper: RLA's inner loop, closed-form MMSE against the paper's SCA + SDR, on the
+    # same seeds (same layout, fading and network initialisation). Meant for a small preset
+    # (dvc.yaml runs it on quick): one SCA call costs ~15 ms against MMSE's ~40 us.
+    Figure("fig_inner_loop", "RLA with the MMSE inner loop vs the SCA + SDR inner loop",
+           algorithms=("rla", "rla_sca"), references=(), in_paper=False),
 )}
 
 
 def resolve_figures(names: list[str] | tuple[str, ...]) -> list[str]:
-    """Expand ``all`` and companions; keep :data:`FIGURES` order. Unknown names raise
+    """Expand ``all`` (the paper's figures) and companions; keep :data:`FIGURES` order. Unknown names raise
     ``ValueError`` listing the valid ones."""
     wanted: set[str] = set()
     for name in names:
         if name == "all":
-            wanted.update(FIGURES)
+            wanted.update(n for n, f in FIGURES.items() if f.in_paper)
         elif name in FIGURES:
             wanted.add(name)
             wanted.update(FIGURES[name].companions)

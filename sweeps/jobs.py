@@ -156,10 +156,13 @@ def _build(make, what: str) -> Any:
 
 def expand_jobs(figures: Sequence[str], preset: str = "paper", *, seeds: int | None = None,
                 algorithms: Sequence[str] | None = None, grid: Sequence[Any] | None = None,
-                overrides: Mapping[str, Any] | None = None) -> list[Job]:
-    """The job list of ``figures`` under ``preset``: grid x algorithms x seeds ``0..seeds-1``.
+                overrides: Mapping[str, Any] | None = None, first_seed: int = 0) -> list[Job]:
+    """The job list of ``figures`` under ``preset``: grid x algorithms x seeds
+    ``first_seed..first_seed+seeds-1`` (0.. by default: the evaluation seeds of the figures;
+    tuning studies start elsewhere, e.g. 100, so they never see the seeds they are judged on).
 
-    ``algorithms`` replaces every figure's own list (fig_trajectory included); ``grid`` replaces
+    ``algorithms`` replaces every figure's own list and its reference heuristics (fig_trajectory
+    included); ``grid`` replaces
     the x values of the (single) grid figure asked for; ``overrides`` (``"scenario.f"`` /
     ``"agent.f"`` -> value) change the preset's base configuration. Jobs with the same run key
     are merged, their figures united. Order: figure, grid value, algorithm, seed.
@@ -170,6 +173,8 @@ def expand_jobs(figures: Sequence[str], preset: str = "paper", *, seeds: int | N
         seeds = base.seeds
     if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 1:
         raise ValueError(f"--seeds={seeds!r}: must be an integer >= 1")
+    if isinstance(first_seed, bool) or not isinstance(first_seed, int) or first_seed < 0:
+        raise ValueError(f"--first-seed={first_seed!r}: must be an integer >= 0")
     if algorithms is not None:
         algorithms = list(dict.fromkeys(algorithms))
         if not algorithms:
@@ -202,8 +207,8 @@ def expand_jobs(figures: Sequence[str], preset: str = "paper", *, seeds: int | N
             points = [_build(lambda v=v: scenario.replace(**{fig.field: _coerce(Scenario, fig.field, v)}),
                              f"{fig_name} grid {GRID_COLUMNS[fig.field]}={v!r}") for v in values]
         for point in points:
-            for algorithm in (algorithms or fig.algorithms):
-                for seed in range(seeds):
+            for algorithm in (algorithms or (*fig.algorithms, *fig.references)):
+                for seed in range(first_seed, first_seed + seeds):
                     job = Job(algorithm, point, agent, seed, label, (fig_name,))
                     seen = jobs.get(job.run_key)
                     if seen is not None:

@@ -116,6 +116,7 @@ def _check_runner(spec: str) -> None:
 
 
 def sweep(figures: Sequence[str], *, preset: str = "paper", seeds: int | None = None,
+          first_seed: int = 0,
           algorithms: Sequence[str] | None = None, grid: Sequence[Any] | None = None,
           overrides: dict[str, Any] | None = None, workers: int = 2, backend: str = "loky",
           scheduler: str | None = None, tracking_uri: str | None = None,
@@ -132,7 +133,7 @@ def sweep(figures: Sequence[str], *, preset: str = "paper", seeds: int | None = 
     check_options(workers=workers, backend=backend, scheduler=scheduler,
                   connect_timeout=connect_timeout, runner=runner)
     jobs = expand_jobs(figures, preset, seeds=seeds, algorithms=algorithms, grid=grid,
-                       overrides=overrides)
+                       overrides=overrides, first_seed=first_seed)
     names = resolve_figures(figures)
     uri = tracking_uri or default_tracking_uri()
     if backend == "dask":
@@ -227,9 +228,14 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--preset", default="paper", help=f"one of {', '.join(PRESETS)} (default: paper)")
     parser.add_argument("--seeds", type=int, default=None,
                         help="seeds 0..N-1 (default, or 0: the preset's; paper 10)")
+    parser.add_argument("--first-seed", type=int, default=0,
+                        help="start the seeds here instead of 0 (tuning studies: keep them off "
+                             "the evaluation seeds 0..N-1; export them with --experiment and "
+                             "--results-dir of their own)")
     parser.add_argument("--algorithms", default=None,
-                        help="comma list replacing every figure's algorithms (default: rla,alo,"
-                             "ddqn_alo,fbs; rla for fig_trajectory)")
+                        help="comma list replacing every figure's algorithms and references "
+                             "(default: rla,alo,ddqn_alo,fbs and the heuristic references "
+                             "random,greedy; rla for fig_trajectory)")
     parser.add_argument("--grid", default=None, help="comma list replacing the x values of the one "
                         "grid figure asked for, e.g. --grid 10,20,60 for fig_antenna")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="FIELD=VALUE",
@@ -279,7 +285,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             check_options(workers=args.workers, backend=args.backend, scheduler=args.scheduler,
                           connect_timeout=args.connect_timeout, runner=args.runner)
             jobs = expand_jobs(args.figures, args.preset, seeds=args.seeds or None, algorithms=algorithms,
-                               grid=grid, overrides=overrides)
+                               grid=grid, overrides=overrides, first_seed=args.first_seed)
             try:
                 for job in jobs:
                     print(json.dumps(job.to_json()))
@@ -290,7 +296,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             shared = sum(len(j.figures) > 1 for j in jobs)
             print(f"{len(jobs)} jobs ({shared} shared by several figures)", file=sys.stderr)
             return 0
-        report = sweep(args.figures, preset=args.preset, seeds=args.seeds or None, algorithms=algorithms,
+        report = sweep(args.figures, preset=args.preset, seeds=args.seeds or None,
+                       first_seed=args.first_seed, algorithms=algorithms,
                        grid=grid, overrides=overrides, workers=args.workers, backend=args.backend,
                        scheduler=args.scheduler, tracking_uri=args.tracking_uri,
                        experiment=args.experiment, results_dir=args.results_dir, force=args.force,

@@ -41,6 +41,10 @@ def test_dvc_repro_smoke_in_a_clone(tmp_path):
     params = clone / "params.yaml"
     text, n = re.subn(r"(?m)^preset:.*$", "preset: smoke", params.read_text())
     assert n == 1, "params.yaml has no top-level `preset:` line"
+    # the inner-loop comparison (SCA in RLA's training loop) on smoke too, 2 seeds
+    text, n = re.subn(r"(?m)^inner_loop:\n  preset:.*\n  seeds:.*$",
+                      "inner_loop:\n  preset: smoke\n  seeds: 2", text)
+    assert n == 1, "params.yaml has no `inner_loop:` block with preset and seeds"
     params.write_text(text)
 
     env = {k: v for k, v in os.environ.items() if not k.startswith("MLFLOW_")}

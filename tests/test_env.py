@@ -111,3 +111,30 @@ def test_evaluate_cli_prints_metrics():
     bad = subprocess.run([sys.executable, "-m", "uavdc", "evaluate", "--policy", "oracle"],
                          capture_output=True, text=True)
     assert bad.returncode == 2 and "greedy" in bad.stderr and "random" in bad.stderr
+
+
+def test_greedy_codebook_beams_aim_from_where_the_move_ends():
+    """The slot's GNs transmit after the move (at q[n]); the greedy reference picks, for each GN,
+    the DFT beam nearest its direction seen from there (a regression: it used to aim from
+    q[n-1], which loses most of the array gain and made the codebook look 4x worse)."""
+    from uavdc.beamforming import codebook_directions
+    sc = Scenario()
+    env = DataCollectionEnv(sc, beamformer="codebook", layout_seed=2)
+    policy = GreedyPolicy(env)
+    _, info = env.reset(seed=0)
+    policy.reset(info)
+    beams_sin = codebook_directions(sc.num_codebook_beams)
+    K = sc.num_gns
+    for _ in range(sc.num_slots):
+        action = policy(None, info)
+        _, _, done, _, info = env.step(action)
+        sin_aoa = env.channel.links(info["position"], env.gn_positions).sin_aoa
+        nearest = np.argmin(np.abs(sin_aoa[:, None] - beams_sin[None]), axis=1)
+        assert np.array_equal(action[2 + K:], nearest)
+        if done:
+            break
+    # and so the oracle codebook comes near the geometric beams of FBS on the same layout
+    def sdc(beamformer):
+        e = DataCollectionEnv(sc, beamformer=beamformer, layout_seed=2)
+        return np.mean([r.sdc for r in evaluate(GreedyPolicy(e), e, 2, seed=1)])
+    assert sdc("codebook") > 0.6 * sdc("fixed")

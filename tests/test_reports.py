@@ -65,6 +65,17 @@ def _trajectory(seeds=(1, 2), steps=10):
     return pd.DataFrame(path), pd.DataFrame(gns)
 
 
+def _inner_loop(seeds=(0, 1, 2)) -> pd.DataFrame:
+    """RLA with MMSE and with SCA per seed: SCA 10x slower per seed, SDC equal up to 1e-6."""
+    runs = _runs("fig_inner_loop", None, None, algorithms=("rla", "rla_sca"), seeds=seeds,
+                 preset="quick")
+    sdc_rla = runs.loc[runs["algorithm"] == "rla"].set_index("seed")["sdc"]
+    sca = runs["algorithm"] == "rla_sca"
+    runs.loc[sca, "sdc"] = sdc_rla.loc[runs.loc[sca, "seed"]].to_numpy() * (1 + 1e-6)
+    runs["train_seconds"] = np.where(sca, 10.0, 1.0) * (1 + runs["seed"])
+    return runs
+
+
 def write_results(folder, skip=()) -> dict[str, pd.DataFrame]:
     """The whole synthetic export, ``results/<name>.csv``, minus ``skip``."""
     folder.mkdir(parents=True, exist_ok=True)
@@ -80,6 +91,10 @@ def write_results(folder, skip=()) -> dict[str, pd.DataFrame]:
         "fig_trajectory": _runs("fig_trajectory", None, None, algorithms=("rla",), seeds=(1, 2)),
         "fig_trajectory_path": path,
         "fig_trajectory_gns": gns,
+        "fig_inner_loop": _inner_loop(),
+        "diag_codebook": pd.DataFrame(
+            [{"seed": s, "variant": v, "sdc": base * (1 + 0.01 * s), "energy_efficiency": base / 1e2,
+              "jain": 0.5} for s in (0, 1) for v, base in (("mmse", 3e11), ("codebook", 1e11))]),
     }
     for name, t in tables.items():
         if name not in skip:
@@ -295,7 +310,8 @@ def test_build_is_deterministic(tmp_path):
 
 def test_build_with_missing_inputs(tmp_path):
     write_results(tmp_path / "results", skip=("fig_jain", "fig_training_history",
-                                              "fig_trajectory_path", "fig_energy"))
+                                              "fig_trajectory_path", "fig_energy",
+                                              "fig_inner_loop"))
     (tmp_path / "results" / "fig_antenna.csv").write_text("")  # empty file
     out = tmp_path / "out"
     (out / "figures").mkdir(parents=True)
@@ -311,7 +327,7 @@ def test_build_with_missing_inputs(tmp_path):
 
 def test_build_with_no_results_at_all(tmp_path):
     text = build(tmp_path / "nothing", tmp_path / "out").read_text()
-    assert "Figures built: 0 of 8" in text
+    assert f"Figures built: 0 of {len(FIGURES)}" in text
     assert text.count("not evaluated") >= 5
 
 
@@ -341,3 +357,69 @@ def test_load_results_problems(tmp_path):
     inputs = load_results(tmp_path)
     assert inputs.problems["fig_jain"].startswith("lacks columns")
     assert inputs.problems["fig_power"] == "missing" and not inputs.tables
+
+
+def test_inner_loop_section_pairs_seeds(tmp_path):
+    write_results(tmp_path / "results")
+    text = build(tmp_path / "results", tmp_path / "out", n_resamples=100).read_text()
+    section = text.split("### Inner loop: closed-form MMSE vs SCA + SDR inside RLA")[1]
+    section = section.split("\n## ")[0]
+    assert "figures/fig_inner_loop.png" in section and "preset quick" in section
+    assert section.count("| +1.00e-06 |") == 3  # one row per seed, (SCA - MMSE) / MMSE
+    assert "max abs 1.00e-06" in section and "10 (median)" in section
+    # the small preset of the extra comparison is not a "not the paper preset" disagreement
+    # of the paper's figures: there, only the smoke tables are named
+    assert "These runs use preset(s) smoke (" in text
+
+
+def test_inner_loop_missing_algorithm_is_reported(tmp_path):
+    tables = write_results(tmp_path / "results")
+    runs = tables["fig_inner_loop"]
+    runs[runs["algorithm"] == "rla"].to_csv(tmp_path / "results" / "fig_inner_loop.csv", index=False)
+    text = build(tmp_path / "results", tmp_path / "out", n_resamples=100).read_text()
+    assert "`fig_inner_loop.png` not built: results/fig_inner_loop.csv lacks one of rla" in text
+
+
+def test_findings_are_included_verbatim(tmp_path):
+    write_results(tmp_path / "results")
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "findings.md").write_text("### Claim 5\n\nThe coverage bonus is too small.\n")
+    text = build(tmp_path / "results", out, n_resamples=100).read_text()
+    assert "## Why: analysis of the disagreements" in text
+    assert "The coverage bonus is too small." in text
+    assert "## Why" not in build(tmp_path / "results", tmp_path / "bare", n_resamples=100).read_text()
+
+
+def test_training_sdc_figure_draws_the_references_as_levels():
+    import matplotlib
+    matplotlib.use("Agg")
+    from reports import plots
+    curve = agg.training_curve(_history(), "sdc")
+    refs = agg.seed_summary(_runs("fig_training", None, None, algorithms=("random", "greedy")),
+                            ["algorithm"], "sdc")
+    ax = plots.plot_training(curve, "sdc", references=refs)
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert "random (ref.), evaluation" in labels and "greedy (ref.), evaluation" in labels
+    levels = sorted(line.get_ydata()[0] for line in ax.get_lines()
+                    if line.get_label().endswith("evaluation"))
+    assert levels == pytest.approx([BASE_SDC["random"] / 1e9, BASE_SDC["greedy"] / 1e9], rel=0.02)
+
+
+def test_codebook_diagnostic_orders_the_beams(tmp_path):
+    from reports.diagnostics import CODEBOOK_VARIANTS, main as diag_main
+    out = tmp_path / "diag.csv"
+    assert diag_main(["--seeds", "2", "--episodes", "2", "--out", str(out)]) == 0
+    table = pd.read_csv(out)
+    assert list(dict.fromkeys(table["variant"])) == list(CODEBOOK_VARIANTS)
+    sdc = table.groupby("variant")["sdc"].mean()
+    # channel-aware MMSE > geometric beams ~ the codebook aimed from the slot's position >>
+    # the codebook aimed from the previous position > random beams
+    assert sdc["MMSE (RLA's inner loop)"] > sdc["fixed geometric (FBS)"]
+    assert sdc["codebook, aimed from q[n]"] > 2 * sdc["codebook, aimed from q[n-1]"]
+    assert sdc["codebook, aimed from q[n-1]"] > sdc["codebook, random"]
+    write_results(tmp_path / "results")
+    table.to_csv(tmp_path / "results" / "diag_codebook.csv", index=False)
+    text = build(tmp_path / "results", tmp_path / "out", n_resamples=100).read_text()
+    assert "## Diagnostic: one flight, five families of beams" in text
+    assert "codebook, aimed from q[n-1]" in text and "(n=2)" in text

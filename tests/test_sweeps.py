@@ -78,19 +78,22 @@ def test_dry_run_lists_expected_jobs_and_shared_jobs_once(capsys):
     assert sweeps_run.main(["all", "--preset", "smoke", "--dry-run"]) == 0
     jobs = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
     keys = [j["run_key"] for j in jobs]
-    assert len(keys) == len(set(keys)) == 32  # 4 algorithms x 2 seeds x 4 distinct points
+    # (4 algorithms + 2 references) x 2 seeds x 4 distinct points
+    assert len(keys) == len(set(keys)) == 48
     points = {(j["algorithm"], j["M"], j["P_max"], j["K"], j["seed"]) for j in jobs}
     expected = set()
-    for alg in ("rla", "alo", "ddqn_alo", "fbs"):
+    for alg in ("rla", "alo", "ddqn_alo", "fbs", "random", "greedy"):
         for seed in (0, 1):
             expected |= {(alg, m, 0.1, 20, seed) for m in (10, 30)}
             expected |= {(alg, 30, p, 20, seed) for p in (0.01, 0.1)}
             expected |= {(alg, 30, 0.1, k, seed) for k in (10, 20)}
     assert points == expected
     default = [j for j in jobs if (j["M"], j["P_max"], j["K"]) == (30, 0.1, 20)]
-    assert len(default) == 8
+    assert len(default) == 12
+    paper_figures = {n for n, f in FIGURES.items() if f.in_paper}
+    assert "fig_inner_loop" not in paper_figures
     for job in default:  # the default point is one job that knows every figure it belongs to
-        want = set(FIGURES) - ({"fig_trajectory"} if job["algorithm"] != "rla" else set())
+        want = paper_figures - ({"fig_trajectory"} if job["algorithm"] != "rla" else set())
         assert set(job["figures"]) == want
     power = [j for j in jobs if j["P_max"] == 0.01]
     assert all({"fig_power", "fig_energy"} <= set(j["figures"]) for j in power)
@@ -100,14 +103,33 @@ def test_dry_run_lists_expected_jobs_and_shared_jobs_once(capsys):
 def test_paper_grids_and_defaults():
     jobs = expand_jobs(["fig_antenna"], "paper")
     assert sorted({j.scenario.num_antennas for j in jobs}) == [10, 20, 30, 40, 50]
-    assert len(jobs) == 5 * 4 * 10
-    assert len(expand_jobs(["fig_power"], "quick")) == 5 * 4 * 3
+    assert len(jobs) == 5 * (4 + 2) * 10  # paper algorithms + random, greedy references
+    assert {j.algorithm for j in jobs} == {"rla", "alo", "ddqn_alo", "fbs", "random", "greedy"}
+    assert len(expand_jobs(["fig_power"], "quick")) == 5 * 6 * 3
     assert sorted({j.scenario.p_max for j in expand_jobs(["fig_energy"], "paper")}) == [0.01, 0.02, 0.05, 0.1, 0.2]
     assert sorted({j.scenario.num_gns for j in expand_jobs(["fig_jain"], "paper")}) == [10, 15, 20, 25, 30]
     traj = expand_jobs(["fig_trajectory"], "paper")
     assert {j.algorithm for j in traj} == {"rla"} and len(traj) == 10
-    # all four grid figures share the default point: 40 + 3 * 160 jobs
-    assert len(expand_jobs(["all"], "paper")) == 40 + 3 * 160
+    # all four grid figures share the default point: 60 + 3 * 240 jobs
+    assert len(expand_jobs(["all"], "paper")) == 60 + 3 * 240
+    # --algorithms replaces the references too
+    assert {j.algorithm for j in expand_jobs(["fig_jain"], "paper", algorithms=["rla"])} == {"rla"}
+
+
+def test_first_seed_moves_the_seeds_off_the_evaluation_seeds():
+    jobs = expand_jobs(["fig_training"], "paper", seeds=2, first_seed=100, algorithms=["rla"])
+    assert [j.seed for j in jobs] == [100, 101]
+    base = expand_jobs(["fig_training"], "paper", seeds=2, algorithms=["rla"])
+    assert not {j.run_key for j in jobs} & {j.run_key for j in base}
+
+
+def test_inner_loop_figure_pairs_rla_with_rla_sca_and_is_not_in_all():
+    jobs = expand_jobs(["fig_inner_loop"], "quick", seeds=2)
+    assert sorted((j.algorithm, j.seed) for j in jobs) == [("rla", 0), ("rla", 1),
+                                                           ("rla_sca", 0), ("rla_sca", 1)]
+    training = expand_jobs(["fig_training"], "quick", seeds=2, algorithms=["rla"])
+    assert {j.run_key for j in training} <= {j.run_key for j in jobs}  # shared RLA runs
+    assert not any("fig_inner_loop" in j.figures for j in expand_jobs(["all"], "quick"))
 
 
 def test_run_key_hashes_configuration_not_figure_or_preset():
@@ -135,6 +157,7 @@ def test_unknown_figure_lists_the_valid_ones(tmp_path, capsys):
 
 @pytest.mark.parametrize("argv, needle", [
     (["fig_antenna", "--seeds", "-1"], "--seeds=-1"),
+    (["fig_antenna", "--first-seed", "-3"], "--first-seed=-3"),
     (["fig_antenna", "--workers", "0"], "--workers=0"),
     (["fig_antenna", "--algorithms", "rla,nope"], "algorithm='nope'"),
     (["fig_antenna", "--grid", "10,0"], "num_antennas=0"),
@@ -284,7 +307,7 @@ def test_run_record_has_params_tags_metrics_and_artifacts(smoke_sweep):
 
 def test_exported_tables_and_rebuild_from_mlflow_alone(smoke_sweep, tmp_path):
     csv = smoke_sweep["csv"]
-    expected = {f"{f}.csv" for f in FIGURES} | {"fig_training_history.csv", "fig_trajectory_path.csv",
+    expected = {f"{f}.csv" for f in FIGURES if FIGURES[f].in_paper} | {"fig_training_history.csv", "fig_trajectory_path.csv",
                                                   "fig_trajectory_gns.csv"}
     assert set(csv) == expected
     out = smoke_sweep["tmp"] / "results"

@@ -101,7 +101,7 @@ def test_full_smoke_sweep_with_the_paper_algorithms(tmp_path):
     assert cli(tmp_path, "all", "--preset", "smoke") == 0
     jobs = expand_jobs(["all"], "smoke")
     runs = all_runs(db_uri(tmp_path))
-    assert len(runs) == len(jobs) == 32
+    assert len(runs) == len(jobs) == 48  # 4 algorithms + 2 references, 2 seeds, 4 points
     assert finished_per_key(runs) == collections.Counter(j.run_key for j in jobs)
     history = pd.read_csv(tmp_path / "results" / "fig_training_history.csv")
     assert set(history.algorithm) == set(PAPER) and len(history) == 4 * 2 * 3

@@ -116,3 +116,41 @@ def test_rla_learns_to_beat_random():
         env = DataCollectionEnv(LEARNING_SCENARIO, layout_seed=seed)
         rand.append(np.mean([r.sdc for r in evaluate(RandomPolicy(env, seed), env, agent.eval_episodes, seed)]))
     assert np.mean(learned) > 1.3 * np.mean(rand), (learned, rand)
+
+
+def _smoke(**agent_changes):
+    preset = get_preset("smoke")
+    return preset.scenario, preset.agent.replace(**agent_changes)
+
+
+def test_reward_scale_scales_what_the_learner_stores_not_the_history():
+    scenario, agent = _smoke(reward_scale=0.25, episodes=1)
+    result = train("rla", scenario, agent, seed=3)
+    n = scenario.num_slots
+    stored = result.agent.buffer.rewards[:n].astype(np.float64)
+    assert len(result.agent.buffer) == n
+    # the history keeps the environment's reward; the replay holds 0.25 of it
+    assert stored.sum() == pytest.approx(0.25 * result.history["reward"][0], rel=1e-5)
+
+
+def test_random_warmup_acts_uniformly_then_hands_over_to_the_network():
+    scenario, agent = _smoke(random_warmup=True, learning_starts=12, episodes=2)
+    a = train("rla", scenario, agent, seed=5)
+    b = train("rla", scenario, agent, seed=5)
+    off = train("rla", scenario, agent.replace(random_warmup=False), seed=5)
+    acts = lambda r: r.agent.buffer.actions[:len(r.agent.buffer)].copy()  # noqa: E731
+    assert np.array_equal(acts(a), acts(b))  # one seed drives the warm-up draws too
+    warm, net = acts(a)[:12], acts(off)[:12]
+    assert not np.array_equal(warm, net)
+    # the untrained network repeats itself; uniform draws cover many levels of every branch
+    sizes = np.asarray(a.agent.branch_sizes)
+    assert all(len(set(warm[:, b])) > 1 for b in range(len(sizes)) if sizes[b] > 1)
+    # after the warm-up the two runs share nothing but the seed: the network acts again
+    assert len(a.agent.buffer) == 2 * scenario.num_slots
+
+
+def test_agent_options_checked():
+    with pytest.raises(ValueError, match="reward_scale"):
+        AgentConfig(reward_scale=-1.0)
+    with pytest.raises(ValueError, match="random_warmup"):
+        AgentConfig(random_warmup="yes")

@@ -193,6 +193,12 @@ class AgentConfig:
     """replay capacity [transitions]"""
     learning_starts: int = 0
     """transitions collected before the first update; 0 means one episode (N)"""
+    random_warmup: bool = False
+    """act uniformly at random (every branch) until ``learning_starts`` transitions are stored,
+    as Stable-Baselines3's DQN does; False: the untrained network acts (its noise only)"""
+    reward_scale: float = 1.0
+    """the learner stores ``reward_scale * r``: the same optimal policy, Q-values on another
+    scale (what the Huber loss's unit threshold and Adam see); histories report r itself"""
     train_every: int = 1
     """environment steps between updates (1: one update per step, Algorithm 1)"""
     target_update_interval: int = 10
@@ -230,8 +236,10 @@ class AgentConfig:
         if (not isinstance(self.hidden, tuple) or len(self.hidden) != 2
                 or any(isinstance(h, bool) or not isinstance(h, int) or h < 1 for h in self.hidden)):
             _fail("hidden", self.hidden, "must be a tuple of two positive integers")
-        for name in ("lr", "grad_clip"):
+        for name in ("lr", "grad_clip", "reward_scale"):
             _check_real(self, name, positive=True)
+        if not isinstance(self.random_warmup, bool):
+            _fail("random_warmup", self.random_warmup, "must be true or false")
         for name in ("noisy_sigma0", "per_alpha", "per_eps"):
             _check_real(self, name, nonnegative=True)
         for name in ("gamma", "target_tau", "per_beta0", "eps_start", "eps_end", "eps_decay_fraction"):

@@ -37,7 +37,15 @@ class GreedyPolicy:
     far), every GN at full power; beams are the env's (MMSE for ``mmse``; for ``codebook`` the DFT
     beam nearest each GN's geometric direction)."""
 
-    def __init__(self, env: DataCollectionEnv, seed: int = 0):
+    AIMS = ("landing", "current")
+
+    def __init__(self, env: DataCollectionEnv, seed: int = 0, aim: str = "landing"):
+        """``aim`` (codebook only): pick each GN's beam from where this slot's move ends
+        (``landing``, the slot's actual geometry) or from the current position (``current``:
+        what a beam chooser sees that cannot anticipate its own move; a diagnostic)."""
+        if aim not in self.AIMS:
+            raise ValueError(f"aim={aim!r}: must be one of {self.AIMS}")
+        self.aim = aim
         self.env = env.unwrapped
         sc = self.env.scenario
         self._nvec = self.env.action_space.nvec
@@ -66,7 +74,11 @@ class GreedyPolicy:
         action[0], action[1] = d_level, h_level
         action[2:2 + sc.num_gns] = self._full
         if env.beamformer == "codebook":
-            sin_aoa = env.channel.links(q, gns).sin_aoa                          # [K]
+            # the beams serve the slot's transmissions, which happen after this move (at q[n]):
+            # aim them from where the move ends, not from where the UAV is now
+            landing = (env.mover.move(q, info.get("velocity"), d_level, h_level).position
+                       if self.aim == "landing" else q)
+            sin_aoa = env.channel.links(landing, gns).sin_aoa                    # [K]
             action[2 + sc.num_gns:] = np.argmin(np.abs(sin_aoa[:, None] - self._cb_sin[None]), axis=1)
         return action
 

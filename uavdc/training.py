@@ -92,7 +92,8 @@ def train(algorithm: str, scenario: Scenario, agent_config: AgentConfig, seed: i
     seed = int(seed)
     cfg = agent_config
     torch.set_num_threads(cfg.torch_threads)
-    train_ss, eval_ss, agent_ss = np.random.SeedSequence(seed).spawn(3)
+    # children 0..2 keep their streams whatever is spawned after them
+    train_ss, eval_ss, agent_ss, warmup_ss = np.random.SeedSequence(seed).spawn(4)
     train_seed = int(train_ss.generate_state(1)[0])
     eval_seed = int(eval_ss.generate_state(1)[0])
     agent_seed = int(agent_ss.generate_state(1)[0])
@@ -113,13 +114,20 @@ def train(algorithm: str, scenario: Scenario, agent_config: AgentConfig, seed: i
             agent = make_agent(algo.learner, env.observation_space.shape[0], env.action_space.nvec.tolist(),
                                cfg, total_steps=cfg.episodes * N, seed=agent_seed,
                                learning_starts=cfg.learning_starts or N)
-            explore = lambda obs, info: agent.act(obs, explore=True)  # noqa: E731
+            nvec = env.action_space.nvec
+            warmup_rng = np.random.default_rng(warmup_ss)
+
+            def explore(obs, info):
+                if cfg.random_warmup and agent.steps < agent.learning_starts:
+                    return warmup_rng.integers(0, nvec)  # uniform over every branch
+                return agent.act(obs, explore=True)
+
             losses: list[float] = []
 
             def learn(obs, action, reward, next_obs, terminated, info):
                 # store the transition in the replay, then one minibatch update of the online
                 # network (the soft target update runs inside the agent every 10 updates)
-                agent.store(obs, action, reward, next_obs, terminated)
+                agent.store(obs, action, cfg.reward_scale * reward, next_obs, terminated)
                 loss = agent.update()
                 if loss is not None:
                     losses.append(loss)
