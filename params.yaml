@@ -5,7 +5,7 @@
 
 # Budget preset of uavdc.config.PRESETS: smoke (seconds per run, for CI), quick (minutes per
 # figure on 2 cores), paper (E_max = 500 episodes, 10 seeds: the paper's budget).
-preset: quick
+preset: paper
 
 # Seeds per grid point and algorithm, seeds 0..seeds-1. 0 = the preset's own default
 # (smoke 2, quick 3, paper 10), so switching the preset alone gives that preset's seeds.

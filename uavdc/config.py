@@ -192,10 +192,14 @@ class AgentConfig:
     buffer_capacity: int = 100_000
     """replay capacity [transitions]"""
     learning_starts: int = 0
-    """transitions collected before the first update; 0 means one episode (N)"""
-    random_warmup: bool = False
+    """transitions collected before the first update; 0 means 2% of the training steps
+    (E_max * N / 50), at least one episode (N): 300 for the paper budget (tuned on seeds
+    100-103, never the evaluation seeds; results/tuning/)"""
+    random_warmup: bool = True
     """act uniformly at random (every branch) until ``learning_starts`` transitions are stored,
-    as Stable-Baselines3's DQN does; False: the untrained network acts (its noise only)"""
+    as Stable-Baselines3's DQN does. False: the untrained network acts, whose noisy-net argmax
+    is nearly deterministic, so the first replay holds one trajectory over and over (on tuning
+    seed 100 RLA then never left a 112 Gbit policy; with the warm-up: 507 Gbit)"""
     reward_scale: float = 1.0
     """the learner stores ``reward_scale * r``: the same optimal policy, Q-values on another
     scale (what the Huber loss's unit threshold and Adam see); histories report r itself"""

@@ -113,7 +113,7 @@ def train(algorithm: str, scenario: Scenario, agent_config: AgentConfig, seed: i
         else:
             agent = make_agent(algo.learner, env.observation_space.shape[0], env.action_space.nvec.tolist(),
                                cfg, total_steps=cfg.episodes * N, seed=agent_seed,
-                               learning_starts=cfg.learning_starts or N)
+                               learning_starts=cfg.learning_starts or max(N, cfg.episodes * N // 50))
             nvec = env.action_space.nvec
             warmup_rng = np.random.default_rng(warmup_ss)
 
