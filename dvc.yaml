@@ -111,7 +111,8 @@ stages:
           cache: false
           persist: true
 
-  # The diagnostic tables the report's analysis cites (no training: seconds).
+  # The diagnostic tables the report's analysis cites: the codebook table (no training,
+  # seconds) and the inner-loop swap (5 quick RLA trainings, about a minute).
   diagnostics:
     cmd: python -m reports.diagnostics --seeds 10
     deps:
@@ -119,6 +120,8 @@ stages:
       - reports/diagnostics.py
     outs:
       - results/diag_codebook.csv:
+          cache: false
+      - results/diag_inner_loop.csv:
           cache: false
 
   # Figures and REPORT.md from the exports. Not persisted: DVC clears them first, so the
@@ -138,6 +141,7 @@ stages:
       - results/fig_trajectory_gns.csv
       - results/fig_inner_loop.csv
       - results/diag_codebook.csv
+      - results/diag_inner_loop.csv
       - reports/findings.md
       - reports/__init__.py
       - reports/aggregate.py

@@ -57,6 +57,7 @@ INPUTS: dict[str, set[str]] = {
     "fig_trajectory_gns": {"seed", "gn", "x", "y"},
     "fig_inner_loop": _RUN_COLUMNS | {"train_seconds"},
     "diag_codebook": {"seed", "variant", "sdc", "energy_efficiency", "jain"},
+    "diag_inner_loop": {"seed", "sdc_mmse", "sdc_sca", "eval_seconds_mmse", "eval_seconds_sca"},
 }
 """input table (``results/<name>.csv``) -> the columns the report reads"""
 _RUN_TABLES = ("fig_training", "fig_antenna", "fig_power", "fig_energy", "fig_jain",
@@ -390,6 +391,24 @@ def _inner_loop_section(inputs: Inputs, figures_dir: Path, **bootstrap) -> Secti
                        f"/ MMSE, training seconds and their ratio",
                        _md_table(["seed", "SDC, MMSE", "SDC, SCA + SDR", "rel. difference",
                                   "train s, MMSE", "train s, SCA", "SCA / MMSE time"], rows)))
+    swap = inputs.get("diag_inner_loop")
+    if swap is not None:  # one trained policy, both inner loops: the beamformer alone
+        rel_s = (swap["sdc_sca"] - swap["sdc_mmse"]) / swap["sdc_mmse"].abs()
+        t_ratio = swap["eval_seconds_sca"] / swap["eval_seconds_mmse"]
+        rows = [[str(int(r.seed)), _num(r.sdc_mmse / scale), _num(r.sdc_sca / scale), f"{d:+.2e}",
+                 _num(r.eval_seconds_mmse, 3), _num(r.eval_seconds_sca, 3), _num(t, 3)]
+                for r, d, t in zip(swap.itertuples(), rel_s, t_ratio)]
+        rows.append(["all", _num(swap["sdc_mmse"].mean() / scale),
+                     _num(swap["sdc_sca"].mean() / scale), f"max abs {rel_s.abs().max():.2e}",
+                     _num(swap["eval_seconds_mmse"].mean(), 3),
+                     _num(swap["eval_seconds_sca"].mean(), 3), f"{t_ratio.median():.3g} (median)"])
+        sec.tables.append((
+            f"One trained policy, both inner loops (`results/diag_inner_loop.csv`, "
+            f"`python -m reports.diagnostics`): RLA trained with MMSE, its greedy policy evaluated "
+            f"on the same fading with MMSE and with SCA + SDR beams; SDC [{unit}] and evaluation "
+            f"seconds",
+            _md_table(["seed", "SDC, MMSE", "SDC, SCA + SDR", "rel. difference",
+                       "eval s, MMSE", "eval s, SCA", "SCA / MMSE time"], rows)))
     return sec
 
 
@@ -479,15 +498,21 @@ def _disagreements(claims: list[ClaimResult], inputs: Inputs) -> list[str]:
     for c in claims:
         if c.holds is None:
             lines.append(f"- Claim {c.number} could not be evaluated: {c.explanation}.")
-    presets = sorted({k for name, (k, _) in inputs.presets.items()
-                      if k and name not in _EXTRA_TABLES})
-    if presets and presets != ["paper"]:
+    other = {name: k for name, (k, _) in inputs.presets.items()
+             if k and k != "paper" and name not in _EXTRA_TABLES}
+    if other:
+        by_preset: dict[str, list[str]] = {}
+        for name, k in other.items():
+            by_preset.setdefault(k, []).append(name)
+        what = "; ".join(f"{', '.join(names)}: preset {k}" for k, names in by_preset.items())
         hist = inputs.get("fig_training_history")
-        budget = (f" (E_max = {int(hist['episode'].max())} training episodes, against the "
-                  f"paper's 500)") if hist is not None else ""
-        lines.append(f"- These runs use preset(s) {', '.join(presets)}{budget}, not the paper "
-                     "preset: a smaller training budget and fewer seeds than the paper, so "
-                     "verdicts may change with the full budget.")
+        budget = ""
+        if hist is not None and "fig_training" in other:
+            budget = (f" (E_max = {int(hist['episode'].max())} training episodes, against the "
+                      f"paper's 500)")
+        lines.append(f"- Not on the paper preset: {what}{budget}. A smaller training budget "
+                     "and fewer seeds than the paper, so those verdicts may change with the "
+                     "full budget.")
     return lines
 
 

@@ -92,6 +92,10 @@ def write_results(folder, skip=()) -> dict[str, pd.DataFrame]:
         "fig_trajectory_path": path,
         "fig_trajectory_gns": gns,
         "fig_inner_loop": _inner_loop(),
+        "diag_inner_loop": pd.DataFrame({"seed": [0, 1], "sdc_mmse": [2e11, 3e11],
+                                         "sdc_sca": [2e11 * (1 + 2e-9), 3e11 * (1 - 4e-9)],
+                                         "eval_seconds_mmse": [0.1, 0.2],
+                                         "eval_seconds_sca": [10.0, 30.0]}),
         "diag_codebook": pd.DataFrame(
             [{"seed": s, "variant": v, "sdc": base * (1 + 0.01 * s), "energy_efficiency": base / 1e2,
               "jain": 0.5} for s in (0, 1) for v, base in (("mmse", 3e11), ("codebook", 1e11))]),
@@ -338,7 +342,7 @@ def test_report_flags_disagreement(tmp_path):
     runs.to_csv(tmp_path / "results" / "fig_energy.csv", index=False)
     text = build(tmp_path / "results", tmp_path / "out", n_resamples=100).read_text()
     assert "**Claim 4 does not hold here.**" in text
-    assert "smoke" in text and "not the paper preset" in text
+    assert "smoke" in text and "Not on the paper preset" in text
 
 
 def test_cli(tmp_path):
@@ -367,9 +371,13 @@ def test_inner_loop_section_pairs_seeds(tmp_path):
     assert "figures/fig_inner_loop.png" in section and "preset quick" in section
     assert section.count("| +1.00e-06 |") == 3  # one row per seed, (SCA - MMSE) / MMSE
     assert "max abs 1.00e-06" in section and "10 (median)" in section
+    # the swap table: one policy, both inner loops
+    assert "One trained policy, both inner loops" in section
+    assert "max abs 4.00e-09" in section and "125 (median)" in section
     # the small preset of the extra comparison is not a "not the paper preset" disagreement
     # of the paper's figures: there, only the smoke tables are named
-    assert "These runs use preset(s) smoke (" in text
+    assert "Not on the paper preset: fig_training, fig_antenna" in text
+    assert "fig_inner_loop" not in text.split("Not on the paper preset")[1].split("\n")[0]
 
 
 def test_inner_loop_missing_algorithm_is_reported(tmp_path):
@@ -409,7 +417,8 @@ def test_training_sdc_figure_draws_the_references_as_levels():
 def test_codebook_diagnostic_orders_the_beams(tmp_path):
     from reports.diagnostics import CODEBOOK_VARIANTS, main as diag_main
     out = tmp_path / "diag.csv"
-    assert diag_main(["--seeds", "2", "--episodes", "2", "--out", str(out)]) == 0
+    assert diag_main(["--seeds", "2", "--episodes", "2", "--inner-loop-seeds", "0",
+                      "--out", str(out)]) == 0
     table = pd.read_csv(out)
     assert list(dict.fromkeys(table["variant"])) == list(CODEBOOK_VARIANTS)
     sdc = table.groupby("variant")["sdc"].mean()
@@ -423,3 +432,14 @@ def test_codebook_diagnostic_orders_the_beams(tmp_path):
     text = build(tmp_path / "results", tmp_path / "out", n_resamples=100).read_text()
     assert "## Diagnostic: one flight, five families of beams" in text
     assert "codebook, aimed from q[n-1]" in text and "(n=2)" in text
+
+
+def test_inner_loop_swap_changes_the_beams_only():
+    from reports.diagnostics import inner_loop_table
+    swap = inner_loop_table([0], preset="smoke")
+    assert list(swap.columns) == ["seed", "sdc_mmse", "sdc_sca", "eval_seconds_mmse",
+                                  "eval_seconds_sca"]
+    row = swap.iloc[0]
+    assert row.sdc_mmse > 0
+    assert row.sdc_sca == pytest.approx(row.sdc_mmse, rel=1e-6)  # SCA reaches the MMSE optimum
+    assert row.eval_seconds_sca > row.eval_seconds_mmse
