@@ -1,9 +1,11 @@
 """The paper's figures as grids (DESIGN.md section 4).
 
 A :class:`Figure` names the scenario field its x-axis varies (``None``: the defaults only), the
-grid of values for the ``quick``/``paper`` presets and the reduced grid for ``smoke``, and the
-algorithms it compares. ``fig_power`` and ``fig_energy`` are drawn from the same runs: each is
-the other's companion, so asking for one runs and tags both.
+grid of values for the ``quick``/``paper`` presets and the reduced grid for ``smoke``, the
+algorithms it compares and the heuristic references drawn beside them. ``all`` means the
+paper's figures; ``fig_inner_loop`` (MMSE against SCA + SDR inside RLA) runs by name.
+``fig_power`` and ``fig_energy`` are drawn from the same runs: each is the other's companion,
+so asking for one runs and tags both.
 """
 
 from __future__ import annotations
