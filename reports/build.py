@@ -170,17 +170,21 @@ def _summary_table(summary: pd.DataFrame, x: str | None, scale: float, x_label: 
     return _md_table([x_label, *[agg.algorithm_label(a) for a in algs]], rows)
 
 
-def _metrics_table(runs: pd.DataFrame, **bootstrap) -> str:
-    """Rows: SDC, EE, Jain (SI-scaled units); columns: algorithms; cells mean [CI] (n)."""
-    algs = agg.order_algorithms(runs["algorithm"])
+def _metrics_table(runs: pd.DataFrame, column: str = "algorithm",
+                   order: Sequence[str] | None = None, **bootstrap) -> str:
+    """Rows: SDC, EE, Jain (SI-scaled units); columns: the values of ``column`` (algorithms by
+    default, in ``order``); cells mean [CI] (n)."""
+    if order is None:
+        order = agg.order_algorithms(runs[column])
+    labels = map(agg.algorithm_label, order) if column == "algorithm" else order
     rows = []
     for metric, unit in (("sdc", "bit"), ("energy_efficiency", "bit/J"), ("jain", "")):
-        s = agg.seed_summary(runs, ["algorithm"], metric, **bootstrap)
+        s = agg.seed_summary(runs, [column], metric, **bootstrap)
         scale, scaled = agg.si_scale(s["mean"], unit) if unit else (1.0, "-")
-        by = {a: r for a, r in zip(s["algorithm"], (r for _, r in s.iterrows()))}
+        by = {a: r for a, r in zip(s[column], (r for _, r in s.iterrows()))}
         rows.append([f"{metric} [{scaled}]",
-                     *[_cell(by[a], scale) if a in by else "–" for a in algs]])
-    return _md_table(["metric", *map(agg.algorithm_label, algs)], rows)
+                     *[_cell(by[a], scale) if a in by else "–" for a in order]])
+    return _md_table(["metric", *labels], rows)
 
 
 def _frame_table(df: pd.DataFrame) -> str:
@@ -417,14 +421,7 @@ def _diagnostics_md(inputs: Inputs, **bootstrap) -> str:
     diag = inputs.get("diag_codebook")
     if diag is None:
         return ""
-    order = list(dict.fromkeys(diag["variant"]))
-    rows = []
-    for metric, unit in (("sdc", "bit"), ("energy_efficiency", "bit/J"), ("jain", "")):
-        s = agg.seed_summary(diag, ["variant"], metric, **bootstrap)
-        scale, scaled = agg.si_scale(s["mean"], unit) if unit else (1.0, "-")
-        by = {v: r for v, r in zip(s["variant"], (r for _, r in s.iterrows()))}
-        rows.append([f"{metric} [{scaled}]", *[_cell(by[v], scale) if v in by else "–"
-                                               for v in order]])
+    order = list(dict.fromkeys(diag["variant"]))  # the order the diagnostic wrote them in
     return "\n".join([
         "## Diagnostic: one flight, five families of beams", "",
         "Generated from `results/diag_codebook.csv` (`python -m reports.diagnostics`, stage "
@@ -434,7 +431,7 @@ def _diagnostics_md(inputs: Inputs, **bootstrap) -> str:
         "seeds). `aimed from q[n]`: each GN's DFT beam is the one nearest its direction from "
         "where the slot's move ends, i.e. where the GNs transmit; `aimed from q[n-1]`: from where "
         "the UAV was when the beams were chosen.", "",
-        _md_table(["metric", *order], rows)])
+        _metrics_table(diag, "variant", order, **bootstrap)])
 
 
 def _git(root: Path, *args: str) -> str | None:
