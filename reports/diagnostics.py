@@ -66,8 +66,8 @@ def codebook_table(seeds: Sequence[int], episodes: int = 10, preset: str = "pape
     for seed in seeds:
         for variant, (flight, beamformer, aim) in CODEBOOK_VARIANTS.items():
             env = DataCollectionEnv(scenario, beamformer, layout_seed=int(seed))
-            policy = (GreedyPolicy(env, aim=aim) if flight == "greedy" and aim else
-                      GreedyPolicy(env) if flight == "greedy" else RandomPolicy(env, int(seed)))
+            policy = (GreedyPolicy(env, aim=aim or "landing") if flight == "greedy"
+                      else RandomPolicy(env, int(seed)))
             ev = summarise(evaluate(policy, env, episodes, seed=int(seed)))
             rows.append({"seed": int(seed), "variant": variant, "flight": flight,
                          "beamformer": beamformer, "sdc": ev["sdc"],

@@ -9,6 +9,7 @@ cheap ``random``/``greedy`` baselines (milliseconds per run) and the harness fak
 from __future__ import annotations
 
 import collections
+import contextlib
 import json
 import os
 import signal
@@ -65,6 +66,19 @@ def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
+
+
+@contextlib.contextmanager
+def unreachable_port(silent: bool):
+    """A loopback port nothing answers on: refused (``silent=False``: free, no listener), or
+    silent (a listener whose kernel backlog accepts the connection and never replies)."""
+    with socket.socket() as listener:
+        if silent:
+            listener.bind(("127.0.0.1", 0))
+            listener.listen(8)
+            yield listener.getsockname()[1]
+        else:
+            yield free_port()
 
 
 def subprocess_env() -> dict[str, str]:
@@ -204,13 +218,7 @@ def test_sqlite_refused_for_remote_dask_but_allowed_on_loopback(tmp_path, capsys
 
 @pytest.mark.parametrize("silent", [False, True], ids=["refused", "silent"])
 def test_unreachable_tracking_server_fails_within_seconds(tmp_path, capsys, silent):
-    with socket.socket() as listener:
-        if silent:  # accepts the connection (kernel backlog), never answers
-            listener.bind(("127.0.0.1", 0))
-            listener.listen(8)
-            port = listener.getsockname()[1]
-        else:
-            port = free_port()
+    with unreachable_port(silent) as port:
         t0 = time.monotonic()
         rc = sweeps_run.main(["fig_antenna", "--preset", "smoke", "--algorithms", CHEAP, "--no-progress",
                               "--tracking-uri", f"http://127.0.0.1:{port}", "--connect-timeout", "2",
@@ -223,13 +231,7 @@ def test_unreachable_tracking_server_fails_within_seconds(tmp_path, capsys, sile
 
 @pytest.mark.parametrize("silent", [False, True], ids=["refused", "silent"])
 def test_unreachable_scheduler_fails_within_seconds(tmp_path, capsys, silent):
-    with socket.socket() as listener:
-        if silent:
-            listener.bind(("127.0.0.1", 0))
-            listener.listen(8)
-            port = listener.getsockname()[1]
-        else:
-            port = free_port()
+    with unreachable_port(silent) as port:
         t0 = time.monotonic()
         rc = cli(tmp_path, "fig_antenna", "--preset", "smoke", "--algorithms", CHEAP, "--backend", "dask",
                  "--scheduler", f"tcp://127.0.0.1:{port}", "--connect-timeout", "2")
