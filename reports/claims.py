@@ -61,8 +61,11 @@ def _verdict(parts_ok: list[bool], complete: bool) -> bool | None:
     return True
 
 
-def _fmt(x: float) -> str:
-    return "nan" if x is None or not np.isfinite(x) else f"{x:.4g}"
+def _fmt(x: float, unit: str = "") -> str:
+    """4 significant digits; ``unit="Gbit"`` takes a value in bit and writes it in Gbit."""
+    if x is None or not np.isfinite(x):
+        return "nan"
+    return f"{x / 1e9:.4g} Gbit" if unit == "Gbit" else f"{x:.4g}"
 
 
 def _usable(df: pd.DataFrame | None) -> bool:
@@ -124,7 +127,7 @@ def claim_1(history: pd.DataFrame | None, training_runs: pd.DataFrame | None) ->
         return float(num.at[alg, col])
 
     parts, notes, complete = [], [], not missing
-    for col, what in (("reward_mean", "reward"), ("sdc_mean", "SDC")):
+    for col, what, unit in (("reward_mean", "reward", ""), ("sdc_mean", "SDC", "Gbit")):
         rla = get("rla", col)
         others = {a: get(a, col) for a in PAPER_ALGORITHMS if a != "rla"}
         others = {a: v for a, v in others.items() if np.isfinite(v)}
@@ -134,8 +137,8 @@ def claim_1(history: pd.DataFrame | None, training_runs: pd.DataFrame | None) ->
             best = max(others, key=others.get)
             ok = rla >= others[best]
             parts.append(ok)
-            notes.append(f"RLA {what} {_fmt(rla)} {'>=' if ok else '<'} best other "
-                         f"({algorithm_label(best)}) {_fmt(others[best])}")
+            notes.append(f"RLA {what} {_fmt(rla, unit)} {'>=' if ok else '<'} best other "
+                         f"({algorithm_label(best)}) {_fmt(others[best], unit)}")
     rla_r, alo_r = get("rla", "reward_mean"), get("alo", "reward_mean")
     if np.isfinite(rla_r) and np.isfinite(alo_r):
         gap = abs(alo_r - rla_r) / abs(rla_r) if rla_r != 0 else np.inf
@@ -149,7 +152,8 @@ def claim_1(history: pd.DataFrame | None, training_runs: pd.DataFrame | None) ->
     if np.isfinite(rla_s) and np.isfinite(alo_s):
         ok = alo_s < rla_s
         parts.append(ok)
-        notes.append(f"ALO SDC {_fmt(alo_s)} {'<' if ok else '>='} RLA SDC {_fmt(rla_s)}")
+        notes.append(f"ALO SDC {_fmt(alo_s, 'Gbit')} {'<' if ok else '>='} RLA SDC "
+                     f"{_fmt(rla_s, 'Gbit')}")
     else:
         complete = False
     holds = _verdict(parts, complete)

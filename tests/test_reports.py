@@ -224,6 +224,14 @@ def test_claim_1_fails_when_alo_reward_far_or_sdc_higher():
     assert cl.claim_1(_history(), runs).holds is False
 
 
+def test_claim_1_writes_sdc_in_gbit():
+    runs = _runs("fig_training", None, None)
+    c = cl.claim_1(_history(), runs)
+    rla_gbit = runs.loc[runs["algorithm"] == "rla", "sdc"].mean() / 1e9
+    assert f"RLA SDC {rla_gbit:.4g} Gbit" in c.explanation
+    assert "e+" not in c.explanation
+
+
 def test_claim_1_undecided_without_history():
     c = cl.claim_1(None, _runs("fig_training", None, None))
     assert c.holds is None and "training history" in c.explanation
