@@ -190,8 +190,9 @@ def claim_2(tables: Mapping[str, pd.DataFrame | None]) -> ClaimResult:
             "such comparison with all four algorithms present holds. 'separated': the lower "
             "95% CI bound of both proposals also exceeds the upper bound of both benchmarks.")
     runs = _combine_runs(tables)
-    cols = ["M", "P_max", "K", "metric", *[algorithm_label(a) for a in PAPER_ALGORITHMS],
-            "margin", "holds", "separated"]
+    cols = ["preset", "M", "P_max", "K", "metric",
+            *[algorithm_label(a) for a in PAPER_ALGORITHMS], "margin", "holds", "separated",
+            *[f"{algorithm_label(a)} beats both" for a in PROPOSED]]
     if runs.empty:
         return ClaimResult(2, statement, rule, None, "no sweep tables", pd.DataFrame(columns=cols))
     point = [c for c in ("preset", "M", "P_max", "K") if c in runs.columns]
@@ -212,10 +213,13 @@ def claim_2(tables: Mapping[str, pd.DataFrame | None]) -> ClaimResult:
             sep = (min(g.at[a, "ci_low"] for a in PROPOSED)
                    > max(g.at[a, "ci_high"] for a in BENCHMARKS))
             key = dict(zip(point, key if isinstance(key, tuple) else (key,)))
-            rows.append({**{c: key.get(c, np.nan) for c in ("M", "P_max", "K")}, "metric": metric,
+            rows.append({"preset": key.get("preset", ""),
+                         **{c: key.get(c, np.nan) for c in ("M", "P_max", "K")}, "metric": metric,
                          **{algorithm_label(a): g.at[a, "mean"] for a in PAPER_ALGORITHMS},
                          "margin": (win - lose) / abs(lose) if lose else np.inf,
-                         "holds": bool(win > lose), "separated": bool(sep)})
+                         "holds": bool(win > lose), "separated": bool(sep),
+                         **{f"{algorithm_label(a)} beats both": bool(g.at[a, "mean"] > lose)
+                            for a in PROPOSED}})
     numbers = pd.DataFrame(rows, columns=cols)
     holds = _verdict(list(numbers["holds"]), complete)
     n_ok, n = int(numbers["holds"].sum()), len(numbers)
@@ -231,6 +235,12 @@ def claim_2(tables: Mapping[str, pd.DataFrame | None]) -> ClaimResult:
             worst = bad.loc[bad["margin"].idxmin()]
             expl += (f"; worst: {worst['metric']} at M={worst['M']}, P_max={worst['P_max']}, "
                      f"K={worst['K']} (margin {worst['margin']:+.1%})")
+        # each proposal on its own: at how many points it beats both benchmarks, per metric
+        for a in PROPOSED:
+            col = f"{algorithm_label(a)} beats both"
+            per = numbers.groupby("metric", sort=False)[col].agg(["sum", "size"])
+            expl += (f"; {algorithm_label(a)} alone beats both at "
+                     + ", ".join(f"{int(r['sum'])}/{int(r['size'])} ({m})" for m, r in per.iterrows()))
     if not complete:
         expl += " (some grid points lack one of the four algorithms)"
     return ClaimResult(2, statement, rule, holds, expl, numbers)
@@ -314,10 +324,13 @@ def claim_5(jain_runs: pd.DataFrame | None) -> ClaimResult:
     """RLA and ALO keep a high Jain index across K (fig_jain)."""
     statement = "RLA and ALO keep a high Jain index across K."
     rule = (f"At every K of fig_jain, the seed-mean Jain index of RLA and of ALO is >= "
-            f"{JAIN_HIGH} ('high': ours, the paper gives no number) and not below the larger of "
-            f"DDQN-ALO's and FBS's. Holds iff both hold at every K.")
+            f"{JAIN_HIGH} ('high': ours, the paper gives no number). Holds iff it is at every K. "
+            f"Whether they are also above the benchmarks is claim 2's fairness part; the table "
+            f"shows it (`above_benchmarks`) but the verdict does not use it. A policy that "
+            f"serves a fixed few GNs has Jain ~ served / K, so the index falls with K unless "
+            f"coverage grows with it.")
     cols = ["K", *[algorithm_label(a) for a in PAPER_ALGORITHMS], "min_proposed",
-            "max_benchmark", "holds"]
+            "max_benchmark", "above_benchmarks", "holds"]
     if not _usable(jain_runs) or "jain" not in jain_runs.columns:
         return ClaimResult(5, statement, rule, None, "fig_jain missing", pd.DataFrame(columns=cols))
     summ = seed_summary(jain_runs[jain_runs["algorithm"].isin(PAPER_ALGORITHMS)],
@@ -332,9 +345,10 @@ def claim_5(jain_runs: pd.DataFrame | None) -> ClaimResult:
         complete &= len(bench) == len(BENCHMARKS)
         low = min(g[a] for a in PROPOSED)
         top = max(bench) if bench else np.nan
-        ok = low >= JAIN_HIGH and (not bench or low >= top)
         rows.append({"K": k, **{algorithm_label(a): g.get(a, np.nan) for a in PAPER_ALGORITHMS},
-                     "min_proposed": low, "max_benchmark": top, "holds": bool(ok)})
+                     "min_proposed": low, "max_benchmark": top,
+                     "above_benchmarks": bool(not bench or low >= top),
+                     "holds": bool(low >= JAIN_HIGH)})
     numbers = pd.DataFrame(rows, columns=cols)
     holds = _verdict(list(numbers["holds"]), complete)
     if numbers.empty:

@@ -245,6 +245,9 @@ def test_claim_2_fails_at_one_grid_point():
     assert c.holds is False
     bad = c.numbers[~c.numbers["holds"]]
     assert list(bad["metric"]) == ["jain"] and list(bad["K"]) == [30]
+    # each proposal counted on its own (3 K values; FBS is fairest at K = 30)
+    assert "RLA alone beats both at 3/3 (sdc), 3/3 (energy_efficiency), 2/3 (jain)" in c.explanation
+    assert "ALO alone beats both at 3/3 (sdc), 3/3 (energy_efficiency), 2/3 (jain)" in c.explanation
 
 
 def test_claim_2_counts_shared_runs_once():
@@ -288,8 +291,9 @@ def test_claim_5_threshold_and_benchmarks():
     c = cl.claim_5(low)
     assert c.holds is False and "0.5" in c.rule
     beaten = runs.copy()
-    beaten.loc[beaten["algorithm"] == "ddqn_alo", "jain"] = 0.95  # a benchmark is fairer
-    assert cl.claim_5(beaten).holds is False
+    beaten.loc[beaten["algorithm"] == "ddqn_alo", "jain"] = 0.99  # a benchmark is fairer:
+    c = cl.claim_5(beaten)  # claim 2's business, shown but not part of this verdict
+    assert c.holds is True and not c.numbers["above_benchmarks"].any()
     assert cl.claim_5(None).holds is None
 
 
