@@ -58,6 +58,8 @@ INPUTS: dict[str, set[str]] = {
     "fig_inner_loop": _RUN_COLUMNS | {"train_seconds"},
     "diag_codebook": {"seed", "variant", "sdc", "energy_efficiency", "jain"},
     "diag_inner_loop": {"seed", "sdc_mmse", "sdc_sca", "eval_seconds_mmse", "eval_seconds_sca"},
+    "diag_alo_beams": {"seed", "variant", "sdc", "energy_efficiency", "jain", "pick_is_qn_beam",
+                       "pick_is_qn1_beam", "pick_within_1_of_qn", "transmissions", "chance"},
 }
 """input table (``results/<name>.csv``) -> the columns the report reads"""
 _RUN_TABLES = ("fig_training", "fig_antenna", "fig_power", "fig_energy", "fig_jain",
@@ -417,21 +419,73 @@ def _inner_loop_section(inputs: Inputs, figures_dir: Path, **bootstrap) -> Secti
 
 
 def _diagnostics_md(inputs: Inputs, **bootstrap) -> str:
-    """The diagnostic tables of ``python -m reports.diagnostics`` (empty if not run)."""
-    diag = inputs.get("diag_codebook")
+    """The diagnostic tables of ``python -m reports.diagnostics`` (empty if none was run)."""
+    training = inputs.get("fig_training")  # its M is the default scenario's
+    default_m = int(training["M"].iloc[0]) if training is not None and "M" in training else None
+    parts = [_codebook_md(inputs.get("diag_codebook"), default_m, **bootstrap),
+             _alo_beams_md(inputs.get("diag_alo_beams"), **bootstrap)]
+    return "\n\n".join(p for p in parts if p)
+
+
+def _codebook_md(diag: pd.DataFrame | None, default_m: int | None, **bootstrap) -> str:
     if diag is None:
         return ""
     order = list(dict.fromkeys(diag["variant"]))  # the order the diagnostic wrote them in
-    return "\n".join([
+    if "M" not in diag.columns:  # written before the diagnostic had an M grid: one M only
+        diag = diag.assign(M=default_m if default_m is not None else -1)
+    if default_m is None or not (diag["M"] == default_m).any():
+        default_m = int(diag["M"].iloc[0])
+    main = diag[diag["M"] == default_m]
+    out = [
         "## Diagnostic: one flight, five families of beams", "",
-        "Generated from `results/diag_codebook.csv` (`python -m reports.diagnostics`, stage "
-        "`diagnostics`): the greedy reference's flight (nearest unserved GN, full power; random "
-        "flight for the last column) on the default scenario, so that only the receive beams "
-        "differ; no training, 10 evaluation episodes per layout seed; mean [95% CI] (n = "
-        "seeds). `aimed from q[n]`: each GN's DFT beam is the one nearest its direction from "
-        "where the slot's move ends, i.e. where the GNs transmit; `aimed from q[n-1]`: from where "
-        "the UAV was when the beams were chosen.", "",
-        _metrics_table(diag, "variant", order, **bootstrap)])
+        "Generated from `results/diag_codebook.csv` (`python -m reports.diagnostics codebook`, "
+        "stage `diagnostics`): the greedy reference's flight (nearest unserved GN, full power; "
+        "random flight for the last column) on the default scenario, so that only the receive "
+        "beams differ; no training, 10 evaluation episodes per layout seed on the fading a "
+        "training run of that seed is evaluated on (so the MMSE column is the `greedy` reference "
+        "of `fig_training`); mean [95% CI] (n = seeds). `aimed from q[n]`: each GN's DFT beam "
+        "is the one nearest its geometric direction from where the slot's move ends, i.e. where "
+        "the GNs transmit; `aimed from q[n-1]`: from where the UAV was when the beams were "
+        "chosen. Both are heuristics, not bounds."
+        + (f" M = {default_m}:" if default_m > 0 else ""), "",
+        _metrics_table(main, "variant", order, **bootstrap)]
+    if diag["M"].nunique() > 1:
+        rows = []
+        scale, unit = agg.si_scale(diag["sdc"], "bit")
+        for m, grp in diag.groupby("M", sort=True):
+            s = agg.seed_summary(grp, ["variant"], "sdc", **bootstrap).set_index("variant")
+            rows.append([str(int(m)), *[_cell(s.loc[v], scale) if v in s.index else "–"
+                                        for v in order]])
+        out += ["", f"The same SDC [{unit}] against the number of antennas M:", "",
+                _md_table(["M", *order], rows)]
+    return "\n".join(out)
+
+
+def _alo_beams_md(diag: pd.DataFrame | None, **bootstrap) -> str:
+    if diag is None:
+        return ""
+    order = list(dict.fromkeys(diag["variant"]))
+    own = diag[diag["variant"] == order[0]]  # ALO acting as trained: its own beam picks
+    picks = _md_table(
+        ["seed", "transmissions", "pick = q[n] beam", "pick = q[n-1] beam",
+         "pick within 1 of q[n] beam"],
+        [[str(int(r.seed)), int(r.transmissions), f"{r.pick_is_qn_beam:.1%}",
+          f"{r.pick_is_qn1_beam:.1%}", f"{r.pick_within_1_of_qn:.1%}"]
+         for r in own.itertuples()])
+    chance = float(own["chance"].iloc[0])
+    seeds = ", ".join(str(int(s)) for s in sorted(own["seed"].unique()))
+    return "\n".join([
+        "## Diagnostic: ALO's own flight with its beams replaced", "",
+        "Generated from `results/diag_alo_beams.csv` (`python -m reports.diagnostics alo_beams`, "
+        f"stage `diag_alo`): ALO trained exactly as in `fig_training` (seeds {seeds}; the "
+        "diagnostic checks that re-evaluating the policy reproduces the run's own evaluation "
+        "SDC), then evaluated on the same fading with its beam branches kept or replaced, its "
+        "moves and powers its own; mean [95% CI] (n = seeds).", "",
+        _metrics_table(diag, "variant", order, **bootstrap), "",
+        f"How often ALO's own beam pick (acting as trained) for a GN that transmits is the DFT "
+        f"beam nearest its direction from q[n] or from q[n-1] (chance {chance:.1%}; within one "
+        f"index {3 * chance:.1%}):", "",
+        picks])
 
 
 def _git(root: Path, *args: str) -> str | None:

@@ -24,6 +24,17 @@ with MMSE and once with the paper's SCA + SDR beams. It isolates the beamformer 
 ninth digit can part ways at some argmax and end in different policies. Writes
 ``results/diag_inner_loop.csv`` (``seed, sdc_mmse, sdc_sca, eval_seconds_mmse,
 eval_seconds_sca``).
+
+``alo_beams`` (``--alo-seeds N``, default 3; ``--alo-preset``, default ``paper``): ALO trained
+exactly as in ``fig_training`` (same configuration and seed, so the same policy: the row
+``as trained`` reproduces that figure's evaluation SDC), then its greedy policy evaluated on the
+same evaluation fading with its beam branches overridden: beams aimed from where each move ends
+(q[n]), from where it starts (q[n-1]), or MMSE beams (ALO's moves and powers kept). While acting
+as trained it also records how often the beam it picked for a transmitting GN is the DFT beam
+nearest that GN's direction from q[n], from q[n-1], or within one index of the q[n] one (chance:
+1/|W| and 3/|W|). It separates "ALO flies badly" from "ALO's beam branches learned little".
+Writes ``results/diag_alo_beams.csv`` (``seed, variant, sdc, energy_efficiency, jain,
+pick_is_qn_beam, pick_is_qn1_beam, pick_within_1_of_qn, transmissions, chance``).
 """
 
 from __future__ import annotations
@@ -31,19 +42,22 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Sequence
 
 import numpy as np
 import pandas as pd
 
+from uavdc.beamforming import codebook_directions
 from uavdc.config import get_preset
 from uavdc.env import DataCollectionEnv
 from uavdc.evaluation import evaluate, summarise
 from uavdc.policies import GreedyPolicy, RandomPolicy
 from uavdc.training import greedy_policy, train
 
-__all__ = ["CODEBOOK_VARIANTS", "codebook_table", "inner_loop_table", "main"]
+__all__ = ["CODEBOOK_VARIANTS", "ALO_BEAM_VARIANTS", "codebook_table", "inner_loop_table",
+           "alo_beam_table", "main"]
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -58,20 +72,25 @@ CODEBOOK_VARIANTS = {
 """the variants of :func:`codebook_table`, in report order"""
 
 
-def codebook_table(seeds: Sequence[int], episodes: int = 10, preset: str = "paper") -> pd.DataFrame:
-    """One row per (seed, variant): evaluation means over ``episodes`` fresh-fading episodes
-    on the layout of ``seed`` (the same layout and fading draws for every variant)."""
-    scenario = get_preset(preset).scenario
+def codebook_table(seeds: Sequence[int], episodes: int = 10, preset: str = "paper",
+                   antennas: Sequence[int] | None = None) -> pd.DataFrame:
+    """One row per (M, seed, variant): evaluation means over ``episodes`` fresh-fading episodes
+    on the layout of ``seed`` (the same layout and fading draws for every variant), for each
+    number of antennas in ``antennas`` (default: the preset's M alone). The evaluation fading
+    is the one ``train`` uses for that seed, so the MMSE row is the ``greedy`` reference run."""
+    base = get_preset(preset).scenario
     rows = []
-    for seed in seeds:
-        for variant, (flight, beamformer, aim) in CODEBOOK_VARIANTS.items():
-            env = DataCollectionEnv(scenario, beamformer, layout_seed=int(seed))
-            policy = (GreedyPolicy(env, aim=aim or "landing") if flight == "greedy"
-                      else RandomPolicy(env, int(seed)))
-            ev = summarise(evaluate(policy, env, episodes, seed=int(seed)))
-            rows.append({"seed": int(seed), "variant": variant, "flight": flight,
-                         "beamformer": beamformer, "sdc": ev["sdc"],
-                         "energy_efficiency": ev["energy_efficiency"], "jain": ev["jain"]})
+    for m in antennas or (base.num_antennas,):
+        scenario = replace(base, num_antennas=int(m))
+        for seed in seeds:
+            for variant, (flight, beamformer, aim) in CODEBOOK_VARIANTS.items():
+                env = DataCollectionEnv(scenario, beamformer, layout_seed=int(seed))
+                policy = (GreedyPolicy(env, aim=aim or "landing") if flight == "greedy"
+                          else RandomPolicy(env, int(seed)))
+                ev = summarise(evaluate(policy, env, episodes, seed=_evaluation_seed(seed)))
+                rows.append({"M": int(m), "seed": int(seed), "variant": variant, "flight": flight,
+                             "beamformer": beamformer, "sdc": ev["sdc"],
+                             "energy_efficiency": ev["energy_efficiency"], "jain": ev["jain"]})
     return pd.DataFrame(rows)
 
 
@@ -96,36 +115,165 @@ def inner_loop_table(seeds: Sequence[int], preset: str = "quick") -> pd.DataFram
                                        "eval_seconds_sca"])
 
 
+ALO_BEAM_VARIANTS = {
+    # variant: (beamformer of the env, what replaces ALO's beam branches)
+    "ALO as trained": ("codebook", None),
+    "ALO's moves, beams aimed from q[n]": ("codebook", "landing"),
+    "ALO's moves, beams aimed from q[n-1]": ("codebook", "current"),
+    "ALO's moves, MMSE beams": ("mmse", "mmse"),
+}
+"""the variants of :func:`alo_beam_table`, in report order"""
+
+
+class _BeamOverride:
+    """Wraps a learned codebook policy: acts as it does but replaces its K beam indices
+    (``aim="landing"``: the DFT beam nearest each GN's direction from where the slot's move
+    ends; ``"current"``: from where it starts; ``"mmse"``: drops them, for an MMSE env; ``None``:
+    keeps them). Counts, over the GNs that transmit in a slot, how often the policy's own pick
+    is the q[n] beam, the q[n-1] beam, or within one index of the q[n] beam."""
+
+    def __init__(self, policy, env: DataCollectionEnv, aim: str | None):
+        self.policy, self.env, self.aim = policy, env.unwrapped, aim
+        sc = self.env.scenario
+        self._K, self._radius = sc.num_gns, sc.coverage_radius
+        self._cb_sin = codebook_directions(sc.num_codebook_beams)               # [|W|]
+        self.counts = {"qn": 0, "qn1": 0, "within_1": 0, "transmissions": 0}
+
+    def _nearest_beams(self, position: np.ndarray):
+        links = self.env.channel.links(position, self.env.gn_positions)
+        beams = np.argmin(np.abs(links.sin_aoa[:, None] - self._cb_sin[None]), axis=1)  # [K]
+        return beams, links.distance
+
+    def __call__(self, obs: np.ndarray, info: dict) -> np.ndarray:
+        action = np.array(self.policy(obs, info), dtype=np.int64)  # [2 + K + K] (codebook net)
+        K = self._K
+        q = np.asarray(info["position"])
+        landing = self.env.mover.move(q, info.get("velocity"), int(action[0]), int(action[1])).position
+        at_qn, distance = self._nearest_beams(landing)
+        at_qn1, _ = self._nearest_beams(q)
+        tx = (distance <= self._radius) & (action[2:2 + K] > 0)      # GNs that transmit at q[n]
+        picked = action[2 + K:]
+        self.counts["qn"] += int((picked[tx] == at_qn[tx]).sum())
+        self.counts["qn1"] += int((picked[tx] == at_qn1[tx]).sum())
+        self.counts["within_1"] += int((np.abs(picked[tx] - at_qn[tx]) <= 1).sum())
+        self.counts["transmissions"] += int(tx.sum())
+        if self.aim == "mmse":
+            return action[:2 + K]
+        if self.aim is not None:
+            action[2 + K:] = at_qn if self.aim == "landing" else at_qn1
+        return action
+
+
+def _evaluation_seed(seed: int) -> int:
+    """The evaluation seed :func:`uavdc.training.train` derives from a run's seed (its second
+    SeedSequence child); :func:`alo_beam_table` checks it reproduces the run's own evaluation."""
+    return int(np.random.SeedSequence(int(seed)).spawn(4)[1].generate_state(1)[0])
+
+
+def alo_beam_table(seeds: Sequence[int], preset: str = "paper") -> pd.DataFrame:
+    """One row per (seed, variant) of :data:`ALO_BEAM_VARIANTS`: ALO trained as in
+    ``fig_training`` on ``preset``, its greedy policy evaluated on that run's evaluation fading
+    (``preset``'s evaluation episodes) with its beams kept or overridden."""
+    base = get_preset(preset)
+    scenario, cfg = base.scenario, base.agent
+    rows = []
+    for seed in seeds:
+        result = train("alo", scenario, cfg, int(seed))
+        policy = greedy_policy(result.agent)
+        trained_sdc = summarise(result.evaluation)["sdc"]
+        for variant, (beamformer, aim) in ALO_BEAM_VARIANTS.items():
+            env = DataCollectionEnv(scenario, beamformer, cfg.observation, layout_seed=int(seed))
+            wrapped = _BeamOverride(policy, env, aim)
+            ev = summarise(evaluate(wrapped, env, cfg.eval_episodes, seed=_evaluation_seed(seed)))
+            if aim is None and not np.isclose(ev["sdc"], trained_sdc, rtol=1e-12):
+                raise RuntimeError(f"seed {seed}: re-evaluating ALO gave SDC {ev['sdc']:.6g}, its "
+                                   f"run {trained_sdc:.6g}: the evaluation fading differs (has "
+                                   "train()'s seeding changed?)")
+            n = max(wrapped.counts["transmissions"], 1)
+            rows.append({"seed": int(seed), "variant": variant, "sdc": ev["sdc"],
+                         "energy_efficiency": ev["energy_efficiency"], "jain": ev["jain"],
+                         "pick_is_qn_beam": wrapped.counts["qn"] / n,
+                         "pick_is_qn1_beam": wrapped.counts["qn1"] / n,
+                         "pick_within_1_of_qn": wrapped.counts["within_1"] / n,
+                         "transmissions": wrapped.counts["transmissions"],
+                         "chance": 1.0 / scenario.num_codebook_beams})
+    return pd.DataFrame(rows)
+
+
+PARTS = ("codebook", "inner_loop", "alo_beams")
+
+
+def _int_list(text: str) -> list[int]:
+    try:
+        values = [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected integers separated by commas") from None
+    if not values or min(values) < 1:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected integers >= 1")
+    return values
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m reports.diagnostics",
                                      description=__doc__.split("\n")[0])
-    parser.add_argument("--seeds", type=int, default=10, help="layout seeds 0..N-1 (default 10)")
+    parser.add_argument("parts", nargs="*", metavar="PART",
+                        help=f"which tables: {', '.join(PARTS)} (default all)")
+    parser.add_argument("--seeds", type=int, default=10, help="layout seeds 0..N-1 of the codebook "
+                        "table (default 10)")
     parser.add_argument("--episodes", type=int, default=10, help="evaluation episodes per seed")
+    parser.add_argument("--antennas", type=_int_list, default=[10, 30, 50],
+                        help="M values of the codebook table (default 10,30,50)")
     parser.add_argument("--inner-loop-seeds", type=int, default=5,
-                        help="seeds of the inner-loop swap (quick RLA trainings; 0: skip it)")
+                        help="seeds of the inner-loop swap (quick RLA trainings)")
+    parser.add_argument("--alo-seeds", type=int, default=3,
+                        help="seeds of the ALO beam override (ALO trainings on --alo-preset)")
+    parser.add_argument("--alo-preset", default="paper",
+                        help="budget preset of the ALO trainings (default paper, as fig_training)")
     parser.add_argument("--out", type=Path, default=ROOT / "results" / "diag_codebook.csv")
     parser.add_argument("--inner-loop-out", type=Path, default=ROOT / "results" / "diag_inner_loop.csv")
+    parser.add_argument("--alo-out", type=Path, default=ROOT / "results" / "diag_alo_beams.csv")
     args = parser.parse_args(argv)
-    for name in ("seeds", "episodes"):
+    parts = args.parts or list(PARTS)
+    unknown = [p for p in parts if p not in PARTS]
+    if unknown:
+        parser.error(f"PART={unknown[0]!r}: unknown; valid: {', '.join(PARTS)}")
+    for name in ("seeds", "episodes", "inner_loop_seeds", "alo_seeds"):
         if getattr(args, name) < 1:
-            parser.error(f"--{name}={getattr(args, name)}: must be >= 1")
-    if args.inner_loop_seeds < 0:
-        parser.error(f"--inner-loop-seeds={args.inner_loop_seeds}: must be >= 0")
-    table = codebook_table(range(args.seeds), args.episodes)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    table.to_csv(args.out, index=False)
-    means = table.groupby("variant", sort=False)["sdc"].mean() / 1e9
-    print("\n".join(f"{v:32s} SDC {m:8.1f} Gbit" for v, m in means.items()), file=sys.stderr)
-    print(f"wrote {args.out}", file=sys.stderr)
-    if args.inner_loop_seeds:
+            parser.error(f"--{name.replace('_', '-')}={getattr(args, name)}: must be >= 1")
+    try:
+        get_preset(args.alo_preset)  # an unknown preset fails here, before any work
+    except ValueError as err:
+        parser.error(f"--alo-preset: {err}")
+    if "codebook" in parts:
+        table = codebook_table(range(args.seeds), args.episodes, antennas=args.antennas)
+        _write(table, args.out)
+        means = table.groupby(["M", "variant"], sort=False)["sdc"].mean() / 1e9
+        print("\n".join(f"M={m:<3d} {v:32s} SDC {x:8.1f} Gbit" for (m, v), x in means.items()),
+              file=sys.stderr)
+    if "inner_loop" in parts:
         swap = inner_loop_table(range(args.inner_loop_seeds))
-        args.inner_loop_out.parent.mkdir(parents=True, exist_ok=True)
-        swap.to_csv(args.inner_loop_out, index=False)
+        _write(swap, args.inner_loop_out)
         rel = ((swap["sdc_sca"] - swap["sdc_mmse"]) / swap["sdc_mmse"]).abs().max()
         print(f"inner-loop swap: max |SCA - MMSE| / MMSE = {rel:.2e}; evaluation SCA / MMSE "
-              f"time {(swap['eval_seconds_sca'] / swap['eval_seconds_mmse']).median():.0f}x; "
-              f"wrote {args.inner_loop_out}", file=sys.stderr)
+              f"time {(swap['eval_seconds_sca'] / swap['eval_seconds_mmse']).median():.0f}x",
+              file=sys.stderr)
+    if "alo_beams" in parts:
+        alo = alo_beam_table(range(args.alo_seeds), args.alo_preset)
+        _write(alo, args.alo_out)
+        summary = alo.groupby("variant", sort=False)[["sdc", "pick_is_qn_beam", "pick_is_qn1_beam"]].mean()
+        for variant, r in summary.iterrows():
+            print(f"{variant:38s} SDC {r['sdc'] / 1e9:8.1f} Gbit", file=sys.stderr)
+        first = summary.iloc[0]
+        print(f"ALO's own beam = the q[n] beam {first['pick_is_qn_beam']:.1%}, the q[n-1] beam "
+              f"{first['pick_is_qn1_beam']:.1%} of transmissions (chance "
+              f"{alo['chance'].iloc[0]:.1%})", file=sys.stderr)
     return 0
+
+
+def _write(table: pd.DataFrame, path: Path) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    table.to_csv(path, index=False)
+    print(f"wrote {path}", file=sys.stderr)
 
 
 if __name__ == "__main__":

@@ -429,11 +429,12 @@ def test_training_sdc_figure_draws_the_references_as_levels():
 def test_codebook_diagnostic_orders_the_beams(tmp_path):
     from reports.diagnostics import CODEBOOK_VARIANTS, main as diag_main
     out = tmp_path / "diag.csv"
-    assert diag_main(["--seeds", "2", "--episodes", "2", "--inner-loop-seeds", "0",
+    assert diag_main(["codebook", "--seeds", "2", "--episodes", "2", "--antennas", "10,30",
                       "--out", str(out)]) == 0
     table = pd.read_csv(out)
     assert list(dict.fromkeys(table["variant"])) == list(CODEBOOK_VARIANTS)
-    sdc = table.groupby("variant")["sdc"].mean()
+    assert sorted(table["M"].unique()) == [10, 30] and len(table) == 2 * 2 * len(CODEBOOK_VARIANTS)
+    sdc = table[table["M"] == 30].groupby("variant")["sdc"].mean()
     # channel-aware MMSE > geometric beams ~ the codebook aimed from the slot's position >>
     # the codebook aimed from the previous position > random beams
     assert sdc["MMSE (RLA's inner loop)"] > sdc["fixed geometric (FBS)"]
@@ -444,6 +445,48 @@ def test_codebook_diagnostic_orders_the_beams(tmp_path):
     text = build(tmp_path / "results", tmp_path / "out", n_resamples=100).read_text()
     assert "## Diagnostic: one flight, five families of beams" in text
     assert "codebook, aimed from q[n-1]" in text and "(n=2)" in text
+    assert "against the number of antennas M" in text and "\n| 10 | " in text
+
+
+def test_codebook_diagnostic_mmse_column_is_the_greedy_reference_run():
+    from reports.diagnostics import codebook_table
+    from uavdc.config import get_preset
+    from uavdc.evaluation import summarise
+    from uavdc.training import train
+    p = get_preset("smoke")
+    table = codebook_table([1], episodes=p.agent.eval_episodes, preset="smoke")
+    mmse = table.loc[table["variant"] == "MMSE (RLA's inner loop)", "sdc"].item()
+    reference = summarise(train("greedy", p.scenario, p.agent, 1).evaluation)["sdc"]
+    assert mmse == pytest.approx(reference, rel=1e-12)  # same flight, same fading
+
+
+def test_diagnostics_cli_rejects_bad_input_before_work(capsys):
+    from reports.diagnostics import main as diag_main
+    for argv, field in ((["nope"], "PART='nope'"), (["--alo-preset", "big"], "--alo-preset"),
+                        (["--alo-seeds", "0"], "--alo-seeds=0"), (["--antennas", "0,10"], "--antennas")):
+        with pytest.raises(SystemExit):
+            diag_main(argv)
+        assert field in capsys.readouterr().err
+
+
+def test_alo_beam_diagnostic_reproduces_the_run_and_overrides_beams(monkeypatch, tmp_path):
+    import reports.diagnostics as diag
+    table = diag.alo_beam_table([0], preset="smoke")
+    assert list(table["variant"]) == list(diag.ALO_BEAM_VARIANTS)
+    for col in ("pick_is_qn_beam", "pick_is_qn1_beam", "pick_within_1_of_qn"):
+        assert table[col].between(0, 1).all()
+    own = table.iloc[0]
+    assert own.pick_within_1_of_qn >= own.pick_is_qn_beam and own.chance == pytest.approx(1 / 30)
+    assert (table["sdc"] > 0).all() and table["sdc"].nunique() > 1  # the override changes beams
+    write_results(tmp_path / "results")
+    table.to_csv(tmp_path / "results" / "diag_alo_beams.csv", index=False)
+    text = build(tmp_path / "results", tmp_path / "out", n_resamples=100).read_text()
+    assert "## Diagnostic: ALO's own flight with its beams replaced" in text
+    assert "ALO's moves, MMSE beams" in text and "pick = q[n-1] beam" in text
+    # the check that the re-evaluation is the run's own: other fading must be caught
+    monkeypatch.setattr(diag, "_evaluation_seed", lambda seed: 12345)
+    with pytest.raises(RuntimeError, match="evaluation fading differs"):
+        diag.alo_beam_table([0], preset="smoke")
 
 
 def test_inner_loop_swap_changes_the_beams_only():
