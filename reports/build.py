@@ -299,7 +299,7 @@ def _trajectory_sections(inputs: Inputs, figures_dir: Path, **bootstrap) -> list
     path, gns, alg, seed = picked
     n_seeds = inputs.get("fig_trajectory_path").query("algorithm == @alg")["seed"].nunique()
     label = agg.algorithm_label(alg)
-    title = f"{label} trajectory, seed {seed} (lowest of {n_seeds})"
+    title = f"{label} trajectory, seed {seed} (the first of {n_seeds} seeds)"
     r_h = plots.horizontal_coverage_radius(path)
     note = "" if alg == "rla" else f" RLA is absent from the path table, so {label} is shown."
     if gns.empty:

@@ -18,8 +18,9 @@ No training: each row is 10 evaluation episodes (fresh fading) of one layout see
 jain``); the report tabulates it.
 
 ``inner_loop`` (``--inner-loop-seeds N``, default 5): RLA trained once per seed with the MMSE
-inner loop on the quick budget, then its greedy policy evaluated twice on the same fading, once
-with MMSE and once with the paper's SCA + SDR beams. It isolates the beamformer from training:
+inner loop on the quick budget, then its greedy policy evaluated twice on the fading the run
+itself is evaluated on (so the MMSE column is ``fig_inner_loop``'s RLA run of that seed; checked),
+once with MMSE and once with the paper's SCA + SDR beams. It isolates the beamformer from training:
 ``fig_inner_loop`` trains with each inner loop, and two trainings fed rates that differ in the
 ninth digit can part ways at some argmax and end in different policies. Writes
 ``results/diag_inner_loop.csv`` (``seed, sdc_mmse, sdc_sca, eval_seconds_mmse,
@@ -107,9 +108,11 @@ def inner_loop_table(seeds: Sequence[int], preset: str = "quick") -> pd.DataFram
             env = DataCollectionEnv(base.scenario, beamformer, base.agent.observation,
                                     layout_seed=int(seed))
             t0 = time.perf_counter()
-            ev = summarise(evaluate(policy, env, base.agent.eval_episodes, seed=int(seed)))
+            ev = summarise(evaluate(policy, env, base.agent.eval_episodes,
+                                    seed=_evaluation_seed(seed)))
             row[f"eval_seconds_{beamformer}"] = time.perf_counter() - t0
             row[f"sdc_{beamformer}"] = ev["sdc"]
+        _check_reproduced(seed, row["sdc_mmse"], result)
         rows.append(row)
     return pd.DataFrame(rows, columns=["seed", "sdc_mmse", "sdc_sca", "eval_seconds_mmse",
                                        "eval_seconds_sca"])
@@ -170,6 +173,16 @@ def _evaluation_seed(seed: int) -> int:
     return int(np.random.SeedSequence(int(seed)).spawn(4)[1].generate_state(1)[0])
 
 
+def _check_reproduced(seed: int, sdc: float, result) -> None:
+    """Raise unless ``sdc`` (the trained policy re-evaluated here, beams unchanged) is the run's
+    own evaluation SDC: the diagnostics must compare on the fading the run was scored on."""
+    own = summarise(result.evaluation)["sdc"]
+    if not np.isclose(sdc, own, rtol=1e-12):
+        raise RuntimeError(f"seed {seed}: re-evaluating the {result.algorithm} policy gave SDC "
+                           f"{sdc:.6g}, its run {own:.6g}: the evaluation fading differs (has "
+                           "train()'s seeding changed?)")
+
+
 def alo_beam_table(seeds: Sequence[int], preset: str = "paper") -> pd.DataFrame:
     """One row per (seed, variant) of :data:`ALO_BEAM_VARIANTS`: ALO trained as in
     ``fig_training`` on ``preset``, its greedy policy evaluated on that run's evaluation fading
@@ -180,15 +193,12 @@ def alo_beam_table(seeds: Sequence[int], preset: str = "paper") -> pd.DataFrame:
     for seed in seeds:
         result = train("alo", scenario, cfg, int(seed))
         policy = greedy_policy(result.agent)
-        trained_sdc = summarise(result.evaluation)["sdc"]
         for variant, (beamformer, aim) in ALO_BEAM_VARIANTS.items():
             env = DataCollectionEnv(scenario, beamformer, cfg.observation, layout_seed=int(seed))
             wrapped = _BeamOverride(policy, env, aim)
             ev = summarise(evaluate(wrapped, env, cfg.eval_episodes, seed=_evaluation_seed(seed)))
-            if aim is None and not np.isclose(ev["sdc"], trained_sdc, rtol=1e-12):
-                raise RuntimeError(f"seed {seed}: re-evaluating ALO gave SDC {ev['sdc']:.6g}, its "
-                                   f"run {trained_sdc:.6g}: the evaluation fading differs (has "
-                                   "train()'s seeding changed?)")
+            if aim is None:
+                _check_reproduced(seed, ev["sdc"], result)
             n = max(wrapped.counts["transmissions"], 1)
             rows.append({"seed": int(seed), "variant": variant, "sdc": ev["sdc"],
                          "energy_efficiency": ev["energy_efficiency"], "jain": ev["jain"],

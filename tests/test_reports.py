@@ -99,6 +99,11 @@ def write_results(folder, skip=()) -> dict[str, pd.DataFrame]:
         "diag_codebook": pd.DataFrame(
             [{"seed": s, "variant": v, "sdc": base * (1 + 0.01 * s), "energy_efficiency": base / 1e2,
               "jain": 0.5} for s in (0, 1) for v, base in (("mmse", 3e11), ("codebook", 1e11))]),
+        "diag_alo_beams": pd.DataFrame(
+            [{"seed": s, "variant": v, "sdc": base, "energy_efficiency": base / 1e2, "jain": 0.2,
+              "pick_is_qn_beam": 0.05, "pick_is_qn1_beam": 0.04, "pick_within_1_of_qn": 0.1,
+              "transmissions": 120, "chance": 1 / 30}
+             for s in (0, 1) for v, base in (("ALO as trained", 3e10), ("MMSE beams", 2e11))]),
     }
     for name, t in tables.items():
         if name not in skip:
@@ -312,7 +317,7 @@ def test_build_writes_every_figure_and_the_report(tmp_path):
                     "Claim 1", "Claim 5", "(n=3)", "Git commit"):
         assert heading in text
     assert "Missing inputs" not in text
-    assert "seed 1 (lowest of 2)" in text  # the trajectory names its seed
+    assert "seed 1 (the first of 2 seeds)" in text  # the trajectory names its seed
 
 
 def test_build_is_deterministic(tmp_path):
