@@ -114,7 +114,7 @@ stages:
   # The diagnostic tables the report's analysis cites: the codebook table (no training,
   # seconds) and the inner-loop swap (5 quick RLA trainings, about a minute).
   diagnostics:
-    cmd: python -m reports.diagnostics --seeds 10
+    cmd: python -m reports.diagnostics codebook inner_loop --seeds 10
     deps:
       - uavdc
       - reports/diagnostics.py
@@ -122,6 +122,20 @@ stages:
       - results/diag_codebook.csv:
           cache: false
       - results/diag_inner_loop.csv:
+          cache: false
+
+  # ALO retrained as in fig_training (same seeds, same policy), its beams replaced: separates
+  # its flight from its beam branches. Paper budget, so minutes per seed.
+  diag_alo:
+    cmd: python -m reports.diagnostics alo_beams --alo-preset ${alo_beams.preset} --alo-seeds ${alo_beams.seeds}
+    deps:
+      - uavdc
+      - reports/diagnostics.py
+    params:
+      - alo_beams.preset
+      - alo_beams.seeds
+    outs:
+      - results/diag_alo_beams.csv:
           cache: false
 
   # Figures and REPORT.md from the exports. Not persisted: DVC clears them first, so the
@@ -142,6 +156,7 @@ stages:
       - results/fig_inner_loop.csv
       - results/diag_codebook.csv
       - results/diag_inner_loop.csv
+      - results/diag_alo_beams.csv
       - reports/findings.md
       - reports/__init__.py
       - reports/aggregate.py

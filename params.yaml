@@ -20,3 +20,9 @@ workers: 2
 inner_loop:
   preset: quick
   seeds: 5
+
+# ALO's trained policy with its beams replaced (stage diag_alo): ALO retrained on the budget of
+# fig_training for seeds 0..seeds-1 (so the same policies as that figure's runs), minutes a seed.
+alo_beams:
+  preset: paper
+  seeds: 3
