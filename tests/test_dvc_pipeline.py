@@ -45,6 +45,10 @@ def test_dvc_repro_smoke_in_a_clone(tmp_path):
     text, n = re.subn(r"(?m)^inner_loop:\n  preset:.*\n  seeds:.*$",
                       "inner_loop:\n  preset: smoke\n  seeds: 2", text)
     assert n == 1, "params.yaml has no `inner_loop:` block with preset and seeds"
+    # ALO retrained for the beam diagnostic: smoke budget, one seed
+    text, n = re.subn(r"(?m)^alo_beams:\n  preset:.*\n  seeds:.*$",
+                      "alo_beams:\n  preset: smoke\n  seeds: 1", text)
+    assert n == 1, "params.yaml has no `alo_beams:` block with preset and seeds"
     params.write_text(text)
 
     env = {k: v for k, v in os.environ.items() if not k.startswith("MLFLOW_")}
