@@ -21,7 +21,7 @@ import numpy as np
 import pandas as pd
 
 from .aggregate import (BENCHMARKS, PAPER_ALGORITHMS, PROPOSED, algorithm_label, final_window,
-                        seed_summary)
+                        seed_summary, si_scale)
 
 __all__ = ["ClaimResult", "REWARD_CLOSE_TOL", "FINAL_FRACTION", "JAIN_HIGH", "claim_1",
            "claim_2", "claim_3", "claim_4", "claim_5", "evaluate_claims"]
@@ -248,9 +248,15 @@ def claim_2(tables: Mapping[str, pd.DataFrame | None]) -> ClaimResult:
 
 # -- claims 3 and 4: trends along a grid ----------------------------------------------------
 
+_UNITS = {"sdc": "bit", "energy_efficiency": "bit/J"}
+"""metric -> its unit before SI scaling"""
+
+
 def _trend_rows(runs: pd.DataFrame, figure: str, x: str, metric: str) -> tuple[list[dict], bool]:
     summ = seed_summary(runs[runs["algorithm"].isin(PAPER_ALGORITHMS)], ["algorithm", x], metric)
     rows, complete = [], set(PAPER_ALGORITHMS) <= set(summ["algorithm"])
+    # one SI unit per figure and metric (Gbit, Gbit/J), so the means read as the figure does
+    scale, unit = si_scale(summ["mean"], _UNITS[metric]) if metric in _UNITS else (1.0, "-")
     for alg, grp in summ.groupby("algorithm", sort=False):
         grp = grp.sort_values(x)
         means = grp["mean"].to_numpy(float)
@@ -259,8 +265,8 @@ def _trend_rows(runs: pd.DataFrame, figure: str, x: str, metric: str) -> tuple[l
             continue
         rows.append({"figure": figure, "algorithm": algorithm_label(alg), "x": x,
                      "grid": ", ".join(f"{v:g}" for v in grp[x]),
-                     "means": ", ".join(f"{m:.4g}" for m in means),
-                     "first": means[0], "last": means[-1],
+                     "unit": unit, "means": ", ".join(f"{m / scale:.4g}" for m in means),
+                     "first": means[0] / scale, "last": means[-1] / scale,
                      "spearman": _spearman(grp[x], grp["mean"]),
                      "down_steps": int((np.diff(means) < 0).sum()),
                      "up_steps": int((np.diff(means) > 0).sum())})
@@ -279,8 +285,8 @@ def _trend_claim(number: int, statement: str, rule: str,
         r, c = _trend_rows(runs, figure, x, metric)
         rows += r
         complete &= c
-    numbers = pd.DataFrame(rows, columns=["figure", "algorithm", "x", "grid", "means", "first",
-                                          "last", "spearman", "down_steps", "up_steps"])
+    numbers = pd.DataFrame(rows, columns=["figure", "algorithm", "x", "grid", "unit", "means",
+                                          "first", "last", "spearman", "down_steps", "up_steps"])
     numbers["holds"] = (sign * numbers["spearman"] > 0).astype(bool)
     holds = _verdict(list(numbers["holds"]), complete)
     bits = []

@@ -274,6 +274,11 @@ def test_claim_3_fails_when_sdc_falls_with_m():
     assert c.holds is False and "FBS" in c.explanation
     row = c.numbers.set_index(["figure", "algorithm"]).loc[("fig_antenna", "FBS")]
     assert row["spearman"] == pytest.approx(-1.0) and row["down_steps"] == 2
+    # means in the figure's unit: RLA's power means are its seed means in Gbit
+    rla = c.numbers.set_index(["figure", "algorithm"]).loc[("fig_power", "RLA")]
+    power = _runs("fig_power", "P_max", (0.01, 0.1))
+    expect = power[power["algorithm"] == "rla"].groupby("P_max")["sdc"].mean() / 1e9
+    assert rla["unit"] == "Gbit" and rla["first"] == pytest.approx(expect.iloc[0])
 
 
 def test_claim_3_undecided_with_one_figure_missing():
