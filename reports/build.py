@@ -464,28 +464,31 @@ def _codebook_md(diag: pd.DataFrame | None, default_m: int | None, **bootstrap) 
 def _alo_beams_md(diag: pd.DataFrame | None, **bootstrap) -> str:
     if diag is None:
         return ""
+    if "algorithm" not in diag.columns:  # written before DDQN-ALO was part of it
+        diag = diag.assign(algorithm="alo")
     order = list(dict.fromkeys(diag["variant"]))
-    own = diag[diag["variant"] == order[0]]  # ALO acting as trained: its own beam picks
-    picks = _md_table(
-        ["seed", "transmissions", "pick = q[n] beam", "pick = q[n-1] beam",
-         "pick within 1 of q[n] beam"],
-        [[str(int(r.seed)), int(r.transmissions), f"{r.pick_is_qn_beam:.1%}",
-          f"{r.pick_is_qn1_beam:.1%}", f"{r.pick_within_1_of_qn:.1%}"]
-         for r in own.itertuples()])
+    own = diag[diag["variant"] == order[0]]  # acting as trained: the policy's own beam picks
     chance = float(own["chance"].iloc[0])
     seeds = ", ".join(str(int(s)) for s in sorted(own["seed"].unique()))
-    return "\n".join([
-        "## Diagnostic: ALO's own flight with its beams replaced", "",
+    out = [
+        "## Diagnostic: the codebook learners' own flights with their beams replaced", "",
         "Generated from `results/diag_alo_beams.csv` (`python -m reports.diagnostics alo_beams`, "
-        f"stage `diag_alo`): ALO trained exactly as in `fig_training` (seeds {seeds}; the "
-        "diagnostic checks that re-evaluating the policy reproduces the run's own evaluation "
-        "SDC), then evaluated on the same fading with its beam branches kept or replaced, its "
-        "moves and powers its own; mean [95% CI] (n = seeds).", "",
-        _metrics_table(diag, "variant", order, **bootstrap), "",
-        f"How often ALO's own beam pick (acting as trained) for a GN that transmits is the DFT "
-        f"beam nearest its direction from q[n] or from q[n-1] (chance {chance:.1%}; within one "
-        f"index {3 * chance:.1%}):", "",
-        picks])
+        f"stage `diag_alo`): ALO and DDQN-ALO trained exactly as in `fig_training` (seeds "
+        f"{seeds}; the diagnostic checks that re-evaluating each policy reproduces its run's own "
+        "evaluation SDC), then evaluated on the same fading with their beam branches kept or "
+        "replaced, their moves and powers their own; mean [95% CI] (n = seeds)."]
+    for alg in agg.order_algorithms(diag["algorithm"]):
+        out += ["", f"{agg.algorithm_label(alg)}:", "",
+                _metrics_table(diag[diag["algorithm"] == alg], "variant", order, **bootstrap)]
+    out += ["", f"How often a policy's own beam pick (acting as trained) for a GN that transmits "
+            f"is the DFT beam nearest its direction from q[n] or from q[n-1] (chance "
+            f"{chance:.1%}; within one index {3 * chance:.1%}):", "",
+            _md_table(["algorithm", "seed", "transmissions", "pick = q[n] beam",
+                       "pick = q[n-1] beam", "pick within 1 of q[n] beam"],
+                      [[agg.algorithm_label(r.algorithm), str(int(r.seed)), int(r.transmissions),
+                        f"{r.pick_is_qn_beam:.1%}", f"{r.pick_is_qn1_beam:.1%}",
+                        f"{r.pick_within_1_of_qn:.1%}"] for r in own.itertuples()])]
+    return "\n".join(out)
 
 
 def _git(root: Path, *args: str) -> str | None:

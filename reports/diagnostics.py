@@ -1,4 +1,4 @@
-"""Diagnostics behind the report's explanations: ``python -m reports.diagnostics [--seeds N]``.
+"""Diagnostics behind the report's explanations: ``python -m reports.diagnostics [PART ...]``.
 
 ``codebook``: how much SDC each family of receive beams can deliver on the paper's default
 scenario when the flight is the same for all of them (the ``greedy`` reference: nearest
@@ -7,10 +7,10 @@ unserved GN, full power), so that only the beams differ:
 - ``mmse``: RLA's inner loop (closed form, channel known);
 - ``fixed``: FBS's beams (steered at each GN's geometric direction at the slot's position);
 - ``codebook, aimed from q[n]``: ALO's DFT codebook, each GN's beam the one nearest its
-  direction from where the slot's move ends (the best a codebook chooser can do);
-- ``codebook, aimed from q[n-1]``: the same, aimed from where the UAV was when it chose (what a
-  chooser gets that does not anticipate its own move: ALO picks beams and move together, one
-  branch each, from the same observation);
+  geometric direction from where the slot's move ends (a good heuristic, not a bound: it
+  ignores fading and interference);
+- ``codebook, aimed from q[n-1]``: the same, aimed from where the UAV was when it chose (a
+  heuristic that ignores the slot's own move);
 - ``codebook, random``: a uniformly random DFT beam per GN (and random flight).
 
 No training: each row is 10 evaluation episodes (fresh fading) of one layout seed. Writes
@@ -26,15 +26,16 @@ ninth digit can part ways at some argmax and end in different policies. Writes
 ``results/diag_inner_loop.csv`` (``seed, sdc_mmse, sdc_sca, eval_seconds_mmse,
 eval_seconds_sca``).
 
-``alo_beams`` (``--alo-seeds N``, default 3; ``--alo-preset``, default ``paper``): ALO trained
-exactly as in ``fig_training`` (same configuration and seed, so the same policy: the row
-``as trained`` reproduces that figure's evaluation SDC), then its greedy policy evaluated on the
-same evaluation fading with its beam branches overridden: beams aimed from where each move ends
-(q[n]), from where it starts (q[n-1]), or MMSE beams (ALO's moves and powers kept). While acting
-as trained it also records how often the beam it picked for a transmitting GN is the DFT beam
-nearest that GN's direction from q[n], from q[n-1], or within one index of the q[n] one (chance:
-1/|W| and 3/|W|). It separates "ALO flies badly" from "ALO's beam branches learned little".
-Writes ``results/diag_alo_beams.csv`` (``seed, variant, sdc, energy_efficiency, jain,
+``alo_beams`` (``--alo-seeds N``, default 3; ``--alo-preset``, default ``paper``): ALO and
+DDQN-ALO (the two codebook learners) trained exactly as in ``fig_training`` (same configuration
+and seed, so the same policy: the row ``as trained`` reproduces that figure's evaluation SDC,
+checked), then each greedy policy evaluated on the same evaluation fading with its beam
+branches overridden: beams aimed from where each move ends (q[n]), from where it starts
+(q[n-1]), or MMSE beams (its own moves and powers kept). While acting as trained it also
+records how often the beam it picked for a transmitting GN is the DFT beam nearest that GN's
+direction from q[n], from q[n-1], or within one index of the q[n] one (chance: 1/|W| and
+3/|W|). It separates "flies badly" from "the beam branches learned little". Writes
+``results/diag_alo_beams.csv`` (``algorithm, seed, variant, sdc, energy_efficiency, jain,
 pick_is_qn_beam, pick_is_qn1_beam, pick_within_1_of_qn, transmissions, chance``).
 """
 
@@ -57,8 +58,8 @@ from uavdc.evaluation import evaluate, summarise
 from uavdc.policies import GreedyPolicy, RandomPolicy
 from uavdc.training import greedy_policy, train
 
-__all__ = ["CODEBOOK_VARIANTS", "ALO_BEAM_VARIANTS", "codebook_table", "inner_loop_table",
-           "alo_beam_table", "main"]
+__all__ = ["CODEBOOK_VARIANTS", "ALO_BEAM_VARIANTS", "CODEBOOK_LEARNERS", "codebook_table",
+           "inner_loop_table", "alo_beam_table", "main"]
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -119,11 +120,11 @@ def inner_loop_table(seeds: Sequence[int], preset: str = "quick") -> pd.DataFram
 
 
 ALO_BEAM_VARIANTS = {
-    # variant: (beamformer of the env, what replaces ALO's beam branches)
-    "ALO as trained": ("codebook", None),
-    "ALO's moves, beams aimed from q[n]": ("codebook", "landing"),
-    "ALO's moves, beams aimed from q[n-1]": ("codebook", "current"),
-    "ALO's moves, MMSE beams": ("mmse", "mmse"),
+    # variant: (beamformer of the env, what replaces the policy's beam branches)
+    "as trained": ("codebook", None),
+    "own moves, beams aimed from q[n]": ("codebook", "landing"),
+    "own moves, beams aimed from q[n-1]": ("codebook", "current"),
+    "own moves, MMSE beams": ("mmse", "mmse"),
 }
 """the variants of :func:`alo_beam_table`, in report order"""
 
@@ -183,15 +184,21 @@ def _check_reproduced(seed: int, sdc: float, result) -> None:
                            "train()'s seeding changed?)")
 
 
-def alo_beam_table(seeds: Sequence[int], preset: str = "paper") -> pd.DataFrame:
-    """One row per (seed, variant) of :data:`ALO_BEAM_VARIANTS`: ALO trained as in
-    ``fig_training`` on ``preset``, its greedy policy evaluated on that run's evaluation fading
-    (``preset``'s evaluation episodes) with its beams kept or overridden."""
+CODEBOOK_LEARNERS = ("alo", "ddqn_alo")
+"""the algorithms that pick DFT beams with branches of their network"""
+
+
+def alo_beam_table(seeds: Sequence[int], preset: str = "paper",
+                   algorithms: Sequence[str] = CODEBOOK_LEARNERS) -> pd.DataFrame:
+    """One row per (algorithm, seed, variant) of :data:`ALO_BEAM_VARIANTS`: each codebook
+    learner trained as in ``fig_training`` on ``preset``, its greedy policy evaluated on that
+    run's evaluation fading (``preset``'s evaluation episodes) with its beams kept or
+    overridden."""
     base = get_preset(preset)
     scenario, cfg = base.scenario, base.agent
     rows = []
-    for seed in seeds:
-        result = train("alo", scenario, cfg, int(seed))
+    for algorithm, seed in ((a, s) for a in algorithms for s in seeds):
+        result = train(algorithm, scenario, cfg, int(seed))
         policy = greedy_policy(result.agent)
         for variant, (beamformer, aim) in ALO_BEAM_VARIANTS.items():
             env = DataCollectionEnv(scenario, beamformer, cfg.observation, layout_seed=int(seed))
@@ -200,7 +207,8 @@ def alo_beam_table(seeds: Sequence[int], preset: str = "paper") -> pd.DataFrame:
             if aim is None:
                 _check_reproduced(seed, ev["sdc"], result)
             n = max(wrapped.counts["transmissions"], 1)
-            rows.append({"seed": int(seed), "variant": variant, "sdc": ev["sdc"],
+            rows.append({"algorithm": algorithm, "seed": int(seed), "variant": variant,
+                         "sdc": ev["sdc"],
                          "energy_efficiency": ev["energy_efficiency"], "jain": ev["jain"],
                          "pick_is_qn_beam": wrapped.counts["qn"] / n,
                          "pick_is_qn1_beam": wrapped.counts["qn1"] / n,
@@ -236,9 +244,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--inner-loop-seeds", type=int, default=5,
                         help="seeds of the inner-loop swap (quick RLA trainings)")
     parser.add_argument("--alo-seeds", type=int, default=3,
-                        help="seeds of the ALO beam override (ALO trainings on --alo-preset)")
+                        help="seeds of the beam override (ALO and DDQN-ALO trainings on "
+                        "--alo-preset)")
     parser.add_argument("--alo-preset", default="paper",
-                        help="budget preset of the ALO trainings (default paper, as fig_training)")
+                        help="budget preset of those trainings (default paper, as fig_training)")
     parser.add_argument("--out", type=Path, default=ROOT / "results" / "diag_codebook.csv")
     parser.add_argument("--inner-loop-out", type=Path, default=ROOT / "results" / "diag_inner_loop.csv")
     parser.add_argument("--alo-out", type=Path, default=ROOT / "results" / "diag_alo_beams.csv")
@@ -270,13 +279,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     if "alo_beams" in parts:
         alo = alo_beam_table(range(args.alo_seeds), args.alo_preset)
         _write(alo, args.alo_out)
-        summary = alo.groupby("variant", sort=False)[["sdc", "pick_is_qn_beam", "pick_is_qn1_beam"]].mean()
-        for variant, r in summary.iterrows():
-            print(f"{variant:38s} SDC {r['sdc'] / 1e9:8.1f} Gbit", file=sys.stderr)
-        first = summary.iloc[0]
-        print(f"ALO's own beam = the q[n] beam {first['pick_is_qn_beam']:.1%}, the q[n-1] beam "
-              f"{first['pick_is_qn1_beam']:.1%} of transmissions (chance "
-              f"{alo['chance'].iloc[0]:.1%})", file=sys.stderr)
+        summary = alo.groupby(["algorithm", "variant"], sort=False)[
+            ["sdc", "pick_is_qn_beam", "pick_is_qn1_beam"]].mean()
+        for (algorithm, variant), r in summary.iterrows():
+            line = f"{algorithm:9s} {variant:36s} SDC {r['sdc'] / 1e9:8.1f} Gbit"
+            if variant == next(iter(ALO_BEAM_VARIANTS)):
+                line += (f"; own pick = q[n] beam {r['pick_is_qn_beam']:.1%}, q[n-1] beam "
+                         f"{r['pick_is_qn1_beam']:.1%} (chance {alo['chance'].iloc[0]:.1%})")
+            print(line, file=sys.stderr)
     return 0
 
 

@@ -100,7 +100,7 @@ def write_results(folder, skip=()) -> dict[str, pd.DataFrame]:
             [{"seed": s, "variant": v, "sdc": base * (1 + 0.01 * s), "energy_efficiency": base / 1e2,
               "jain": 0.5} for s in (0, 1) for v, base in (("mmse", 3e11), ("codebook", 1e11))]),
         "diag_alo_beams": pd.DataFrame(
-            [{"seed": s, "variant": v, "sdc": base, "energy_efficiency": base / 1e2, "jain": 0.2,
+            [{"algorithm": "alo", "seed": s, "variant": v, "sdc": base, "energy_efficiency": base / 1e2, "jain": 0.2,
               "pick_is_qn_beam": 0.05, "pick_is_qn1_beam": 0.04, "pick_within_1_of_qn": 0.1,
               "transmissions": 120, "chance": 1 / 30}
              for s in (0, 1) for v, base in (("ALO as trained", 3e10), ("MMSE beams", 2e11))]),
@@ -482,7 +482,8 @@ def test_diagnostics_cli_rejects_bad_input_before_work(capsys):
 def test_alo_beam_diagnostic_reproduces_the_run_and_overrides_beams(monkeypatch, tmp_path):
     import reports.diagnostics as diag
     table = diag.alo_beam_table([0], preset="smoke")
-    assert list(table["variant"]) == list(diag.ALO_BEAM_VARIANTS)
+    assert list(table["variant"]) == list(diag.ALO_BEAM_VARIANTS) * 2
+    assert list(dict.fromkeys(table["algorithm"])) == ["alo", "ddqn_alo"]
     for col in ("pick_is_qn_beam", "pick_is_qn1_beam", "pick_within_1_of_qn"):
         assert table[col].between(0, 1).all()
     own = table.iloc[0]
@@ -491,12 +492,13 @@ def test_alo_beam_diagnostic_reproduces_the_run_and_overrides_beams(monkeypatch,
     write_results(tmp_path / "results")
     table.to_csv(tmp_path / "results" / "diag_alo_beams.csv", index=False)
     text = build(tmp_path / "results", tmp_path / "out", n_resamples=100).read_text()
-    assert "## Diagnostic: ALO's own flight with its beams replaced" in text
-    assert "ALO's moves, MMSE beams" in text and "pick = q[n-1] beam" in text
+    assert "## Diagnostic: the codebook learners' own flights with their beams replaced" in text
+    assert "own moves, MMSE beams" in text and "pick = q[n-1] beam" in text
+    assert "\nDDQN-ALO:\n" in text and "| DDQN-ALO | 0 |" in text
     # the check that the re-evaluation is the run's own: other fading must be caught
     monkeypatch.setattr(diag, "_evaluation_seed", lambda seed: 12345)
     with pytest.raises(RuntimeError, match="evaluation fading differs"):
-        diag.alo_beam_table([0], preset="smoke")
+        diag.alo_beam_table([0], preset="smoke", algorithms=("alo",))
 
 
 def test_inner_loop_swap_changes_the_beams_only():
