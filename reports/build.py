@@ -280,7 +280,10 @@ def _training_sections(inputs: Inputs, figures_dir: Path, **bootstrap) -> list[S
                                f"mean [95% CI] (n = seeds)",
                                _summary_table(tail, None, scale, "final window")))
     if runs is not None:
-        secs[1].tables.append(("Greedy evaluation after training (`results/fig_training.csv`, "
+        secs[1].tables.append(("Evaluation after training, on fresh fading (learners: greedy "
+                               "policy, noise off; the references do not train; the claims use "
+                               "these SDC numbers, and the training curves above for reward) "
+                               f"(`results/fig_training.csv`, "
                                f"{_preset_note(inputs, 'fig_training')}): mean [95% CI] (n)",
                                _metrics_table(runs, **bootstrap)))
     return secs
