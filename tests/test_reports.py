@@ -436,6 +436,13 @@ def test_training_sdc_figure_draws_the_references_as_levels():
     assert levels == pytest.approx([BASE_SDC["random"] / 1e9, BASE_SDC["greedy"] / 1e9], rel=0.02)
 
 
+def _report_with(tmp_path, name: str, table: pd.DataFrame) -> str:
+    """REPORT.md built from the synthetic results with ``results/<name>.csv`` = ``table``."""
+    write_results(tmp_path / "results")
+    table.to_csv(tmp_path / "results" / f"{name}.csv", index=False)
+    return build(tmp_path / "results", tmp_path / "out", n_resamples=100).read_text()
+
+
 def test_codebook_diagnostic_orders_the_beams(tmp_path):
     from reports.diagnostics import CODEBOOK_VARIANTS, main as diag_main
     out = tmp_path / "diag.csv"
@@ -450,9 +457,7 @@ def test_codebook_diagnostic_orders_the_beams(tmp_path):
     assert sdc["MMSE (RLA's inner loop)"] > sdc["fixed geometric (FBS)"]
     assert sdc["codebook, aimed from q[n]"] > 2 * sdc["codebook, aimed from q[n-1]"]
     assert sdc["codebook, aimed from q[n-1]"] > sdc["codebook, random"]
-    write_results(tmp_path / "results")
-    table.to_csv(tmp_path / "results" / "diag_codebook.csv", index=False)
-    text = build(tmp_path / "results", tmp_path / "out", n_resamples=100).read_text()
+    text = _report_with(tmp_path, "diag_codebook", table)
     assert "## Diagnostic: one flight, five families of beams" in text
     assert "codebook, aimed from q[n-1]" in text and "(n=2)" in text
     assert "against the number of antennas M" in text and "\n| 10 | " in text
@@ -489,9 +494,7 @@ def test_alo_beam_diagnostic_reproduces_the_run_and_overrides_beams(monkeypatch,
     own = table.iloc[0]
     assert own.pick_within_1_of_qn >= own.pick_is_qn_beam and own.chance == pytest.approx(1 / 30)
     assert (table["sdc"] > 0).all() and table["sdc"].nunique() > 1  # the override changes beams
-    write_results(tmp_path / "results")
-    table.to_csv(tmp_path / "results" / "diag_alo_beams.csv", index=False)
-    text = build(tmp_path / "results", tmp_path / "out", n_resamples=100).read_text()
+    text = _report_with(tmp_path, "diag_alo_beams", table)
     assert "## Diagnostic: the codebook learners' own flights with their beams replaced" in text
     assert "own moves, MMSE beams" in text and "pick = q[n-1] beam" in text
     assert "\nDDQN-ALO:\n" in text and "| DDQN-ALO | 0 |" in text
