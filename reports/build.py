@@ -56,9 +56,9 @@ INPUTS: dict[str, set[str]] = {
                             "area"},
     "fig_trajectory_gns": {"seed", "gn", "x", "y"},
     "fig_inner_loop": _RUN_COLUMNS | {"train_seconds"},
-    "diag_codebook": {"seed", "variant", "sdc", "energy_efficiency", "jain"},
+    "diag_codebook": {"M", "seed", "variant", "sdc", "energy_efficiency", "jain"},
     "diag_inner_loop": {"seed", "sdc_mmse", "sdc_sca", "eval_seconds_mmse", "eval_seconds_sca"},
-    "diag_alo_beams": {"seed", "variant", "sdc", "energy_efficiency", "jain", "pick_is_qn_beam",
+    "diag_alo_beams": {"algorithm", "seed", "variant", "sdc", "energy_efficiency", "jain", "pick_is_qn_beam",
                        "pick_is_qn1_beam", "pick_within_1_of_qn", "transmissions", "chance"},
 }
 """input table (``results/<name>.csv``) -> the columns the report reads"""
@@ -434,8 +434,6 @@ def _codebook_md(diag: pd.DataFrame | None, default_m: int | None, **bootstrap) 
     if diag is None:
         return ""
     order = list(dict.fromkeys(diag["variant"]))  # the order the diagnostic wrote them in
-    if "M" not in diag.columns:  # written before the diagnostic had an M grid: one M only
-        diag = diag.assign(M=default_m if default_m is not None else -1)
     if default_m is None or not (diag["M"] == default_m).any():
         default_m = int(diag["M"].iloc[0])
     main = diag[diag["M"] == default_m]
@@ -449,8 +447,7 @@ def _codebook_md(diag: pd.DataFrame | None, default_m: int | None, **bootstrap) 
         "of `fig_training`); mean [95% CI] (n = seeds). `aimed from q[n]`: each GN's DFT beam "
         "is the one nearest its geometric direction from where the slot's move ends, i.e. where "
         "the GNs transmit; `aimed from q[n-1]`: from where the UAV was when the beams were "
-        "chosen. Both are heuristics, not bounds."
-        + (f" M = {default_m}:" if default_m > 0 else ""), "",
+        f"chosen. Both are heuristics, not bounds. M = {default_m}:", "",
         _metrics_table(main, "variant", order, **bootstrap)]
     if diag["M"].nunique() > 1:
         rows = []
@@ -467,8 +464,6 @@ def _codebook_md(diag: pd.DataFrame | None, default_m: int | None, **bootstrap) 
 def _alo_beams_md(diag: pd.DataFrame | None, **bootstrap) -> str:
     if diag is None:
         return ""
-    if "algorithm" not in diag.columns:  # written before DDQN-ALO was part of it
-        diag = diag.assign(algorithm="alo")
     order = list(dict.fromkeys(diag["variant"]))
     own = diag[diag["variant"] == order[0]]  # acting as trained: the policy's own beam picks
     chance = float(own["chance"].iloc[0])

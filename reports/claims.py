@@ -62,10 +62,13 @@ def _verdict(parts_ok: list[bool], complete: bool) -> bool | None:
 
 
 def _fmt(x: float, unit: str = "") -> str:
-    """4 significant digits; ``unit="Gbit"`` takes a value in bit and writes it in Gbit."""
+    """4 significant digits; with a ``unit`` (``"bit"``) the value is SI-scaled (Gbit)."""
     if x is None or not np.isfinite(x):
         return "nan"
-    return f"{x / 1e9:.4g} Gbit" if unit == "Gbit" else f"{x:.4g}"
+    if not unit:
+        return f"{x:.4g}"
+    scale, scaled = si_scale([x], unit)
+    return f"{x / scale:.4g} {scaled}"
 
 
 def _usable(df: pd.DataFrame | None) -> bool:
@@ -127,7 +130,7 @@ def claim_1(history: pd.DataFrame | None, training_runs: pd.DataFrame | None) ->
         return float(num.at[alg, col])
 
     parts, notes, complete = [], [], not missing
-    for col, what, unit in (("reward_mean", "reward", ""), ("sdc_mean", "SDC", "Gbit")):
+    for col, what, unit in (("reward_mean", "reward", ""), ("sdc_mean", "SDC", "bit")):
         rla = get("rla", col)
         others = {a: get(a, col) for a in PAPER_ALGORITHMS if a != "rla"}
         others = {a: v for a, v in others.items() if np.isfinite(v)}
@@ -152,8 +155,8 @@ def claim_1(history: pd.DataFrame | None, training_runs: pd.DataFrame | None) ->
     if np.isfinite(rla_s) and np.isfinite(alo_s):
         ok = alo_s < rla_s
         parts.append(ok)
-        notes.append(f"ALO SDC {_fmt(alo_s, 'Gbit')} {'<' if ok else '>='} RLA SDC "
-                     f"{_fmt(rla_s, 'Gbit')}")
+        notes.append(f"ALO SDC {_fmt(alo_s, 'bit')} {'<' if ok else '>='} RLA SDC "
+                     f"{_fmt(rla_s, 'bit')}")
     else:
         complete = False
     holds = _verdict(parts, complete)

@@ -97,8 +97,9 @@ def write_results(folder, skip=()) -> dict[str, pd.DataFrame]:
                                          "eval_seconds_mmse": [0.1, 0.2],
                                          "eval_seconds_sca": [10.0, 30.0]}),
         "diag_codebook": pd.DataFrame(
-            [{"seed": s, "variant": v, "sdc": base * (1 + 0.01 * s), "energy_efficiency": base / 1e2,
-              "jain": 0.5} for s in (0, 1) for v, base in (("mmse", 3e11), ("codebook", 1e11))]),
+            [{"M": 30, "seed": s, "variant": v, "sdc": base * (1 + 0.01 * s),
+              "energy_efficiency": base / 1e2, "jain": 0.5}
+             for s in (0, 1) for v, base in (("mmse", 3e11), ("codebook", 1e11))]),
         "diag_alo_beams": pd.DataFrame(
             [{"algorithm": "alo", "seed": s, "variant": v, "sdc": base, "energy_efficiency": base / 1e2, "jain": 0.2,
               "pick_is_qn_beam": 0.05, "pick_is_qn1_beam": 0.04, "pick_within_1_of_qn": 0.1,
