@@ -646,7 +646,24 @@ def _seeds_line(inputs: Inputs) -> str:
 def _runs_line(inputs: Inputs) -> str:
     parts = [f"{name} {len(inputs.get(name))}" for name in _RUN_TABLES
              if inputs.get(name) is not None]
-    return ", ".join(parts) if parts else "none"
+    if not parts:
+        return "none"
+    return ", ".join(parts) + _distinct_runs(inputs)
+
+
+def _distinct_runs(inputs: Inputs) -> str:
+    """Figures share runs (fig_energy is fig_power's runs; the default point is in every sweep),
+    so the per-figure counts above overstate what was trained. Count the distinct ``run_key``
+    values and sum their train + eval seconds; '' when a runs table has no ``run_key``."""
+    tables = [inputs.get(name) for name in _RUN_TABLES if inputs.get(name) is not None]
+    if any("run_key" not in t.columns for t in tables):
+        return ""
+    runs = pd.concat(tables, ignore_index=True).drop_duplicates("run_key")
+    text = f"; {len(runs)} distinct runs"
+    if {"train_seconds", "eval_seconds"} <= set(runs.columns):
+        seconds = runs["train_seconds"].fillna(0) + runs["eval_seconds"].fillna(0)
+        text += f", {seconds.sum() / 3600:.3g} core-hours of training and evaluation"
+    return text
 
 
 def _ranges(values: list[int]) -> str:

@@ -514,3 +514,17 @@ def test_inner_loop_swap_changes_the_beams_only():
     assert row.sdc_mmse > 0
     assert row.sdc_sca == pytest.approx(row.sdc_mmse, rel=1e-6)  # SCA reaches the MMSE optimum
     assert row.eval_seconds_sca > row.eval_seconds_mmse
+
+
+def test_provenance_counts_runs_that_figures_share_once():
+    from reports.build import Inputs, _runs_line
+    power = pd.DataFrame({"run_key": ["a", "b"], "train_seconds": [3600.0, 1800.0],
+                          "eval_seconds": [0.0, 1800.0]})
+    antenna = pd.DataFrame({"run_key": ["b", "c"], "train_seconds": [1800.0, 3600.0],
+                            "eval_seconds": [1800.0, 3600.0]})
+    inputs = Inputs(tables={"fig_antenna": antenna, "fig_power": power, "fig_energy": power})
+    # a, b, c once each: 1 + 1 + 2 core-hours, not the 6 rows' 7
+    assert _runs_line(inputs) == ("fig_antenna 2, fig_power 2, fig_energy 2; 3 distinct runs, "
+                                  "4 core-hours of training and evaluation")
+    no_key = Inputs(tables={"fig_antenna": antenna.drop(columns="run_key"), "fig_power": power})
+    assert _runs_line(no_key) == "fig_antenna 2, fig_power 2"
