@@ -336,7 +336,7 @@ def claim_5(jain_runs: pd.DataFrame | None) -> ClaimResult:
             f"{JAIN_HIGH} ('high': ours, the paper gives no number). Holds iff it is at every K. "
             f"Whether they are also above the benchmarks is claim 2's fairness part; the table "
             f"shows it (`above_benchmarks`) but the verdict does not use it. A policy that "
-            f"serves a fixed few GNs has Jain ~ served / K, so the index falls with K unless "
+            f"serves a fixed few GNs has Jain <= served / K, so the index falls with K unless "
             f"coverage grows with it.")
     cols = ["K", *[algorithm_label(a) for a in PAPER_ALGORITHMS], "min_proposed",
             "max_benchmark", "above_benchmarks", "holds"]
