@@ -58,8 +58,9 @@ INPUTS: dict[str, set[str]] = {
     "fig_inner_loop": _RUN_COLUMNS | {"train_seconds"},
     "diag_codebook": {"M", "seed", "variant", "sdc", "energy_efficiency", "jain"},
     "diag_inner_loop": {"seed", "sdc_mmse", "sdc_sca", "eval_seconds_mmse", "eval_seconds_sca"},
-    "diag_alo_beams": {"algorithm", "seed", "variant", "sdc", "energy_efficiency", "jain", "pick_is_qn_beam",
-                       "pick_is_qn1_beam", "pick_within_1_of_qn", "transmissions", "chance"},
+    "diag_alo_beams": {"algorithm", "seed", "variant", "sdc", "energy_efficiency", "jain",
+                       "pick_is_qn_beam", "pick_is_qn1_beam", "pick_within_1_of_qn",
+                       "transmissions", "chance"},
 }
 """input table (``results/<name>.csv``) -> the columns the report reads"""
 _RUN_TABLES = ("fig_training", "fig_antenna", "fig_power", "fig_energy", "fig_jain",
@@ -644,24 +645,24 @@ def _seeds_line(inputs: Inputs) -> str:
 
 
 def _runs_line(inputs: Inputs) -> str:
-    parts = [f"{name} {len(inputs.get(name))}" for name in _RUN_TABLES
-             if inputs.get(name) is not None]
-    if not parts:
+    tables = {name: inputs.get(name) for name in _RUN_TABLES if inputs.get(name) is not None}
+    if not tables:
         return "none"
-    return ", ".join(parts) + _distinct_runs(inputs)
+    return (", ".join(f"{name} {len(t)}" for name, t in tables.items())
+            + _distinct_runs(list(tables.values())))
 
 
-def _distinct_runs(inputs: Inputs) -> str:
+def _distinct_runs(tables: list[pd.DataFrame]) -> str:
     """Figures share runs (fig_energy is fig_power's runs; the default point is in every sweep),
-    so the per-figure counts above overstate what was trained. Count the distinct ``run_key``
-    values and sum their train + eval seconds; '' when a runs table has no ``run_key``."""
-    tables = [inputs.get(name) for name in _RUN_TABLES if inputs.get(name) is not None]
-    if any("run_key" not in t.columns for t in tables):
+    so the per-figure counts overstate what was trained. Count the distinct ``run_key`` values
+    and sum their train + eval seconds; each part only when every table has its columns."""
+    columns = set.intersection(*(set(t.columns) for t in tables))
+    if "run_key" not in columns:
         return ""
     runs = pd.concat(tables, ignore_index=True).drop_duplicates("run_key")
     text = f"; {len(runs)} distinct runs"
-    if {"train_seconds", "eval_seconds"} <= set(runs.columns):
-        seconds = runs["train_seconds"].fillna(0) + runs["eval_seconds"].fillna(0)
+    if {"train_seconds", "eval_seconds"} <= columns:
+        seconds = runs["train_seconds"] + runs["eval_seconds"]
         text += f", {seconds.sum() / 3600:.3g} core-hours of training and evaluation"
     return text
 
