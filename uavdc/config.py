@@ -15,9 +15,18 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ["Scenario", "AgentConfig", "Preset", "PRESETS", "get_preset", "OBSERVATION_MODES"]
+__all__ = ["Scenario", "AgentConfig", "Preset", "PRESETS", "get_preset", "OBSERVATION_MODES",
+           "SLOT_TIMINGS", "FIXED_BEAMS"]
 
-OBSERVATION_MODES = ("summary", "full")
+OBSERVATION_MODES = ("summary", "full", "compact")
+"""the environment's observation vectors (``uavdc.env.DataCollectionEnv``, docs/readings.md)"""
+SLOT_TIMINGS = ("move_then_transmit", "transmit_then_move")
+"""what a slot does first (docs/readings.md): fly, then transmit on fresh fading at q[n]; or
+Algorithm 1 literally: transmit at q[n] on the observed channel, then fly"""
+FIXED_BEAMS = ("geometric", "codebook_geometric")
+"""FBS's beams (docs/readings.md): steered exactly at each GN's geometric direction from the
+transmitting position (an oracle of the slot's geometry); or the DFT beam nearest the geometric
+direction seen from the position the agent observed"""
 
 
 def _fail(name: str, value: Any, why: str) -> None:
@@ -103,6 +112,14 @@ class Scenario:
     """omega, reward per GN scheduled at least once so far (ours)"""
     out_penalty: float = 10.0
     """P_out, reward penalty for a move that would leave the area (ours)"""
+    slot_timing: str = "move_then_transmit"
+    """order within a slot, one of SLOT_TIMINGS: ``move_then_transmit`` (fly q[n-1] -> q[n],
+    redraw the fading, transmit at q[n]) or ``transmit_then_move`` (Algorithm 1 read literally:
+    transmit at q[n] on the channel H[n] the observation holds, then fly) (ours; docs/readings.md)"""
+    fixed_beams: str = "geometric"
+    """FBS's beams, one of FIXED_BEAMS: ``geometric`` (exact geometric direction from the
+    transmitting position) or ``codebook_geometric`` (the DFT beam nearest the geometric
+    direction from the observed position) (ours; docs/readings.md)"""
 
     def __post_init__(self) -> None:
         for name in ("num_gns", "num_antennas", "num_slots", "num_paths"):
@@ -134,6 +151,10 @@ class Scenario:
             _fail("area", self.area, f"must be >= 2*v_min*tau={2 * self.v_min * self.tau:g} m")
         if self.aoa_spread_deg > 90:
             _fail("aoa_spread_deg", self.aoa_spread_deg, "must be <= 90")
+        if self.slot_timing not in SLOT_TIMINGS:
+            _fail("slot_timing", self.slot_timing, f"must be one of {SLOT_TIMINGS}")
+        if self.fixed_beams not in FIXED_BEAMS:
+            _fail("fixed_beams", self.fixed_beams, f"must be one of {FIXED_BEAMS}")
 
     # -- derived quantities --------------------------------------------------------------
     @property
@@ -228,7 +249,9 @@ class AgentConfig:
     eval_episodes: int = 10
     """greedy evaluation episodes on fresh fading after training"""
     observation: str = "summary"
-    """'summary' (per-GN channel features) or 'full' (Re/Im of the M x K channel)"""
+    """one of OBSERVATION_MODES: 'summary' (per-GN large-scale features), 'full' (summary +
+    Re/Im of the M x K channel), 'compact' (summary + per-GN gain, strongest DFT beam and its
+    share of the observed channel)"""
     torch_threads: int = 1
     """torch intra-op threads per run (results must not depend on machine load)"""
 

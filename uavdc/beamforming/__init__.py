@@ -3,16 +3,20 @@
 - :func:`mmse`: closed-form max-SINR receiver, the exact optimum of (P2); RLA's default.
 - :func:`sca`: the paper's SCA with semidefinite relaxation (eqs. 17-20) in cvxpy + Clarabel
   (module :mod:`uavdc.beamforming.sca_sdr`).
-- :func:`codebook`: DFT beams for ALO; :func:`fixed`: geometric beams for FBS.
+- :func:`codebook`: DFT beams for ALO; :func:`fixed`: geometric beams for FBS;
+  :func:`nearest_beam` (the DFT beam nearest a direction) and :func:`strongest_beam` (the DFT
+  beam with the most received power on a channel).
 - :func:`sinr`: eq. (5) for any beams.
 
 ``sca`` and ``SCAInfo`` are imported on first use: cvxpy takes ~0.6 s to import and only the
 SCA inner loop needs it.
 """
 
-from .core import codebook, codebook_directions, fixed, mmse, mmse_sinr, sinr, steering
+from .core import (codebook, codebook_directions, fixed, mmse, mmse_sinr, nearest_beam, sinr, steering,
+                   strongest_beam)
 
-__all__ = ["sinr", "mmse", "mmse_sinr", "sca", "SCAInfo", "codebook", "codebook_directions", "fixed", "steering"]
+__all__ = ["sinr", "mmse", "mmse_sinr", "sca", "SCAInfo", "codebook", "codebook_directions",
+           "nearest_beam", "strongest_beam", "fixed", "steering"]
 
 
 def __getattr__(name: str):

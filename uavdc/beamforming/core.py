@@ -12,7 +12,8 @@ import numpy as np
 
 from ._checks import check_beams, check_inputs
 
-__all__ = ["sinr", "mmse", "mmse_sinr", "codebook", "codebook_directions", "fixed", "steering"]
+__all__ = ["sinr", "mmse", "mmse_sinr", "codebook", "codebook_directions", "nearest_beam",
+           "strongest_beam", "fixed", "steering"]
 
 
 def sinr(H: np.ndarray, powers: np.ndarray, W: np.ndarray, noise_power: float) -> np.ndarray:
@@ -97,6 +98,24 @@ def codebook(num_antennas: int, size: int | None = None) -> np.ndarray:
 def codebook_directions(size: int) -> np.ndarray:
     """sin(rho_i) = -1 + (2i+1)/size, i = 0..size-1: where the DFT codebook's beams point. (size,)"""
     return -1.0 + (2.0 * np.arange(size) + 1.0) / size
+
+
+def nearest_beam(sin_aoa: np.ndarray, size: int) -> np.ndarray:
+    """Index of the DFT beam (of a ``size``-beam codebook) whose direction is nearest each
+    ``sin_aoa`` (K,); ties go to the lower index. Returns (K,) int."""
+    directions = codebook_directions(int(size))                              # [|W|]
+    sin_aoa = np.asarray(sin_aoa, dtype=np.float64)
+    return np.argmin(np.abs(sin_aoa[:, None] - directions[None]), axis=1)
+
+
+def strongest_beam(H: np.ndarray, beams: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For each column h_k of ``H`` (M, K), the beam of ``beams`` (M, |W|, unit-norm columns)
+    with the largest received power |w^H h_k|^2, and that power. Returns ((K,) int, (K,) float).
+
+    With no interference this beam is also the max-SNR one: SNR = P |w^H h|^2 / sigma^2."""
+    power = np.abs(beams.conj().T @ H) ** 2                                  # [|W|, K]
+    best = np.argmax(power, axis=0)                                          # [K]
+    return best, power[best, np.arange(H.shape[1])]
 
 
 def fixed(sin_aoa: np.ndarray, num_antennas: int) -> np.ndarray:
