@@ -2,6 +2,10 @@
 
     python -m uavdc train --algorithm rla --preset smoke --seed 0 --out run.json
     python -m uavdc evaluate --policy greedy --seed 0
+    python -m uavdc train --algorithm rla --set num_antennas=8 --set agent.observation=full
+
+``--set FIELD=VALUE`` changes a scenario field, ``--set agent.FIELD=VALUE`` an agent field
+(:mod:`uavdc.overrides`, the syntax ``python -m sweeps.run`` uses too).
 """
 
 from __future__ import annotations
@@ -9,38 +13,61 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import tempfile
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from .algorithms import ALGORITHMS
 from .config import PRESETS, get_preset
 from .env import BEAMFORMERS
-
-
-def _parse_overrides(items: list[str], what: str) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for item in items or []:
-        key, sep, raw = item.partition("=")
-        if not sep or not key:
-            raise ValueError(f"--{what} {item!r}: expected KEY=VALUE")
-        try:
-            out[key] = json.loads(raw)
-        except json.JSONDecodeError:
-            out[key] = raw
-    return out
+from .overrides import apply_overrides, parse_overrides
 
 
 def _configs(args):
-    preset = get_preset(args.preset)
-    scenario = preset.scenario.replace(**_parse_overrides(args.set, "set"))
-    agent_changes = _parse_overrides(args.agent_set, "agent-set")
+    """The preset's scenario and agent with ``--set`` (and the deprecated ``--agent-set``) and
+    the budget flags applied, validated."""
+    overrides = parse_overrides(args.set)
+    if args.agent_set:
+        print("note: --agent-set FIELD=VALUE is deprecated; use --set agent.FIELD=VALUE",
+              file=sys.stderr)
+        overrides.update(parse_overrides(args.agent_set, option="--agent-set", section="agent"))
     if getattr(args, "episodes", None) is not None:
-        agent_changes["episodes"] = args.episodes
+        overrides["agent.episodes"] = args.episodes
     if getattr(args, "eval_episodes", None) is not None:  # train only
-        agent_changes["eval_episodes"] = args.eval_episodes
-    return scenario, preset.agent.replace(**agent_changes)
+        overrides["agent.eval_episodes"] = args.eval_episodes
+    preset = get_preset(args.preset)
+    return apply_overrides(preset.scenario, preset.agent, overrides)
+
+
+def check_output_path(path: str | None, option: str) -> Path | None:
+    """Refuse, before any work, a path the run could not write at its end: an existing folder,
+    a missing or non-folder parent (parents are not created: a typo fails at once), or a folder
+    or file without write permission. Raises ``ValueError`` naming ``option``, the path and why."""
+    if path is None:
+        return None
+    out = Path(path)
+    parent = out.parent
+    why = None
+    if out.is_dir():
+        why = "is a directory; give a file name"
+    elif not parent.exists():
+        why = f"folder {str(parent)!r} does not exist (create it first)"
+    elif not parent.is_dir():
+        why = f"{str(parent)!r} is not a folder"
+    else:
+        try:  # a real probe (permission bits say nothing to root or on a read-only mount)
+            if out.exists():
+                with open(out, "ab"):  # append mode, nothing written: the file is unchanged
+                    pass
+            else:
+                with tempfile.TemporaryFile(dir=parent):
+                    pass
+        except OSError as exc:
+            why = f"not writable ({exc.strerror or type(exc).__name__})"
+    if why:
+        raise ValueError(f"{option} {path}: {why}")
+    return out
 
 
 def _fmt(x: float) -> str:
@@ -53,6 +80,8 @@ def cmd_train(args) -> int:
     scenario, agent = _configs(args)
     if args.seed < 0:
         raise ValueError(f"seed={args.seed}: must be >= 0")
+    out = check_output_path(args.out, "--out")
+    checkpoint = check_output_path(args.checkpoint, "--checkpoint")
 
     def progress(episode: int, row: dict) -> None:
         if args.verbose and (episode % max(1, agent.episodes // 10) == 0 or episode == agent.episodes):
@@ -67,13 +96,12 @@ def cmd_train(args) -> int:
     print(f"{args.algorithm} seed {args.seed} ({args.preset}): {agent.episodes} episodes in "
           f"{record['timing']['train_seconds']:.1f} s; greedy eval over {ev['episodes']} episodes: "
           f"SDC {ev['sdc'] / 1e9:.3f} Gbit, EE {ev['energy_efficiency'] / 1e9:.3f} Gbit/J, Jain {ev['jain']:.3f}")
-    if args.out:
-        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.out).write_text(json.dumps(record, indent=1))
-        print(f"wrote {args.out}")
-    if args.checkpoint:
-        result.save_checkpoint(args.checkpoint)
-        print(f"wrote {args.checkpoint}")
+    if out is not None:
+        out.write_text(json.dumps(record, indent=1))
+        print(f"wrote {out}")
+    if checkpoint is not None:
+        result.save_checkpoint(checkpoint)
+        print(f"wrote {checkpoint}")
     return 0
 
 
@@ -83,6 +111,11 @@ def cmd_evaluate(args) -> int:
     from .policies import make_policy
 
     scenario, agent = _configs(args)
+    if args.seed < 0:
+        raise ValueError(f"seed={args.seed}: must be >= 0")
+    if args.eval_count < 1:
+        raise ValueError(f"--episodes={args.eval_count}: must be >= 1")
+    out = check_output_path(args.out, "--out")
     env = DataCollectionEnv(scenario, args.beamformer or "mmse", agent.observation, layout_seed=args.seed)
     policy = make_policy(args.policy, env, seed=args.seed)
     results = evaluate(policy, env, args.eval_count, seed=args.seed)
@@ -94,10 +127,11 @@ def cmd_evaluate(args) -> int:
     print(f"mean over {len(results)} episodes: SDC {s['sdc'] / 1e9:.3f} Gbit  "
           f"EE {s['energy_efficiency'] / 1e9:.3f} Gbit/J  Jain {s['jain']:.3f}")
     print("trajectory (episode 0): " + " ".join(f"({x:.0f},{y:.0f})" for x, y in results[0].trajectory))
-    if args.out:
+    if out is not None:
         s["gn_positions"] = env.gn_positions.tolist()
-        Path(args.out).write_text(json.dumps({"policy": args.policy, "seed": args.seed, "eval": s,
+        out.write_text(json.dumps({"policy": args.policy, "seed": args.seed, "eval": s,
                                               "scenario": scenario.to_dict()}, indent=1))
+        print(f"wrote {out}")
     return 0
 
 
@@ -110,12 +144,15 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--preset", default="smoke", choices=sorted(PRESETS), help="named preset (default smoke)")
         p.add_argument("--seed", type=int, default=0, help="run seed: GN layout, fading, network init")
         p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
-                       help="override a Scenario field, e.g. --set num_gns=10 (repeatable)")
+                       help="override a Scenario field (--set num_gns=10) or, with the agent. "
+                            "prefix, an AgentConfig field (--set agent.lr=1e-3); values are JSON "
+                            "or a bare string (repeatable)")
         p.add_argument("--agent-set", action="append", default=[], metavar="FIELD=VALUE",
-                       help="override an AgentConfig field, e.g. --agent-set lr=1e-3 (repeatable)")
+                       help="deprecated: --agent-set FIELD=VALUE is --set agent.FIELD=VALUE")
         p.add_argument("--beamformer", choices=BEAMFORMERS, default=None,
                        help="override the beamformer (e.g. sca for RLA's inner loop)")
-        p.add_argument("--out", default=None, help="write the run record as JSON here")
+        p.add_argument("--out", default=None, help="write the run record as JSON here (its folder "
+                       "must exist; checked before any work)")
 
     t = sub.add_parser("train", help="train one algorithm and evaluate its greedy policy")
     common(t)
