@@ -21,29 +21,15 @@ from typing import Sequence
 import numpy as np
 import pandas as pd
 
+from uavdc.algorithms import order_algorithms
+
 __all__ = [
-    "PAPER_ALGORITHMS", "BENCHMARKS", "PROPOSED", "REFERENCE_ALGORITHMS", "ALGORITHM_LABELS",
-    "ALGORITHM_ORDER", "GRID_COLUMNS", "METRICS", "N_RESAMPLES", "CONFIDENCE", "RANDOM_STATE",
-    "algorithm_label", "order_algorithms", "bootstrap_mean_ci", "seed_summary", "sweep_summary",
+    "METRICS", "N_RESAMPLES", "CONFIDENCE", "RANDOM_STATE",
+    "bootstrap_mean_ci", "seed_summary", "sweep_summary",
     "smooth_history", "training_curve", "final_window", "select_preset", "pick_trajectory",
     "si_scale",
 ]
 
-PAPER_ALGORITHMS = ("rla", "alo", "ddqn_alo", "fbs")
-"""the four algorithms every comparison figure of the paper shows"""
-PROPOSED = ("rla", "alo")
-"""the paper's proposals"""
-BENCHMARKS = ("ddqn_alo", "fbs")
-"""the paper's benchmarks"""
-REFERENCE_ALGORITHMS = ("random", "greedy")
-"""heuristic reference lines (not in the paper), drawn dashed and grey"""
-ALGORITHM_LABELS = {"rla": "RLA", "rla_sca": "RLA (SCA)", "alo": "ALO", "ddqn_alo": "DDQN-ALO",
-                    "fbs": "FBS", "random": "random (ref.)", "greedy": "greedy (ref.)"}
-ALGORITHM_ORDER = ("rla", "rla_sca", "alo", "ddqn_alo", "fbs", "greedy", "random")
-"""legend and table order; unknown algorithms follow, alphabetically"""
-
-GRID_COLUMNS = ("M", "P_max", "K")
-"""the columns that locate a run's scenario on the figures' x-axes"""
 METRICS = ("sdc", "energy_efficiency", "jain")
 """evaluation metrics of a run: [bit], [bit/J], [-]"""
 
@@ -55,18 +41,6 @@ RANDOM_STATE = 0
 """bootstrap seed: the same seed for every group, so a band never depends on other groups"""
 
 _PRESET_RANK = {"paper": 0, "quick": 1, "smoke": 2}
-
-
-def algorithm_label(name: str) -> str:
-    """Display label of an algorithm key (``ddqn_alo`` -> ``DDQN-ALO``); unknown keys as is."""
-    return ALGORITHM_LABELS.get(name, name)
-
-
-def order_algorithms(names: Sequence[str]) -> list[str]:
-    """Distinct ``names`` in :data:`ALGORITHM_ORDER`, unknown ones after, alphabetically."""
-    names = list(dict.fromkeys(names))
-    known = [a for a in ALGORITHM_ORDER if a in names]
-    return known + sorted(a for a in names if a not in ALGORITHM_ORDER)
 
 
 def bootstrap_mean_ci(samples: np.ndarray, *, n_resamples: int = N_RESAMPLES,

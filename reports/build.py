@@ -33,6 +33,8 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 import seaborn as sns  # noqa: E402
 
+from uavdc.algorithms import REFERENCE_ALGORITHMS, algorithm_label, order_algorithms  # noqa: E402
+
 from . import aggregate as agg  # noqa: E402
 from . import plots  # noqa: E402
 from .claims import ClaimResult, evaluate_claims  # noqa: E402
@@ -162,7 +164,7 @@ def _cell(row: pd.Series, scale: float) -> str:
 
 def _summary_table(summary: pd.DataFrame, x: str | None, scale: float, x_label: str) -> str:
     """Rows: grid values of ``x`` (or one row); columns: algorithms; cells mean [CI] (n)."""
-    algs = agg.order_algorithms(summary["algorithm"])
+    algs = order_algorithms(summary["algorithm"])
     keys = sorted(summary[x].unique()) if x else [None]
     rows = []
     for k in keys:
@@ -170,7 +172,7 @@ def _summary_table(summary: pd.DataFrame, x: str | None, scale: float, x_label: 
         by_alg = {a: r for a, r in zip(sub["algorithm"], (r for _, r in sub.iterrows()))}
         rows.append([_num(k) if x else "–",
                      *[_cell(by_alg[a], scale) if a in by_alg else "–" for a in algs]])
-    return _md_table([x_label, *[agg.algorithm_label(a) for a in algs]], rows)
+    return _md_table([x_label, *[algorithm_label(a) for a in algs]], rows)
 
 
 def _metrics_table(runs: pd.DataFrame, column: str = "algorithm",
@@ -178,8 +180,8 @@ def _metrics_table(runs: pd.DataFrame, column: str = "algorithm",
     """Rows: SDC, EE, Jain (SI-scaled units); columns: the values of ``column`` (algorithms by
     default, in ``order``); cells mean [CI] (n)."""
     if order is None:
-        order = agg.order_algorithms(runs[column])
-    labels = map(agg.algorithm_label, order) if column == "algorithm" else order
+        order = order_algorithms(runs[column])
+    labels = map(algorithm_label, order) if column == "algorithm" else order
     rows = []
     for metric, unit in (("sdc", "bit"), ("energy_efficiency", "bit/J"), ("jain", "")):
         s = agg.seed_summary(runs, [column], metric, **bootstrap)
@@ -264,7 +266,7 @@ def _training_sections(inputs: Inputs, figures_dir: Path, **bootstrap) -> list[S
             curve = agg.training_curve(history, metric, window, **bootstrap)
             refs = None  # the heuristics do not train: their evaluation SDC as a level line
             if metric == "sdc" and runs is not None:
-                refs = agg.seed_summary(runs[runs["algorithm"].isin(agg.REFERENCE_ALGORITHMS)],
+                refs = agg.seed_summary(runs[runs["algorithm"].isin(REFERENCE_ALGORITHMS)],
                                         ["algorithm"], "sdc", **bootstrap)
             fig, ax = plt.subplots(figsize=(6.0, 4.0))
             plots.plot_training(curve, metric, ax=ax, window=window, references=refs)
@@ -302,7 +304,7 @@ def _trajectory_sections(inputs: Inputs, figures_dir: Path, **bootstrap) -> list
         return secs
     path, gns, alg, seed = picked
     n_seeds = inputs.get("fig_trajectory_path").query("algorithm == @alg")["seed"].nunique()
-    label = agg.algorithm_label(alg)
+    label = algorithm_label(alg)
     title = f"{label} trajectory, seed {seed} (the first of {n_seeds} seeds)"
     r_h = plots.horizontal_coverage_radius(path)
     note = "" if alg == "rla" else f" RLA is absent from the path table, so {label} is shown."
@@ -476,15 +478,15 @@ def _alo_beams_md(diag: pd.DataFrame | None, **bootstrap) -> str:
         f"{seeds}; the diagnostic checks that re-evaluating each policy reproduces its run's own "
         "evaluation SDC), then evaluated on the same fading with their beam branches kept or "
         "replaced, their moves and powers their own; mean [95% CI] (n = seeds)."]
-    for alg in agg.order_algorithms(diag["algorithm"]):
-        out += ["", f"{agg.algorithm_label(alg)}:", "",
+    for alg in order_algorithms(diag["algorithm"]):
+        out += ["", f"{algorithm_label(alg)}:", "",
                 _metrics_table(diag[diag["algorithm"] == alg], "variant", order, **bootstrap)]
     out += ["", f"How often a policy's own beam pick (acting as trained) for a GN that transmits "
             f"is the DFT beam nearest its direction from q[n] or from q[n-1] (chance "
             f"{chance:.1%}; within one index {3 * chance:.1%}):", "",
             _md_table(["algorithm", "seed", "transmissions", "pick = q[n] beam",
                        "pick = q[n-1] beam", "pick within 1 of q[n] beam"],
-                      [[agg.algorithm_label(r.algorithm), str(int(r.seed)), int(r.transmissions),
+                      [[algorithm_label(r.algorithm), str(int(r.seed)), int(r.transmissions),
                         f"{r.pick_is_qn_beam:.1%}", f"{r.pick_is_qn1_beam:.1%}",
                         f"{r.pick_within_1_of_qn:.1%}"] for r in own.itertuples()])]
     return "\n".join(out)

@@ -20,8 +20,9 @@ from typing import Mapping
 import numpy as np
 import pandas as pd
 
-from .aggregate import (BENCHMARKS, PAPER_ALGORITHMS, PROPOSED, algorithm_label, final_window,
-                        seed_summary, si_scale)
+from uavdc.algorithms import BENCHMARKS, PAPER_ALGORITHMS, PROPOSALS, algorithm_label
+
+from .aggregate import final_window, seed_summary, si_scale
 
 __all__ = ["ClaimResult", "REWARD_CLOSE_TOL", "FINAL_FRACTION", "JAIN_HIGH", "claim_1",
            "claim_2", "claim_3", "claim_4", "claim_5", "evaluate_claims"]
@@ -195,7 +196,7 @@ def claim_2(tables: Mapping[str, pd.DataFrame | None]) -> ClaimResult:
     runs = _combine_runs(tables)
     cols = ["preset", "M", "P_max", "K", "metric",
             *[algorithm_label(a) for a in PAPER_ALGORITHMS], "margin", "holds", "separated",
-            *[f"{algorithm_label(a)} beats both" for a in PROPOSED]]
+            *[f"{algorithm_label(a)} beats both" for a in PROPOSALS]]
     if runs.empty:
         return ClaimResult(2, statement, rule, None, "no sweep tables", pd.DataFrame(columns=cols))
     point = [c for c in ("preset", "M", "P_max", "K") if c in runs.columns]
@@ -211,9 +212,9 @@ def claim_2(tables: Mapping[str, pd.DataFrame | None]) -> ClaimResult:
             if not set(PAPER_ALGORITHMS) <= set(g.index):
                 complete = False
                 continue
-            win = min(g.at[a, "mean"] for a in PROPOSED)
+            win = min(g.at[a, "mean"] for a in PROPOSALS)
             lose = max(g.at[a, "mean"] for a in BENCHMARKS)
-            sep = (min(g.at[a, "ci_low"] for a in PROPOSED)
+            sep = (min(g.at[a, "ci_low"] for a in PROPOSALS)
                    > max(g.at[a, "ci_high"] for a in BENCHMARKS))
             key = dict(zip(point, key if isinstance(key, tuple) else (key,)))
             rows.append({"preset": key.get("preset", ""),
@@ -222,7 +223,7 @@ def claim_2(tables: Mapping[str, pd.DataFrame | None]) -> ClaimResult:
                          "margin": (win - lose) / abs(lose) if lose else np.inf,
                          "holds": bool(win > lose), "separated": bool(sep),
                          **{f"{algorithm_label(a)} beats both": bool(g.at[a, "mean"] > lose)
-                            for a in PROPOSED}})
+                            for a in PROPOSALS}})
     numbers = pd.DataFrame(rows, columns=cols)
     holds = _verdict(list(numbers["holds"]), complete)
     n_ok, n = int(numbers["holds"].sum()), len(numbers)
@@ -239,7 +240,7 @@ def claim_2(tables: Mapping[str, pd.DataFrame | None]) -> ClaimResult:
             expl += (f"; worst: {worst['metric']} at M={worst['M']}, P_max={worst['P_max']}, "
                      f"K={worst['K']} (margin {worst['margin']:+.1%})")
         # each proposal on its own: at how many points it beats both benchmarks, per metric
-        for a in PROPOSED:
+        for a in PROPOSALS:
             col = f"{algorithm_label(a)} beats both"
             per = numbers.groupby("metric", sort=False)[col].agg(["sum", "size"])
             expl += (f"; {algorithm_label(a)} alone beats both at "
@@ -347,12 +348,12 @@ def claim_5(jain_runs: pd.DataFrame | None) -> ClaimResult:
     rows, complete = [], True
     for k, grp in summ.groupby("K", sort=True):
         g = grp.set_index("algorithm")["mean"]
-        if not set(PROPOSED) <= set(g.index):
+        if not set(PROPOSALS) <= set(g.index):
             complete = False
             continue
         bench = [g[a] for a in BENCHMARKS if a in g.index]
         complete &= len(bench) == len(BENCHMARKS)
-        low = min(g[a] for a in PROPOSED)
+        low = min(g[a] for a in PROPOSALS)
         top = max(bench) if bench else np.nan
         rows.append({"K": k, **{algorithm_label(a): g.get(a, np.nan) for a in PAPER_ALGORITHMS},
                      "min_proposed": low, "max_benchmark": top,

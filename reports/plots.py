@@ -17,7 +17,9 @@ from matplotlib.axes import Axes
 from matplotlib.patches import Circle, Rectangle
 from matplotlib.ticker import FixedLocator, FuncFormatter, NullLocator
 
-from .aggregate import REFERENCE_ALGORITHMS, algorithm_label, order_algorithms, si_scale
+from uavdc.algorithms import REFERENCE_ALGORITHMS, algorithm_label, order_algorithms
+
+from .aggregate import si_scale
 
 __all__ = ["algorithm_style", "plot_lines", "plot_training", "plot_antenna", "plot_power",
            "plot_energy", "plot_jain", "plot_trajectory_2d", "plot_trajectory_3d",

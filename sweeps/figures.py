@@ -12,13 +12,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["Figure", "FIGURES", "PAPER_ALGORITHMS", "REFERENCE_ALGORITHMS", "GRID_COLUMNS", "resolve_figures"]
+from uavdc.algorithms import PAPER_ALGORITHMS, REFERENCE_ALGORITHMS
 
-PAPER_ALGORITHMS = ("rla", "alo", "ddqn_alo", "fbs")
-"""the algorithms every comparison figure of the paper shows"""
-
-REFERENCE_ALGORITHMS = ("random", "greedy")
-"""heuristic references drawn beside them (no training: a run is its evaluation, ~1 s)"""
+__all__ = ["Figure", "FIGURES", "GRID_COLUMNS", "resolve_figures"]
 
 GRID_COLUMNS = {"num_antennas": "M", "p_max": "P_max", "num_gns": "K"}
 """scenario field -> its column (and symbol) in the exported tables"""
@@ -35,6 +31,7 @@ class Figure:
     smoke_grid: tuple[float, ...] = ()
     """x values for the smoke preset (a whole ``all`` sweep stays ~30 runs)"""
     algorithms: tuple[str, ...] = PAPER_ALGORITHMS
+    """the learners compared (``uavdc.algorithms``: the paper's proposals and benchmarks)"""
     references: tuple[str, ...] = REFERENCE_ALGORITHMS
     """heuristic reference lines run with the figure (``--algorithms`` replaces both lists)"""
     companions: tuple[str, ...] = ()

@@ -1,43 +1,109 @@
-"""The algorithms of the paper and its benchmarks, one registry by name (DESIGN.md section 3).
+"""The algorithms of the paper and its benchmarks: one registry by name (DESIGN.md section 3).
 
-| name      | outer loop                           | beamforming                       |
-|-----------|--------------------------------------|-----------------------------------|
-| rla       | FDQN                                 | inner loop, closed-form MMSE      |
-| rla_sca   | FDQN                                 | inner loop, the paper's SCA-SDR   |
-| alo       | FDQN with K codebook branches        | DFT codebook index per GN         |
-| ddqn_alo  | double DQN, epsilon-greedy, uniform  | DFT codebook index per GN         |
-| fbs       | FDQN                                 | fixed geometric beams             |
-| random    | uniform random actions (reference)   | MMSE                              |
-| greedy    | nearest unserved GN, full power      | MMSE                              |
+Everything that names an algorithm reads it from here: the CLI and the training loop (what to
+build), the sweeps (which algorithms a figure runs), the reports (labels, legend order, which
+algorithms a claim compares). Adding an algorithm is one :class:`Algorithm` line appended to
+the tuple that builds :data:`ALGORITHMS` (``docs/extending.md``).
+
+| name      | role      | outer loop                           | beamforming                       |
+|-----------|-----------|--------------------------------------|-----------------------------------|
+| rla       | proposal  | FDQN                                 | inner loop, closed-form MMSE      |
+| alo       | proposal  | FDQN with K codebook branches        | DFT codebook index per GN         |
+| ddqn_alo  | benchmark | double DQN, epsilon-greedy, uniform  | DFT codebook index per GN         |
+| fbs       | benchmark | FDQN                                 | fixed geometric beams             |
+| rla_sca   | extra     | FDQN                                 | inner loop, the paper's SCA-SDR   |
+| greedy    | reference | nearest unserved GN, full power      | MMSE                              |
+| random    | reference | uniform random actions               | MMSE                              |
+
+Roles: ``proposal`` (the paper's own algorithms), ``benchmark`` (what the paper compares them
+with), ``reference`` (heuristics that do not train, not in the paper; drawn grey and dashed),
+``extra`` (our variants, run by name and never part of the paper's comparisons).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Iterable
 
-__all__ = ["Algorithm", "ALGORITHMS", "PAPER_ALGORITHMS", "get_algorithm"]
+__all__ = ["Algorithm", "ALGORITHMS", "ROLES", "BEAMFORMERS", "LEARNERS", "PAPER_ALGORITHMS",
+           "PROPOSALS", "BENCHMARKS", "REFERENCE_ALGORITHMS", "EXTRA_ALGORITHMS",
+           "ALGORITHM_ORDER", "get_algorithm", "algorithm_label", "order_algorithms",
+           "algorithms_with_role"]
+
+ROLES = ("proposal", "benchmark", "extra", "reference")
+"""an algorithm's part in the comparisons; also the rank of its group in tables and legends"""
+BEAMFORMERS = ("mmse", "sca", "codebook", "fixed")
+"""the environment's beamformers (``uavdc.beamforming``)"""
+LEARNERS = ("fdqn", "ddqn")
+"""outer-loop learners (``uavdc.agents``); ``None`` is a heuristic policy"""
 
 
 @dataclass(frozen=True)
 class Algorithm:
     name: str
-    beamformer: str  # the env's beamformer: mmse | sca | codebook | fixed
-    learner: str | None  # fdqn | ddqn | None for a heuristic policy
-    policy: str | None = None  # heuristic policy name when learner is None
-    label: str = ""  # name in figures
+    """registry key: CLI ``--algorithm``, the ``algorithm`` column of every table"""
+    beamformer: str
+    """the env's beamformer: mmse | sca | codebook | fixed"""
+    learner: str | None
+    """fdqn | ddqn, or None for a heuristic policy"""
+    policy: str | None = None
+    """heuristic policy name (``uavdc.policies``) when ``learner`` is None"""
+    label: str = ""
+    """name in figures and tables (the ``name`` if empty)"""
+    role: str = "extra"
+    """proposal | benchmark | extra | reference (see the module docstring)"""
+
+    def __post_init__(self) -> None:
+        if self.beamformer not in BEAMFORMERS:
+            raise ValueError(f"Algorithm {self.name!r}: beamformer={self.beamformer!r}; "
+                             f"valid: {', '.join(BEAMFORMERS)}")
+        if self.learner is not None and self.learner not in LEARNERS:
+            raise ValueError(f"Algorithm {self.name!r}: learner={self.learner!r}; "
+                             f"valid: {', '.join(LEARNERS)} or None")
+        if (self.learner is None) == (self.policy is None):
+            raise ValueError(f"Algorithm {self.name!r}: learner={self.learner!r}, "
+                             f"policy={self.policy!r}; give exactly one of them")
+        if self.role not in ROLES:
+            raise ValueError(f"Algorithm {self.name!r}: role={self.role!r}; "
+                             f"valid: {', '.join(ROLES)}")
+        if not self.label:
+            object.__setattr__(self, "label", self.name)
 
 
-ALGORITHMS: dict[str, Algorithm] = {
-    "rla": Algorithm("rla", "mmse", "fdqn", label="RLA"),
-    "rla_sca": Algorithm("rla_sca", "sca", "fdqn", label="RLA (SCA inner loop)"),
-    "alo": Algorithm("alo", "codebook", "fdqn", label="ALO"),
-    "ddqn_alo": Algorithm("ddqn_alo", "codebook", "ddqn", label="DDQN-ALO"),
-    "fbs": Algorithm("fbs", "fixed", "fdqn", label="FBS"),
-    "random": Algorithm("random", "mmse", None, policy="random", label="random (ref.)"),
-    "greedy": Algorithm("greedy", "mmse", None, policy="greedy", label="greedy (ref.)"),
-}
+ALGORITHMS: dict[str, Algorithm] = {a.name: a for a in (
+    Algorithm("rla", "mmse", "fdqn", label="RLA", role="proposal"),
+    Algorithm("rla_sca", "sca", "fdqn", label="RLA (SCA)", role="extra"),
+    Algorithm("alo", "codebook", "fdqn", label="ALO", role="proposal"),
+    Algorithm("ddqn_alo", "codebook", "ddqn", label="DDQN-ALO", role="benchmark"),
+    Algorithm("fbs", "fixed", "fdqn", label="FBS", role="benchmark"),
+    Algorithm("greedy", "mmse", None, policy="greedy", label="greedy (ref.)", role="reference"),
+    Algorithm("random", "mmse", None, policy="random", label="random (ref.)", role="reference"),
+    # append new algorithms here, one line each (role "extra" for our own variants)
+)}
 
-PAPER_ALGORITHMS = ("rla", "alo", "ddqn_alo", "fbs")
+
+def algorithms_with_role(*roles: str) -> tuple[str, ...]:
+    """Names of the registered algorithms whose role is one of ``roles``, in registry order."""
+    bad = [r for r in roles if r not in ROLES]
+    if bad:
+        raise ValueError(f"role={bad[0]!r}: unknown; valid: {', '.join(ROLES)}")
+    return tuple(name for name, a in ALGORITHMS.items() if a.role in roles)
+
+
+PROPOSALS = algorithms_with_role("proposal")
+"""the paper's proposals: ("rla", "alo")"""
+BENCHMARKS = algorithms_with_role("benchmark")
+"""the paper's benchmarks: ("ddqn_alo", "fbs")"""
+PAPER_ALGORITHMS = algorithms_with_role("proposal", "benchmark")
+"""the four algorithms every comparison figure of the paper shows"""
+REFERENCE_ALGORITHMS = algorithms_with_role("reference")
+"""heuristic references run beside them (no training: a run is its evaluation, ~1 s)"""
+EXTRA_ALGORITHMS = algorithms_with_role("extra")
+"""our variants, run by name"""
+_ORDER_RANK = {"proposal": 0, "extra": 0, "benchmark": 1, "reference": 2}
+ALGORITHM_ORDER = tuple(sorted(ALGORITHMS, key=lambda n: _ORDER_RANK[ALGORITHMS[n].role]))
+"""legend and table order: proposals and extras in registry order, then benchmarks, then
+references (``sorted`` is stable), so an appended variant lands before the benchmarks"""
 
 
 def get_algorithm(name: str) -> Algorithm:
@@ -45,3 +111,16 @@ def get_algorithm(name: str) -> Algorithm:
         return ALGORITHMS[name]
     except KeyError:
         raise ValueError(f"algorithm={name!r}: unknown; valid: {sorted(ALGORITHMS)}") from None
+
+
+def algorithm_label(name: str) -> str:
+    """Display label of an algorithm key (``ddqn_alo`` -> ``DDQN-ALO``); unknown keys as is."""
+    algorithm = ALGORITHMS.get(name)
+    return algorithm.label if algorithm else name
+
+
+def order_algorithms(names: Iterable[str]) -> list[str]:
+    """Distinct ``names`` in :data:`ALGORITHM_ORDER`, unknown ones after, alphabetically."""
+    names = list(dict.fromkeys(names))
+    known = [a for a in ALGORITHM_ORDER if a in names]
+    return known + sorted(a for a in names if a not in ALGORITHM_ORDER)
