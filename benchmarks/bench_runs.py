@@ -43,7 +43,7 @@ from uavdc.config import get_preset
 from ._common import measurement, pick
 
 PAPER_RUNS = 520
-"""unique runs of the paper preset (DESIGN.md section 4), split evenly over 4 algorithms"""
+"""unique runs of the paper preset (docs/model.md, section 11), split evenly over 4 algorithms"""
 TARGET_HOURS = 2.0
 """issue 6"""
 MEMORY_TARGET_MB = 1024.0

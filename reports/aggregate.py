@@ -2,8 +2,7 @@
 
 Every function here takes the sweep's exported tables (or a slice of them) and returns a new
 table; nothing reads files, draws or keeps state. Interval estimates take an explicit
-``random_state`` so a rebuild draws the same bands (STYLE.md, "Reports are pure functions over
-tables").
+``random_state`` so a rebuild draws the same bands.
 
 Input tables (the sweep export, ``results/*.csv``):
 

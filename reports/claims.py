@@ -1,4 +1,4 @@
-"""The paper's claims (DESIGN.md section 5), each evaluated from the results tables.
+"""The paper's claims (docs/model.md, section 12), each evaluated from the results tables.
 
 Each ``claim_N`` is a pure function of the (already preset-filtered) runs tables and returns a
 :class:`ClaimResult`: ``holds`` is ``True``/``False``, or ``None`` where the data cannot decide
@@ -39,7 +39,7 @@ JAIN_HIGH = 0.5
 class ClaimResult:
     number: int
     statement: str
-    """the claim as DESIGN.md section 5 words it"""
+    """the claim as docs/model.md, section 12, words it"""
     rule: str
     """the exact test applied to the data"""
     holds: bool | None

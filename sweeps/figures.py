@@ -1,4 +1,4 @@
-"""The paper's figures as grids (DESIGN.md section 4).
+"""The paper's figures as grids (docs/model.md, section 11).
 
 A :class:`Figure` names the scenario field its x-axis varies (``None``: the defaults only), the
 grid of values for the ``quick``/``paper`` presets and the reduced grid for ``smoke``, the

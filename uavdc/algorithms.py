@@ -1,4 +1,4 @@
-"""The algorithms of the paper and its benchmarks: one registry by name (DESIGN.md section 3).
+"""The algorithms of the paper and its benchmarks: one registry by name (docs/model.md section 7).
 
 Everything that names an algorithm reads it from here: the CLI and the training loop (what to
 build), the sweeps (which algorithms a figure runs), the reports (labels, legend order, which

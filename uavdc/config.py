@@ -55,8 +55,8 @@ def _check_real(obj: Any, name: str, *, positive: bool = False, nonnegative: boo
 
 @dataclass(frozen=True)
 class Scenario:
-    """The system model of Section II (DESIGN.md section 1). Defaults are the paper's values
-    where it gives them, ours (documented in DESIGN.md) where it is silent."""
+    """The system model of Section II. Defaults are the paper's values where it gives them,
+    ours where it is silent; docs/model.md, section 8, lists each with its source."""
 
     area: float = 1000.0
     """side of the square flying region [m] (paper)"""
@@ -198,7 +198,7 @@ class Scenario:
 
 @dataclass(frozen=True)
 class AgentConfig:
-    """Outer-loop learner and training budget (DESIGN.md section 3)."""
+    """Outer-loop learner and training budget (docs/model.md, section 9)."""
 
     episodes: int = 500
     """E_max, training episodes"""
@@ -314,7 +314,7 @@ PRESETS: dict[str, Preset] = {
     ),
     # minutes for a whole figure on 2 cores
     "quick": Preset("quick", Scenario(), AgentConfig(episodes=60, eval_episodes=5), seeds=3),
-    # the paper: E_max = 500, DESIGN.md defaults, 10 seeds
+    # the paper: E_max = 500, the defaults of docs/model.md, 10 seeds
     "paper": Preset("paper", Scenario(), AgentConfig(), seeds=10),
 }
 

@@ -1,4 +1,4 @@
-"""DDQN, the benchmark of DDQN-ALO (DESIGN.md section 3).
+"""DDQN, the benchmark of DDQN-ALO (docs/model.md, section 6).
 
 Double DQN on the branching network without dueling or noise: epsilon-greedy exploration
 drawn independently per branch, uniform replay, and the same BDQ double-DQN target, loss and

@@ -1,4 +1,4 @@
-"""FDQN, the outer-loop learner of the paper (Section III-A, DESIGN.md section 3).
+"""FDQN, the outer-loop learner of the paper (Section III-A; docs/model.md, section 6).
 
 Rainbow-style ingredients on a branching network: dueling heads, factorised noisy layers
 (exploration comes from the noise, no epsilon), the double-DQN target combined over branches

@@ -1,6 +1,6 @@
 """Q-networks of the outer loop: factorised noisy linear layers and the branching dueling net.
 
-``BranchingQNetwork`` is the BDQ-style network of DESIGN.md section 3 (Tavakoli et al. 2018;
+``BranchingQNetwork`` is the BDQ-style network of docs/model.md section 6 (Tavakoli et al. 2018;
 Tianshou's ``BranchingNet``): a shared trunk of two hidden ReLU layers and, per action branch
 b, Q_b(s, a) = V(s) + A_b(s, a) - mean_a' A_b(s, a'). Branches may have different sizes; the
 output is padded to ``[B, n_branches, G]`` with G = max branch size, padding entries -inf so an
