@@ -1,5 +1,4 @@
-"""A sweep is an explicit list of jobs (DESIGN.md section 4, STYLE.md "Sweeps are an explicit
-list of jobs").
+"""A sweep is an explicit list of jobs (the figures and grids: docs/model.md section 11).
 
 A :class:`Job` is one training-and-evaluation run: algorithm, scenario, agent configuration and
 seed, plus the figures and preset it is recorded under. Its ``run_key`` hashes the canonical
