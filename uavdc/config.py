@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 __all__ = ["Scenario", "AgentConfig", "Preset", "PRESETS", "get_preset", "OBSERVATION_MODES",
+           "Range", "SCENARIO_RANGES", "AGENT_RANGES", "MAX_PEAK_SNR_DB", "MIN_REFERENCE_SNR_DB",
            "SLOT_TIMINGS", "FIXED_BEAMS"]
 
 OBSERVATION_MODES = ("summary", "full", "compact")
@@ -33,24 +34,86 @@ def _fail(name: str, value: Any, why: str) -> None:
     raise ValueError(f"{name}={value!r}: {why}")
 
 
-def _check_int(obj: Any, name: str, minimum: int) -> None:
-    value = getattr(obj, name)
-    if isinstance(value, bool) or not isinstance(value, int):
-        _fail(name, value, "must be an integer")
-    if value < minimum:
-        _fail(name, value, f"must be >= {minimum}")
+@dataclass(frozen=True)
+class Range:
+    """The admissible values of a numeric field: ``[lo, hi]``, each end open or closed. Its
+    text, e.g. ``(0, 100]``, is what the field's docstring quotes (tests/test_validation.py
+    checks that they agree)."""
+
+    lo: float
+    hi: float
+    lo_open: bool = False
+    hi_open: bool = False
+    unit: str = ""
+
+    def __str__(self) -> str:
+        return (f"{'(' if self.lo_open else '['}{self.lo:g}, {self.hi:g}{')' if self.hi_open else ']'}"
+                + (f" {self.unit}" if self.unit else ""))
+
+    def check(self, name: str, value: Any, *, integer: bool = False) -> None:
+        """``ValueError`` naming ``name`` and ``value`` unless ``value`` is a number in range
+        (an ``int`` when ``integer``; ``bool`` is neither)."""
+        if isinstance(value, bool) or not isinstance(value, int if integer else (int, float)):
+            _fail(name, value, "must be an integer" if integer else "must be a real number")
+        if not math.isfinite(value):
+            _fail(name, value, "must be finite")
+        unit = f" {self.unit}" if self.unit else ""
+        if value < self.lo or (self.lo_open and value == self.lo):
+            _fail(name, value, f"must be {'>' if self.lo_open else '>='} {self.lo:g}{unit} (range {self})")
+        if value > self.hi or (self.hi_open and value == self.hi):
+            _fail(name, value, f"must be {'<' if self.hi_open else '<='} {self.hi:g}{unit} (range {self})")
 
 
-def _check_real(obj: Any, name: str, *, positive: bool = False, nonnegative: bool = False) -> None:
-    value = getattr(obj, name)
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        _fail(name, value, "must be a real number")
-    if not math.isfinite(value):
-        _fail(name, value, "must be finite")
-    if positive and value <= 0:
-        _fail(name, value, "must be > 0")
-    if nonnegative and value < 0:
-        _fail(name, value, "must be >= 0")
+def _db(x: float) -> str:
+    """A linear power ratio in dB for messages."""
+    return f"{10.0 * math.log10(x):.1f}" if math.isfinite(x) and x > 0 else repr(x)
+
+
+def _check_ranges(obj: Any, ranges: dict[str, Range]) -> None:
+    types = {f.name: str(f.type) for f in dataclasses.fields(obj)}
+    for name, rng in ranges.items():
+        rng.check(name, getattr(obj, name), integer=types[name] == "int")
+
+
+SCENARIO_RANGES: dict[str, Range] = {
+    "area": Range(1.0, 1e5, unit="m"),
+    "num_gns": Range(1, 1000),
+    "num_antennas": Range(1, 1024),
+    "altitude": Range(1.0, 1e4, unit="m"),
+    "num_slots": Range(1, 10_000),
+    "bandwidth": Range(1e3, 1e11, unit="Hz"),
+    "v_min": Range(0.0, 200.0, lo_open=True, unit="m/s"),
+    "v_max": Range(0.0, 200.0, lo_open=True, unit="m/s"),
+    "mission_time": Range(0.0, 1e6, lo_open=True, unit="s"),
+    "a_max": Range(0.0, 1000.0, lo_open=True, unit="m/s^2"),
+    "beta0_db": Range(-200.0, 0.0, unit="dB"),
+    "pathloss_exponent": Range(1.0, 8.0),
+    "num_paths": Range(1, 64),
+    "aoa_spread_deg": Range(0.0, 90.0, unit="deg"),
+    "noise_psd_dbm_hz": Range(-200.0, -100.0, unit="dBm/Hz"),
+    "noise_figure_db": Range(0.0, 30.0, unit="dB"),
+    "p_max": Range(0.0, 100.0, lo_open=True, unit="W"),
+    "coverage_radius": Range(0.0, 1e5, lo_open=True, unit="m"),
+    "fairness_floor": Range(0.0, 1e18, unit="bit"),
+    "distance_levels": Range(1, 100),
+    "heading_levels": Range(1, 360),
+    "power_levels": Range(2, 101),
+    "codebook_size": Range(0, 4096),
+    "coverage_bonus": Range(0.0, 1e6),
+    "out_penalty": Range(0.0, 1e6),
+}
+"""the documented range of every numeric Scenario field (``start_x``, ``start_y``: [0, area])"""
+
+MAX_PEAK_SNR_DB = 130.0
+"""upper bound on :attr:`Scenario.peak_snr` [dB]. The MMSE receiver solves with
+R = sigma^2 I + sum_j P_j h_j h_j^H, whose condition number is about 1 + the array SNR; in
+float64 the SINR it reaches is exact to 1e-13 at 80 dB per antenna, 1e-5 at 120 dB, and off by
+4 % at 140 dB (10 dB more and it is garbage: p_max=1e200 used to give SDC 0)"""
+MIN_REFERENCE_SNR_DB = -90.0
+"""lower bound on :attr:`Scenario.reference_snr` [dB]: D_ref, the reward's unit, is
+tau B log2(1 + that SNR); below -90 dB 1 + SNR keeps fewer than 7 significant digits of SNR in
+float64 (at about -157 dB it rounds to 1 and D_ref to 0), and no GN at the coverage edge is
+heard anyway"""
 
 
 @dataclass(frozen=True)
@@ -59,59 +122,61 @@ class Scenario:
     ours where it is silent; docs/model.md, section 8, lists each with its source."""
 
     area: float = 1000.0
-    """side of the square flying region [m] (paper)"""
+    """side of the square flying region [m], range [1, 100000] (paper)"""
     num_gns: int = 20
-    """K, number of ground nodes, fixed and uniform in the area (paper)"""
+    """K, number of ground nodes, fixed and uniform in the area, range [1, 1000] (paper)"""
     num_antennas: int = 30
-    """M, UAV receive antennas, half-wavelength ULA (paper)"""
+    """M, UAV receive antennas, half-wavelength ULA, range [1, 1024] (paper)"""
     altitude: float = 50.0
-    """H, UAV flying altitude [m] (paper)"""
+    """H, UAV flying altitude [m], range [1, 10000]: at least the 1 m where beta_0 is defined, so
+    chi <= beta_0 stays finite (paper)"""
     num_slots: int = 30
-    """N, time slots per episode (paper)"""
+    """N, time slots per episode, range [1, 10000] (paper)"""
     bandwidth: float = 80e6
-    """B, system bandwidth [Hz] (paper)"""
+    """B, system bandwidth [Hz], range [1000, 1e+11] (paper)"""
     v_min: float = 5.0
-    """V_min, minimum UAV speed [m/s] (paper)"""
+    """V_min, minimum UAV speed [m/s], range (0, 200], <= v_max (paper)"""
     v_max: float = 17.0
-    """V_max, maximum UAV speed [m/s] (paper)"""
+    """V_max, maximum UAV speed [m/s], range (0, 200] (paper)"""
     mission_time: float = 300.0
-    """T, mission duration [s]; slot length tau = T / N (ours)"""
+    """T, mission duration [s], range (0, 1e+06]; slot length tau = T / N (ours)"""
     a_max: float = 3.0
-    """a_max, maximum UAV acceleration [m/s^2] (ours)"""
+    """a_max, maximum UAV acceleration [m/s^2], range (0, 1000], with a_max tau >= V_max + V_min (ours)"""
     start_x: float = 0.0
-    """x of the start position q[1] [m] (ours: the (0, 0) corner)"""
+    """x of the start position q[1] [m], range [0, area] (ours: the (0, 0) corner)"""
     start_y: float = 0.0
-    """y of the start position q[1] [m]"""
+    """y of the start position q[1] [m], range [0, area]"""
     beta0_db: float = -60.0
-    """beta_0, large-scale gain at 1 m [dB] (ours)"""
+    """beta_0, large-scale gain at 1 m [dB], range [-200, 0] (ours)"""
     pathloss_exponent: float = 2.2
-    """alpha, path-loss exponent, chi = beta_0 d^-alpha with d the 3-D distance (ours)"""
+    """alpha, path-loss exponent, chi = beta_0 d^-alpha with d the 3-D distance, range [1, 8] (ours)"""
     num_paths: int = 4
-    """C, multipath components per GN (ours)"""
+    """C, multipath components per GN, range [1, 64] (ours)"""
     aoa_spread_deg: float = 15.0
-    """paths 2..C arrive at the geometric AoA + U(-spread, spread) [deg] (ours)"""
+    """paths 2..C arrive at the geometric AoA + U(-spread, spread) [deg], range [0, 90] (ours)"""
     noise_psd_dbm_hz: float = -174.0
-    """thermal noise density [dBm/Hz] (ours)"""
+    """thermal noise density [dBm/Hz], range [-200, -100] (ours; -174 is kT at 290 K)"""
     noise_figure_db: float = 7.0
-    """receiver noise figure [dB] (ours)"""
+    """receiver noise figure [dB], range [0, 30] (ours)"""
     p_max: float = 0.1
-    """P_max, GN transmit power cap [W] (ours: 20 dBm)"""
+    """P_max, GN transmit power cap [W], range (0, 100] (ours: 20 dBm)"""
     coverage_radius: float = 200.0
-    """d_th, a GN is scheduled iff its 3-D distance to the UAV is <= d_th [m] (ours)"""
+    """d_th, a GN is scheduled iff its 3-D distance to the UAV is <= d_th [m], range (0, 100000],
+    > altitude (else no GN is ever scheduled) (ours)"""
     fairness_floor: float = 0.0
-    """D_th, per-GN data floor of constraint (8) [bit]; reported, not enforced (ours)"""
+    """D_th, per-GN data floor of constraint (8) [bit], range [0, 1e+18]; reported, not enforced (ours)"""
     distance_levels: int = 5
-    """discrete flight distances per slot, evenly from V_min*tau to V_max*tau (ours)"""
+    """discrete flight distances per slot, evenly from V_min*tau to V_max*tau, range [1, 100] (ours)"""
     heading_levels: int = 8
-    """discrete headings per slot, evenly over 360 deg (ours: every 45 deg)"""
+    """discrete headings per slot, evenly over 360 deg, range [1, 360] (ours: every 45 deg)"""
     power_levels: int = 5
-    """G, discrete power levels g/(G-1) * P_max, g = 0..G-1; level 0 is silent (ours)"""
+    """G, discrete power levels g/(G-1) * P_max, g = 0..G-1; level 0 is silent, range [2, 101] (ours)"""
     codebook_size: int = 0
-    """DFT codebook size for ALO; 0 means M beams (ours)"""
+    """DFT codebook size for ALO; 0 means M beams, range [0, 4096] (ours)"""
     coverage_bonus: float = 1.0
-    """omega, reward per GN scheduled at least once so far (ours)"""
+    """omega, reward per GN scheduled at least once so far [D_ref units], range [0, 1e+06] (ours)"""
     out_penalty: float = 10.0
-    """P_out, reward penalty for a move that would leave the area (ours)"""
+    """P_out, reward penalty for a move that would leave the area [D_ref units], range [0, 1e+06] (ours)"""
     slot_timing: str = "move_then_transmit"
     """order within a slot, one of SLOT_TIMINGS: ``move_then_transmit`` (fly q[n-1] -> q[n],
     redraw the fading, transmit at q[n]) or ``transmit_then_move`` (Algorithm 1 read literally:
@@ -122,19 +187,7 @@ class Scenario:
     direction from the observed position) (ours; docs/readings.md)"""
 
     def __post_init__(self) -> None:
-        for name in ("num_gns", "num_antennas", "num_slots", "num_paths"):
-            _check_int(self, name, 1)
-        _check_int(self, "distance_levels", 1)
-        _check_int(self, "heading_levels", 1)
-        _check_int(self, "power_levels", 2)
-        _check_int(self, "codebook_size", 0)
-        for name in ("area", "bandwidth", "v_min", "v_max", "mission_time", "a_max",
-                     "p_max", "coverage_radius", "pathloss_exponent"):
-            _check_real(self, name, positive=True)
-        for name in ("altitude", "aoa_spread_deg", "fairness_floor", "coverage_bonus", "out_penalty"):
-            _check_real(self, name, nonnegative=True)
-        for name in ("beta0_db", "noise_psd_dbm_hz", "noise_figure_db", "start_x", "start_y"):
-            _check_real(self, name)
+        _check_ranges(self, SCENARIO_RANGES)
         if self.v_min > self.v_max:
             _fail("v_min", self.v_min, f"must be <= v_max={self.v_max}")
         for name in ("start_x", "start_y"):
@@ -149,12 +202,43 @@ class Scenario:
                   f"v_max+v_min={self.v_max + self.v_min:g} m/s so every heading stays reachable")
         if self.v_min * self.tau > self.area / 2:
             _fail("area", self.area, f"must be >= 2*v_min*tau={2 * self.v_min * self.tau:g} m")
-        if self.aoa_spread_deg > 90:
-            _fail("aoa_spread_deg", self.aoa_spread_deg, "must be <= 90")
+        if self.coverage_radius <= self.altitude:
+            _fail("coverage_radius", self.coverage_radius, f"must be > altitude={self.altitude:g} m "
+                  "(the 3-D distance to any GN is >= the altitude: none would ever be scheduled)")
         if self.slot_timing not in SLOT_TIMINGS:
             _fail("slot_timing", self.slot_timing, f"must be one of {SLOT_TIMINGS}")
         if self.fixed_beams not in FIXED_BEAMS:
             _fail("fixed_beams", self.fixed_beams, f"must be one of {FIXED_BEAMS}")
+        self._check_link_budget()
+
+    def _check_link_budget(self) -> None:
+        """Derived quantities the model computes with: finite and in the range where float64
+        represents them (see MAX_PEAK_SNR_DB, MIN_REFERENCE_SNR_DB). The fields' ranges keep
+        every value below finite; the bounds on the two SNRs are what a combination of them can
+        still break."""
+        sigma2 = self.noise_power
+        if not (math.isfinite(sigma2) and sigma2 > 0):
+            _fail("noise_psd_dbm_hz", self.noise_psd_dbm_hz, f"noise power sigma^2={sigma2!r} W "
+                  "must be finite and > 0 (with bandwidth and noise_figure_db)")
+        budget = (f"p_max={self.p_max:g} W, num_antennas={self.num_antennas}, "
+                  f"beta0_db={self.beta0_db:g}, pathloss_exponent={self.pathloss_exponent:g}, "
+                  f"sigma^2={sigma2:.3g} W")
+        peak = self.peak_snr
+        if not (math.isfinite(peak) and peak <= 10.0 ** (MAX_PEAK_SNR_DB / 10.0)):
+            _fail("p_max", self.p_max, f"the full-power array SNR right below the UAV (d = "
+                  f"altitude={self.altitude:g} m) is {_db(peak)} dB, above the {MAX_PEAK_SNR_DB:g} dB "
+                  f"where the receiver's float64 solve stays accurate ({budget}); lower p_max "
+                  f"or beta0_db, or raise the altitude or the noise")
+        ref = self.reference_snr
+        if not (math.isfinite(ref) and ref >= 10.0 ** (MIN_REFERENCE_SNR_DB / 10.0)):
+            _fail("coverage_radius", self.coverage_radius, f"the full-power array SNR at the "
+                  f"coverage edge is {_db(ref)} dB, below {MIN_REFERENCE_SNR_DB:g} dB, so D_ref, "
+                  f"the reward's unit, is not representable ({budget}); shrink coverage_radius "
+                  f"or raise p_max or beta0_db")
+        d_ref = self.reference_volume
+        if not (math.isfinite(d_ref) and d_ref > 0 and math.isfinite(1.0 / d_ref)):
+            _fail("coverage_radius", self.coverage_radius, f"D_ref={d_ref!r} bit must be finite "
+                  f"and > 0 (reward scale 1/D_ref)")
 
     # -- derived quantities --------------------------------------------------------------
     @property
@@ -177,13 +261,27 @@ class Scenario:
     def num_codebook_beams(self) -> int:
         return self.codebook_size or self.num_antennas
 
+    def mrc_snr(self, distance: float) -> float:
+        """Expected full-power MRC SNR P_max M chi(d) / sigma^2 of one GN at 3-D ``distance`` [m]
+        with no interference (E||h||^2 = M chi, chi = beta_0 d^-alpha); linear."""
+        chi = self.beta0 * distance ** (-self.pathloss_exponent)
+        return self.p_max * chi * self.num_antennas / self.noise_power
+
+    @property
+    def peak_snr(self) -> float:
+        """:meth:`mrc_snr` right below the UAV (d = altitude, the closest any GN gets); linear"""
+        return self.mrc_snr(self.altitude)
+
+    @property
+    def reference_snr(self) -> float:
+        """:meth:`mrc_snr` at the coverage edge d_th; linear"""
+        return self.mrc_snr(self.coverage_radius)
+
     @property
     def reference_volume(self) -> float:
         """D_ref [bit]: what one GN delivers in one slot at distance d_th, full power, no
         interference, with the expected array gain M (E||h||^2 = M chi). Scales the reward."""
-        chi = self.beta0 * self.coverage_radius ** (-self.pathloss_exponent)
-        snr = self.p_max * chi * self.num_antennas / self.noise_power
-        return self.tau * self.bandwidth * math.log2(1.0 + snr)
+        return self.tau * self.bandwidth * math.log2(1.0 + self.reference_snr)
 
     def replace(self, **changes: Any) -> "Scenario":
         """A validated copy with ``changes`` applied (unknown fields are an error)."""
@@ -196,24 +294,50 @@ class Scenario:
         return dataclasses.asdict(self)
 
 
+AGENT_RANGES: dict[str, Range] = {
+    "episodes": Range(1, 1_000_000),
+    "lr": Range(0.0, 1.0, lo_open=True),
+    "gamma": Range(0.0, 1.0),
+    "batch_size": Range(1, 65536),
+    "buffer_capacity": Range(1, 10_000_000),
+    "learning_starts": Range(0, 1_000_000_000),
+    "reward_scale": Range(1e-6, 1e6),
+    "train_every": Range(1, 10_000),
+    "target_update_interval": Range(1, 1_000_000),
+    "target_tau": Range(0.0, 1.0, lo_open=True),
+    "noisy_sigma0": Range(0.0, 10.0),
+    "per_alpha": Range(0.0, 1.0),
+    "per_beta0": Range(0.0, 1.0),
+    "per_eps": Range(0.0, 1.0, lo_open=True),
+    "eps_start": Range(0.0, 1.0),
+    "eps_end": Range(0.0, 1.0),
+    "eps_decay_fraction": Range(0.0, 1.0),
+    "grad_clip": Range(0.0, 1e6, lo_open=True),
+    "eval_episodes": Range(1, 100_000),
+    "torch_threads": Range(1, 256),
+}
+"""the documented range of every numeric AgentConfig field (``hidden``: two widths in [1, MAX_HIDDEN])"""
+MAX_HIDDEN = 8192
+
+
 @dataclass(frozen=True)
 class AgentConfig:
     """Outer-loop learner and training budget (docs/model.md, section 9)."""
 
     episodes: int = 500
-    """E_max, training episodes"""
+    """E_max, training episodes, range [1, 1e+06]"""
     hidden: tuple[int, int] = (256, 256)
-    """widths of the two hidden ReLU layers of the shared trunk"""
+    """widths of the two hidden ReLU layers of the shared trunk, each in [1, 8192]"""
     lr: float = 5e-4
-    """Adam learning rate (paper)"""
+    """Adam learning rate, range (0, 1] (paper)"""
     gamma: float = 0.9
-    """discount factor (paper)"""
+    """discount factor, range [0, 1] (paper)"""
     batch_size: int = 64
-    """minibatch size of one update"""
+    """minibatch size of one update, range [1, 65536], <= buffer_capacity"""
     buffer_capacity: int = 100_000
-    """replay capacity [transitions]"""
+    """replay capacity [transitions], range [1, 1e+07]"""
     learning_starts: int = 0
-    """transitions collected before the first update; 0 means 2% of the training steps
+    """transitions collected before the first update, range [0, 1e+09]; 0 means 2% of the training steps
     (E_max * N / 50), at least one episode (N): 300 for the paper budget (tuned on seeds
     100-103, never the evaluation seeds; results/tuning/)"""
     random_warmup: bool = True
@@ -223,59 +347,50 @@ class AgentConfig:
     seed 100 RLA then never left a 112 Gbit policy; with the warm-up: 507 Gbit)"""
     reward_scale: float = 1.0
     """the learner stores ``reward_scale * r``: the same optimal policy, Q-values on another
-    scale (what the Huber loss's unit threshold and Adam see); histories report r itself"""
+    scale (what the Huber loss's unit threshold and Adam see); histories report r itself;
+    range [1e-06, 1e+06] (with the scenario's bounds every stored reward stays far inside float32)"""
     train_every: int = 1
-    """environment steps between updates (1: one update per step, Algorithm 1)"""
+    """environment steps between updates (1: one update per step, Algorithm 1), range [1, 10000]"""
     target_update_interval: int = 10
-    """updates between soft target updates (paper: 10)"""
+    """updates between soft target updates, range [1, 1e+06] (paper: 10)"""
     target_tau: float = 0.05
-    """soft target update rate, theta' <- tau*theta + (1-tau)*theta' (paper: 0.05)"""
+    """soft target update rate, theta' <- tau*theta + (1-tau)*theta', range (0, 1] (paper: 0.05)"""
     noisy_sigma0: float = 0.5
-    """initial noise scale sigma_0 of the factorised-Gaussian noisy layers"""
+    """initial noise scale sigma_0 of the factorised-Gaussian noisy layers, range [0, 10]"""
     per_alpha: float = 0.6
-    """prioritisation exponent of prioritised replay"""
+    """prioritisation exponent of prioritised replay, range [0, 1] (0: uniform)"""
     per_beta0: float = 0.4
-    """initial importance-sampling exponent, annealed linearly to 1 over training"""
+    """initial importance-sampling exponent, annealed linearly to 1 over training, range [0, 1]"""
     per_eps: float = 1e-6
-    """added to |TD error| so no transition gets priority 0"""
+    """added to |TD error| so no transition gets priority 0, range (0, 1]"""
     eps_start: float = 1.0
-    """DDQN epsilon-greedy: initial epsilon"""
+    """DDQN epsilon-greedy: initial epsilon, range [0, 1]"""
     eps_end: float = 0.05
-    """DDQN epsilon-greedy: final epsilon"""
+    """DDQN epsilon-greedy: final epsilon, range [0, 1]"""
     eps_decay_fraction: float = 0.5
-    """DDQN epsilon-greedy: fraction of training steps over which epsilon decays linearly"""
+    """DDQN epsilon-greedy: fraction of training steps over which epsilon decays linearly, range [0, 1]"""
     grad_clip: float = 10.0
-    """max global gradient norm per update"""
+    """max global gradient norm per update, range (0, 1e+06]"""
     eval_episodes: int = 10
-    """greedy evaluation episodes on fresh fading after training"""
+    """greedy evaluation episodes on fresh fading after training, range [1, 100000]"""
     observation: str = "summary"
     """one of OBSERVATION_MODES: 'summary' (per-GN large-scale features), 'full' (summary +
     Re/Im of the M x K channel), 'compact' (summary + per-GN gain, strongest DFT beam and its
     share of the observed channel)"""
     torch_threads: int = 1
-    """torch intra-op threads per run (results must not depend on machine load)"""
+    """torch intra-op threads per run, range [1, 256] (results must not depend on machine load)"""
 
     def __post_init__(self) -> None:
-        for name in ("episodes", "batch_size", "buffer_capacity", "train_every",
-                     "target_update_interval", "eval_episodes", "torch_threads"):
-            _check_int(self, name, 1)
-        _check_int(self, "learning_starts", 0)
+        _check_ranges(self, AGENT_RANGES)
         if (not isinstance(self.hidden, tuple) or len(self.hidden) != 2
-                or any(isinstance(h, bool) or not isinstance(h, int) or h < 1 for h in self.hidden)):
-            _fail("hidden", self.hidden, "must be a tuple of two positive integers")
-        for name in ("lr", "grad_clip", "reward_scale"):
-            _check_real(self, name, positive=True)
+                or any(isinstance(h, bool) or not isinstance(h, int) or not 1 <= h <= MAX_HIDDEN
+                       for h in self.hidden)):
+            _fail("hidden", self.hidden, f"must be a tuple of two integers in [1, {MAX_HIDDEN}]")
         if not isinstance(self.random_warmup, bool):
             _fail("random_warmup", self.random_warmup, "must be true or false")
-        for name in ("noisy_sigma0", "per_alpha", "per_eps"):
-            _check_real(self, name, nonnegative=True)
-        for name in ("gamma", "target_tau", "per_beta0", "eps_start", "eps_end", "eps_decay_fraction"):
-            _check_real(self, name)
-            value = getattr(self, name)
-            if not 0.0 <= value <= 1.0:
-                _fail(name, value, "must lie in [0, 1]")
-        if self.target_tau == 0:
-            _fail("target_tau", self.target_tau, "must be > 0")
+        if self.batch_size > self.buffer_capacity:
+            _fail("batch_size", self.batch_size, f"must be <= buffer_capacity={self.buffer_capacity} "
+                  "(the replay would never hold one batch, so no update would ever run)")
         if self.observation not in OBSERVATION_MODES:
             _fail("observation", self.observation, f"must be one of {OBSERVATION_MODES}")
 
