@@ -9,7 +9,7 @@ import numpy as np
 
 from . import metrics
 
-__all__ = ["EpisodeResult", "evaluate", "summarise"]
+__all__ = ["EpisodeResult", "evaluate", "summarise", "beam_hit_rates", "run_episode"]
 
 
 @dataclass
@@ -20,7 +20,7 @@ class EpisodeResult:
     jain: float
     fairness_fraction: float  # share of GNs with total >= D_th
     per_gn: np.ndarray  # (K,) [bit]
-    trajectory: np.ndarray  # (N+1, 2) [m], q[0] = start
+    trajectory: np.ndarray  # (N+1, 2) [m]: the start, then the position after each of the N moves
     out_of_area: int  # moves that hit the border
     extra: dict[str, Any] = field(default_factory=dict)
 
@@ -45,6 +45,7 @@ def run_episode(env, policy, *, seed: int | None = None, on_step=None) -> Episod
     trajectory = np.zeros((N + 1, 2))
     trajectory[0] = info["position"]
     ret, outs, n = 0.0, 0, 0
+    beams = np.zeros(3, dtype=np.int64)  # codebook: transmissions, hits on the best, on the geometric beam
     done = False
     while not done:
         action = policy(obs, info)
@@ -56,14 +57,23 @@ def run_episode(env, policy, *, seed: int | None = None, on_step=None) -> Episod
         trajectory[n] = info["position"]
         ret += reward
         outs += int(info["out_of_area"])
+        if "beam_chosen" in info:
+            chosen = info["beam_chosen"]
+            sent = chosen >= 0                                                   # [K] transmitted
+            beams += (int(sent.sum()), int(np.sum(sent & (chosen == info["beam_best"]))),
+                      int(np.sum(sent & (chosen == info["beam_geometric"]))))
         obs = next_obs
         done = terminated or truncated
     per_gn = data[:n].sum(axis=0)
+    extra = {}
+    if base.beamformer == "codebook":
+        extra = {"beam_transmissions": int(beams[0]), "beam_hits_best": int(beams[1]),
+                 "beam_hits_geometric": int(beams[2]), "beam_codebook_size": int(sc.num_codebook_beams)}
     return EpisodeResult(
         reward=ret, sdc=metrics.sdc(data[:n]),
         energy_efficiency=metrics.energy_efficiency(data[:n], powers[:n], sc.tau),
         jain=metrics.jain_index(per_gn), fairness_fraction=metrics.fairness_fraction(per_gn, sc.fairness_floor),
-        per_gn=per_gn, trajectory=trajectory[: n + 1], out_of_area=outs)
+        per_gn=per_gn, trajectory=trajectory[: n + 1], out_of_area=outs, extra=extra)
 
 
 def evaluate(policy, env, episodes: int, seed: int) -> list[EpisodeResult]:
@@ -74,9 +84,28 @@ def evaluate(policy, env, episodes: int, seed: int) -> list[EpisodeResult]:
     return [run_episode(env, policy, seed=seed if i == 0 else None) for i in range(int(episodes))]
 
 
+def beam_hit_rates(results: list[EpisodeResult]) -> dict[str, Any]:
+    """The codebook beam diagnostic over all transmissions of ``results`` (pooled, so each
+    transmission counts once): ``beam_hit_best`` and ``beam_hit_geometric``, the fractions of
+    transmissions whose chosen DFT beam is the strongest one on the slot's channel / the one
+    nearest the geometric AoA; ``beam_chance`` = 1/|W|, what a uniform pick hits;
+    ``beam_transmissions``. Empty for non-codebook runs; the rates are None without a
+    transmission."""
+    if not results or "beam_transmissions" not in results[0].extra:
+        return {}
+    total = sum(r.extra["beam_transmissions"] for r in results)
+    best = sum(r.extra["beam_hits_best"] for r in results)
+    geometric = sum(r.extra["beam_hits_geometric"] for r in results)
+    return {"beam_hit_best": best / total if total else None,
+            "beam_hit_geometric": geometric / total if total else None,
+            "beam_chance": 1.0 / results[0].extra["beam_codebook_size"],
+            "beam_transmissions": total}
+
+
 def summarise(results: list[EpisodeResult]) -> dict[str, Any]:
-    """Means over episodes plus the per-episode lists, the per-GN mean totals and the first
-    episode's trajectory (JSON-ready)."""
+    """Means over episodes plus the per-episode lists, the per-GN mean totals, the first
+    episode's trajectory and, for codebook runs, the beam hit rates (:func:`beam_hit_rates`)
+    (JSON-ready)."""
     def col(name):
         return [float(getattr(r, name)) for r in results]
     return {
@@ -91,4 +120,5 @@ def summarise(results: list[EpisodeResult]) -> dict[str, Any]:
         "jain_per_episode": col("jain"),
         "per_gn": np.mean([r.per_gn for r in results], axis=0).tolist(),
         "trajectory": results[0].trajectory.tolist(),
+        **beam_hit_rates(results),
     }

@@ -8,10 +8,10 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from .beamforming import codebook_directions
+from .beamforming import codebook_directions, nearest_beam
 from .env import DataCollectionEnv
 
-__all__ = ["Policy", "RandomPolicy", "GreedyPolicy", "POLICIES", "make_policy"]
+__all__ = ["Policy", "RandomPolicy", "GreedyPolicy", "GreedyCodebookPolicy", "POLICIES", "make_policy"]
 
 
 class Policy(Protocol):
@@ -35,14 +35,16 @@ class RandomPolicy:
 class GreedyPolicy:
     """Flies towards the nearest GN not yet served (then towards the GN with the least data so
     far), every GN at full power; beams are the env's (MMSE for ``mmse``; for ``codebook`` the DFT
-    beam nearest each GN's geometric direction)."""
+    beam nearest each GN's geometric direction from where the slot transmits)."""
 
     AIMS = ("landing", "current")
 
     def __init__(self, env: DataCollectionEnv, seed: int = 0, aim: str = "landing"):
-        """``aim`` (codebook only): pick each GN's beam from where this slot's move ends
-        (``landing``, the slot's actual geometry) or from the current position (``current``:
-        what a beam chooser sees that cannot anticipate its own move; a diagnostic)."""
+        """``aim`` (codebook only): pick each GN's beam from where this slot transmits
+        (``landing``: where the move ends under ``move_then_transmit``, the current position
+        under ``transmit_then_move``) or from the current position (``current``: what a beam
+        chooser sees that cannot anticipate its own move; a diagnostic). The two coincide under
+        ``transmit_then_move``."""
         if aim not in self.AIMS:
             raise ValueError(f"aim={aim!r}: must be one of {self.AIMS}")
         self.aim = aim
@@ -74,16 +76,49 @@ class GreedyPolicy:
         action[0], action[1] = d_level, h_level
         action[2:2 + sc.num_gns] = self._full
         if env.beamformer == "codebook":
-            # the beams serve the slot's transmissions, which happen after this move (at q[n]):
-            # aim them from where the move ends, not from where the UAV is now
-            landing = (env.mover.move(q, info.get("velocity"), d_level, h_level).position
-                       if self.aim == "landing" else q)
-            sin_aoa = env.channel.links(landing, gns).sin_aoa                    # [K]
-            action[2 + sc.num_gns:] = np.argmin(np.abs(sin_aoa[:, None] - self._cb_sin[None]), axis=1)
+            action[2 + sc.num_gns:] = self._beams(obs, info, q, d_level, h_level)
         return action
 
+    def _beams(self, obs, info, q, d_level: int, h_level: int) -> np.ndarray:
+        """[K] DFT beam per GN. Under ``move_then_transmit`` the slot's transmissions happen
+        after this move (at q[n]): aim from where the move ends, not from where the UAV is now."""
+        env = self.env
+        moves_first = env.scenario.slot_timing == "move_then_transmit"
+        landing = (env.mover.move(q, info.get("velocity"), d_level, h_level).position
+                   if self.aim == "landing" and moves_first else q)
+        sin_aoa = env.channel.links(landing, env.gn_positions).sin_aoa           # [K]
+        return np.argmin(np.abs(sin_aoa[:, None] - self._cb_sin[None]), axis=1)
 
-POLICIES = {"random": RandomPolicy, "greedy": GreedyPolicy}
+
+class GreedyCodebookPolicy(GreedyPolicy):
+    """The greedy flight and full power of :class:`GreedyPolicy`, with each GN's beam the
+    strongest DFT beam of its *observed* channel: the ``best_beam_sin`` feature of the
+    ``compact`` observation (argmax_i |w_i^H h_k|^2). Under ``transmit_then_move`` that is the
+    channel the slot transmits on; under ``move_then_transmit`` it is the previous slot's draw,
+    at the previous position, so the gap between the two timings is what a stale channel costs.
+    Needs the env's ``codebook`` beamformer and ``compact`` observation."""
+
+    required_observation = "compact"
+
+    def __init__(self, env: DataCollectionEnv, seed: int = 0):
+        super().__init__(env, seed)
+        base = self.env
+        if base.beamformer != "codebook":
+            raise ValueError(f"beamformer={base.beamformer!r}: policy greedy_codebook picks DFT beams; "
+                             "it needs the 'codebook' beamformer")
+        if base.observation_mode != self.required_observation:
+            raise ValueError(f"observation={base.observation_mode!r}: policy greedy_codebook reads the "
+                             f"observed channel's strongest DFT beam; it needs observation "
+                             f"{self.required_observation!r}")
+        layout = base.observation_layout
+        self._best_sin = layout.gn_index[:, layout.gn_names.index("best_beam_sin")]  # [K] obs entries
+
+    def _beams(self, obs, info, q, d_level: int, h_level: int) -> np.ndarray:
+        # the feature is the beam's direction sin(rho_i) (float32): the nearest direction is i
+        return nearest_beam(np.asarray(obs, dtype=np.float64)[self._best_sin], self._cb_sin.size)
+
+
+POLICIES = {"random": RandomPolicy, "greedy": GreedyPolicy, "greedy_codebook": GreedyCodebookPolicy}
 
 
 def make_policy(name: str, env: DataCollectionEnv, seed: int = 0):

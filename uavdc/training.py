@@ -22,7 +22,7 @@ from .algorithms import get_algorithm
 from .config import AgentConfig, Scenario
 from .env import DataCollectionEnv
 from .evaluation import EpisodeResult, evaluate, run_episode, summarise
-from .policies import make_policy
+from .policies import POLICIES, make_policy
 
 __all__ = ["TrainResult", "train", "run", "greedy_policy", "make_agent"]
 
@@ -98,8 +98,12 @@ def train(algorithm: str, scenario: Scenario, agent_config: AgentConfig, seed: i
     eval_seed = int(eval_ss.generate_state(1)[0])
     agent_seed = int(agent_ss.generate_state(1)[0])
 
+    # a heuristic that reads a particular observation (greedy_codebook: the compact channel
+    # features) gets it whatever cfg.observation says; a learner sees cfg.observation
+    observation = getattr(POLICIES.get(algo.policy), "required_observation", None) or cfg.observation
+
     def make_env() -> DataCollectionEnv:
-        return DataCollectionEnv(scenario, beamformer or algo.beamformer, cfg.observation, layout_seed=seed)
+        return DataCollectionEnv(scenario, beamformer or algo.beamformer, observation, layout_seed=seed)
 
     env = make_env()
     N = scenario.num_slots
