@@ -128,6 +128,29 @@ def _linear(in_features: int, out_features: int, generator: torch.Generator) -> 
     return layer
 
 
+def _size_runs(sizes: Sequence[int], first_column: int) -> tuple[tuple[int, int, int], ...]:
+    """Runs of consecutive equal branch sizes as (first column, branches, size), for branches
+    laid side by side from ``first_column`` on (``[5, 8, 5, 5]`` -> (c, 1, 5), (c+5, 1, 8),
+    (c+13, 2, 5))."""
+    runs: list[list[int]] = []
+    column = first_column
+    for n in sizes:
+        if runs and runs[-1][2] == n:
+            runs[-1][1] += 1
+        else:
+            runs.append([column, 1, n])
+        column += n
+    return tuple((c, k, n) for c, k, n in runs)
+
+
+def greedy_runs(out: np.ndarray, runs: Sequence[tuple[int, int, int]]) -> np.ndarray:
+    """Per-branch argmax ``[B, nb]`` int64 of flat per-branch values ``out`` ``[B, columns]``
+    (C-contiguous rows), one numpy argmax over a ``[B, branches, size]`` view per run."""
+    B = out.shape[0]
+    parts = [out[:, c:c + k * n].reshape(B, k, n).argmax(2) for c, k, n in runs]
+    return parts[0] if len(parts) == 1 else np.concatenate(parts, axis=1)
+
+
 class BranchingQNetwork(nn.Module):
     """Branching (dueling) Q-network: one Q vector per action branch.
 
@@ -144,7 +167,10 @@ class BranchingQNetwork(nn.Module):
     (A dense map straight to the padded layout would cost B * n_head * n_branches * G
     multiply-adds, 32M per forward for ALO's 42 branches padded to 30.) The loss needs only
     the Q of the taken actions: :meth:`forward_pair` gathers those from the head output
-    directly (``branch_offset + a_b``), so the backward never touches the padded tensor.
+    directly (``branch_offset + a_b``), so the backward never touches the padded tensor. The
+    training and acting paths never build it either: their argmax (:meth:`greedy`,
+    :meth:`greedy_one`) reads each run of equal-size branches as a view (``size_runs``), which
+    matters for ALO, whose 42 branches padded to 30 would be 1,260 entries for 713 outputs.
 
     ``forward(obs)`` maps ``[B, obs_dim]`` to ``[B, n_branches, G]``; entries ``a >=
     branch_sizes[b]`` are -inf (``action_mask`` ``[n_branches, G]`` is True on real actions).
@@ -198,7 +224,8 @@ class BranchingQNetwork(nn.Module):
             mask[b, :n] = True
             offset += n
         self.register_buffer("pad_index", pad_index.reshape(nb * G), persistent=False)
-        self._pad_index = pad_index.reshape(nb * G).numpy()               # for greedy_one
+        self.size_runs = _size_runs(sizes, 1 if dueling else 0)
+        """(first head column, branches, size) of each run of consecutive equal-size branches"""
         self.register_buffer("centre", centre, persistent=False)
         self.register_buffer("branch_offset", branch_offset, persistent=False)
         self.register_buffer("action_mask", mask, persistent=False)
@@ -270,8 +297,13 @@ class BranchingQNetwork(nn.Module):
 
     def greedy(self, out: torch.Tensor) -> torch.Tensor:                 # [B, n_head] -> [B, nb]
         """argmax_a Q_b(s, a) per branch (int64) from the head output. With dueling, Q_b and
-        A_b differ by V - mean_a A_b, constant over a, so the argmax is taken on A_b alone."""
-        return self._padded(out, float("-inf")).argmax(2)
+        A_b differ by V - mean_a A_b, constant over a, so the argmax is taken on A_b alone.
+
+        No padding: each run of consecutive equal-size branches (ALO: distance, heading, K
+        powers, K beams) is a ``[B, branches, size]`` view of the head output, and numpy's
+        argmax over it is 2-4x faster than torch's small-dimension argmax of the padded
+        ``[B, nb, G]`` tensor (same indices: both return the first maximum)."""
+        return torch.from_numpy(greedy_runs(out.detach().numpy(), self.size_runs))
 
     def greedy_one(self, obs: torch.Tensor) -> np.ndarray:               # [obs_dim] -> [nb]
         """:meth:`greedy` for one observation in the current mode, as int64 numpy: the layers
@@ -283,8 +315,7 @@ class BranchingQNetwork(nn.Module):
             x = m.forward_one(x) if self.noisy else torch.addmv(m.bias, m.weight, x)
             if i < 2:
                 x = x.relu_()
-        padded = np.append(x.numpy(), -np.inf)[self._pad_index]          # [nb * G]
-        return padded.reshape(self.n_branches, self.max_size).argmax(1)
+        return greedy_runs(x.numpy()[None], self.size_runs)[0]            # [nb]
 
     def train_forward(self, obs: torch.Tensor, next_obs: torch.Tensor, actions: torch.Tensor,
                       layers: list[tuple[torch.Tensor, torch.Tensor]]
