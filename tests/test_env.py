@@ -138,3 +138,82 @@ def test_greedy_codebook_beams_aim_from_where_the_move_ends():
         e = DataCollectionEnv(sc, beamformer=beamformer, layout_seed=2)
         return np.mean([r.sdc for r in evaluate(GreedyPolicy(e), e, 2, seed=1)])
     assert sdc("codebook") > 0.6 * sdc("fixed")
+
+
+def test_beam_diagnostic_and_its_hit_rates():
+    """codebook: info records per transmitting GN the chosen beam, the strongest DFT beam on
+    the slot's channel and the one nearest the geometric AoA; the evaluation pools the hits."""
+    from uavdc import beamforming as bf
+    from uavdc.evaluation import summarise
+    sc = SMALL.replace(area=400.0, coverage_radius=300.0)
+    env = DataCollectionEnv(sc, "codebook", "full", layout_seed=1)
+    W = bf.codebook(sc.num_antennas, sc.num_codebook_beams)
+    obs, info = env.reset(seed=0)
+    policy = RandomPolicy(env, seed=3)
+    K = sc.num_gns
+    sent = 0
+    for _ in range(sc.num_slots):
+        action = policy(obs, info)
+        obs, _, _, _, info = env.step(action)
+        H = env.observed_channel                                  # the slot's channel (all GNs)
+        tx = np.flatnonzero(info["scheduled"] & (info["powers"] > 0))
+        assert np.all(info["beam_chosen"][np.setdiff1d(np.arange(K), tx)] == -1)
+        assert np.array_equal(info["beam_chosen"][tx], action[2 + K:][tx])
+        power = np.abs(W.conj().T @ H[:, tx]) ** 2                # [|W|, |tx|]
+        assert np.array_equal(info["beam_best"][tx], np.argmax(power, axis=0))
+        sin_aoa = env.channel.links(info["transmit_position"], env.gn_positions).sin_aoa[tx]
+        nearest = np.argmin(np.abs(sin_aoa[:, None] - bf.codebook_directions(W.shape[1])[None]), axis=1)
+        assert np.array_equal(info["beam_geometric"][tx], nearest)
+        sent += tx.size
+    assert sent > 0
+
+    # the evaluator's pooled rates: a policy that always picks the strongest beam hits it every
+    # time; a uniform one near 1/|W|
+    from uavdc.policies import GreedyCodebookPolicy
+    lit = sc.replace(slot_timing="transmit_then_move")
+    e = DataCollectionEnv(lit, "codebook", "compact", layout_seed=1)
+    s = summarise(evaluate(GreedyCodebookPolicy(e), e, 2, seed=0))
+    assert s["beam_hit_best"] == 1.0 and s["beam_transmissions"] > 0
+    assert s["beam_chance"] == pytest.approx(1 / sc.num_antennas)
+    e = DataCollectionEnv(sc.replace(num_slots=40, mission_time=400.0), "codebook", layout_seed=1)
+    s = summarise(evaluate(RandomPolicy(e, seed=0), e, 3, seed=0))
+    assert s["beam_transmissions"] > 100
+    assert s["beam_hit_best"] < 4 * s["beam_chance"] and s["beam_hit_geometric"] < 4 * s["beam_chance"]
+    assert "beam_hit_best" not in summarise(evaluate(GreedyPolicy(env := DataCollectionEnv(sc)), env, 1, seed=0))
+
+
+def test_greedy_codebook_reads_the_observed_channel():
+    """greedy_codebook picks, for each GN, the strongest DFT beam of the channel in its
+    observation: the one the slot transmits on under transmit_then_move, the stale previous draw
+    under move_then_transmit (which costs data: that is the comparison it exists for)."""
+    from uavdc import beamforming as bf
+    from uavdc.policies import GreedyCodebookPolicy, make_policy
+    sc = Scenario(num_slots=12, mission_time=120.0)
+    K = sc.num_gns
+    for timing in ("transmit_then_move", "move_then_transmit"):
+        env = DataCollectionEnv(sc.replace(slot_timing=timing), "codebook", "compact", layout_seed=2)
+        policy = make_policy("greedy_codebook", env)
+        obs, info = env.reset(seed=0)
+        policy.reset(info)
+        for _ in range(4):
+            H = env.observed_channel
+            action = policy(obs, info)
+            assert np.array_equal(action[2 + K:], bf.strongest_beam(H, bf.codebook(sc.num_antennas))[0])
+            obs, _, _, _, info = env.step(action)
+
+    def sdc(timing):
+        e = DataCollectionEnv(sc.replace(slot_timing=timing), "codebook", "compact", layout_seed=2)
+        return np.mean([r.sdc for r in evaluate(GreedyCodebookPolicy(e), e, 2, seed=1)])
+    assert sdc("transmit_then_move") > 2 * sdc("move_then_transmit")
+    with pytest.raises(ValueError, match="codebook"):
+        GreedyCodebookPolicy(DataCollectionEnv(sc, "mmse", "compact"))
+    with pytest.raises(ValueError, match="observation='summary'"):
+        GreedyCodebookPolicy(DataCollectionEnv(sc, "codebook", "summary"))
+
+
+def test_greedy_codebook_trains_through_the_registry():
+    from uavdc.config import PRESETS
+    from uavdc.training import train
+    p = PRESETS["smoke"]
+    r = train("greedy_codebook", p.scenario.replace(slot_timing="transmit_then_move"), p.agent, seed=0).to_dict()
+    assert r["eval"]["beam_hit_best"] == 1.0 and r["eval"]["sdc"] > 0

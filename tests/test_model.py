@@ -24,7 +24,8 @@ def random_instance(rng, M=8, K=3, scale=1e-6):
     ("num_gns", 0), ("num_antennas", -1), ("num_slots", 0), ("v_min", 0.0), ("v_min", 20.0),
     ("a_max", 0.0), ("bandwidth", -1.0), ("mission_time", 0.0), ("coverage_radius", 0.0),
     ("p_max", 0.0), ("area", -5.0), ("num_gns", 2.5), ("p_max", float("nan")), ("power_levels", 1),
-    ("start_x", 2000.0), ("num_gns", True),
+    ("start_x", 2000.0), ("num_gns", True), ("slot_timing", "literal"), ("fixed_beams", "oracle"),
+    ("codebook_size", -1),
 ])
 def test_invalid_scenario_names_field_and_value(field, value):
     with pytest.raises(ValueError) as err:
@@ -186,6 +187,88 @@ def test_beamformer_inputs_rejected(case):
             fn()
     with pytest.raises(ValueError, match="W"):
         bf.sinr(*random_instance(rng)[:2], np.full((8, 3), np.nan), 1.0)
+
+
+def test_nearest_and_strongest_beam_hand_cases():
+    # 4 beams point at sin = -0.75, -0.25, 0.25, 0.75
+    assert list(bf.nearest_beam(np.array([-1.0, -0.3, 0.0, 0.26, 0.9]), 4)) == [0, 1, 1, 2, 3]
+    M = 8
+    W = bf.codebook(M, 4)
+    # a single-path channel along beam 2's direction is received best by beam 2, with all of
+    # its energy: |w^H h|^2 = ||h||^2 = M |a|^2 for h = a * steering
+    h = 0.5 * bf.steering(np.array([0.25]), M)                               # [M, 1]
+    best, power = bf.strongest_beam(h, W)
+    assert list(best) == [2] and power[0] == pytest.approx(M * 0.25)
+    # the strongest beam of a two-GN channel is chosen per column
+    H = np.concatenate([h, 2.0 * bf.steering(np.array([-0.75]), M)], axis=1)
+    assert list(bf.strongest_beam(H, W)[0]) == [2, 0]
+
+
+FIGURE_ANTENNAS = (10, 20, 30, 40, 50)  # fig_antenna's grid (sweeps/figures.py)
+
+
+@pytest.mark.parametrize("M", FIGURE_ANTENNAS)
+@pytest.mark.parametrize("codebook_size", [0, 8, 64])
+def test_codebook_size_works_at_every_figure_antenna_count(M, codebook_size):
+    """|W| = codebook_size (0: M) beams at each M of the antenna figure: the action space, the
+    beams the env applies, the diagnostic's ranges and the compact features follow it."""
+    from uavdc.env import DataCollectionEnv
+
+    sc = Scenario(num_antennas=M, num_gns=5, num_slots=4, mission_time=40.0, area=300.0,
+                  coverage_radius=400.0, codebook_size=codebook_size)
+    size = codebook_size or M
+    assert sc.num_codebook_beams == size
+    W = bf.codebook(M, size)
+    assert W.shape == (M, size) and np.allclose(np.linalg.norm(W, axis=0), 1.0)
+    env = DataCollectionEnv(sc, "codebook", "compact")
+    K = sc.num_gns
+    assert list(env.action_space.nvec[2 + K:]) == [size] * K
+    obs, info = env.reset(seed=0)
+    layout = env.observation_layout
+    sin_col = layout.gn_index[:, layout.gn_names.index("best_beam_sin")]
+    rng = np.random.default_rng(M)
+    for _ in range(sc.num_slots):
+        action = rng.integers(0, env.action_space.nvec)
+        action[2:2 + K] = sc.power_levels - 1
+        directions = bf.codebook_directions(size)
+        assert np.all(np.isin(np.round(obs[sin_col], 5), np.round(directions.astype(np.float32), 5)))
+        obs, _, _, _, info = env.step(action)
+        sent = info["beam_chosen"] >= 0
+        assert sent.any()
+        for key in ("beam_chosen", "beam_best", "beam_geometric"):
+            assert np.all((info[key][sent] >= 0) & (info[key][sent] < size))
+        assert np.array_equal(info["beam_chosen"][sent], action[2 + K:][sent])
+
+
+def test_fixed_beams_codebook_geometric_is_the_dft_beam_nearest_the_observed_direction():
+    """FBS's non-oracle reading: each transmitting GN's beam is the DFT beam nearest its
+    geometric direction from the observed position (q[n-1] under move_then_transmit, before
+    the move; q[n] under transmit_then_move); ``geometric`` keeps the exact direction."""
+    from uavdc.env import DataCollectionEnv
+    from uavdc.policies import RandomPolicy
+
+    for timing in ("move_then_transmit", "transmit_then_move"):
+        sc = Scenario(num_gns=5, num_antennas=16, num_slots=6, mission_time=60.0, area=300.0,
+                      coverage_radius=400.0, slot_timing=timing, fixed_beams="codebook_geometric")
+        env = DataCollectionEnv(sc, "fixed", "full", layout_seed=1)
+        policy = RandomPolicy(env, seed=0)
+        obs, info = env.reset(seed=2)
+        for _ in range(sc.num_slots):
+            observed_q = info["position"]
+            action = policy(obs, info)
+            action[2:2 + sc.num_gns] = sc.power_levels - 1
+            H_before = env.observed_channel
+            obs, _, _, _, info = env.step(action)
+            H = H_before if timing == "transmit_then_move" else env.observed_channel
+            tx = np.flatnonzero(info["scheduled"])
+            sin_obs = env.channel.links(observed_q, env.gn_positions).sin_aoa[tx]
+            W = bf.codebook(16, 16)[:, bf.nearest_beam(sin_obs, 16)]
+            gamma = bf.sinr(H[:, tx], info["powers"][tx], W, sc.noise_power)
+            assert np.allclose(info["data"][tx], sc.tau * sc.bandwidth * np.log2(1 + gamma), rtol=1e-12)
+            sin_tx = env.channel.links(info["transmit_position"], env.gn_positions).sin_aoa[tx]
+            exact = bf.sinr(H[:, tx], info["powers"][tx], bf.fixed(sin_tx, 16), sc.noise_power)
+            if timing == "move_then_transmit" and tx.size:  # the oracle would differ
+                assert not np.allclose(gamma, exact)
 
 
 # -- metrics ----------------------------------------------------------------------------------
