@@ -7,6 +7,11 @@ mmse / fixed is the share of the step left after the inner loop's cost, and tell
 MMSE solve or the rest of the step (movement, channel draw, reward, observation) dominates.
 The issue's target (5,000 steps/s) is reported as a second ratio. Blocks of the two alternate
 (the ratio is the median of the per-pair ratios), so a burst of load hits both.
+
+The observation modes' step cost rides along in the same record (``observation_modes``): for
+``full`` and ``compact``, in both slot timings, steps per second of the ``mmse`` env against
+the ``summary`` mode in the same timing, alternating blocks as above (``ratio`` < 1: slower).
+``python -m benchmarks.bench_env [tiny|quick|full]`` prints them.
 """
 
 from __future__ import annotations
@@ -17,7 +22,7 @@ from typing import Any
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from uavdc.config import Scenario
+from uavdc.config import OBSERVATION_MODES, SLOT_TIMINGS, Scenario
 from uavdc.env import DataCollectionEnv
 
 from ._common import measurement, paired_rates, pick, timed_block
@@ -26,10 +31,11 @@ TARGET_STEPS_PER_S = 5000.0
 """issue 6"""
 
 
-def env_block(beamformer: str, scenario: Scenario | None = None, seed: int = 0) -> Callable[[int], float]:
-    """``block(n)``: n steps of :class:`DataCollectionEnv` with ``beamformer`` on random actions
-    (warmed up), returning steps per second."""
-    env = DataCollectionEnv(scenario or Scenario(), beamformer, "summary", layout_seed=seed)
+def env_block(beamformer: str, scenario: Scenario | None = None, seed: int = 0,
+              observation: str = "summary") -> Callable[[int], float]:
+    """``block(n)``: n steps of :class:`DataCollectionEnv` with ``beamformer`` and
+    ``observation`` on random actions (warmed up), returning steps per second."""
+    env = DataCollectionEnv(scenario or Scenario(), beamformer, observation, layout_seed=seed)
     rng = np.random.default_rng(seed)
     actions = rng.integers(0, env.action_space.nvec, size=(1024, len(env.action_space.nvec)))
     env.reset(seed=seed)
@@ -47,11 +53,41 @@ def env_block(beamformer: str, scenario: Scenario | None = None, seed: int = 0) 
     return block
 
 
+def observation_costs(steps: int, repeats: int) -> dict[str, dict[str, Any]]:
+    """``{"<timing>/<mode>": measurement}``: steps/s of the default ``mmse`` env observing
+    ``mode`` against ``summary`` in the same timing (alternating blocks, same run)."""
+    out = {}
+    for timing in SLOT_TIMINGS:
+        scenario = Scenario(slot_timing=timing)
+        for mode in OBSERVATION_MODES:
+            if mode == "summary":
+                continue
+            rate, base, ratio = paired_rates(env_block("mmse", scenario, observation=mode),
+                                             env_block("mmse", scenario, observation="summary"), steps, repeats)
+            out[f"{timing}/{mode}"] = measurement(
+                rate, "steps/s", baseline=f"summary observation, {timing}", baseline_value=base, ratio=ratio,
+                note="default Scenario, mmse, random actions", step_ms=1e3 / rate, baseline_step_ms=1e3 / base)
+    return out
+
+
 def run(budget: str) -> dict[str, Any]:
     steps, repeats = pick(budget, (200, 1), (2000, 7), (5000, 11))
     with threadpool_limits(limits=1):
         mmse, fixed, ratio = paired_rates(env_block("mmse"), env_block("fixed"), steps, repeats)
+        modes = observation_costs(*pick(budget, (100, 1), (1000, 5), (2000, 7)))
     return {"env_steps_per_s": measurement(
         mmse, "steps/s", baseline="same env, fixed beams (no inner-loop solve)", baseline_value=fixed,
         ratio=ratio, note=f"default Scenario (K=20, M=30), random actions; target {TARGET_STEPS_PER_S:.0f}/s",
-        ratio_vs_target=mmse / TARGET_STEPS_PER_S, step_ms=1e3 / mmse, fixed_step_ms=1e3 / fixed)}
+        ratio_vs_target=mmse / TARGET_STEPS_PER_S, step_ms=1e3 / mmse, fixed_step_ms=1e3 / fixed,
+        observation_modes=modes)}
+
+
+if __name__ == "__main__":
+    import sys
+
+    budget = sys.argv[1] if len(sys.argv) > 1 else "quick"
+    with threadpool_limits(limits=1):
+        costs = observation_costs(*pick(budget, (100, 1), (1000, 5), (2000, 7)))
+    for name, m in costs.items():
+        print(f"{name:32s} {m['value']:8.0f} steps/s  summary {m['baseline_value']:8.0f} steps/s  "
+              f"ratio {m['ratio']:.2f}  ({m['step_ms']:.3f} vs {m['baseline_step_ms']:.3f} ms/step)")
