@@ -57,3 +57,20 @@ def median_seconds(fn: Callable[[], Any], repeats: int) -> float:
         fn()
         times.append(time.perf_counter() - t0)
     return statistics.median(times)
+
+
+def interleaved_rates(blocks: dict[str, Callable[[int], float]], steps: int, repeats: int
+                      ) -> dict[str, list[float]]:
+    """:func:`paired_rates` for any number of loops: one block of ``steps`` steps of each, in
+    turn, ``repeats`` rounds; the rates of every round, per name (round i of every loop ran
+    within the same minute, so ratios are taken within a round)."""
+    rates: dict[str, list[float]] = {name: [] for name in blocks}
+    for _ in range(repeats):
+        for name, block in blocks.items():
+            rates[name].append(block(steps))
+    return rates
+
+
+def median_ratio(a: list[float], b: list[float]) -> float:
+    """Median over rounds of a[i] / b[i]."""
+    return statistics.median(x / y for x, y in zip(a, b))

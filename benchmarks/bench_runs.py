@@ -38,7 +38,7 @@ import time
 from typing import Any
 
 from uavdc.algorithms import PAPER_ALGORITHMS
-from uavdc.config import get_preset
+from uavdc.config import AgentConfig, get_preset
 
 from ._common import measurement, pick
 
@@ -50,26 +50,30 @@ MEMORY_TARGET_MB = 1024.0
 """issue 3: under 1 GB"""
 
 
-def paper_run_seconds(algorithm: str, episodes: int, eval_episodes: int, seed: int = 0) -> dict[str, float]:
-    """Extrapolated wall time of one paper-preset run of ``algorithm`` (see the module doc)."""
+def paper_run_seconds(algorithm: str, episodes: int, eval_episodes: int, seed: int = 0,
+                      agent: AgentConfig | None = None) -> dict[str, float]:
+    """Extrapolated wall time of one paper-preset run of ``algorithm`` (see the module doc),
+    with ``agent`` (default: the paper preset's) in place of the paper's agent configuration;
+    its ``episodes`` and ``eval_episodes`` are the budget extrapolated to."""
     from uavdc.training import train
 
     preset = get_preset("paper")
-    agent = preset.agent.replace(episodes=episodes, eval_episodes=eval_episodes)
+    full = agent or preset.agent
+    agent = full.replace(episodes=episodes, eval_episodes=eval_episodes)
     stamps: list[float] = []
     t0 = time.perf_counter()
     result = train(algorithm, preset.scenario, agent, seed, progress=lambda e, row: stamps.append(time.perf_counter()))
     head = stamps[2] - t0                                             # set-up + episodes 1-3
     learn = (stamps[-1] - stamps[2]) / (len(stamps) - 3)              # one learning episode
     eval_ep = result.timing["eval_seconds"] / eval_episodes
-    E, V = preset.agent.episodes, preset.agent.eval_episodes
+    E, V = full.episodes, full.eval_episodes
     return {"seconds": head + (E - 3) * learn + V * eval_ep, "head_s": head, "learning_episode_s": learn,
             "eval_episode_s": eval_ep, "measured_s": time.perf_counter() - t0}
 
 
 _RSS_CHILD = """
 import json, resource, sys
-from uavdc.config import get_preset
+from uavdc.config import AgentConfig, get_preset
 from uavdc.training import train
 algorithm, episodes = sys.argv[1], int(sys.argv[2])
 if episodes > 0:
@@ -105,30 +109,53 @@ def replay_mb(algorithm: str, transitions: int) -> float:
     return transitions * per / 2**20
 
 
-def run(budget: str, results: dict[str, Any]) -> dict[str, Any]:
-    out: dict[str, Any] = {}
+def seconds_per_paper_run(budget: str, agent: AgentConfig | None = None,
+                          algorithms: tuple[str, ...] = PAPER_ALGORITHMS) -> dict[str, Any]:
+    """``seconds_per_paper_run``: one extrapolated measurement per algorithm, for the agent
+    configuration ``agent`` (default: the paper preset's)."""
     episodes, eval_episodes = pick(budget, (4, 1), (10, 2), (25, 3))
+    label = "paper agent config" if agent is None else f"agent {_config_diff(agent)}"
     per_alg: dict[str, Any] = {}
-    for algorithm in PAPER_ALGORITHMS:
-        r = paper_run_seconds(algorithm, episodes, eval_episodes)
+    for algorithm in algorithms:
+        r = paper_run_seconds(algorithm, episodes, eval_episodes, agent=agent)
         per_alg[algorithm] = measurement(
             r["seconds"], "s", baseline="issue 6 budget per run (2 h x 2 workers / 520 runs)",
             baseline_value=TARGET_HOURS * 3600 * 2 / PAPER_RUNS,
-            note=f"EXTRAPOLATED from {episodes} episodes ({r['measured_s']:.1f} s measured)",
+            note=f"EXTRAPOLATED from {episodes} episodes ({r['measured_s']:.1f} s measured); {label}",
             learning_episode_s=r["learning_episode_s"], eval_episode_s=r["eval_episode_s"], head_s=r["head_s"])
-    out["seconds_per_paper_run"] = per_alg
+    return per_alg
 
-    scaling = results.get("worker_scaling", {}).get("steady_state")
+
+def paper_preset_hours(per_alg: dict[str, Any], scaling: float | None = None) -> dict[str, Any]:
+    """``paper_preset_hours`` from ``seconds_per_paper_run`` (any agent configuration): 130
+    runs per algorithm, on 2 workers with ``scaling`` (None or NaN: assume 2)."""
+    if set(per_alg) != set(PAPER_ALGORITHMS):
+        raise ValueError(f"paper_preset_hours needs seconds_per_paper_run of {list(PAPER_ALGORITHMS)}, "
+                         f"got {list(per_alg)}")
     assumed = scaling is None or scaling != scaling                   # missing or NaN
     scaling = 2.0 if assumed else scaling
-    total = PAPER_RUNS / len(PAPER_ALGORITHMS) * sum(m["value"] for m in per_alg.values())
+    total = PAPER_RUNS / len(per_alg) * sum(m["value"] for m in per_alg.values())
     hours = total / scaling / 3600
-    out["paper_preset_hours"] = measurement(
+    return measurement(
         hours, "h", baseline="issue 6 target", baseline_value=TARGET_HOURS,
-        note=(f"520 runs (130 per algorithm) on 2 workers, worker scaling {scaling:.2f}"
+        note=(f"520 runs ({PAPER_RUNS // len(per_alg)} per algorithm) on 2 workers, worker scaling {scaling:.2f}"
               + (" (assumed: not measured)" if assumed else " (measured, steady state)")
               + "; extrapolated from seconds_per_paper_run"),
         cpu_hours=total / 3600, worker_scaling_used=scaling)
+
+
+def _config_diff(agent: AgentConfig) -> str:
+    """The fields of ``agent`` that differ from the paper preset's, as ``k=v`` pairs."""
+    base = get_preset("paper").agent.to_dict()
+    changed = {k: v for k, v in agent.to_dict().items() if base.get(k) != v}
+    return ", ".join(f"{k}={v}" for k, v in changed.items()) or "(= paper)"
+
+
+def run(budget: str, results: dict[str, Any], agent: AgentConfig | None = None) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    per_alg = seconds_per_paper_run(budget, agent)
+    out["seconds_per_paper_run"] = per_alg
+    out["paper_preset_hours"] = paper_preset_hours(per_alg, results.get("worker_scaling", {}).get("steady_state"))
 
     if budget == "tiny":
         return out
@@ -152,3 +179,47 @@ def run(budget: str, results: dict[str, Any]) -> dict[str, Any]:
         replay_full_mb=full_replay, replay_written_mb_at_paper_episodes=replay_mb("rla", E * N),
         replay_mb_per_episode=replay_mb("rla", N))
     return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m benchmarks.bench_runs [--quick] [--agent-set FIELD=VALUE ...]``: the two
+    extrapolations for one agent configuration (e.g. another trunk width), worker scaling
+    assumed 2."""
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.bench_runs", description=main.__doc__)
+    parser.add_argument("--quick", action="store_true", help="10 episodes per algorithm (default 25)")
+    parser.add_argument("--budget", choices=("tiny", "quick", "full"), default=None)
+    parser.add_argument("--agent-set", action="append", default=[], metavar="FIELD=VALUE",
+                        help="agent field override, VALUE as JSON (e.g. hidden=[128,128]); repeatable")
+    parser.add_argument("--algorithms", default=",".join(PAPER_ALGORITHMS))
+    args = parser.parse_args(argv)
+    budget = args.budget or ("quick" if args.quick else "full")
+    changes: dict[str, Any] = {}
+    for item in args.agent_set:
+        field, sep, value = item.partition("=")
+        if not sep:
+            parser.error(f"--agent-set {item!r}: expected FIELD=VALUE")
+        try:
+            changes[field.strip()] = json.loads(value)
+        except json.JSONDecodeError:
+            changes[field.strip()] = value                         # a bare string
+    try:
+        agent = get_preset("paper").agent.replace(**changes)
+        algorithms = tuple(a.strip() for a in args.algorithms.split(",") if a.strip())
+        from uavdc.algorithms import get_algorithm
+        for name in algorithms:
+            get_algorithm(name)
+    except (TypeError, ValueError) as exc:
+        parser.error(str(exc))
+    per_alg = seconds_per_paper_run(budget, agent, algorithms)
+    for name, m in per_alg.items():
+        print(f"seconds_per_paper_run[{name}]  {m['value']:.1f} s  ({m['note']})")
+    if set(per_alg) == set(PAPER_ALGORITHMS):
+        hours = paper_preset_hours(per_alg)
+        print(f"paper_preset_hours  {hours['value']:.2f} h  ({hours['note']})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

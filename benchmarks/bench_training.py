@@ -14,6 +14,19 @@ one torch thread; measured after learning starts. Two baselines from the same ru
 Blocks of the two alternate (the ratio is the median of the per-pair ratios), so a burst of
 load on a shared machine hits both.
 
+More figures, each against a baseline measured in the same run with alternating blocks:
+
+- ``train_steps_per_s_by_size``: RLA at trunk widths 256 x 256, 128 x 128, 64 x 64 and
+  batch 64 and 32, each against the bare MLP DQN of the same widths and batch (ratio = ours /
+  floor, so "within 1.3x of a bare MLP DQN of the same sizes" reads as ratio >= 1/1.3 = 0.77);
+- ``train_steps_per_s_by_observation``: RLA with each observation mode (``summary``,
+  ``compact``, ``full``: Re/Im of the channel, ~1,300 inputs at the defaults) against RLA with
+  ``summary`` (ratio < 1: the mode costs more per step), and the bare DQN on that input;
+- ``alo_train_steps_per_s``: ALO (K codebook branches of M = 30 beams) and RLA with the
+  current per-branch argmax against the same learners with the argmax of the padded
+  ``[B, n_branches, G]`` tensor the agents used before (``legacy_argmax``; the same actions and
+  losses bit for bit), four blocks alternating; and ALO's step cost relative to RLA's.
+
 Also reported: the split of our step into act / environment / store + update, and the one-off
 cost of the first ``torch.optim`` optimiser of a process (it imports ``torch._dynamo``;
 measured in a fresh interpreter), which the agents no longer pay (``uavdc.agents.optim``).
@@ -21,6 +34,7 @@ measured in a fresh interpreter), which the agents no longer pay (``uavdc.agents
 
 from __future__ import annotations
 
+import statistics
 import subprocess
 import sys
 import time
@@ -36,30 +50,59 @@ from torch import nn
 from uavdc.config import AgentConfig, Scenario
 from uavdc.env import DataCollectionEnv
 
-from ._common import measurement, paired_rates, pick
+from ._common import interleaved_rates, measurement, median_ratio, paired_rates, pick
 
 TARGET_STEPS_PER_S = 500.0
 """issue 3 / issue 6"""
 
 
-def _env(scenario: Scenario, seed: int) -> tuple[DataCollectionEnv, np.ndarray]:
-    env = DataCollectionEnv(scenario, "mmse", "summary", layout_seed=seed)
+def _env(scenario: Scenario, seed: int, beamformer: str = "mmse", observation: str = "summary"
+         ) -> tuple[DataCollectionEnv, np.ndarray]:
+    env = DataCollectionEnv(scenario, beamformer, observation, layout_seed=seed)
     obs, _ = env.reset(seed=seed)
     return env, obs
 
 
-def rla_block(seed: int = 0, config: AgentConfig | None = None
-              ) -> tuple[Callable[[int], float], np.ndarray]:
-    """``block(n)``: n steps of the RLA training loop (after one episode without updates and
-    a warm-up), returning steps per second; and the accumulated split [act, env, store +
-    update] in seconds (zeroed after the warm-up)."""
+def legacy_argmax(network) -> None:
+    """Give ``network`` (a :class:`~uavdc.agents.networks.BranchingQNetwork`) the per-branch
+    argmax the agents used before the run-view argmax: over the head output padded to
+    ``[B, n_branches, G]`` with -inf (torch ``argmax``), and at act time over a numpy copy
+    padded the same way. The same indices; kept here as the "before" of the comparison."""
+    pad_index = network.pad_index.numpy()
+    nb, G = network.n_branches, network.max_size
+
+    def greedy(out):
+        return network._padded(out, float("-inf")).argmax(2)
+
+    def greedy_one(obs):
+        x = obs
+        for i, m in enumerate(network.layers):
+            x = m.forward_one(x) if network.noisy else torch.addmv(m.bias, m.weight, x)
+            if i < 2:
+                x = x.relu_()
+        return np.append(x.numpy(), -np.inf)[pad_index].reshape(nb, G).argmax(1)
+
+    network.greedy, network.greedy_one = greedy, greedy_one
+
+
+def learner_block(algorithm: str = "rla", seed: int = 0, config: AgentConfig | None = None, *,
+                  observation: str = "summary", legacy: bool = False
+                  ) -> tuple[Callable[[int], float], np.ndarray]:
+    """``block(n)``: n steps of ``algorithm``'s training loop (after one episode without
+    updates and a warm-up), returning steps per second; and the accumulated split [act, env,
+    store + update] in seconds (zeroed after the warm-up). ``legacy``: the padded argmax
+    (:func:`legacy_argmax`)."""
+    from uavdc.algorithms import get_algorithm
     from uavdc.training import make_agent
 
+    algo = get_algorithm(algorithm)
     scenario, cfg = Scenario(), config or AgentConfig()
-    env, obs = _env(scenario, seed)
+    env, obs = _env(scenario, seed, algo.beamformer, observation)
     N = scenario.num_slots
-    agent = make_agent("fdqn", env.observation_space.shape[0], env.action_space.nvec.tolist(), cfg,
+    agent = make_agent(algo.learner, env.observation_space.shape[0], env.action_space.nvec.tolist(), cfg,
                        total_steps=cfg.episodes * N, seed=seed, learning_starts=N)
+    if legacy:
+        legacy_argmax(agent.online)
     split = np.zeros(3)                                                 # act, env, store + update
 
     def block(n: int) -> float:
@@ -85,12 +128,18 @@ def rla_block(seed: int = 0, config: AgentConfig | None = None
     return block, split
 
 
+def rla_block(seed: int = 0, config: AgentConfig | None = None
+              ) -> tuple[Callable[[int], float], np.ndarray]:
+    """:func:`learner_block` of RLA (``summary`` observation)."""
+    return learner_block("rla", seed, config)
+
+
 def bare_dqn_block(seed: int = 0, hidden: tuple[int, int] = (256, 256), batch_size: int = 64,
-                   lr: float = 5e-4) -> Callable[[int], float]:
+                   lr: float = 5e-4, observation: str = "summary") -> Callable[[int], float]:
     """``block(n)``: n steps of a bare MLP DQN on the same environment and sizes (the floor),
     returning steps per second."""
     scenario = Scenario()
-    env, obs = _env(scenario, seed)
+    env, obs = _env(scenario, seed, "mmse", observation)
     nvec = env.action_space.nvec
     offsets = np.concatenate([[0], np.cumsum(nvec)[:-1]])
     n_in, n_out = env.observation_space.shape[0], int(nvec.sum()) + 1  # + 1: as many outputs as dueling
@@ -155,19 +204,87 @@ def first_optimizer_seconds() -> float:
     return float(out.stdout.strip().splitlines()[-1])
 
 
+SIZES = ((256, 256, 64), (128, 128, 64), (64, 64, 64), (256, 256, 32), (128, 128, 32), (64, 64, 32))
+"""(hidden[0], hidden[1], batch) of ``train_steps_per_s_by_size``; the first is the default"""
+
+
+def _size_key(h0: int, h1: int, batch: int) -> str:
+    return f"{h0}x{h1}/b{batch}"
+
+
 def run(budget: str) -> dict[str, Any]:
+    from uavdc.config import OBSERVATION_MODES
+
     steps, repeats = pick(budget, (40, 1), (1000, 7), (3000, 9))
+    extra_steps, extra_repeats = pick(budget, (20, 1), (300, 5), (1000, 7))   # the extra tables
     torch.set_num_threads(1)
+    out: dict[str, Any] = {}
     with threadpool_limits(limits=1):
         ours, split = rla_block()
         ours_rate, floor_rate, ratio = paired_rates(ours, bare_dqn_block(), steps, repeats)
-    act_ms, env_ms, update_ms = split / (steps * repeats) * 1e3
-    return {"train_steps_per_s": measurement(
-        ours_rate, "steps/s", baseline="bare MLP DQN step, same env and sizes (floor)",
-        baseline_value=floor_rate, ratio=ratio,
-        note=(f"RLA, default scenario, paper agent config, 1 torch thread; target "
-              f"{TARGET_STEPS_PER_S:.0f}/s; split act {act_ms:.2f} / env {env_ms:.2f} / "
-              f"store+update {update_ms:.2f} ms"),
-        ratio_vs_target=ours_rate / TARGET_STEPS_PER_S, act_ms=act_ms, env_ms=env_ms,
-        update_ms=update_ms, floor_step_ms=1e3 / floor_rate,
-        torch_optim_first_construction_s=first_optimizer_seconds() if budget != "tiny" else None)}
+        act_ms, env_ms, update_ms = split / (steps * repeats) * 1e3
+        out["train_steps_per_s"] = measurement(
+            ours_rate, "steps/s", baseline="bare MLP DQN step, same env and sizes (floor)",
+            baseline_value=floor_rate, ratio=ratio,
+            note=(f"RLA, default scenario, paper agent config, 1 torch thread; target "
+                  f"{TARGET_STEPS_PER_S:.0f}/s; split act {act_ms:.2f} / env {env_ms:.2f} / "
+                  f"store+update {update_ms:.2f} ms"),
+            ratio_vs_target=ours_rate / TARGET_STEPS_PER_S, act_ms=act_ms, env_ms=env_ms,
+            update_ms=update_ms, floor_step_ms=1e3 / floor_rate,
+            torch_optim_first_construction_s=first_optimizer_seconds() if budget != "tiny" else None)
+
+        by_size: dict[str, Any] = {_size_key(*SIZES[0]): measurement(
+            ours_rate, "steps/s", baseline="bare MLP DQN, same widths and batch", baseline_value=floor_rate,
+            ratio=ratio, note="= train_steps_per_s", within_1_3x=ratio >= 1 / 1.3)}
+        for h0, h1, batch in SIZES[1:]:
+            config = AgentConfig(hidden=(h0, h1), batch_size=batch)
+            block, _ = rla_block(config=config)
+            a, b, r = paired_rates(block, bare_dqn_block(hidden=(h0, h1), batch_size=batch),
+                                   extra_steps, extra_repeats)
+            by_size[_size_key(h0, h1, batch)] = measurement(
+                a, "steps/s", baseline="bare MLP DQN, same widths and batch", baseline_value=b, ratio=r,
+                note=f"RLA, trunk {h0} x {h1}, batch {batch}; ratio >= 0.77 is within 1.3x of the floor",
+                within_1_3x=r >= 1 / 1.3, step_ms=1e3 / a, floor_step_ms=1e3 / b)
+        out["train_steps_per_s_by_size"] = by_size
+
+        by_obs: dict[str, Any] = {}
+        for mode in OBSERVATION_MODES:
+            blocks = {"mode": learner_block("rla", observation=mode)[0],
+                      "floor": bare_dqn_block(observation=mode)}
+            if mode != "summary":
+                blocks["summary"] = rla_block()[0]
+            rates = interleaved_rates(blocks, extra_steps, extra_repeats)
+            env = DataCollectionEnv(Scenario(), "mmse", mode)
+            value = statistics.median(rates["mode"])
+            vs_summary = median_ratio(rates["mode"], rates["summary"]) if mode != "summary" else 1.0
+            by_obs[mode] = measurement(
+                value, "steps/s", baseline="RLA with the summary observation, same run",
+                baseline_value=statistics.median(rates.get("summary", rates["mode"])), ratio=vs_summary,
+                note=(f"RLA, observation {mode!r} ({env.observation_space.shape[0]} inputs), paper agent "
+                      f"config; {median_ratio(rates['mode'], rates['floor']):.2f} x the bare DQN on "
+                      f"the same input"),
+                inputs=int(env.observation_space.shape[0]), step_ms=1e3 / value,
+                floor_steps_per_s=statistics.median(rates["floor"]),
+                ratio_vs_floor=median_ratio(rates["mode"], rates["floor"]))
+        out["train_steps_per_s_by_observation"] = by_obs
+
+        rates = interleaved_rates({"alo": learner_block("alo")[0],
+                                   "alo_before": learner_block("alo", legacy=True)[0],
+                                   "rla": rla_block()[0],
+                                   "rla_before": learner_block("rla", legacy=True)[0]},
+                                  extra_steps, extra_repeats)
+        ms = {name: 1e3 / statistics.median(r) for name, r in rates.items()}   # [ms per step]
+        alo_vs_rla, before_alo_vs_rla = (median_ratio(rates["rla"], rates["alo"]),
+                                         median_ratio(rates["rla_before"], rates["alo_before"]))
+        out["alo_train_steps_per_s"] = {
+            learner: measurement(
+                statistics.median(rates[learner]), "steps/s",
+                baseline="the same learner with the padded argmax (before)",
+                baseline_value=statistics.median(rates[f"{learner}_before"]),
+                ratio=median_ratio(rates[learner], rates[f"{learner}_before"]),
+                note=(f"{ms[learner]:.2f} ms/step against {ms[learner + '_before']:.2f} before; "
+                      f"ALO costs {alo_vs_rla:.2f} x RLA per step ({before_alo_vs_rla:.2f} x before)"),
+                step_ms=ms[learner], step_ms_before=ms[f"{learner}_before"],
+                alo_step_over_rla=alo_vs_rla, alo_step_over_rla_before=before_alo_vs_rla)
+            for learner in ("alo", "rla")}
+    return out

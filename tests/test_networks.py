@@ -230,3 +230,31 @@ def test_train_forward_and_backward_match_autograd(dueling, noisy):
     assert len(grads) == len(reference)
     for g, r in zip(grads, reference):
         torch.testing.assert_close(g, r, rtol=1e-5, atol=1e-6)
+
+
+def test_run_argmax_equals_the_padded_argmax_in_training():
+    """The run-view argmax (greedy, greedy_one) takes the actions and reports the losses of
+    the padded argmax it replaced, bit for bit, on ALO-like branches (runs of 5, 8, 5 x 3, 7 x 3)."""
+    from benchmarks.bench_training import legacy_argmax
+    from uavdc.agents import FDQNAgent
+    from uavdc.config import AgentConfig
+
+    sizes, obs_dim = [5, 8, 5, 5, 5, 7, 7, 7], 9
+    config = AgentConfig(hidden=(16, 16), batch_size=8, buffer_capacity=200)
+
+    def trajectory(legacy):
+        agent = FDQNAgent(obs_dim, sizes, config, 100, 4, learning_starts=8)
+        if legacy:
+            legacy_argmax(agent.online)
+        rng = np.random.default_rng(0)
+        actions, losses = [], []
+        for _ in range(40):
+            obs, nxt = rng.standard_normal((2, obs_dim)).astype(np.float32)
+            actions.append(agent.act(obs))
+            agent.store(obs, actions[-1], float(rng.standard_normal()), nxt, False)
+            losses.append(agent.update())
+        return np.array(actions), losses
+
+    (a_new, l_new), (a_old, l_old) = trajectory(False), trajectory(True)
+    np.testing.assert_array_equal(a_new, a_old)
+    assert l_new == l_old and l_new[-1] is not None
