@@ -66,43 +66,54 @@ def check_tracking_for_cluster(tracking_uri: str, scheduler: str | None,
             f"./mlartifacts) and pass --tracking-uri http://HOST:5000")
 
 
-def probe_scheduler(address: str, timeout: float) -> None:
+def probe_scheduler(address: str, timeout: float, security: Any = None) -> None:
     """Fail within ``timeout`` seconds unless a Dask scheduler completes the handshake at
     ``address`` (``distributed.Client``'s own timeout covers the TCP connect but not the
-    handshake, so a port that accepts and never answers would hang it)."""
+    handshake, so a port that accepts and never answers would hang it). ``security``: the
+    ``distributed.security.Security`` a ``tls://`` address needs (None: Dask's config)."""
     import asyncio
 
     from distributed.comm import connect
+    from distributed.security import Security
+
+    connection_args = (security or Security()).get_connection_args("client")
 
     async def handshake() -> None:
-        comm = await connect(address, timeout=timeout)
+        comm = await connect(address, timeout=timeout, **connection_args)
         await comm.close()
 
     try:
         asyncio.run(asyncio.wait_for(handshake(), timeout))
-    except (OSError, asyncio.TimeoutError, TimeoutError, ValueError) as exc:
+    except (OSError, asyncio.TimeoutError, TimeoutError, ValueError, TypeError) as exc:
         raise BackendError(f"--scheduler={address}: Dask scheduler unreachable within {timeout:g} s "
                            f"({type(exc).__name__}: {exc or 'no handshake'}). Start one with "
                            f"`dask scheduler` and workers with `dask worker {address}`.") from None
 
 
 @contextmanager
-def dask_client(scheduler: str | None, workers: int, timeout: float) -> Iterator[Any]:
+def dask_client(scheduler: str | None, workers: int, timeout: float,
+                security: Any = None) -> Iterator[Any]:
     """A ``distributed.Client`` on ``scheduler``, or on a loopback ``LocalCluster`` of
-    ``workers`` single-threaded processes when no scheduler is given."""
+    ``workers`` single-threaded processes when no scheduler is given.
+
+    ``security``: a ``distributed.security.Security`` (TLS certificates, docs/cluster.md) for a
+    ``tls://`` scheduler, or for the LocalCluster, which then speaks TLS too; None: Dask's own
+    configuration (``distributed.comm.tls.*``; plain ``tcp://`` unless it says otherwise). A
+    scheduler whose security does not match refuses the handshake: ``BackendError``."""
     from distributed import Client, LocalCluster
 
     cluster = None
     try:
         if scheduler is None:
+            tls = {} if security is None else {"security": security, "protocol": "tls"}
             cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                   host="127.0.0.1", dashboard_address=None)
+                                   host="127.0.0.1", dashboard_address=None, **tls)
             address = cluster.scheduler_address
         else:
-            probe_scheduler(scheduler, timeout)
+            probe_scheduler(scheduler, timeout, security)
             address = scheduler
         try:
-            client = Client(address, timeout=timeout)
+            client = Client(address, timeout=timeout, security=security)
         except (OSError, TimeoutError) as exc:
             raise BackendError(f"--scheduler={scheduler}: Dask scheduler unreachable within "
                                f"{timeout:g} s ({exc}). Start one with `dask scheduler` and "

@@ -28,16 +28,17 @@ from statistics import mean
 from typing import Any, Sequence, TextIO
 
 from uavdc.config import PRESETS
+from uavdc.overrides import parse_overrides
 
 from .backends import (BACKENDS, BackendError, check_tracking_for_cluster, dask_client, run_jobs,
                        worker_addresses)
 from .export import export_figures
 from .figures import FIGURES, resolve_figures
-from .jobs import Job, expand_jobs, parse_grid, parse_overrides
+from .jobs import Job, expand_jobs, parse_grid
 from .tracking import DEFAULT_EXPERIMENT, Tracker, TrackingError, default_tracking_uri, sweep_context
 from .worker import DEFAULT_RUNNER
 
-__all__ = ["SweepReport", "sweep", "check_options", "main", "build_parser"]
+__all__ = ["SweepReport", "sweep", "check_options", "tls_security", "main", "build_parser"]
 
 
 @dataclass
@@ -115,6 +116,42 @@ def _check_runner(spec: str) -> None:
         raise ValueError(f"--runner={spec!r}: module {module!r} not found")
 
 
+def tls_security(*, ca_file: str | None, cert: str | None, key: str | None, backend: str,
+                 scheduler: str | None) -> Any:
+    """The ``distributed.security.Security`` of ``--tls-ca-file``/``--tls-cert``/``--tls-key``
+    (docs/cluster.md), checked before anything is opened (``ValueError`` naming the option);
+    None when none is given: Dask's configuration (``distributed.comm.tls.*``) then applies.
+    The same certificate serves every role, so a loopback LocalCluster speaks TLS with it too."""
+    given = {"--tls-ca-file": ca_file, "--tls-cert": cert, "--tls-key": key}
+    if not any(given.values()):
+        if scheduler is not None and scheduler.startswith("tls://"):
+            from distributed.security import Security
+
+            if Security().get_connection_args("client").get("ssl_context") is None:
+                raise ValueError(f"--scheduler={scheduler}: a tls:// scheduler needs "
+                                 f"--tls-ca-file and --tls-cert (or Dask's distributed.comm.tls "
+                                 f"configuration); see docs/cluster.md")
+        return None
+    named = ", ".join(f"{flag}={path}" for flag, path in given.items() if path)
+    if backend != "dask":
+        raise ValueError(f"{named}: TLS secures a Dask cluster; needs --backend dask")
+    for flag in ("--tls-ca-file", "--tls-cert"):
+        if not given[flag]:
+            raise ValueError(f"{named}: give {flag} too (the CA that signed the cluster's "
+                             f"certificates, and this client's certificate)")
+    for flag, path in given.items():
+        if path and not Path(path).is_file():
+            raise ValueError(f"{flag}={path}: no such file")
+    if scheduler is not None and not scheduler.startswith("tls://"):
+        raise ValueError(f"--scheduler={scheduler}: with TLS options the address must be "
+                         f"tls://HOST:PORT")
+    from distributed.security import Security
+
+    roles = {f"tls_{role}_{part}": path for role in ("client", "scheduler", "worker")
+             for part, path in (("cert", cert), ("key", key)) if path}
+    return Security(tls_ca_file=ca_file, require_encryption=True, **roles)
+
+
 def sweep(figures: Sequence[str], *, preset: str = "paper", seeds: int | None = None,
           first_seed: int = 0,
           algorithms: Sequence[str] | None = None, grid: Sequence[Any] | None = None,
@@ -122,8 +159,9 @@ def sweep(figures: Sequence[str], *, preset: str = "paper", seeds: int | None = 
           scheduler: str | None = None, tracking_uri: str | None = None,
           experiment: str = DEFAULT_EXPERIMENT, results_dir: Path | None = None,
           force: bool = False, connect_timeout: float = 5.0, runner: str = DEFAULT_RUNNER,
-          progress: bool = True, out: TextIO | None = None) -> SweepReport:
-    """Run a sweep (see the module docstring). Raises ``ValueError`` for bad input and
+          progress: bool = True, out: TextIO | None = None, security: Any = None) -> SweepReport:
+    """Run a sweep (see the module docstring). ``security``: the Dask TLS settings
+    (:func:`tls_security`), None for Dask's own configuration. Raises ``ValueError`` for bad input and
     :class:`TrackingError` / :class:`BackendError` for an unusable store or scheduler, all
     before any job starts; a failing job does not raise, it is in ``report.failed``."""
     from tqdm import tqdm
@@ -143,7 +181,7 @@ def sweep(figures: Sequence[str], *, preset: str = "paper", seeds: int | None = 
     with ExitStack() as stack:
         tracker = Tracker(uri, experiment, timeout=connect_timeout)
         if backend == "dask":
-            client = stack.enter_context(dask_client(scheduler, workers, connect_timeout))
+            client = stack.enter_context(dask_client(scheduler, workers, connect_timeout, security))
             check_tracking_for_cluster(uri, scheduler, worker_addresses(client))
         finished = {} if force else tracker.finished_runs()
         pending = []
@@ -239,15 +277,25 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--grid", default=None, help="comma list replacing the x values of the one "
                         "grid figure asked for, e.g. --grid 10,20,60 for fig_antenna")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="FIELD=VALUE",
-                        help="change a Scenario or AgentConfig field of the preset (repeatable), "
-                             "e.g. --set num_slots=20 --set agent.episodes=50; runs are tagged "
-                             "preset <name>-<hash>")
+                        help="change a Scenario field (--set num_slots=20) or, with the agent. "
+                             "prefix, an AgentConfig field (--set agent.episodes=50) of the preset; "
+                             "values are JSON or a bare string, the syntax of python -m uavdc "
+                             "(repeatable); runs are tagged preset <name>-<hash>")
     parser.add_argument("--workers", type=int, default=2, help="loky processes, or LocalCluster "
                         "workers for --backend dask without --scheduler (default: 2)")
     parser.add_argument("--backend", choices=BACKENDS, default="loky", help="default: loky")
     parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                        help="Dask scheduler, tcp://HOST:PORT (with --backend dask; default: a "
-                             "loopback LocalCluster)")
+                        help="Dask scheduler, tcp://HOST:PORT or, with the --tls-* options, "
+                             "tls://HOST:PORT (with --backend dask; default: a loopback "
+                             "LocalCluster)")
+    parser.add_argument("--tls-ca-file", default=None, metavar="PEM",
+                        help="TLS to the Dask cluster (with --backend dask and a tls:// "
+                             "--scheduler, docs/cluster.md): the CA certificate that signed the "
+                             "cluster's certificates")
+    parser.add_argument("--tls-cert", default=None, metavar="PEM",
+                        help="this client's TLS certificate (may hold its key too)")
+    parser.add_argument("--tls-key", default=None, metavar="PEM",
+                        help="the key of --tls-cert, when not in that file")
     parser.add_argument("--tracking-uri", default=None,
                         help="MLflow tracking URI (default: sqlite:///<project root>/mlflow.db)")
     parser.add_argument("--experiment", default=DEFAULT_EXPERIMENT, help="default: %(default)s")
@@ -281,6 +329,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                       if args.algorithms is not None else None)
         grid = parse_grid(args.grid) if args.grid is not None else None
         overrides = parse_overrides(args.overrides)
+        security = tls_security(ca_file=args.tls_ca_file, cert=args.tls_cert, key=args.tls_key,
+                                backend=args.backend, scheduler=args.scheduler)
         if args.dry_run:
             check_options(workers=args.workers, backend=args.backend, scheduler=args.scheduler,
                           connect_timeout=args.connect_timeout, runner=args.runner)
@@ -302,7 +352,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                        scheduler=args.scheduler, tracking_uri=args.tracking_uri,
                        experiment=args.experiment, results_dir=args.results_dir, force=args.force,
                        connect_timeout=args.connect_timeout, runner=args.runner,
-                       progress=not args.no_progress)
+                       progress=not args.no_progress, security=security)
     except (ValueError, TrackingError, BackendError) as exc:
         return fail(str(exc))
     if report.interrupted:
