@@ -1,0 +1,144 @@
+"""Configuration validation: every numeric field has a documented range that the dataclass
+enforces, the values the project and a researcher use pass, and the combinations that used to
+overflow (or silently give SDC 0) are refused by name before any work starts."""
+
+import ast
+import inspect
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from uavdc import config
+from uavdc.beamforming.core import _mmse, _sinr
+from uavdc.config import (AGENT_RANGES, MAX_PEAK_SNR_DB, PRESETS, SCENARIO_RANGES, AgentConfig,
+                          Scenario)
+from sweeps.figures import FIGURES
+
+
+def _field_docs(cls: type) -> dict[str, str]:
+    """field name -> the docstring that follows its declaration in the class body."""
+    body = ast.parse(inspect.getsource(cls)).body[0].body
+    docs = {}
+    for stmt, nxt in zip(body, body[1:]):
+        if (isinstance(stmt, ast.AnnAssign) and isinstance(nxt, ast.Expr)
+                and isinstance(nxt.value, ast.Constant) and isinstance(nxt.value.value, str)):
+            docs[stmt.target.id] = " ".join(nxt.value.value.split())
+    return docs
+
+
+@pytest.mark.parametrize("cls,ranges", [(Scenario, SCENARIO_RANGES), (AgentConfig, AGENT_RANGES)])
+def test_every_numeric_field_has_a_range_quoted_in_its_docstring(cls, ranges):
+    import dataclasses
+
+    numeric = {f.name for f in dataclasses.fields(cls) if str(f.type) in ("int", "float")}
+    assert numeric - set(ranges) <= {"start_x", "start_y"}, "numeric fields without a range"
+    docs = _field_docs(cls)
+    for name, rng in ranges.items():
+        text = str(rng).split(" ")[0]  # "(0, 100]" without the unit
+        assert f"range {text}" in docs[name], (name, text, docs[name])
+    if cls is Scenario:
+        for name in ("start_x", "start_y"):
+            assert "range [0, area]" in docs[name]
+
+
+@pytest.mark.parametrize("changes,field", [
+    ({"p_max": 1e200}, "p_max"), ({"beta0_db": 4000}, "beta0_db"),
+    ({"noise_psd_dbm_hz": -1e6}, "noise_psd_dbm_hz"), ({"pathloss_exponent": 1000}, "pathloss_exponent"),
+    ({"altitude": 0.0}, "altitude"), ({"noise_figure_db": -5.0}, "noise_figure_db"),
+    ({"bandwidth": 1e300}, "bandwidth"), ({"coverage_radius": 40.0}, "coverage_radius"),
+    ({"out_penalty": 1e300}, "out_penalty"), ({"num_antennas": 10**6}, "num_antennas"),
+    # combinations of in-range values that break the derived quantities
+    ({"p_max": 100.0, "beta0_db": 0.0, "altitude": 1.0}, "p_max"),             # peak SNR 153 dB
+    ({"pathloss_exponent": 8.0}, "coverage_radius"),                          # edge SNR -121 dB
+])
+def test_out_of_range_and_overflowing_values_are_refused_by_name(changes, field):
+    with pytest.raises(ValueError) as err:
+        Scenario(**changes)
+    assert str(err.value).startswith(f"{field}="), err.value
+
+
+@pytest.mark.parametrize("name", sorted(SCENARIO_RANGES))
+def test_scenario_range_ends_are_enforced(name):
+    rng = SCENARIO_RANGES[name]
+    integer = isinstance(rng.lo, int)
+    below = rng.lo if rng.lo_open else rng.lo - (1 if integer else max(1.0, abs(rng.lo)))
+    above = rng.hi + 1 if integer else rng.hi + max(1.0, abs(rng.hi))
+    for value in (below, above):
+        with pytest.raises(ValueError, match=rf"^{name}=.*range"):
+            Scenario(**{name: value})
+
+
+@pytest.mark.parametrize("name", sorted(AGENT_RANGES))
+def test_agent_range_ends_are_enforced(name):
+    rng = AGENT_RANGES[name]
+    integer = isinstance(rng.lo, int)
+    below = rng.lo if rng.lo_open else rng.lo - (1 if integer else max(1e-6, abs(rng.lo)) * 0.5)
+    above = rng.hi + 1 if integer else rng.hi + max(1.0, abs(rng.hi))
+    for value in (below, above):
+        with pytest.raises(ValueError, match=rf"^{name}="):
+            AgentConfig(**{name: value})
+
+
+def test_agent_cross_checks():
+    with pytest.raises(ValueError, match="^batch_size=64: must be <= buffer_capacity=32"):
+        AgentConfig(buffer_capacity=32)
+    for hidden in ((0, 3), (9000, 16), (16,), [16, 16]):
+        with pytest.raises(ValueError, match="^hidden="):
+            AgentConfig(hidden=hidden)
+
+
+def test_every_value_the_project_uses_is_admitted():
+    for preset in PRESETS.values():
+        for figure in FIGURES.values():
+            for value in figure.values(preset.name):
+                preset.scenario.replace(**{figure.field: value})
+    base = Scenario()
+    # what a researcher may reasonably try, one field at a time
+    for changes in ({"p_max": 10.0}, {"p_max": 0.001}, {"num_antennas": 100}, {"num_antennas": 1},
+                    {"num_gns": 100}, {"pathloss_exponent": 1.5}, {"pathloss_exponent": 6.0},
+                    {"beta0_db": -100.0}, {"beta0_db": -10.0}, {"altitude": 10.0},
+                    {"altitude": 150.0}, {"bandwidth": 1e6}, {"bandwidth": 1e9},
+                    {"noise_figure_db": 0.0}, {"coverage_radius": 500.0}, {"out_penalty": 0.0}):
+        base.replace(**changes)
+    AgentConfig(lr=1.0, gamma=1.0, reward_scale=0.01, hidden=(1024, 1024), per_alpha=0.0)
+
+
+def test_peak_snr_bound_is_where_the_mmse_receiver_is_still_exact():
+    """At MAX_PEAK_SNR_DB (the array SNR of one GN right below the UAV) the MMSE receiver's SINR
+    of a lone GN still equals the closed form P ||h||^2 / sigma^2; 30 dB above it, it does not."""
+    rng = np.random.default_rng(0)
+    M, sigma2 = 30, 1.6e-12
+    h = (rng.standard_normal((M, 1)) + 1j * rng.standard_normal((M, 1))) / np.sqrt(2)
+
+    def relative_error(array_snr_db):
+        P = np.array([10 ** (array_snr_db / 10) * sigma2 / M])  # E||h||^2 = M
+        exact = P[0] * np.vdot(h, h).real / sigma2
+        return abs(_sinr(h, P, _mmse(h, P, sigma2), sigma2)[0] - exact) / exact
+
+    assert relative_error(MAX_PEAK_SNR_DB) < 1e-4
+    assert relative_error(MAX_PEAK_SNR_DB + 30) > 1e-2
+
+
+def test_derived_quantities_are_finite_for_every_preset():
+    for preset in PRESETS.values():
+        sc = preset.scenario
+        assert 0 < sc.noise_power < math.inf
+        assert 10 * math.log10(sc.peak_snr) <= MAX_PEAK_SNR_DB
+        assert sc.reference_snr >= 10 ** (config.MIN_REFERENCE_SNR_DB / 10)
+        assert 0 < sc.reference_volume < math.inf
+
+
+@pytest.mark.parametrize("item", ["p_max=1e200", "beta0_db=4000", "noise_psd_dbm_hz=-1e6",
+                                  "pathloss_exponent=1000"])
+def test_cli_refuses_overflowing_values_before_work(item):
+    """These used to give SDC 0 with exit 0 (p_max) or an OverflowError/ZeroDivisionError
+    traceback; now exit 2 naming the field, before the environment is built."""
+    res = subprocess.run([sys.executable, "-m", "uavdc", "evaluate", "--episodes", "1", "--set", item],
+                         capture_output=True, text=True)
+    field = item.split("=")[0]
+    assert res.returncode == 2, res.stderr
+    assert res.stderr.startswith(f"error: {field}=") and "Traceback" not in res.stderr, res.stderr
+    assert "SDC" not in res.stdout
