@@ -1,4 +1,4 @@
-"""Seed averages and bootstrap confidence intervals: pure functions, pandas in, pandas out.
+"""Seed averages and their intervals (:mod:`reports.stats`): pure functions, pandas in, pandas out.
 
 Every function here takes the sweep's exported tables (or a slice of them) and returns a new
 table; nothing reads files, draws or keeps state. Interval estimates take an explicit
@@ -22,55 +22,18 @@ import pandas as pd
 
 from uavdc.algorithms import order_algorithms
 
+from .stats import CONFIDENCE, N_RESAMPLES, RANDOM_STATE, mean_interval
+
 __all__ = [
-    "METRICS", "N_RESAMPLES", "CONFIDENCE", "RANDOM_STATE",
-    "bootstrap_mean_ci", "seed_summary", "sweep_summary",
-    "smooth_history", "training_curve", "final_window", "select_preset", "pick_trajectory",
+    "METRICS", "seed_summary", "sweep_summary",
+    "smooth_history", "training_curve", "final_window", "final_window_per_seed", "select_preset", "pick_trajectory",
     "si_scale",
 ]
 
 METRICS = ("sdc", "energy_efficiency", "jain")
 """evaluation metrics of a run: [bit], [bit/J], [-]"""
 
-N_RESAMPLES = 2000
-"""bootstrap resamples per interval"""
-CONFIDENCE = 0.95
-"""two-sided coverage of the percentile bootstrap interval"""
-RANDOM_STATE = 0
-"""bootstrap seed: the same seed for every group, so a band never depends on other groups"""
-
 _PRESET_RANK = {"paper": 0, "quick": 1, "smoke": 2}
-
-
-def bootstrap_mean_ci(samples: np.ndarray, *, n_resamples: int = N_RESAMPLES,
-                      confidence: float = CONFIDENCE,
-                      random_state: int = RANDOM_STATE) -> tuple[np.ndarray, np.ndarray]:
-    """Percentile bootstrap interval of the mean, row by row.
-
-    ``samples``: ``[G, n]`` float, one row per group, one column per seed (no NaN). Returns
-    ``(low, high)``, each ``[G]``. The resample indices (``[n_resamples, n]``) are drawn once
-    from ``np.random.default_rng(random_state)`` and shared by all rows, so a row's interval
-    depends only on its own values. With ``n == 1`` there is no spread to resample: both bounds
-    are NaN. Bounds are clipped to the row's ``[min, max]`` (where the bootstrap mean lies
-    anyway), so equal values give an interval collapsed exactly onto them.
-    """
-    samples = np.asarray(samples, dtype=float)  # [G, n]
-    g, n = samples.shape
-    if n < 2:
-        nan = np.full(g, np.nan)
-        return nan, nan.copy()
-    rng = np.random.default_rng(random_state)
-    idx = rng.integers(0, n, size=(n_resamples, n))  # [R, n] seed indices per resample
-    counts = (idx[:, :, None] == np.arange(n)).sum(axis=1)  # [R, n] draws of each seed
-    # resampled means [G, R]: an elementwise product summed along seeds, in row chunks (not a
-    # matmul, whose rounding depends on G), so a row's result never depends on the others
-    rows = max(1, 2**22 // (n_resamples * n))
-    boot = np.concatenate([(samples[i:i + rows, None, :] * counts).sum(axis=-1) / n
-                           for i in range(0, g, rows)]) if g else np.empty((0, n_resamples))
-    alpha = 1.0 - confidence
-    low, high = np.quantile(boot, [alpha / 2, 1 - alpha / 2], axis=1)  # [G] each
-    lo_clip, hi_clip = samples.min(axis=1), samples.max(axis=1)
-    return np.clip(low, lo_clip, hi_clip), np.clip(high, lo_clip, hi_clip)
 
 
 def seed_summary(runs: pd.DataFrame, by: Sequence[str], value: str, *,
@@ -81,11 +44,11 @@ def seed_summary(runs: pd.DataFrame, by: Sequence[str], value: str, *,
     ``runs``: columns ``by`` + ``seed`` + ``value``. Rows whose ``value`` is NaN are dropped;
     several rows of one (group, seed) are averaged first, so each seed counts once. Returns one
     row per group, sorted by ``by``: the ``by`` columns, ``mean``, ``ci_low``, ``ci_high`` (see
-    :func:`bootstrap_mean_ci`; NaN with one seed), ``std`` (across seeds, ddof=1) and
-    ``n_seeds``.
+    :func:`reports.stats.mean_interval`: BCa, percentile where BCa is undefined; NaN with one
+    seed), ``ci_method``, ``std`` (across seeds, ddof=1) and ``n_seeds``.
     """
     by = list(by)
-    cols = [*by, "mean", "ci_low", "ci_high", "std", "n_seeds"]
+    cols = [*by, "mean", "ci_low", "ci_high", "ci_method", "std", "n_seeds"]
     data = runs.dropna(subset=[value])
     if data.empty:
         return pd.DataFrame(columns=cols)
@@ -98,11 +61,11 @@ def seed_summary(runs: pd.DataFrame, by: Sequence[str], value: str, *,
     for n in sorted({len(v) for _, v in out}):  # one vectorised bootstrap per seed count
         group = [(k, v) for k, v in out if len(v) == n]
         mat = np.stack([v for _, v in group])  # [G, n]
-        low, high = bootstrap_mean_ci(mat, n_resamples=n_resamples, confidence=confidence,
-                                      random_state=random_state)
+        low, high, method = mean_interval(mat, n_resamples=n_resamples, confidence=confidence,
+                                          random_state=random_state)
         std = mat.std(axis=1, ddof=1) if n > 1 else np.full(len(group), np.nan)
-        for (k, _), m, lo, hi, s in zip(group, mat.mean(axis=1), low, high, std):
-            rows.append((*k, m, lo, hi, s, n))
+        for (k, _), m, lo, hi, how, s in zip(group, mat.mean(axis=1), low, high, method, std):
+            rows.append((*k, m, lo, hi, str(how), s, n))
     return pd.DataFrame(rows, columns=cols).sort_values(by, kind="stable").reset_index(drop=True)
 
 
@@ -111,14 +74,14 @@ def sweep_summary(runs: pd.DataFrame, x: str, metrics: Sequence[str] = METRICS,
     """Per algorithm and grid value ``x``: mean and CI of each metric over seeds.
 
     ``runs``: the runs table of one figure. Returns the long table ``metric, algorithm, x,
-    mean, ci_low, ci_high, std, n_seeds``, one row per (metric, algorithm, x); metrics absent
-    from ``runs`` are skipped.
+    mean, ci_low, ci_high, ci_method, std, n_seeds``, one row per (metric, algorithm, x); metrics
+    absent from ``runs`` are skipped.
     """
     parts = [seed_summary(runs, ["algorithm", x], m, **bootstrap).assign(metric=m)
              for m in metrics if m in runs.columns]
     if not parts:
         return pd.DataFrame(columns=["metric", "algorithm", x, "mean", "ci_low", "ci_high",
-                                     "std", "n_seeds"])
+                                     "ci_method", "std", "n_seeds"])
     out = pd.concat(parts, ignore_index=True)
     return out[["metric", *[c for c in out.columns if c != "metric"]]]
 
@@ -143,10 +106,28 @@ def training_curve(history: pd.DataFrame, value: str, window: int = 1,
     """Learning curve: per algorithm and episode, the mean over seeds of ``value`` smoothed by
     :func:`smooth_history` (smoothing first, per seed, then the seed bootstrap).
 
-    Returns ``algorithm, episode, mean, ci_low, ci_high, std, n_seeds``.
+    Returns ``algorithm, episode, mean, ci_low, ci_high, ci_method, std, n_seeds``.
     """
     smoothed = smooth_history(history, value, window)
     return seed_summary(smoothed, ["algorithm", "episode"], value, **bootstrap)
+
+
+def final_window_per_seed(history: pd.DataFrame, value: str,
+                          fraction: float = 0.1) -> pd.DataFrame:
+    """Per algorithm and seed: ``value`` averaged over the last ``fraction`` of training episodes
+    (the window of :func:`final_window`). Returns ``algorithm, seed, <value>, window``."""
+    if not 0 < fraction <= 1:
+        raise ValueError(f"fraction={fraction!r}: must lie in (0, 1]")
+    parts = []
+    for alg, grp in history.groupby("algorithm", sort=True):
+        e_max = int(grp["episode"].max())
+        w = max(1, int(np.ceil(fraction * e_max)))
+        tail = grp[grp["episode"] > e_max - w]
+        parts.append(tail.groupby(["algorithm", "seed"], sort=True)[value].mean().reset_index()
+                     .assign(window=w))
+    if not parts:
+        return pd.DataFrame(columns=["algorithm", "seed", value, "window"])
+    return pd.concat(parts, ignore_index=True)
 
 
 def final_window(history: pd.DataFrame, value: str, fraction: float = 0.1,
@@ -155,7 +136,7 @@ def final_window(history: pd.DataFrame, value: str, fraction: float = 0.1,
     training episodes (at least one episode; the window is ``ceil(fraction * E_max)`` episodes
     with ``E_max`` the algorithm's largest episode number).
 
-    Returns ``algorithm, mean, ci_low, ci_high, std, n_seeds, window``.
+    Returns ``algorithm, mean, ci_low, ci_high, ci_method, std, n_seeds, window``.
     """
     if not 0 < fraction <= 1:
         raise ValueError(f"fraction={fraction!r}: must lie in (0, 1]")
@@ -166,8 +147,8 @@ def final_window(history: pd.DataFrame, value: str, fraction: float = 0.1,
         tail = grp[grp["episode"] > e_max - w]
         parts.append(seed_summary(tail, ["algorithm"], value, **bootstrap).assign(window=w))
     if not parts:
-        return pd.DataFrame(columns=["algorithm", "mean", "ci_low", "ci_high", "std", "n_seeds",
-                                     "window"])
+        return pd.DataFrame(columns=["algorithm", "mean", "ci_low", "ci_high", "ci_method", "std",
+                                     "n_seeds", "window"])
     return pd.concat(parts, ignore_index=True)
 
 

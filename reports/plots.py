@@ -9,6 +9,8 @@ every figure; the heuristic references (``random``, ``greedy``) are dashed grey 
 
 from __future__ import annotations
 
+from typing import Sequence
+
 import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
@@ -22,8 +24,8 @@ from uavdc.algorithms import REFERENCE_ALGORITHMS, algorithm_label, order_algori
 from .aggregate import si_scale
 
 __all__ = ["algorithm_style", "plot_lines", "plot_training", "plot_antenna", "plot_power",
-           "plot_energy", "plot_jain", "plot_trajectory_2d", "plot_trajectory_3d",
-           "horizontal_coverage_radius"]
+           "plot_energy", "plot_energy_antenna", "plot_jain", "plot_inner_loop",
+           "plot_trajectory_2d", "plot_trajectory_3d", "horizontal_coverage_radius"]
 
 _PALETTE = sns.color_palette("colorblind", 10)
 _COLOURS = {"rla": _PALETTE[0], "alo": _PALETTE[1], "ddqn_alo": _PALETTE[2], "fbs": _PALETTE[3],
@@ -144,12 +146,57 @@ def plot_energy(summary: pd.DataFrame, ax: Axes | None = None) -> Axes:
                       ylabel=f"energy efficiency [{unit}]", logx=True)
 
 
+def plot_energy_antenna(summary: pd.DataFrame, ax: Axes | None = None) -> Axes:
+    """Energy efficiency [bit/J, SI-scaled] against the number of receive antennas M
+    (``sweep_summary(.., "M")`` of the antenna sweep's runs)."""
+    d = _metric(summary, "energy_efficiency")
+    scale, unit = si_scale(d["ci_high"].fillna(d["mean"]), "bit/J")
+    return plot_lines(d, "M", ax=ax, scale=scale, xlabel="receive antennas M",
+                      ylabel=f"energy efficiency [{unit}]")
+
+
 def plot_jain(summary: pd.DataFrame, ax: Axes | None = None) -> Axes:
     """Jain fairness index [-] against the number of GNs K; y-axis fixed to [0, 1.02]."""
     ax = plot_lines(_metric(summary, "jain"), "K", ax=ax, xlabel="ground nodes K",
                     ylabel="Jain fairness index [-]")
     ax.set_ylim(0.0, 1.02)
     return ax
+
+
+def plot_inner_loop(paired: pd.DataFrame, axes: Sequence[Axes] | None = None) -> Sequence[Axes]:
+    """RLA with the MMSE inner loop against RLA with SCA + SDR, one seed per row.
+
+    ``paired``: ``seed, sdc_mmse, sdc_sca`` [bit], ``train_seconds_mmse, train_seconds_sca``
+    [s]. Left: evaluation SDC of the two, one dot per seed, dotted diagonal = equal. Right:
+    training wall time per seed, log scale. ``axes``: two Axes (None: a new 1 x 2 figure).
+    """
+    if axes is None:
+        _, axes = plt.subplots(1, 2, figsize=(8.5, 3.8))
+    left, right = axes
+    sdc_m, sdc_s = paired["sdc_mmse"].to_numpy(float), paired["sdc_sca"].to_numpy(float)
+    scale, unit = si_scale(np.concatenate([sdc_m, sdc_s]), "bit")
+    lo = float(min(sdc_m.min(), sdc_s.min())) / scale
+    hi = float(max(sdc_m.max(), sdc_s.max())) / scale
+    pad = 0.05 * (hi - lo or 1.0)
+    left.plot([lo - pad, hi + pad], [lo - pad, hi + pad], color="0.6", linestyle=":", linewidth=1)
+    left.scatter(sdc_m / scale, sdc_s / scale, color=algorithm_style("rla_sca")["color"],
+                 edgecolor="black", zorder=3)
+    left.set_xlabel(f"evaluation SDC, MMSE inner loop [{unit}]")
+    left.set_ylabel(f"evaluation SDC, SCA + SDR inner loop [{unit}]")
+    left.set_title("same seed, same SDC?", fontsize="medium")
+    idx = np.arange(len(paired))
+    for off, column, alg in ((-0.2, "train_seconds_mmse", "rla"),
+                             (0.2, "train_seconds_sca", "rla_sca")):
+        st = algorithm_style(alg)
+        right.bar(idx + off, paired[column].to_numpy(float), width=0.4, color=st["color"],
+                  label=st["label"])
+    right.set_yscale("log")
+    right.set_xticks(idx, [str(int(s)) for s in paired["seed"]])
+    right.set_xlabel("seed")
+    right.set_ylabel("training wall time [s]")
+    right.set_title("how much faster?", fontsize="medium")
+    right.legend(fontsize="small")
+    return axes
 
 
 def horizontal_coverage_radius(path: pd.DataFrame) -> float:

@@ -7,7 +7,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from scipy import stats as scipy_stats
+
 from reports import aggregate as agg
+from reports import stats as st
 from reports import claims as cl
 from reports.build import FIGURES, build, load_results, main, training_window
 
@@ -142,24 +145,24 @@ def test_single_seed_has_no_interval():
     assert np.isnan(s.loc[0, "ci_low"]) and np.isnan(s.loc[0, "ci_high"])
 
 
-def test_bootstrap_is_deterministic_and_group_independent():
+def test_intervals_are_deterministic_and_group_independent():
     x = np.random.default_rng(0).normal(size=(1, 8))
-    a = agg.bootstrap_mean_ci(x, random_state=7)
-    b = agg.bootstrap_mean_ci(np.vstack([x, np.zeros((1, 8))]), random_state=7)
+    a = st.mean_interval(x, random_state=7)
+    b = st.mean_interval(np.vstack([x, np.random.default_rng(1).normal(size=(1, 8))]),
+                         random_state=7)
     assert a[0][0] == b[0][0] and a[1][0] == b[1][0]
-    c = agg.bootstrap_mean_ci(x, random_state=8)
+    c = st.mean_interval(x, random_state=8)
     assert (a[0][0], a[1][0]) != (c[0][0], c[1][0])
 
 
-def test_bootstrap_matches_a_loop():
+def test_seed_summary_uses_the_bca_interval_and_names_it():
     rng = np.random.default_rng(3)
-    x = rng.normal(size=(3, 5))
-    low, high = agg.bootstrap_mean_ci(x, n_resamples=500, random_state=11)
-    idx = np.random.default_rng(11).integers(0, 5, size=(500, 5))
-    for g in range(3):
-        means = x[g][idx].mean(axis=1)
-        assert low[g] == pytest.approx(np.quantile(means, 0.025))
-        assert high[g] == pytest.approx(np.quantile(means, 0.975))
+    runs = pd.DataFrame({"algorithm": "rla", "seed": range(6), "v": rng.normal(size=6)})
+    s = agg.seed_summary(runs, ["algorithm"], "v", n_resamples=500, random_state=11)
+    ci = scipy_stats.bootstrap((runs["v"].to_numpy(),), np.mean, method="BCa",
+                               n_resamples=500, random_state=11).confidence_interval
+    assert s.loc[0, "ci_low"] == pytest.approx(ci.low) and s.loc[0, "ci_high"] == pytest.approx(ci.high)
+    assert s.loc[0, "ci_method"] == "BCa"
 
 
 def test_sweep_summary_long_table():
@@ -224,7 +227,9 @@ def test_claim_1_fails_when_alo_reward_far_or_sdc_higher():
     hist = _history()
     hist.loc[hist["algorithm"] == "alo", "reward"] *= 0.5  # 50% below RLA
     c = cl.claim_1(hist, _runs("fig_training", None, None))
-    assert c.holds is False and "away from RLA" in c.explanation
+    assert c.holds is False and "of RLA's reward (tolerance 10%): fails" in c.explanation
+    part_c = c.numbers.set_index("part").loc["c"]
+    assert part_c["outcome"] == "fails" and part_c["estimate"] < 0
     runs = _runs("fig_training", None, None)
     runs.loc[runs["algorithm"] == "alo", "sdc"] *= 2  # ALO beats RLA on SDC
     assert cl.claim_1(_history(), runs).holds is False
@@ -233,9 +238,11 @@ def test_claim_1_fails_when_alo_reward_far_or_sdc_higher():
 def test_claim_1_writes_sdc_in_gbit():
     runs = _runs("fig_training", None, None)
     c = cl.claim_1(_history(), runs)
-    rla_gbit = runs.loc[runs["algorithm"] == "rla", "sdc"].mean() / 1e9
-    assert f"RLA SDC {rla_gbit:.4g} Gbit" in c.explanation
+    means = runs.groupby("algorithm")["sdc"].mean() / 1e9
+    assert f"RLA - ALO SDC {means['rla'] - means['alo']:.4g} Gbit" in c.explanation
     assert "e+" not in c.explanation
+    row = c.numbers.set_index("part").loc["d"]  # (b) compares the same pair: RLA is highest
+    assert row["unit"] == "Gbit" and row["estimate"] == pytest.approx(means["rla"] - means["alo"])
 
 
 def test_claim_1_undecided_without_history():
@@ -249,11 +256,46 @@ def test_claim_2_fails_at_one_grid_point():
     jain.loc[(jain["algorithm"] == "fbs") & (jain["K"] == 30), "jain"] = 0.99
     c = cl.claim_2({"fig_jain": jain})
     assert c.holds is False
-    bad = c.numbers[~c.numbers["holds"]]
+    bad = c.numbers[c.numbers["outcome"] != "holds"]
     assert list(bad["metric"]) == ["jain"] and list(bad["K"]) == [30]
+    assert list(bad["outcome"]) == ["fails"] and bad["weakest"].item().endswith("FBS")
     # each proposal counted on its own (3 K values; FBS is fairest at K = 30)
     assert "RLA alone beats both at 3/3 (sdc), 3/3 (energy_efficiency), 2/3 (jain)" in c.explanation
     assert "ALO alone beats both at 3/3 (sdc), 3/3 (energy_efficiency), 2/3 (jain)" in c.explanation
+
+
+def test_claim_2_is_not_resolved_when_seeds_overlap_although_the_means_order():
+    # RLA and ALO above the benchmarks on average at every point, but at K = 30 FBS's seeds
+    # scatter around ALO's: the means say "holds", the intervals cannot tell
+    jain = _runs("fig_jain", "K", (10, 20, 30))
+    fbs30 = (jain["algorithm"] == "fbs") & (jain["K"] == 30)
+    jain.loc[fbs30, "jain"] = jain.loc[fbs30, "seed"].map({0: 0.95, 1: 0.55, 2: 0.7})
+    means = jain[jain["K"] == 30].groupby("algorithm")["jain"].mean()
+    assert means["fbs"] < min(means["rla"], means["alo"])  # the old rule: holds
+    c = cl.claim_2({"fig_jain": jain})
+    assert c.outcome == "unresolved" and c.verdict == "not resolved by 3 seeds"
+    row = c.numbers[(c.numbers["metric"] == "jain") & (c.numbers["K"] == 30)].iloc[0]
+    assert row["outcome"] == "unresolved" and row["weakest_ci_low"] < 0 < row["weakest_ci_high"]
+    assert "not resolved: jain at 1 point(s)" in c.explanation
+
+
+def test_claim_5_is_not_resolved_when_the_interval_straddles_the_threshold():
+    runs = _runs("fig_jain", "K", (10, 20))
+    alo = runs["algorithm"] == "alo"
+    runs.loc[alo, "jain"] = runs.loc[alo, "seed"].map({0: 0.3, 1: 0.6, 2: 0.75})  # mean 0.55
+    c = cl.claim_5(runs)
+    assert c.verdict == "not resolved by 3 seeds" and c.holds is None
+    assert "not resolved at K = 10, 20" in c.explanation
+
+
+def test_claim_verdicts_combine_fails_first_then_missing_then_unresolved():
+    assert cl.combine(["holds", "unresolved", "fails"]) == "fails"
+    assert cl.combine(["holds", "fails"], complete=False) == "fails"
+    assert cl.combine(["holds", "unresolved"], complete=False) is None
+    assert cl.combine(["holds", None]) is None
+    assert cl.combine(["holds", "unresolved"]) == "unresolved"
+    assert cl.combine(["holds", "holds"]) == "holds"
+    assert cl.combine([]) is None
 
 
 def test_claim_2_counts_shared_runs_once():
@@ -274,7 +316,10 @@ def test_claim_3_fails_when_sdc_falls_with_m():
     c = cl.claim_3(runs, _runs("fig_power", "P_max", (0.01, 0.1)))
     assert c.holds is False and "FBS" in c.explanation
     row = c.numbers.set_index(["figure", "algorithm"]).loc[("fig_antenna", "FBS")]
-    assert row["spearman"] == pytest.approx(-1.0) and row["down_steps"] == 2
+    # pooled over seeds with ties in M: every run at a larger M is below every run at a
+    # smaller one, rho = -sqrt(0.9) (the x ties), and the interval lies below 0
+    assert row["spearman"] == pytest.approx(-np.sqrt(0.9)) and row["down_steps"] == 2
+    assert row["ci_high"] < 0 and row["outcome"] == "fails"
     # means in the figure's unit: RLA's power means are its seed means in Gbit
     rla = c.numbers.set_index(["figure", "algorithm"]).loc[("fig_power", "RLA")]
     power = _runs("fig_power", "P_max", (0.01, 0.1))
@@ -444,80 +489,9 @@ def _report_with(tmp_path, name: str, table: pd.DataFrame) -> str:
     return build(tmp_path / "results", tmp_path / "out", n_resamples=100).read_text()
 
 
-def test_codebook_diagnostic_orders_the_beams(tmp_path):
-    from reports.diagnostics import CODEBOOK_VARIANTS, main as diag_main
-    out = tmp_path / "diag.csv"
-    assert diag_main(["codebook", "--seeds", "2", "--episodes", "2", "--antennas", "10,30",
-                      "--out", str(out)]) == 0
-    table = pd.read_csv(out)
-    assert list(dict.fromkeys(table["variant"])) == list(CODEBOOK_VARIANTS)
-    assert sorted(table["M"].unique()) == [10, 30] and len(table) == 2 * 2 * len(CODEBOOK_VARIANTS)
-    sdc = table[table["M"] == 30].groupby("variant")["sdc"].mean()
-    # channel-aware MMSE > geometric beams ~ the codebook aimed from the slot's position >>
-    # the codebook aimed from the previous position > random beams
-    assert sdc["MMSE (RLA's inner loop)"] > sdc["fixed geometric (FBS)"]
-    assert sdc["codebook, aimed from q[n]"] > 2 * sdc["codebook, aimed from q[n-1]"]
-    assert sdc["codebook, aimed from q[n-1]"] > sdc["codebook, random"]
-    text = _report_with(tmp_path, "diag_codebook", table)
-    assert "## Diagnostic: one flight, five families of beams" in text
-    assert "codebook, aimed from q[n-1]" in text and "(n=2)" in text
-    assert "against the number of antennas M" in text and "\n| 10 | " in text
-
-
-def test_codebook_diagnostic_mmse_column_is_the_greedy_reference_run():
-    from reports.diagnostics import codebook_table
-    from uavdc.config import get_preset
-    from uavdc.evaluation import summarise
-    from uavdc.training import train
-    p = get_preset("smoke")
-    table = codebook_table([1], episodes=p.agent.eval_episodes, preset="smoke")
-    mmse = table.loc[table["variant"] == "MMSE (RLA's inner loop)", "sdc"].item()
-    reference = summarise(train("greedy", p.scenario, p.agent, 1).evaluation)["sdc"]
-    assert mmse == pytest.approx(reference, rel=1e-12)  # same flight, same fading
-
-
-def test_diagnostics_cli_rejects_bad_input_before_work(capsys):
-    from reports.diagnostics import main as diag_main
-    for argv, field in ((["nope"], "PART='nope'"), (["--alo-preset", "big"], "--alo-preset"),
-                        (["--alo-seeds", "0"], "--alo-seeds=0"), (["--antennas", "0,10"], "--antennas")):
-        with pytest.raises(SystemExit):
-            diag_main(argv)
-        assert field in capsys.readouterr().err
-
-
-def test_alo_beam_diagnostic_reproduces_the_run_and_overrides_beams(monkeypatch, tmp_path):
-    import reports.diagnostics as diag
-    table = diag.alo_beam_table([0], preset="smoke")
-    assert list(table["variant"]) == list(diag.ALO_BEAM_VARIANTS) * 2
-    assert list(dict.fromkeys(table["algorithm"])) == ["alo", "ddqn_alo"]
-    for col in ("pick_is_qn_beam", "pick_is_qn1_beam", "pick_within_1_of_qn"):
-        assert table[col].between(0, 1).all()
-    own = table.iloc[0]
-    assert own.pick_within_1_of_qn >= own.pick_is_qn_beam and own.chance == pytest.approx(1 / 30)
-    assert (table["sdc"] > 0).all() and table["sdc"].nunique() > 1  # the override changes beams
-    text = _report_with(tmp_path, "diag_alo_beams", table)
-    assert "## Diagnostic: the codebook learners' own flights with their beams replaced" in text
-    assert "own moves, MMSE beams" in text and "pick = q[n-1] beam" in text
-    assert "\nDDQN-ALO:\n" in text and "| DDQN-ALO | 0 |" in text
-    # the check that the re-evaluation is the run's own: other fading must be caught
-    monkeypatch.setattr(diag, "_evaluation_seed", lambda seed: 12345)
-    with pytest.raises(RuntimeError, match="evaluation fading differs"):
-        diag.alo_beam_table([0], preset="smoke", algorithms=("alo",))
-
-
-def test_inner_loop_swap_changes_the_beams_only():
-    from reports.diagnostics import inner_loop_table
-    swap = inner_loop_table([0], preset="smoke")
-    assert list(swap.columns) == ["seed", "sdc_mmse", "sdc_sca", "eval_seconds_mmse",
-                                  "eval_seconds_sca"]
-    row = swap.iloc[0]
-    assert row.sdc_mmse > 0
-    assert row.sdc_sca == pytest.approx(row.sdc_mmse, rel=1e-6)  # SCA reaches the MMSE optimum
-    assert row.eval_seconds_sca > row.eval_seconds_mmse
-
-
 def test_provenance_counts_runs_that_figures_share_once():
-    from reports.build import Inputs, _runs_line
+    from reports.load import Inputs
+    from reports.markdown import _runs_line
     power = pd.DataFrame({"run_key": ["a", "b"], "train_seconds": [3600.0, 1800.0],
                           "eval_seconds": [0.0, 1800.0]})
     antenna = pd.DataFrame({"run_key": ["b", "c"], "train_seconds": [1800.0, 3600.0],

@@ -1,4 +1,4 @@
-"""Diagnostics behind the report's explanations: ``python -m reports.diagnostics [PART ...]``.
+"""Diagnostics behind the report's explanations: ``python -m sweeps.diagnostics [PART ...]``.
 
 ``codebook``: how much SDC each family of receive beams can deliver on the paper's default
 scenario when the flight is the same for all of them (the ``greedy`` reference: nearest
@@ -56,12 +56,13 @@ from uavdc.config import get_preset
 from uavdc.env import DataCollectionEnv
 from uavdc.evaluation import evaluate, summarise
 from uavdc.policies import GreedyPolicy, RandomPolicy
+from uavdc.provenance import project_root
 from uavdc.training import greedy_policy, train
 
 __all__ = ["CODEBOOK_VARIANTS", "ALO_BEAM_VARIANTS", "CODEBOOK_LEARNERS", "codebook_table",
            "inner_loop_table", "alo_beam_table", "main"]
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = project_root()
 
 CODEBOOK_VARIANTS = {
     # variant: (flight policy, beamformer, greedy aim)
@@ -232,7 +233,7 @@ def _int_list(text: str) -> list[int]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m reports.diagnostics",
+    parser = argparse.ArgumentParser(prog="python -m sweeps.diagnostics",
                                      description=__doc__.split("\n")[0])
     parser.add_argument("parts", nargs="*", metavar="PART",
                         help=f"which tables: {', '.join(PARTS)} (default all)")

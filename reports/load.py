@@ -1,0 +1,120 @@
+"""Read the sweep export: which tables the report uses, which columns each must have.
+
+Any input may be missing (a user ran only some figures): :func:`load_results` returns what is
+usable and, for the rest, why not; nothing raises on a missing or malformed table. Runs tables
+keep one preset each (:func:`reports.aggregate.select_preset`), so seeds of different budgets
+are never averaged together.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pandas as pd
+
+from uavdc.provenance import project_root
+
+from .aggregate import select_preset
+
+__all__ = ["ROOT", "INPUTS", "RUN_TABLES", "EXTRA_TABLES", "Inputs", "load_results",
+           "find_results_dir"]
+
+ROOT = project_root()
+"""the project root (the folder holding ``reports/``)"""
+
+_RUN_COLUMNS = {"algorithm", "seed", "sdc", "energy_efficiency", "jain"}
+INPUTS: dict[str, set[str]] = {
+    "fig_training": _RUN_COLUMNS,
+    "fig_training_history": {"algorithm", "seed", "episode", "reward", "sdc"},
+    "fig_antenna": _RUN_COLUMNS | {"M"},
+    "fig_power": _RUN_COLUMNS | {"P_max"},
+    "fig_energy": _RUN_COLUMNS | {"P_max"},
+    "fig_jain": _RUN_COLUMNS | {"K"},
+    "fig_trajectory": _RUN_COLUMNS,
+    "fig_trajectory_path": {"algorithm", "seed", "step", "x", "y", "altitude", "coverage_radius",
+                            "area"},
+    "fig_trajectory_gns": {"seed", "gn", "x", "y"},
+    "fig_inner_loop": _RUN_COLUMNS | {"train_seconds"},
+    "diag_codebook": {"M", "seed", "variant", "sdc", "energy_efficiency", "jain"},
+    "diag_inner_loop": {"seed", "sdc_mmse", "sdc_sca", "eval_seconds_mmse", "eval_seconds_sca"},
+    "diag_alo_beams": {"algorithm", "seed", "variant", "sdc", "energy_efficiency", "jain",
+                       "pick_is_qn_beam", "pick_is_qn1_beam", "pick_within_1_of_qn",
+                       "transmissions", "chance"},
+}
+"""input table (``<results>/<name>.csv``) -> the columns the report reads"""
+RUN_TABLES = ("fig_training", "fig_antenna", "fig_power", "fig_energy", "fig_jain",
+              "fig_trajectory", "fig_inner_loop")
+"""tables of one row per run, filtered to one preset"""
+EXTRA_TABLES = ("fig_inner_loop",)
+"""runs tables of comparisons the paper does not make, on a small preset of their own (not
+counted when the report says whether the paper's figures ran on the paper preset)"""
+
+
+@dataclass
+class Inputs:
+    tables: dict[str, pd.DataFrame] = field(default_factory=dict)
+    """name -> table, for the usable inputs only"""
+    problems: dict[str, str] = field(default_factory=dict)
+    """name -> why it is not usable (missing, empty, unreadable, lacks columns)"""
+    presets: dict[str, tuple[str | None, list[str]]] = field(default_factory=dict)
+    """runs table -> (preset kept, presets dropped), see :func:`aggregate.select_preset`"""
+    source: str = "results"
+    """the results folder as the report names it (relative to the project root when inside it)"""
+
+    def get(self, name: str) -> pd.DataFrame | None:
+        return self.tables.get(name)
+
+    def path(self, name: str) -> str:
+        """``results/fig_antenna.csv``: how the report cites an input."""
+        return f"{self.source}/{name}.csv"
+
+
+def find_results_dir(results_dir: Path) -> Path:
+    """``results_dir`` itself if it holds any known table, else its ``paper/`` subfolder if that
+    does (the export may write ``results/<preset>/``), else ``results_dir`` (everything will be
+    reported missing)."""
+    results_dir = Path(results_dir)
+    for candidate in (results_dir, results_dir / "paper"):
+        if any((candidate / f"{name}.csv").is_file() for name in INPUTS):
+            return candidate
+    return results_dir
+
+
+def _source_label(folder: Path) -> str:
+    folder = folder.resolve()
+    try:
+        return folder.relative_to(ROOT).as_posix()
+    except ValueError:
+        return folder.name or str(folder)
+
+
+def load_results(results_dir: Path) -> Inputs:
+    """Read every known input of ``results_dir`` (see :func:`find_results_dir`); runs tables
+    keep one preset each."""
+    folder = find_results_dir(results_dir)
+    inputs = Inputs(source=_source_label(folder))
+    for name, needed in INPUTS.items():
+        path = folder / f"{name}.csv"
+        if not path.is_file():
+            inputs.problems[name] = "missing"
+            continue
+        try:
+            table = pd.read_csv(path)
+        except (pd.errors.EmptyDataError, pd.errors.ParserError, UnicodeDecodeError) as exc:
+            inputs.problems[name] = f"unreadable ({type(exc).__name__})"
+            continue
+        lacking = sorted(needed - set(table.columns))
+        if lacking:
+            inputs.problems[name] = f"lacks columns {', '.join(lacking)}"
+            continue
+        if table.empty:
+            inputs.problems[name] = "no rows"
+            continue
+        if "algorithm" in table.columns:
+            table["algorithm"] = table["algorithm"].astype(str)
+        if name in RUN_TABLES:
+            table, kept, dropped = select_preset(table)
+            inputs.presets[name] = (kept, dropped)
+        inputs.tables[name] = table
+    return inputs
