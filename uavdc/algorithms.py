@@ -53,6 +53,9 @@ class Algorithm:
     """name in figures and tables (the ``name`` if empty)"""
     role: str = "extra"
     """proposal | benchmark | extra | reference (see the module docstring)"""
+    agent_overrides: tuple[tuple[str, object], ...] = ()
+    """AgentConfig fields this algorithm sets on top of the run's agent config (our learner
+    variants, docs/agents.md)"""
 
     def __post_init__(self) -> None:
         if self.beamformer not in BEAMFORMERS:
@@ -81,6 +84,10 @@ ALGORITHMS: dict[str, Algorithm] = {a.name: a for a in (
     Algorithm("random", "mmse", None, policy="random", label="random (ref.)", role="reference"),
     Algorithm("greedy_codebook", "codebook", None, policy="greedy_codebook", label="greedy-CB (ref.)", role="extra"),
     # append new algorithms here, one line each (role "extra" for our own variants)
+    Algorithm("alo_vdn", "codebook", "fdqn", label="ALO-VDN (ours)",
+              agent_overrides=(("q_decomposition", "vdn"),)),
+    Algorithm("alo_plus", "codebook", "fdqn", label="ALO+ (ours)",
+              agent_overrides=(("beam_head", "shared"), ("beam_credit", "per_gn"), ("noisy_sigma_floor", 0.5))),
 )}
 
 

@@ -20,6 +20,9 @@ __all__ = ["Scenario", "AgentConfig", "Preset", "PRESETS", "get_preset", "OBSERV
            "SLOT_TIMINGS", "FIXED_BEAMS"]
 
 OBSERVATION_MODES = ("summary", "full", "compact")
+Q_DECOMPOSITIONS = ("branch_mean", "vdn")
+BEAM_HEADS = ("per_branch", "shared")
+BEAM_CREDITS = ("joint", "per_gn")
 """the environment's observation vectors (``uavdc.env.DataCollectionEnv``, docs/readings.md)"""
 SLOT_TIMINGS = ("move_then_transmit", "transmit_then_move")
 """what a slot does first (docs/readings.md): fly, then transmit on fresh fading at q[n]; or
@@ -315,6 +318,8 @@ AGENT_RANGES: dict[str, Range] = {
     "grad_clip": Range(0.0, 1e6, lo_open=True),
     "eval_episodes": Range(1, 100_000),
     "torch_threads": Range(1, 256),
+    "beam_head_hidden": Range(1, 8192),
+    "noisy_sigma_floor": Range(0.0, 1.0),
 }
 """the documented range of every numeric AgentConfig field (``hidden``: two widths in [1, MAX_HIDDEN])"""
 MAX_HIDDEN = 8192
@@ -379,6 +384,24 @@ class AgentConfig:
     share of the observed channel)"""
     torch_threads: int = 1
     """torch intra-op threads per run, range [1, 256] (results must not depend on machine load)"""
+    # -- our variants (not in the paper; off by default, docs/agents.md) ---------------------
+    q_decomposition: str = "branch_mean"
+    """one of Q_DECOMPOSITIONS: 'branch_mean' (BDQ: every branch regresses on
+    y = r + gamma mean_b Q'_b) or 'vdn' (ours: Q(s, a) = V + sum_b centred A_b(s, a_b), one
+    TD error per transition on the joint Q)"""
+    beam_head: str = "per_branch"
+    """one of BEAM_HEADS: 'per_branch' (the K beam branches are columns of the head) or
+    'shared' (ours: one small network applied to each GN's features and the trunk's state
+    embedding gives that GN's beam values); codebook learners only"""
+    beam_head_hidden: int = 64
+    """hidden width of the shared beam head, range [1, 8192]"""
+    beam_credit: str = "joint"
+    """one of BEAM_CREDITS: 'joint' (beam branches learn from the joint reward) or 'per_gn'
+    (ours: GN k's beam branch regresses on reward_scale * D_k[n] / D_ref, the data GN k
+    delivers in the slot); codebook learners only"""
+    noisy_sigma_floor: float = 0.0
+    """ours: after every update each noise scale keeps |sigma| >= floor * sigma0 / sqrt(fan_in)
+    (this fraction of its initial value), range [0, 1]; 0 = off"""
 
     def __post_init__(self) -> None:
         _check_ranges(self, AGENT_RANGES)
@@ -393,6 +416,17 @@ class AgentConfig:
                   "(the replay would never hold one batch, so no update would ever run)")
         if self.observation not in OBSERVATION_MODES:
             _fail("observation", self.observation, f"must be one of {OBSERVATION_MODES}")
+        for name, valid in (("q_decomposition", Q_DECOMPOSITIONS), ("beam_head", BEAM_HEADS),
+                            ("beam_credit", BEAM_CREDITS)):
+            if getattr(self, name) not in valid:
+                _fail(name, getattr(self, name), f"must be one of {valid}")
+
+    @property
+    def variant(self) -> bool:
+        """True when a learner variant that changes the network or the loss is on (then the
+        agents update through autograd instead of the written-out backward)."""
+        return (self.q_decomposition != "branch_mean" or self.beam_head != "per_branch"
+                or self.beam_credit != "joint")
 
     def replace(self, **changes: Any) -> "AgentConfig":
         unknown = set(changes) - {f.name for f in dataclasses.fields(self)}
@@ -403,9 +437,19 @@ class AgentConfig:
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:
+        """Every field, except the variant fields at their defaults (so adding a variant
+        changes no existing run key)."""
         out = dataclasses.asdict(self)
         out["hidden"] = list(self.hidden)
+        for name in VARIANT_FIELDS:
+            if out[name] == _AGENT_DEFAULTS[name]:
+                del out[name]
         return out
+
+
+VARIANT_FIELDS = ("q_decomposition", "beam_head", "beam_head_hidden", "beam_credit", "noisy_sigma_floor")
+"""AgentConfig fields of our learner variants: left out of ``to_dict`` at their defaults"""
+_AGENT_DEFAULTS = {f.name: f.default for f in dataclasses.fields(AgentConfig)}
 
 
 @dataclass(frozen=True)

@@ -65,12 +65,14 @@ class TrainResult:
 
 
 def make_agent(learner: str, obs_dim: int, branch_sizes, config: AgentConfig, total_steps: int,
-               seed: int, learning_starts: int):
+               seed: int, learning_starts: int, *, beam_branches: int = 0, gn_index=None):
+    """``beam_branches``/``gn_index``: the codebook branches and the observation layout, used
+    by the variants (``beam_head``, ``beam_credit``; docs/agents.md)."""
     from .agents import DDQNAgent, FDQNAgent
 
     cls = {"fdqn": FDQNAgent, "ddqn": DDQNAgent}[learner]
     return cls(obs_dim, branch_sizes, config, total_steps=total_steps, seed=seed,
-               learning_starts=learning_starts)
+               learning_starts=learning_starts, beam_branches=beam_branches, gn_index=gn_index)
 
 
 def greedy_policy(agent) -> Callable[[np.ndarray, dict], np.ndarray]:
@@ -87,6 +89,8 @@ def train(algorithm: str, scenario: Scenario, agent_config: AgentConfig, seed: i
     ``progress(episode, row)`` is called after every training episode.
     """
     algo = get_algorithm(algorithm)
+    if algo.agent_overrides:                                     # a named variant (ours)
+        agent_config = agent_config.replace(**dict(algo.agent_overrides))
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed={seed!r}: must be a non-negative integer")
     seed = int(seed)
@@ -117,7 +121,10 @@ def train(algorithm: str, scenario: Scenario, agent_config: AgentConfig, seed: i
         else:
             agent = make_agent(algo.learner, env.observation_space.shape[0], env.action_space.nvec.tolist(),
                                cfg, total_steps=cfg.episodes * N, seed=agent_seed,
-                               learning_starts=cfg.learning_starts or max(N, cfg.episodes * N // 50))
+                               learning_starts=cfg.learning_starts or max(N, cfg.episodes * N // 50),
+                               beam_branches=scenario.num_gns if env.beamformer == "codebook" else 0,
+                               gn_index=env.observation_layout.gn_index)
+            per_gn_scale = cfg.reward_scale / scenario.reference_volume   # per-GN credit: D_k[n] / D_ref
             nvec = env.action_space.nvec
             warmup_rng = np.random.default_rng(warmup_ss)
 
@@ -131,7 +138,8 @@ def train(algorithm: str, scenario: Scenario, agent_config: AgentConfig, seed: i
             def learn(obs, action, reward, next_obs, terminated, info):
                 # store the transition in the replay, then one minibatch update of the online
                 # network (the soft target update runs inside the agent every 10 updates)
-                agent.store(obs, action, cfg.reward_scale * reward, next_obs, terminated)
+                agent.store(obs, action, cfg.reward_scale * reward, next_obs, terminated,
+                            per_gn_scale * info["data"] if agent.per_gn_credit else None)
                 loss = agent.update()
                 if loss is not None:
                     losses.append(loss)

@@ -64,7 +64,7 @@ import torch
 import torch.nn.functional as F
 
 from ..config import AgentConfig
-from .networks import BranchingQNetwork
+from .networks import BranchingQNetwork, NoisyLinear, SharedBeamQNetwork
 from .optim import FusedAdam
 from .replay import PrioritizedReplay, UniformReplay
 
@@ -93,7 +93,8 @@ class BranchingAgent:
     prioritized: ClassVar[bool]
 
     def __init__(self, obs_dim: int, branch_sizes: Sequence[int], config: AgentConfig,
-                 total_steps: int, seed: int, *, learning_starts: int | None = None) -> None:
+                 total_steps: int, seed: int, *, learning_starts: int | None = None,
+                 beam_branches: int = 0, gn_index: np.ndarray | None = None) -> None:
         _check_count("obs_dim", obs_dim, 1)
         sizes = [int(n) for n in branch_sizes]
         if not sizes or min(sizes) < 1:
@@ -112,6 +113,22 @@ class BranchingAgent:
         if learning_starts is None:
             learning_starts = config.learning_starts
         self.learning_starts = int(learning_starts)
+        # -- the variants' branch roles (docs/agents.md) ----------------------------------
+        _check_count("beam_branches", beam_branches, 0)
+        if beam_branches >= len(sizes):
+            raise ValueError(f"beam_branches={beam_branches}: must leave >= 1 of the "
+                             f"{len(sizes)} branches to the joint reward")
+        for name, value in (("beam_head", "shared"), ("beam_credit", "per_gn")):
+            if getattr(config, name) == value and not beam_branches:
+                raise ValueError(f"{name}={value!r}: needs beam branches (a codebook learner)")
+        if config.beam_head == "shared" and gn_index is None:
+            raise ValueError("beam_head='shared': needs gn_index (env.observation_layout.gn_index)")
+        self.beam_branches = int(beam_branches)
+        """the last ``beam_branches`` branches pick one codebook beam per GN (ALO: K)"""
+        self.gn_index = None if gn_index is None else np.asarray(gn_index, dtype=np.int64)
+        self.per_gn_credit = config.beam_credit == "per_gn"
+        n_joint = len(sizes) - (self.beam_branches if self.per_gn_credit else 0)
+        self._joint = slice(0, n_joint)                                    # branches of the joint reward
 
         # -- randomness -------------------------------------------------------------------
         self.generator = torch.Generator().manual_seed(self.seed)
@@ -120,6 +137,11 @@ class BranchingAgent:
 
         # -- networks and optimiser ---------------------------------------------------------
         def network() -> BranchingQNetwork:
+            if config.beam_head == "shared":
+                return SharedBeamQNetwork(self.obs_dim, sizes, self.gn_index, config.hidden,
+                                          dueling=self.dueling, noisy=self.noisy,
+                                          sigma0=config.noisy_sigma0, generator=self.generator,
+                                          beam_hidden=config.beam_head_hidden)
             return BranchingQNetwork(self.obs_dim, sizes, config.hidden, dueling=self.dueling,
                                      noisy=self.noisy, sigma0=config.noisy_sigma0,
                                      generator=self.generator)
@@ -134,13 +156,19 @@ class BranchingAgent:
 
         # -- replay -----------------------------------------------------------------------
         replay_rng = np.random.default_rng(replay_seq)
+        gn_rewards = self.beam_branches if self.per_gn_credit else 0
         if self.prioritized:
             self.buffer: PrioritizedReplay | UniformReplay = PrioritizedReplay(
                 config.buffer_capacity, self.obs_dim, self.n_branches, config.per_alpha,
-                rng=replay_rng, eps=config.per_eps)
+                rng=replay_rng, eps=config.per_eps, gn_rewards=gn_rewards)
         else:
             self.buffer = UniformReplay(config.buffer_capacity, self.obs_dim, self.n_branches,
-                                        rng=replay_rng)
+                                        rng=replay_rng, gn_rewards=gn_rewards)
+        # |sigma| floor per noise scale: noisy_sigma_floor x its initial value sigma0 / sqrt(fan_in)
+        self._sigma_floors = [
+            (p, config.noisy_sigma_floor * m.sigma0 / math.sqrt(m.in_features))
+            for m in self.online.modules() if isinstance(m, NoisyLinear)
+            for p in (m.weight_sigma, m.bias_sigma)] if config.noisy_sigma_floor > 0 else []
 
         self.steps = 0
         """transitions stored (environment steps); drives the beta and epsilon schedules"""
@@ -172,15 +200,24 @@ class BranchingAgent:
         return self.config.per_beta0 + (1.0 - self.config.per_beta0) * frac
 
     def store(self, obs: np.ndarray, action: np.ndarray, reward: float, next_obs: np.ndarray,
-              terminated: bool) -> None:
-        """Add one transition; ``terminated`` (not truncated) cuts the bootstrap."""
+              terminated: bool, gn_rewards: np.ndarray | None = None) -> None:
+        """Add one transition; ``terminated`` (not truncated) cuts the bootstrap.
+        ``gn_rewards`` ``[K]``: the per-GN rewards, required with ``beam_credit='per_gn'``."""
         if not math.isfinite(reward):
             raise FloatingPointError(f"non-finite reward {reward!r} at environment step {self.steps}")
         action = np.asarray(action)
         if action.shape != (self.n_branches,) or (action < 0).any() or (action >= self._sizes).any():
             raise ValueError(f"action={action!r}: need one index per branch, 0 <= a_b < "
                              f"branch_sizes[b]={list(self.branch_sizes)}")
-        self.buffer.add(obs, action, reward, next_obs, terminated)
+        if self.per_gn_credit:
+            if gn_rewards is None or np.shape(gn_rewards) != (self.beam_branches,):
+                raise ValueError(f"gn_rewards={gn_rewards!r}: beam_credit='per_gn' needs one "
+                                 f"reward per beam branch ({self.beam_branches})")
+            if not np.all(np.isfinite(gn_rewards)):
+                raise FloatingPointError(f"non-finite gn_rewards {gn_rewards!r} at environment step {self.steps}")
+        elif gn_rewards is not None:
+            gn_rewards = None                                              # not used by this learner
+        self.buffer.add(obs, action, reward, next_obs, terminated, gn_rewards)
         self.steps += 1
 
     @torch.no_grad()
@@ -205,23 +242,27 @@ class BranchingAgent:
             self.target.reset_noise()
             self._fresh_noise = True
 
-        # Online net, one pass over [s; s']: Q(s, a) and the double-DQN argmax at s', from one
-        # build of the noisy weights; the target net scores the argmax. The backward is
-        # written out (BranchingQNetwork.backward_taken), so no autograd graph is recorded.
-        weights, noise = self.online.effective_weights()                  # [W1, b1, W2, b2, W3, b3]
-        layers = list(zip(weights[0::2], weights[1::2]))
-        q_sa, next_actions, saved = self.online.train_forward(obs, next_obs, actions, layers)  # [B, nb] x 2
-        target = self.td_target(rewards, dones, next_obs, next_actions).unsqueeze(1)  # [B, 1]
-        elementwise = F.smooth_l1_loss(q_sa, target.expand_as(q_sa), reduction="none")  # [B, nb]
-        loss = (elementwise.mean(1) * is_weights).mean()
-        # dL/dQ_b(s, a_b) = w_i / (B nb) * Huber'(Q - y), Huber' = clamp(Q - y, -1, 1)
-        diff = q_sa - target                                               # [B, nb]
-        grad_q = diff.clamp(-1.0, 1.0).mul_(is_weights.unsqueeze(1)).div_(diff.numel())
-        grads = self.online.backward_taken(grad_q, saved, layers)         # dL/d[W1, b1, ...]
-        if noise is not None:
-            # W = mu + sigma * eps: dL/dmu = dL/dW, dL/dsigma = dL/dW * eps; interleaved in the
-            # order of parameters() (weight_mu, weight_sigma, bias_mu, bias_sigma per layer)
-            grads = [g for pair in zip(grads, torch._foreach_mul(grads, noise)) for g in pair]
+        if cfg.variant:
+            gn_rewards = None if batch.gn_rewards is None else torch.from_numpy(batch.gn_rewards)
+            loss, diff, grads = self._variant_step(obs, actions, rewards, next_obs, dones, is_weights, gn_rewards)
+        else:
+            # Online net, one pass over [s; s']: Q(s, a) and the double-DQN argmax at s', from
+            # one build of the noisy weights; the target net scores the argmax. The backward
+            # is written out (BranchingQNetwork.backward_taken): no autograd graph is recorded.
+            weights, noise = self.online.effective_weights()              # [W1, b1, W2, b2, W3, b3]
+            layers = list(zip(weights[0::2], weights[1::2]))
+            q_sa, next_actions, saved = self.online.train_forward(obs, next_obs, actions, layers)  # [B, nb] x 2
+            target = self.td_target(rewards, dones, next_obs, next_actions).unsqueeze(1)  # [B, 1]
+            elementwise = F.smooth_l1_loss(q_sa, target.expand_as(q_sa), reduction="none")  # [B, nb]
+            loss = (elementwise.mean(1) * is_weights).mean()
+            # dL/dQ_b(s, a_b) = w_i / (B nb) * Huber'(Q - y), Huber' = clamp(Q - y, -1, 1)
+            diff = q_sa - target                                           # [B, nb]
+            grad_q = diff.clamp(-1.0, 1.0).mul_(is_weights.unsqueeze(1)).div_(diff.numel())
+            grads = self.online.backward_taken(grad_q, saved, layers)     # dL/d[W1, b1, ...]
+            if noise is not None:
+                # W = mu + sigma * eps: dL/dmu = dL/dW, dL/dsigma = dL/dW * eps; interleaved in
+                # the order of parameters() (weight_mu, weight_sigma, bias_mu, bias_sigma)
+                grads = [g for pair in zip(grads, torch._foreach_mul(grads, noise)) for g in pair]
         # the loss and the per-tensor gradient norms reach Python in one tolist()
         loss_value, *norms = torch.stack([loss, *torch._foreach_norm(grads)]).tolist()
         grad_norm_value = math.hypot(*norms)
@@ -234,6 +275,8 @@ class BranchingAgent:
         clip = (grad_norm_value + 1e-6) / cfg.grad_clip if grad_norm_value > cfg.grad_clip else None
         self.optimizer.step(grads, grad_scale=clip)
         self.updates += 1
+        for sigma, floor in self._sigma_floors:                            # noisy_sigma_floor > 0
+            torch.copysign(sigma.abs().clamp_min_(floor), sigma, out=sigma)
 
         if self.prioritized:
             td_abs = diff.abs_().mean(1)                                   # [B] |Q - y|
@@ -256,6 +299,55 @@ class BranchingAgent:
         out = self.target.head_output(next_obs, list(zip(weights[0::2], weights[1::2])))  # [B, n_head]
         q_next = self.target.q_taken(out, next_actions)                   # [B, nb]
         return torch.addcmul(rewards, 1.0 - dones, q_next.mean(1), value=self.config.gamma)  # [B]
+
+    def branch_values(self, network: BranchingQNetwork, out: torch.Tensor, actions: torch.Tensor
+                      ) -> tuple[torch.Tensor, torch.Tensor]:
+        """From a head output ``out`` ``[B, n_head]`` and int64 ``actions`` ``[B, nb]``: the Q
+        of each taken branch action ``[B, nb]`` and the joint Q ``[B]`` of the VDN variant.
+
+        Dueling: Q_b = V + A_b(a_b) - mean_a A_b and Q_joint = V + sum_{b in J} (A_b(a_b) -
+        mean_a A_b) over the joint-reward branches J; without dueling Q_b = out column and
+        Q_joint = sum_{b in J} Q_b. With per-GN credit the beam branches' Q is their raw
+        column (no V: it estimates GN k's reward, not the joint return)."""
+        taken = out.gather(1, actions + network.branch_offset)               # [B, nb]
+        if not self.dueling:
+            return taken, taken[:, self._joint].sum(1)
+        shift = out @ network.centre                                         # [B, nb] V - mean_a A_b
+        q = taken + shift
+        value = out[:, 0]
+        joint = value + (q[:, self._joint] - value.unsqueeze(1)).sum(1)     # V + sum centred A_b
+        if self.per_gn_credit:
+            q = torch.cat([q[:, self._joint], taken[:, self._joint.stop:]], dim=1)
+        return q, joint
+
+    def _variant_step(self, obs, actions, rewards, next_obs, dones, is_weights, gn_rewards):
+        """Loss, TD errors ``[B, terms]`` and gradients of the variants (autograd).
+
+        TD terms per transition: ``branch_mean``, one per joint branch b, y - Q_b with
+        y = r + gamma (1 - d) mean_{b in J} Q'_b(s', a*_b); ``vdn``, one, y - Q_joint with
+        y = r + gamma (1 - d) Q'_joint(s', a*); per-GN credit adds one per beam branch k,
+        r_k - Q_k (no bootstrap: the beam of slot n changes only D_k[n]). a*_b is the online
+        net's argmax at s', scored by the target net. L = mean_i w_i mean_terms Huber."""
+        gamma = self.config.gamma
+        not_done = 1.0 - dones                                               # [B]
+        next_actions = self.online.greedy(self.online.head_output(next_obs))   # [B, nb]
+        q_next, joint_next = self.branch_values(self.target, self.target.head_output(next_obs), next_actions)
+        with torch.enable_grad():
+            q, joint = self.branch_values(self.online, self.online.head_output(obs), actions)
+            if self.config.q_decomposition == "vdn":
+                y = rewards + gamma * not_done * joint_next                  # [B]
+                terms = [(joint - y).unsqueeze(1)]                           # [B, 1]
+            else:
+                y = rewards + gamma * not_done * q_next[:, self._joint].mean(1)
+                terms = [q[:, self._joint] - y.unsqueeze(1)]                 # [B, |J|]
+            if self.per_gn_credit:
+                terms.append(q[:, self._joint.stop:] - gn_rewards)           # [B, K]
+            diff = torch.cat(terms, dim=1)                                   # [B, terms]
+            elementwise = F.smooth_l1_loss(diff, torch.zeros_like(diff), reduction="none")
+            loss = (elementwise.mean(1) * is_weights).mean()
+            grads = torch.autograd.grad(loss, self._online_params, allow_unused=True)
+        grads = [torch.zeros_like(p) if g is None else g for p, g in zip(self._online_params, grads)]
+        return loss.detach(), diff.detach(), grads
 
     @torch.no_grad()
     def soft_update(self) -> None:
@@ -298,6 +390,8 @@ class BranchingAgent:
             "total_steps": self.total_steps,
             "seed": self.seed,
             "learning_starts": self.learning_starts,
+            "beam_branches": self.beam_branches,
+            "gn_index": None if self.gn_index is None else self.gn_index.tolist(),
             "state": self.state_dict(),
         }, path)
 
@@ -315,6 +409,8 @@ class BranchingAgent:
         if config is None:
             config = AgentConfig().replace(**payload["config"])
         agent = cls(payload["obs_dim"], payload["branch_sizes"], config, payload["total_steps"],
-                    payload["seed"], learning_starts=payload["learning_starts"])
+                    payload["seed"], learning_starts=payload["learning_starts"],
+                    beam_branches=payload.get("beam_branches", 0),
+                    gn_index=None if payload.get("gn_index") is None else np.asarray(payload["gn_index"]))
         agent.load_state_dict(payload["state"])
         return agent

@@ -21,7 +21,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-__all__ = ["NoisyLinear", "BranchingQNetwork"]
+__all__ = ["NoisyLinear", "BranchingQNetwork", "SharedBeamHead", "SharedBeamQNetwork"]
 
 
 def _own_generator() -> torch.Generator:
@@ -401,3 +401,77 @@ class BranchingQNetwork(nn.Module):
     def sigma_parameters(self) -> list[nn.Parameter]:
         """The noise scales (weight and bias sigma) of the noisy layers; empty when not noisy."""
         return [p for name, p in self.named_parameters() if name.endswith("_sigma")]
+
+
+def _make_layer(n_in: int, n_out: int, noisy: bool, sigma0: float, generator: torch.Generator) -> nn.Module:
+    return NoisyLinear(n_in, n_out, sigma0, generator) if noisy else _linear(n_in, n_out, generator)
+
+
+class SharedBeamHead(nn.Module):
+    """Ours: one small ReLU network applied to every GN, so the map from a GN's features
+    (its angle, gain, position, ...) to beam values is learned once from every GN's data.
+
+    ``forward(h, g)``: the trunk's state embedding ``h`` ``[B, H]`` and the per-GN features
+    ``g`` ``[B, K, F]`` -> ``[B, K, n_beams]``, GN k's values computed from ``[h ; g_k]`` with
+    the same weights for every k (so permuting the GNs of ``g`` permutes the output rows).
+    """
+
+    def __init__(self, embed_dim: int, gn_features: int, n_beams: int, hidden: int, noisy: bool,
+                 sigma0: float, generator: torch.Generator) -> None:
+        super().__init__()
+        self.fc = _make_layer(embed_dim + gn_features, hidden, noisy, sigma0, generator)
+        self.out = _make_layer(hidden, n_beams, noisy, sigma0, generator)
+
+    def forward(self, h: torch.Tensor, g: torch.Tensor) -> torch.Tensor:
+        x = torch.cat([h.unsqueeze(1).expand(-1, g.shape[1], -1), g], dim=2)   # [B, K, H + F]
+        return self.out(F.relu(self.fc(x)))                                     # [B, K, n_beams]
+
+
+class SharedBeamQNetwork(BranchingQNetwork):
+    """:class:`BranchingQNetwork` whose last K branches (the beam branches, all of size
+    ``n_beams``) come from a :class:`SharedBeamHead` instead of K blocks of head columns.
+
+    ``gn_index`` ``[K, F]``: the observation entries of GN k (``env.observation_layout``). The
+    head output keeps the parent's flat layout (V, the other branches' advantages, then the K
+    beam blocks), so the index helpers, ``q_taken``, ``greedy`` and ``forward`` are the
+    parent's. The written-out update (``train_forward`` / ``backward_taken``) does not cover
+    this network: agents train it through autograd.
+    """
+
+    def __init__(self, obs_dim: int, branch_sizes: Sequence[int], gn_index: np.ndarray,
+                 hidden: Sequence[int] = (256, 256), dueling: bool = True, noisy: bool = False,
+                 sigma0: float = 0.5, generator: torch.Generator | None = None,
+                 beam_hidden: int = 64) -> None:
+        gn_index = np.asarray(gn_index)
+        if gn_index.ndim != 2 or gn_index.size == 0:
+            raise ValueError(f"gn_index shape {gn_index.shape}: need [K, F] with K, F >= 1")
+        K = gn_index.shape[0]
+        beams = [int(n) for n in branch_sizes][-K:]
+        if len(branch_sizes) <= K or len(set(beams)) != 1:
+            raise ValueError(f"branch_sizes={list(branch_sizes)}: the last K={K} branches must be "
+                             f"the beam branches, all of one size")
+        if gn_index.min() < 0 or gn_index.max() >= obs_dim:
+            raise ValueError(f"gn_index: entries must lie in [0, {obs_dim})")
+        super().__init__(obs_dim, branch_sizes, hidden, dueling, noisy, sigma0, generator)
+        n_main = self.head.out_features - K * beams[0]
+        self.head = _make_layer(hidden[1], n_main, noisy, sigma0, self.generator)
+        self.beam_head = SharedBeamHead(hidden[1], gn_index.shape[1], beams[0], beam_hidden, noisy,
+                                        sigma0, self.generator)
+        self.layers = (self.fc1, self.fc2, self.head, self.beam_head.fc, self.beam_head.out)
+        self._tie_noise()
+        self.register_buffer("gn_index", torch.as_tensor(gn_index, dtype=torch.int64), persistent=False)
+
+    def head_output(self, obs: torch.Tensor, weights=None) -> torch.Tensor:   # [B, obs] -> [B, n_head]
+        """The flat head output, through the modules (autograd-friendly; ``weights`` unused)."""
+        h = self._trunk(obs)                                                    # [B, H2]
+        beams = self.beam_head(h, obs[:, self.gn_index])                       # [B, K, n_beams]
+        return torch.cat([self.head(h), beams.flatten(1)], dim=1)
+
+    def greedy_one(self, obs: torch.Tensor) -> np.ndarray:                   # [obs_dim] -> [nb]
+        return greedy_runs(self.head_output(obs[None]).numpy(), self.size_runs)[0]
+
+    def train_forward(self, *args, **kwargs):
+        raise NotImplementedError("SharedBeamQNetwork trains through autograd (agents' variant update)")
+
+    def effective_weights(self):
+        raise NotImplementedError("SharedBeamQNetwork trains through autograd (agents' variant update)")

@@ -130,12 +130,15 @@ class ReplaySamples(NamedTuple):
     """[B] float32 importance weights (all ones for uniform replay)"""
     indices: np.ndarray
     """[B] int64 buffer slots, for ``update_priorities``"""
+    gn_rewards: np.ndarray | None = None
+    """[B, K] float32 per-GN rewards (buffers built with ``gn_rewards=K``), else None"""
 
 
 class _Storage:
     """Circular preallocated transition storage shared by both buffers."""
 
-    def __init__(self, capacity: int, obs_dim: int, n_branches: int, rng: np.random.Generator) -> None:
+    def __init__(self, capacity: int, obs_dim: int, n_branches: int, rng: np.random.Generator,
+                 gn_rewards: int = 0) -> None:
         if capacity < 1:
             raise ValueError(f"capacity={capacity}: must be >= 1")
         if obs_dim < 1 or n_branches < 1:
@@ -149,6 +152,7 @@ class _Storage:
         self.actions = np.zeros((capacity, n_branches), dtype=np.int64)   # [C, n_branches]
         self.rewards = np.zeros(capacity, dtype=np.float32)               # [C]
         self.dones = np.zeros(capacity, dtype=np.float32)                 # [C]
+        self.gn_rewards = np.zeros((capacity, gn_rewards), dtype=np.float32) if gn_rewards else None  # [C, K]
         self._pos = 0
         self._size = 0
 
@@ -156,8 +160,13 @@ class _Storage:
         return self._size
 
     def _write(self, obs: np.ndarray, action: np.ndarray, reward: float, next_obs: np.ndarray,
-               done: bool) -> int:
+               done: bool, gn_rewards: np.ndarray | None = None) -> int:
         i = self._pos
+        if self.gn_rewards is not None:
+            if gn_rewards is None or np.shape(gn_rewards) != self.gn_rewards.shape[1:]:
+                raise ValueError(f"gn_rewards={gn_rewards!r}: this buffer stores "
+                                 f"{self.gn_rewards.shape[1]} per-GN rewards per transition")
+            self.gn_rewards[i] = gn_rewards
         self.obs[i] = obs
         self.actions[i] = action
         self.rewards[i] = reward
@@ -171,7 +180,7 @@ class _Storage:
         return ReplaySamples(
             obs=self.obs[indices], actions=self.actions[indices], rewards=self.rewards[indices],
             next_obs=self.next_obs[indices], dones=self.dones[indices], weights=weights,
-            indices=indices,
+            indices=indices, gn_rewards=None if self.gn_rewards is None else self.gn_rewards[indices],
         )
 
     def _check_sample(self, batch_size: int) -> None:
@@ -185,12 +194,12 @@ class UniformReplay(_Storage):
     """Uniform replay with replacement; ``sample`` returns unit weights."""
 
     def __init__(self, capacity: int, obs_dim: int, n_branches: int, *,
-                 rng: np.random.Generator) -> None:
-        super().__init__(capacity, obs_dim, n_branches, rng)
+                 rng: np.random.Generator, gn_rewards: int = 0) -> None:
+        super().__init__(capacity, obs_dim, n_branches, rng, gn_rewards)
 
     def add(self, obs: np.ndarray, action: np.ndarray, reward: float, next_obs: np.ndarray,
-            done: bool) -> None:
-        self._write(obs, action, reward, next_obs, done)
+            done: bool, gn_rewards: np.ndarray | None = None) -> None:
+        self._write(obs, action, reward, next_obs, done, gn_rewards)
 
     def sample(self, batch_size: int, beta: float = 1.0) -> ReplaySamples:
         """``batch_size`` transitions drawn uniformly with replacement (``beta`` is ignored)."""
@@ -206,8 +215,8 @@ class PrioritizedReplay(_Storage):
     """Proportional prioritised replay over a :class:`SumTree` (see the module docstring)."""
 
     def __init__(self, capacity: int, obs_dim: int, n_branches: int, alpha: float = 0.6, *,
-                 rng: np.random.Generator, eps: float = 1e-6) -> None:
-        super().__init__(capacity, obs_dim, n_branches, rng)
+                 rng: np.random.Generator, eps: float = 1e-6, gn_rewards: int = 0) -> None:
+        super().__init__(capacity, obs_dim, n_branches, rng, gn_rewards)
         if not alpha >= 0:
             raise ValueError(f"alpha={alpha!r}: must be >= 0")
         if not eps >= 0:
@@ -219,8 +228,8 @@ class PrioritizedReplay(_Storage):
         """largest p = (|delta| + eps)^alpha seen so far; given to every new transition"""
 
     def add(self, obs: np.ndarray, action: np.ndarray, reward: float, next_obs: np.ndarray,
-            done: bool) -> None:
-        i = self._write(obs, action, reward, next_obs, done)
+            done: bool, gn_rewards: np.ndarray | None = None) -> None:
+        i = self._write(obs, action, reward, next_obs, done, gn_rewards)
         self.tree.set(i, self.max_priority)
 
     def sample(self, batch_size: int, beta: float = 1.0) -> ReplaySamples:
