@@ -189,6 +189,20 @@ def test_beamformer_inputs_rejected(case):
         bf.sinr(*random_instance(rng)[:2], np.full((8, 3), np.nan), 1.0)
 
 
+def test_reading_fields_stay_out_of_the_run_record_at_their_defaults():
+    """slot_timing and fixed_beams at their defaults leave to_dict (what the run key hashes)
+    as it was before they existed; another value is recorded and round-trips."""
+    import dataclasses
+
+    from uavdc.config import READING_FIELDS
+    from uavdc.training import config_from_dict
+    names = {f.name for f in dataclasses.fields(Scenario)}
+    assert set(Scenario().to_dict()) == names - set(READING_FIELDS)
+    literal = Scenario(slot_timing="transmit_then_move", fixed_beams="codebook_geometric")
+    assert literal.to_dict()["slot_timing"] == "transmit_then_move"
+    assert config_from_dict(literal.to_dict(), {})[0] == literal
+
+
 def test_nearest_and_strongest_beam_hand_cases():
     # 4 beams point at sin = -0.75, -0.25, 0.25, 0.75
     assert list(bf.nearest_beam(np.array([-1.0, -0.3, 0.0, 0.26, 0.9]), 4)) == [0, 1, 1, 2, 3]

@@ -294,7 +294,19 @@ class Scenario:
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        """Every field, except the reading fields at their defaults (so adding a reading
+        changes no existing run key)."""
+        out = dataclasses.asdict(self)
+        for name in READING_FIELDS:
+            if out[name] == _SCENARIO_DEFAULTS[name]:
+                del out[name]
+        return out
+
+
+READING_FIELDS = ("slot_timing", "fixed_beams")
+"""Scenario fields choosing a reading of the paper (docs/readings.md): left out of ``to_dict``
+at their defaults"""
+_SCENARIO_DEFAULTS = {f.name: f.default for f in dataclasses.fields(Scenario)}
 
 
 AGENT_RANGES: dict[str, Range] = {
