@@ -35,7 +35,8 @@ from .backends import (BACKENDS, BackendError, check_tracking_for_cluster, dask_
 from .export import export_figures
 from .figures import FIGURES, resolve_figures
 from .jobs import Job, expand_jobs, parse_grid
-from .tracking import DEFAULT_EXPERIMENT, Tracker, TrackingError, default_tracking_uri, sweep_context
+from .tracking import (DEFAULT_EXPERIMENT, Tracker, TrackingError, default_tracking_uri, describe_error,
+                       root_cause_line, sweep_context)
 from .worker import DEFAULT_RUNNER
 
 __all__ = ["SweepReport", "sweep", "check_options", "tls_security", "main", "build_parser"]
@@ -48,6 +49,8 @@ class SweepReport:
     jobs: list[Job]
     skipped: dict[str, Any] = field(default_factory=dict)
     """run_key -> the FINISHED run found before fan-out"""
+    elsewhere: dict[str, Any] = field(default_factory=dict)
+    """run_key -> the live RUNNING run of another sweep holding the job (skipped here)"""
     finished: dict[str, dict] = field(default_factory=dict)
     """run_key -> {"run_id", "metrics", "compute_seconds"} for runs this sweep finished"""
     failed: dict[str, dict] = field(default_factory=dict)
@@ -159,6 +162,7 @@ def sweep(figures: Sequence[str], *, preset: str = "paper", seeds: int | None = 
           scheduler: str | None = None, tracking_uri: str | None = None,
           experiment: str = DEFAULT_EXPERIMENT, results_dir: Path | None = None,
           force: bool = False, connect_timeout: float = 5.0, runner: str = DEFAULT_RUNNER,
+          stale: str = "refuse", lease_timeout: float | None = None,
           progress: bool = True, out: TextIO | None = None, security: Any = None) -> SweepReport:
     """Run a sweep (see the module docstring). ``security``: the Dask TLS settings
     (:func:`tls_security`), None for Dask's own configuration. Raises ``ValueError`` for bad input and
@@ -183,23 +187,19 @@ def sweep(figures: Sequence[str], *, preset: str = "paper", seeds: int | None = 
         if backend == "dask":
             client = stack.enter_context(dask_client(scheduler, workers, connect_timeout, security))
             check_tracking_for_cluster(uri, scheduler, worker_addresses(client))
-        finished = {} if force else tracker.finished_runs()
-        pending = []
-        for job in jobs:
-            runs = finished.get(job.run_key)
-            if runs:
-                run = max(runs, key=lambda r: r.info.end_time or 0)
-                tracker.add_membership(run, job)
-                report.skipped[job.run_key] = run
-            else:
-                pending.append(job)
-        reaped = tracker.reap_orphans(j.run_key for j in pending)
+        from .resume import Resume  # fingerprints, stale runs, leases (sweeps/resume.py)
+
         context = sweep_context(backend)
+        resume = Resume(tracker, context, **({} if lease_timeout is None else {"lease_timeout": lease_timeout}))
+        pending = resume.plan(jobs, force=force, stale=stale, runner=runner, workers=workers)
+        report.skipped = resume.skipped
+        pending = resume.claim(pending, stack)  # a job held by another live sweep is skipped
+        report.elsewhere = resume.elsewhere
         where = scheduler or ("a local Dask cluster" if backend == "dask" else f"{workers} loky workers")
         print(f"sweep {','.join(names)} preset={jobs[0].preset}: {len(jobs)} jobs, "
               f"{len(report.skipped)} already finished, {len(pending)} to run on {where}; "
               f"tracking {uri} experiment {experiment!r}"
-              + (f"; {reaped} orphaned RUNNING run(s) marked KILLED" if reaped else ""), file=out)
+              + resume.summary(), file=out)
         report.setup_seconds = time.perf_counter() - t0
 
         t1 = time.perf_counter()
@@ -213,9 +213,9 @@ def sweep(figures: Sequence[str], *, preset: str = "paper", seeds: int | None = 
                 if report.first_result_seconds is None:
                     report.first_result_seconds = t_log - t1
                 try:
-                    run_id, status, error = tracker.log_outcome(job, outcome, context)
+                    run_id, status, error = resume.log_outcome(job, outcome)
                 except Exception as exc:  # noqa: BLE001 - the store refused the run itself
-                    run_id, status, error = None, "FAILED", f"tracking store: {type(exc).__name__}: {exc}"
+                    run_id, status, error = None, "FAILED", f"tracking store: {describe_error(exc)}"
                 report.log_seconds += time.perf_counter() - t_log
                 if status == "FINISHED":
                     ev = outcome["result"]["eval"]
@@ -223,7 +223,8 @@ def sweep(figures: Sequence[str], *, preset: str = "paper", seeds: int | None = 
                         "run_id": run_id, "compute_seconds": outcome["compute_seconds"],
                         "metrics": {k: ev.get(k) for k in ("sdc", "energy_efficiency", "jain")}}
                 else:
-                    report.failed[job.run_key] = {"run_id": run_id, "error": error}
+                    report.failed[job.run_key] = {"run_id": run_id, "error": error,
+                                                  "traceback": outcome.get("traceback")}
                 bar.update(1)
                 bar.set_postfix(done=len(report.finished), failed=len(report.failed))
         except KeyboardInterrupt:
@@ -244,13 +245,24 @@ def sweep(figures: Sequence[str], *, preset: str = "paper", seeds: int | None = 
     for key, info in report.failed.items():
         job = next(j for j in jobs if j.run_key == key)
         print(f"FAILED {job.name} run_key={key[:12]} run_id={info['run_id']}: "
-              f"{(info['error'] or '').splitlines()[-1] if info['error'] else ''}", file=out)
+              f"{_failure_line(info)}", file=out)
     print(f"{len(report.finished)} finished, {len(report.failed)} failed, {len(report.skipped)} "
-          f"skipped in {report.setup_seconds + report.run_seconds:.1f} s"
+          f"skipped" + (f", {len(report.elsewhere)} running in another sweep" if report.elsewhere else "")
+          + f" in {report.setup_seconds + report.run_seconds:.1f} s"
           + ("; interrupted" if report.interrupted else ""), file=out)
     for path, rows in report.exported.items():
         print(f"  {path} ({rows} rows)", file=out)
     return report
+
+
+def _failure_line(info: dict) -> str:
+    """One line for a failed job: the error's first line and, for a chained exception, its root
+    cause (from the traceback when the worker sent one)."""
+    error = (info.get("error") or "").strip()
+    first = error.splitlines()[0] if error else ""
+    root = root_cause_line(info.get("traceback"))
+    line = first if not root or root in first else f"{first} (root cause: {root})"
+    return line if len(line) <= 400 else line[:397] + "..."
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -301,6 +313,15 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--experiment", default=DEFAULT_EXPERIMENT, help="default: %(default)s")
     parser.add_argument("--results-dir", type=Path, default=None, help="default: <project root>/results")
     parser.add_argument("--force", action="store_true", help="rerun jobs that already have a FINISHED run")
+    stale = parser.add_mutually_exclusive_group()
+    stale.add_argument("--rerun-stale", action="store_true",
+                       help="rerun jobs whose FINISHED runs were made by code with another "
+                            "behavioural fingerprint (default: stop with exit 2 and list them)")
+    stale.add_argument("--accept-stale", action="store_true",
+                       help="keep such runs: re-tag them with the current fingerprint and skip them")
+    parser.add_argument("--lease-timeout", type=float, default=None, metavar="SECONDS",
+                        help="a RUNNING run whose heartbeat is older than this is taken over "
+                             "from its (dead) sweep (default: 120)")
     parser.add_argument("--dry-run", action="store_true", help="print the job list (JSON lines), run nothing")
     parser.add_argument("--connect-timeout", type=float, default=5.0,
                         help="seconds to reach the tracking server or scheduler (default: %(default)s)")
@@ -352,6 +373,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                        scheduler=args.scheduler, tracking_uri=args.tracking_uri,
                        experiment=args.experiment, results_dir=args.results_dir, force=args.force,
                        connect_timeout=args.connect_timeout, runner=args.runner,
+                       stale="rerun" if args.rerun_stale else "accept" if args.accept_stale else "refuse",
+                       lease_timeout=args.lease_timeout,
                        progress=not args.no_progress, security=security)
     except (ValueError, TrackingError, BackendError) as exc:
         return fail(str(exc))

@@ -5,15 +5,23 @@ Only the parent process of a sweep talks to MLflow; workers return outcome dicts
 any fan-out, then logs each outcome in full as it returns, through :class:`mlflow.MlflowClient`
 with explicit run ids:
 
-1. ``create_run`` (status RUNNING) with all tags, 2. params, metrics (``log_batch`` in chunks
-   within MLflow's batch limits), artifacts, 3. ``set_terminated(FINISHED)`` last.
+1. before the fan-out, ``create_run`` (status RUNNING) with all tags: the job's *claim*, which
+   :mod:`sweeps.lease` keeps alive with a heartbeat so that no other sweep runs the job too;
+2. when the outcome returns: the worker's tags, params, metrics (``log_batch`` in chunks within
+   MLflow's batch limits), artifacts; 3. ``set_terminated(FINISHED)`` last.
 
-A run is FINISHED only once everything is in it, so a SIGKILL at any moment leaves at most one
-half-logged RUNNING run per in-flight outcome. Resume reads only FINISHED runs (by the
-``run_key`` tag): a half-logged run is ignored and its job repeated, and a FINISHED one is never
-touched except to add figure/preset membership tags. A RUNNING run left by a dead sweep on this
-host is marked KILLED on the next start. A job that raised is logged the same way and ends
-FAILED, with its error in the ``error`` tag and the traceback as ``traceback.txt``.
+A run is FINISHED only once everything is in it, so a SIGKILL at any moment leaves RUNNING runs
+only (claims and half-logged runs). Resume reads only FINISHED runs (by the ``run_key`` tag):
+a RUNNING run is ignored and its job repeated once its lease has run out (at once when its
+sweep, on this host, is gone; see :mod:`sweeps.lease`), and a FINISHED one is never touched
+except to add figure/preset membership tags and, with ``--accept-stale``, its fingerprint
+(:mod:`sweeps.fingerprint`). A job that raised is logged the same way and ends FAILED, with its
+error in the ``error`` tag and the traceback as ``traceback.txt``.
+
+Before MLflow touches a store, :func:`check_tracking_uri` refuses a URI without a known scheme
+(a bare word would become a file store in the working directory) and :class:`Tracker` refuses
+an existing SQLite file that is not an SQLite database or not an MLflow store: it is never
+created over, reset or migrated.
 """
 
 from __future__ import annotations
@@ -26,6 +34,7 @@ import subprocess
 import sys
 import time
 import urllib.error
+import urllib.parse
 import urllib.request
 import uuid
 from functools import lru_cache
@@ -35,11 +44,20 @@ from typing import Any, Iterable
 from .jobs import SCHEMA_VERSION
 
 __all__ = ["DEFAULT_EXPERIMENT", "TrackingError", "Tracker", "project_root",
-           "default_tracking_uri", "is_server_uri", "sweep_context", "result_metrics",
-           "flatten_params"]
+           "default_tracking_uri", "is_server_uri", "check_tracking_uri", "check_sqlite_file",
+           "sweep_context", "result_metrics", "flatten_params", "run_name", "describe_error",
+           "root_cause_line", "TRACKING_SCHEMES", "EXPERIMENT_KIND"]
 
 DEFAULT_EXPERIMENT = "uavdc"
 SERVER_SCHEMES = ("http", "https", "databricks")
+TRACKING_SCHEMES = ("sqlite", "file", *SERVER_SCHEMES, "postgresql", "mysql", "mssql")
+"""what ``--tracking-uri`` may start with (a database scheme may name a driver:
+``postgresql+psycopg2://``)"""
+SQLITE_HEADER = b"SQLite format 3\x00"
+EXPERIMENT_KIND = ("mlflow.experimentKind", "custom_model_development")
+"""the experiment tag with which MLflow 3's UI opens the experiment on its runs table (the
+"Model training" view) instead of the GenAI view ("Send your first trace")"""
+GBIT = 1e9
 
 # MLflow's batch limits (mlflow.utils.validation): 100 params or tags, 1000 metrics per call.
 _PARAMS_PER_BATCH = 100
@@ -69,6 +87,91 @@ def is_server_uri(uri: str) -> bool:
     """True for a tracking server (http, https, databricks); False for local stores
     (``sqlite:``, ``file:``, a bare path), which live on the submitting machine."""
     return uri.split(":", 1)[0].lower() in SERVER_SCHEMES and ":" in uri
+
+
+def check_tracking_uri(uri: str) -> None:
+    """``TrackingError`` naming ``--tracking-uri`` unless it has a known scheme (and, for a
+    server, a host). MLflow itself would take ``garbage`` for a directory to create."""
+    example = "e.g. sqlite:///PATH/mlflow.db or http://HOST:5000"
+    scheme, sep, rest = uri.partition(":")
+    if not sep or not scheme or not scheme.replace("+", "").replace("-", "").isalnum():
+        raise TrackingError(f"--tracking-uri={uri}: not a tracking URI (no scheme); give one of "
+                            f"{', '.join(s + ':' for s in TRACKING_SCHEMES)} ({example})")
+    base = scheme.lower().split("+", 1)[0]
+    if base not in TRACKING_SCHEMES:
+        raise TrackingError(f"--tracking-uri={uri}: unknown scheme {scheme!r}; valid: "
+                            f"{', '.join(TRACKING_SCHEMES)} ({example})")
+    if base == "sqlite" and not rest.startswith("///"):
+        raise TrackingError(f"--tracking-uri={uri}: an SQLite URI is sqlite:///RELATIVE/PATH or "
+                            f"sqlite:////ABSOLUTE/PATH (three or four slashes)")
+    if base in ("http", "https") and not urllib.parse.urlsplit(uri).netloc:
+        raise TrackingError(f"--tracking-uri={uri}: no host; {example}")
+
+
+def check_sqlite_file(db: Path, uri: str) -> None:
+    """Refuse an existing ``db`` that is not an SQLite database (header bytes, read before
+    MLflow or sqlite3 open it) or that holds no MLflow store, leaving the file as it is."""
+    where = f"--tracking-uri={uri}: {db}"
+    if db.is_dir():
+        raise TrackingError(f"{where} is a directory, not an SQLite database")
+    try:
+        with open(db, "rb") as handle:
+            header = handle.read(len(SQLITE_HEADER))
+    except OSError as exc:
+        raise TrackingError(f"{where} cannot be read ({exc.strerror})") from None
+    if header != SQLITE_HEADER:
+        size = db.stat().st_size
+        raise TrackingError(f"{where} is not an SQLite database ({size} bytes, "
+                            f"{'empty' if not size else 'no SQLite header'}); it was left untouched. "
+                            f"Restore it from a backup, or pass another --tracking-uri")
+    import sqlite3
+    from contextlib import closing
+
+    try:
+        with closing(sqlite3.connect(f"{db.resolve().as_uri()}?mode=ro", uri=True, timeout=30)) as con:
+            tables = {row[0] for row in con.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+    except sqlite3.Error as exc:
+        raise TrackingError(f"{where} is not a readable SQLite database ({exc}); it was left "
+                            f"untouched. Restore it from a backup, or pass another --tracking-uri") from None
+    if not {"alembic_version", "experiments", "runs"} <= tables:
+        raise TrackingError(f"{where} is an SQLite database but not an MLflow tracking store (no "
+                            f"experiments/runs tables); it was left untouched. Pass another "
+                            f"--tracking-uri")
+
+
+def run_name(job: Any) -> str:
+    """The run's name in the MLflow UI: the preset first, so quick and smoke runs differ."""
+    return f"{job.preset}/{job.name}"
+
+
+def describe_error(exc: BaseException) -> str:
+    """``Type: first line`` of ``exc``, and of its root cause (the end of its ``__cause__`` /
+    ``__context__`` chain) where that is another exception."""
+    def line(e: BaseException) -> str:
+        text = str(e).strip().splitlines()
+        return f"{type(e).__name__}: {text[0]}" if text else type(e).__name__
+
+    root, seen = exc, {id(exc)}
+    while True:
+        nxt = root.__cause__ or (None if root.__suppress_context__ else root.__context__)
+        if nxt is None or id(nxt) in seen:
+            break
+        seen.add(id(nxt))
+        root = nxt
+    return line(exc) if root is exc else f"{line(exc)} (root cause: {line(root)})"
+
+
+def root_cause_line(traceback_text: str | None) -> str | None:
+    """The root cause's ``Type: message`` line of a formatted traceback (Python prints a chain
+    root first: the first exception line after the first ``Traceback`` header), or None."""
+    lines = (traceback_text or "").splitlines()
+    for i, text in enumerate(lines):
+        if text.startswith("Traceback (most recent call last):"):
+            for candidate in lines[i + 1:]:
+                if candidate and not candidate.startswith((" ", "\t")):
+                    return candidate.strip()
+            return None
+    return None
 
 
 def _sqlite_path(uri: str) -> Path | None:
@@ -148,9 +251,16 @@ def flatten_params(job: Any) -> dict[str, str]:
 
 
 def result_metrics(result: dict, compute_seconds: float) -> list[tuple[str, float, int]]:
-    """``(key, value, step)`` for one result dict of ``uavdc.training.run``: the training history
-    as ``train/<series>`` with step = episode (1-based), the evaluation means ``sdc``,
-    ``energy_efficiency``, ``jain`` (step 0), ``eval/sdc`` per evaluation episode, timings."""
+    """``(key, value, step)`` for one result dict of ``uavdc.training.run``:
+
+    - the headline, the evaluation means (step 0): ``eval_mean/sdc_Gbit``,
+      ``eval_mean/energy_efficiency_Gbit_per_J``, ``eval_mean/jain`` in the figures' units for
+      the MLflow UI, and ``sdc`` [bit], ``energy_efficiency`` [bit/J], ``jain`` as the export
+      reads them;
+    - ``eval_episode/sdc_Gbit``: the SDC of each evaluation episode, step = evaluation episode
+      (the UI's column shows the last one only: the mean is ``eval_mean/sdc_Gbit``);
+    - the training history ``train/<series>`` (step = training episode, 1-based; ``train/sdc``
+      in bit), and the timings."""
     out: list[tuple[str, float, int]] = []
     for series, values in (result.get("history") or {}).items():
         out += [(f"train/{series}", float(v), episode)
@@ -158,7 +268,10 @@ def result_metrics(result: dict, compute_seconds: float) -> list[tuple[str, floa
     ev = result["eval"]
     for name in ("sdc", "energy_efficiency", "jain"):
         out.append((name, float(ev[name]), 0))
-    out += [("eval/sdc", float(v), episode)
+    out += [("eval_mean/sdc_Gbit", float(ev["sdc"]) / GBIT, 0),
+            ("eval_mean/energy_efficiency_Gbit_per_J", float(ev["energy_efficiency"]) / GBIT, 0),
+            ("eval_mean/jain", float(ev["jain"]), 0)]
+    out += [("eval_episode/sdc_Gbit", float(v) / GBIT, episode)
             for episode, v in enumerate(ev.get("sdc_per_episode") or [], start=1)]
     for name, value in (result.get("timing") or {}).items():
         if isinstance(value, (int, float)) and not isinstance(value, bool):
@@ -224,6 +337,7 @@ class Tracker:
 
         if not experiment:
             raise TrackingError("--experiment='': give a non-empty experiment name")
+        check_tracking_uri(uri)
         self.uri = uri
         if is_server_uri(uri):
             configure_http(timeout)
@@ -232,19 +346,24 @@ class Tracker:
         db = _sqlite_path(uri)
         if db is not None:
             artifact_location = (db.parent.resolve() / "mlartifacts").as_uri()
-            if not db.exists():
+            if db.exists() or db.is_symlink():
+                check_sqlite_file(db, uri)
+            else:
                 _create_sqlite_store(db, experiment, artifact_location)
         self.client = MlflowClient(tracking_uri=uri)
         try:
             exp = self.client.get_experiment_by_name(experiment)
             if exp is None:
                 try:
-                    self.client.create_experiment(experiment, artifact_location=artifact_location)
+                    self.client.create_experiment(experiment, artifact_location=artifact_location,
+                                                  tags=dict([EXPERIMENT_KIND]))
                 except MlflowException:
                     pass  # created concurrently by another sweep: read it back below
                 exp = self.client.get_experiment_by_name(experiment)
+            if exp is not None and exp.tags.get(EXPERIMENT_KIND[0]) is None:
+                self.client.set_experiment_tag(exp.experiment_id, *EXPERIMENT_KIND)
         except MlflowException as exc:
-            raise TrackingError(f"--tracking-uri={uri}: {exc.message}") from None
+            raise TrackingError(f"--tracking-uri={uri}: {describe_error(exc)}") from None
         if exp is None:
             raise TrackingError(f"--experiment={experiment!r}: could not be created in {uri}")
         if exp.lifecycle_stage != "active":
@@ -274,6 +393,10 @@ class Tracker:
                 out.setdefault(key, []).append(run)
         return out
 
+    def running_runs(self) -> list:
+        """Every RUNNING run of the experiment (claims of live or dead sweeps)."""
+        return self.search("attributes.status = 'RUNNING'")
+
     # -- maintenance -------------------------------------------------------------------------
     def add_membership(self, run: Any, job: Any) -> None:
         """Tag a finished run with the figures and preset of ``job`` it lacks, so a job first
@@ -288,18 +411,28 @@ class Tracker:
         if tags.get(f"preset.{job.preset}") != "true":
             self.client.set_tag(run.info.run_id, f"preset.{job.preset}", "true")
 
-    def reap_orphans(self, run_keys: Iterable[str]) -> int:
-        """Mark KILLED the RUNNING runs of ``run_keys`` whose sweep process, on this host, is
-        gone (a sweep killed while logging). Runs of live or remote sweeps are left alone."""
-        keys, host, n = set(run_keys), socket.gethostname(), 0
-        for run in self.search("attributes.status = 'RUNNING'"):
-            tags = run.data.tags
-            pid = tags.get("sweeps.parent_pid", "")
-            if (tags.get("run_key") in keys and tags.get("sweeps.parent_host") == host
-                    and pid.isdigit() and not _pid_alive(int(pid))):
-                self.client.set_tag(run.info.run_id, "sweeps.orphaned", "true")
-                self.client.set_terminated(run.info.run_id, "KILLED")
+    def accept_fingerprint(self, run: Any, fingerprint: str) -> None:
+        """``--accept-stale``: the run counts as made by the current code from now on; its old
+        fingerprint (``none`` if it had none) stays on record."""
+        from .fingerprint import ACCEPTED_FROM_TAG, FINGERPRINT_TAG, UNKNOWN
+
+        old = run.data.tags.get(FINGERPRINT_TAG, UNKNOWN)
+        self.client.set_tag(run.info.run_id, ACCEPTED_FROM_TAG, old)
+        self.client.set_tag(run.info.run_id, FINGERPRINT_TAG, fingerprint)
+
+    def release(self, run_ids: Iterable[str]) -> int:
+        """Mark KILLED (tag ``sweeps.lease.released``) the claims this sweep will not log into
+        (interrupted before their outcome came back), so no sweep waits for their lease."""
+        from .lease import RELEASED_TAG
+
+        n = 0
+        for run_id in run_ids:
+            try:
+                self.client.set_tag(run_id, RELEASED_TAG, "true")
+                self.client.set_terminated(run_id, "KILLED")
                 n += 1
+            except Exception:  # noqa: BLE001 - store gone: the lease runs out on its own
+                pass
         return n
 
     # -- writing -----------------------------------------------------------------------------
@@ -319,27 +452,50 @@ class Tracker:
                 Path(tmp, name).write_text(json.dumps(data))
             self.client.log_artifacts(run_id, tmp)
 
-    def job_tags(self, job: Any, outcome: dict, context: dict[str, str]) -> dict[str, str]:
+    def job_tags(self, job: Any, context: dict[str, str],
+                 extra: dict[str, str] | None = None) -> dict[str, str]:
+        """The tags a run gets when it is claimed (``extra``: lease and fingerprint tags)."""
         tags = dict(context)
         tags.update({
             "run_key": job.run_key, "algorithm": job.algorithm, "seed": str(job.seed),
             "preset": job.preset, f"preset.{job.preset}": "true", "figures": ",".join(job.figures),
             "schema_version": str(SCHEMA_VERSION),
-            "worker_host": str(outcome.get("host", "")), "worker_pid": str(outcome.get("pid", "")),
         })
         tags.update({f"figure.{f}": "true" for f in job.figures})
+        tags.update(extra or {})
+        return tags
+
+    @staticmethod
+    def outcome_tags(outcome: dict) -> dict[str, str]:
+        """The tags only the outcome knows: the worker that ran the job and its versions."""
+        tags = {"worker_host": str(outcome.get("host", "")), "worker_pid": str(outcome.get("pid", ""))}
         tags.update({f"version.{k}": v for k, v in (outcome.get("versions") or {}).items()})
         return tags
 
-    def log_outcome(self, job: Any, outcome: dict, context: dict[str, str]) -> tuple[str, str, str | None]:
-        """Record one outcome as a run; returns ``(run_id, status, error)``. A result that cannot
-        be logged (malformed, store error) ends FAILED with that error."""
-        from mlflow.entities import Metric, Param
+    def claim_run(self, job: Any, tags: dict[str, str]) -> str:
+        """Create the job's run, status RUNNING (its claim; see :mod:`sweeps.lease`)."""
+        return self.client.create_run(self.experiment_id, start_time=int(time.time() * 1000),
+                                      run_name=run_name(job), tags=tags).info.run_id
+
+    def _still_ours(self, run_id: str, owner: str | None) -> bool:
+        from .lease import OWNER_TAG
+
+        if owner is None:
+            return True
+        run = self.client.get_run(run_id)
+        return run.info.status == "RUNNING" and run.data.tags.get(OWNER_TAG) == owner
+
+    def log_outcome(self, job: Any, outcome: dict, context: dict[str, str], run_id: str | None = None,
+                    owner: str | None = None) -> tuple[str, str, str | None]:
+        """Record one outcome in the claimed run ``run_id`` (a new run when None); returns
+        ``(run_id, status, error)``. A result that cannot be logged (malformed, store error)
+        ends FAILED with that error; a claim taken over by another sweep meanwhile (``owner``
+        given and no longer on the RUNNING run) is left as it is and reported FAILED."""
+        from mlflow.entities import Metric, Param, RunTag
 
         start_ms = int(outcome["start_time"] * 1000)
-        run = self.client.create_run(self.experiment_id, start_time=start_ms, run_name=job.name,
-                                     tags=self.job_tags(job, outcome, context))
-        run_id = run.info.run_id
+        if run_id is None:
+            run_id = self.claim_run(job, self.job_tags(job, context))
         error, tb = outcome.get("error"), outcome.get("traceback")
         try:
             params = [Param(k, v) for k, v in flatten_params(job).items()]
@@ -348,17 +504,22 @@ class Tracker:
                 result = outcome["result"]
                 metrics = [Metric(k, v, start_ms, step)
                            for k, v, step in result_metrics(result, outcome["compute_seconds"])]
+            self.client.log_batch(run_id, tags=[RunTag(k, v) for k, v in self.outcome_tags(outcome).items()])
             self._log_batches(run_id, params, metrics)
             if outcome["ok"]:
                 ev, sc = result["eval"], job.scenario
                 self._log_json(run_id, {"run.json": result, "trajectory.json": {
                     "trajectory": ev.get("trajectory", []), "gn_positions": ev.get("gn_positions", []),
                     "altitude": sc.altitude, "coverage_radius": sc.coverage_radius, "area": sc.area}})
+                if not self._still_ours(run_id, owner):
+                    return run_id, "FAILED", (f"lease lost: run {run_id} was taken over by another "
+                                              f"sweep while this one ran it (heartbeat late); not "
+                                              f"marked FINISHED")
                 self.client.set_terminated(run_id, "FINISHED", end_time=int(outcome["end_time"] * 1000))
                 return run_id, "FINISHED", None
         except Exception as exc:  # noqa: BLE001 - record why, keep sweeping
             import traceback
-            error, tb = f"could not log the result: {type(exc).__name__}: {exc}", traceback.format_exc()
+            error, tb = f"could not log the result: {describe_error(exc)}", traceback.format_exc()
         try:
             self.client.set_tag(run_id, "error", (error or "")[-_TAG_MAX:])
             if tb:

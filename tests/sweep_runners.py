@@ -66,6 +66,31 @@ def die_on_seed_one(algorithm: str, scenario: Any, agent: Any, seed: int) -> dic
     return fake_run(algorithm, scenario, agent, seed)
 
 
+def fake_run_refactored(algorithm: str, scenario: Any, agent: Any, seed: int) -> dict[str, Any]:
+    """``fake_run`` reached another way: a pure refactor, same numbers (fingerprint tests)."""
+    result = dict(fake_run(algorithm, scenario, agent, seed))
+    return result
+
+
+def fake_run_changed(algorithm: str, scenario: Any, agent: Any, seed: int) -> dict[str, Any]:
+    """``fake_run`` with every training reward and the evaluation SDC 1% higher: a behaviour
+    change behind the same configuration, as a code change would make (fingerprint tests)."""
+    result = fake_run(algorithm, scenario, agent, seed)
+    result["history"]["reward"] = [1.01 * r for r in result["history"]["reward"]]
+    result["eval"]["sdc"] *= 1.01
+    return result
+
+
+def chained_failure(algorithm: str, scenario: Any, agent: Any, seed: int) -> dict[str, Any]:
+    """Raises a chained exception whose root cause is a full disk, for seed 1."""
+    if seed == 1:
+        try:
+            raise OSError(28, "No space left on device")
+        except OSError as exc:
+            raise RuntimeError("could not write the checkpoint\n(after 3 retries)") from exc
+    return fake_run(algorithm, scenario, agent, seed)
+
+
 def slow_real_run(algorithm: str, scenario: Any, agent: Any, seed: int) -> dict[str, Any]:
     """The real ``uavdc.training.run`` after 0.3 s."""
     from uavdc.training import run

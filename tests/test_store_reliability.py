@@ -1,0 +1,398 @@
+"""The tracking store's reliability: leases between live sweeps, behavioural fingerprints and
+stale runs, clear errors for unusable stores, and what the MLflow UI shows.
+
+Sweeps record to SQLite files under ``tmp_path`` with the stand-in runners of
+``tests/sweep_runners.py`` (microseconds a job); the fingerprint cache is a fresh directory per
+test (``UAVDC_FINGERPRINT_CACHE``), so every test computes its fingerprints itself. Two live
+processes on one store are in ``test_store_concurrency_slow.py``.
+"""
+
+from __future__ import annotations
+
+import collections
+import sqlite3
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from sweeps import fingerprint as fp
+from sweeps import lease
+from sweeps.jobs import expand_jobs
+from sweeps.tracking import Tracker, describe_error
+from test_sweeps import all_runs, cli, db_uri, finished_per_key
+
+FAKE = ("--runner", "sweep_runners:fake_run")
+ONE_FIGURE = ("fig_jain", "--preset", "smoke", "--algorithms", "random,fbs", "--seeds", "1")
+
+
+@pytest.fixture(autouse=True)
+def fresh_fingerprint_cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("UAVDC_FINGERPRINT_CACHE", str(tmp_path / "fingerprint-cache"))
+    fp._PROCESS_CACHE.clear()
+    yield
+    fp._PROCESS_CACHE.clear()
+
+
+def jobs_of():
+    """The jobs of ONE_FIGURE."""
+    return expand_jobs(["fig_jain"], "smoke", algorithms=["random", "fbs"], seeds=1)
+
+
+def foreign_running_run(uri: str, job, *, heartbeat: float, host: str = "another-host") -> str:
+    """A RUNNING run of ``job`` as a sweep on another machine leaves it: owner, heartbeat."""
+    tracker = Tracker(uri)
+    return tracker.client.create_run(tracker.experiment_id, start_time=int(heartbeat * 1000), tags={
+        "run_key": job.run_key, "sweeps.parent_host": host, "sweeps.parent_pid": "1",
+        lease.OWNER_TAG: "other-sweep", lease.HEARTBEAT_TAG: f"{heartbeat:.3f}"}).info.run_id
+
+
+# -- 1. leases -------------------------------------------------------------------------------
+
+def test_job_with_a_live_lease_elsewhere_is_skipped_and_reported(tmp_path, capsys):
+    uri = db_uri(tmp_path)
+    held = jobs_of()[0]
+    other = foreign_running_run(uri, held, heartbeat=time.time())
+    assert cli(tmp_path, *ONE_FIGURE, *FAKE) == 0
+    out = capsys.readouterr().out
+    assert "1 running in another sweep" in out
+    runs = {r.info.run_id: r for r in all_runs(uri)}
+    assert runs[other].info.status == "RUNNING"  # left alone
+    assert finished_per_key(runs.values()) == collections.Counter(
+        j.run_key for j in jobs_of() if j.run_key != held.run_key)
+
+
+def test_run_with_a_stale_heartbeat_is_taken_over(tmp_path, capsys):
+    uri = db_uri(tmp_path)
+    held = jobs_of()[0]
+    dead = foreign_running_run(uri, held, heartbeat=time.time() - 3600)
+    assert cli(tmp_path, *ONE_FIGURE, *FAKE, "--lease-timeout", "60") == 0
+    assert "taken over" in capsys.readouterr().out
+    runs = {r.info.run_id: r for r in all_runs(uri)}
+    assert runs[dead].info.status == "KILLED"
+    assert runs[dead].data.tags[lease.TAKEN_OVER_TAG]
+    assert finished_per_key(runs.values()) == collections.Counter(j.run_key for j in jobs_of())
+
+
+def test_every_run_carries_owner_and_heartbeat_and_the_keeper_refreshes_it(tmp_path):
+    uri = db_uri(tmp_path)
+    assert cli(tmp_path, *ONE_FIGURE, *FAKE) == 0
+    runs = all_runs(uri)
+    assert len({r.data.tags[lease.OWNER_TAG] for r in runs}) == 1
+    assert all(r.data.tags["sweeps.sweep_id"] == r.data.tags[lease.OWNER_TAG] for r in runs)
+    tracker = Tracker(uri)
+    run_id = tracker.claim_run(jobs_of()[0], {lease.HEARTBEAT_TAG: "0"})
+    keeper = lease.LeaseKeeper(lambda: tracker.client, interval=0.05)
+    keeper.hold([run_id])
+    with keeper:
+        deadline = time.monotonic() + 10
+        while float(tracker.client.get_run(run_id).data.tags[lease.HEARTBEAT_TAG]) == 0:
+            assert time.monotonic() < deadline, "no heartbeat within 10 s"
+            time.sleep(0.05)
+    assert float(tracker.client.get_run(run_id).data.tags[lease.HEARTBEAT_TAG]) > time.time() - 60
+
+
+def _claim(tracker, jobs, owner, running=(), seen=frozenset()):
+    return lease.claim_jobs(tracker, jobs, list(running), since_ms=int((time.time() - 60) * 1000),
+                            seen_finished=set(seen), owner=owner, timeout=120, create_claim=lambda j: (
+                                tracker.claim_run(j, {"run_key": j.run_key, lease.OWNER_TAG: owner,
+                                                      lease.HEARTBEAT_TAG: f"{time.time():.3f}"})))
+
+
+def test_two_claimants_that_read_before_either_claimed_agree_on_the_oldest(tmp_path):
+    """Both sweeps saw no RUNNING run (they read the store at the same moment); A claims first,
+    then B: B's re-read finds A's older claim and B withdraws (KILLED and deleted)."""
+    uri = db_uri(tmp_path)
+    jobs = jobs_of()
+    a, b = Tracker(uri), Tracker(uri)
+    won_a = _claim(a, jobs, "sweep-a").won
+    time.sleep(0.01)  # distinct start times in ms
+    result_b = _claim(b, jobs, "sweep-b")
+    assert set(won_a) == {j.run_key for j in jobs}
+    assert not result_b.won
+    assert {k: r.info.run_id for k, r in result_b.elsewhere.items()} == won_a
+    from mlflow.entities import ViewType
+
+    losers = [r for r in b.client.search_runs([b.experiment_id], run_view_type=ViewType.DELETED_ONLY)]
+    assert len(losers) == len(jobs)
+    assert {r.info.status for r in losers} == {"KILLED"}
+    assert {r.data.tags[lease.LOST_TO_TAG] for r in losers} == set(won_a.values())
+
+
+def test_a_run_finished_while_claiming_wins_over_the_claim(tmp_path):
+    uri = db_uri(tmp_path)
+    jobs = jobs_of()
+    a, b = Tracker(uri), Tracker(uri)
+    won_a = _claim(a, jobs, "sweep-a").won
+    for run_id in won_a.values():
+        a.client.set_terminated(run_id, "FINISHED")
+    result_b = _claim(b, jobs, "sweep-b")  # B's earlier reads saw neither the claims nor the runs
+    assert not result_b.won
+    assert {k: r.info.run_id for k, r in result_b.finished_elsewhere.items()} == won_a
+
+
+def test_interrupted_sweep_releases_the_claims_it_never_used(tmp_path, monkeypatch):
+    import sweeps.run as sweeps_run
+
+    real = sweeps_run.run_jobs
+
+    def interrupted(jobs, **kwargs):
+        outcomes = real(jobs, **kwargs)
+        yield next(outcomes)
+        outcomes.close()
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(sweeps_run, "run_jobs", interrupted)
+    assert cli(tmp_path, "fig_jain", "--preset", "smoke", "--algorithms", "random,greedy", *FAKE) == 130
+    status = collections.Counter(r.info.status for r in all_runs(db_uri(tmp_path)))
+    assert status["RUNNING"] == 0 and status["FINISHED"] == 1 and status["KILLED"] == 7
+    released = [r for r in all_runs(db_uri(tmp_path)) if r.info.status == "KILLED"]
+    assert all(r.data.tags[lease.RELEASED_TAG] == "true" for r in released)
+
+
+# -- 2. fingerprints -------------------------------------------------------------------------
+
+def _in_process(probes):
+    from sweeps.worker import execute
+
+    for job in probes:
+        yield job, execute(job, "uavdc.training:run")
+
+
+def test_behaviour_change_flips_the_fingerprint_and_the_same_code_does_not(monkeypatch):
+    import uavdc.metrics
+
+    def fingerprints():
+        fp._PROCESS_CACHE.clear()
+        values, _ = fp.compute_fingerprints(["greedy", "random"], "uavdc.training:run", _in_process,
+                                            tree_hash=f"test-{time.time_ns()}")
+        return values
+
+    before = fingerprints()
+    assert fingerprints() == before  # deterministic: the same code gives the same fingerprint
+    real = uavdc.metrics.jain_index
+    monkeypatch.setattr(uavdc.metrics, "jain_index", lambda per_gn: 0.99 * real(per_gn))
+    after = fingerprints()
+    assert after["greedy"] != before["greedy"] and after["random"] != before["random"]
+
+
+def test_fingerprint_ignores_float_noise_below_its_precision():
+    result = {"history": {"reward": [1.0, 2.0]}, "eval": {"sdc": 123456789.0}, "timing": {"x": 1}}
+    noisy = {"history": {"reward": [1.0 + 1e-12, 2.0]}, "eval": {"sdc": 123456789.0 * (1 + 1e-10)},
+             "timing": {"x": 99}}
+    changed = {"history": {"reward": [1.001, 2.0]}, "eval": {"sdc": 123456789.0}}
+    assert fp.result_fingerprint(result) == fp.result_fingerprint(noisy)
+    assert fp.result_fingerprint(result) != fp.result_fingerprint(changed)
+
+
+def test_source_tree_hash_sees_a_comment_and_the_cache_is_keyed_by_it(tmp_path):
+    import shutil
+
+    import uavdc
+
+    copy = tmp_path / "uavdc"
+    shutil.copytree(Path(uavdc.__file__).parent, copy, ignore=shutil.ignore_patterns("__pycache__"))
+    before = fp.source_tree_hash("uavdc.training:run", [copy])
+    with open(copy / "metrics.py", "a") as handle:
+        handle.write("# a comment\n")
+    assert fp.source_tree_hash("uavdc.training:run", [copy]) != before
+    calls = []
+
+    def counting(probes):
+        calls.append([j.algorithm for j in probes])
+        yield from _in_process(probes)
+
+    first, _ = fp.compute_fingerprints(["random"], "uavdc.training:run", counting, tree_hash="t1")
+    fp._PROCESS_CACHE.clear()  # a new process: the disk cache answers
+    again, _ = fp.compute_fingerprints(["random"], "uavdc.training:run", counting, tree_hash="t1")
+    assert calls == [["random"]] and again == first
+
+
+def test_every_run_is_tagged_with_its_algorithms_fingerprint(tmp_path):
+    assert cli(tmp_path, *ONE_FIGURE, *FAKE) == 0
+    runs = all_runs(db_uri(tmp_path))
+    by_algorithm = collections.defaultdict(set)
+    for run in runs:
+        by_algorithm[run.data.tags["algorithm"]].add(run.data.tags[fp.FINGERPRINT_TAG])
+    assert set(by_algorithm) == {"random", "fbs"}
+    assert all(len(v) == 1 for v in by_algorithm.values())
+    assert by_algorithm["random"] != by_algorithm["fbs"]
+
+
+def test_changed_behaviour_refuses_to_resume_and_the_two_ways_out(tmp_path, capsys):
+    uri = db_uri(tmp_path)
+    assert cli(tmp_path, *ONE_FIGURE, *FAKE) == 0
+    first = {r.info.run_id for r in all_runs(uri)}
+    capsys.readouterr()
+    # a pure refactor: same numbers, so nothing re-runs
+    assert cli(tmp_path, *ONE_FIGURE, "--runner", "sweep_runners:fake_run_refactored") == 0
+    assert {r.info.run_id for r in all_runs(uri)} == first
+    capsys.readouterr()
+    # a behaviour change behind the same configuration: refused before anything runs
+    changed = ("--runner", "sweep_runners:fake_run_changed")
+    assert cli(tmp_path, *ONE_FIGURE, *changed) == 2
+    err = capsys.readouterr().err
+    assert "4 job(s)" in err and "random (2), fbs (2)" in err and "fig_jain" in err
+    assert "--rerun-stale" in err and "--accept-stale" in err
+    assert {r.info.run_id for r in all_runs(uri)} == first
+    # --accept-stale keeps them: re-tagged, nothing runs
+    old = {r.info.run_id: r.data.tags[fp.FINGERPRINT_TAG] for r in all_runs(uri)}
+    assert cli(tmp_path, *ONE_FIGURE, *changed, "--accept-stale") == 0
+    runs = all_runs(uri)
+    assert {r.info.run_id: r.data.tags[fp.ACCEPTED_FROM_TAG] for r in runs} == old
+    assert cli(tmp_path, *ONE_FIGURE, *changed) == 0 and len(all_runs(uri)) == 4  # current now
+    # the other way round, --rerun-stale runs them again; the old runs stay, the export takes the new
+    assert cli(tmp_path, *ONE_FIGURE, *FAKE) == 2
+    assert cli(tmp_path, *ONE_FIGURE, *FAKE, "--rerun-stale") == 0
+    runs = all_runs(uri)
+    assert finished_per_key(runs) == {j.run_key: 2 for j in jobs_of()}
+    table = pd.read_csv(tmp_path / "results" / "fig_jain.csv")
+    assert set(table.run_id) == {r.info.run_id for r in runs} - set(old)
+    assert cli(tmp_path, *ONE_FIGURE, *FAKE) == 0 and len(all_runs(uri)) == 8
+
+
+def test_runs_recorded_before_fingerprints_are_stale_until_accepted(tmp_path, capsys):
+    uri = db_uri(tmp_path)
+    assert cli(tmp_path, *ONE_FIGURE, *FAKE) == 0
+    tracker = Tracker(uri)
+    for run in all_runs(uri):  # as runs of the code before this feature look
+        tracker.client.delete_tag(run.info.run_id, fp.FINGERPRINT_TAG)
+    capsys.readouterr()
+    assert cli(tmp_path, *ONE_FIGURE, *FAKE) == 2
+    assert "4 recorded before fingerprints existed" in capsys.readouterr().err
+    assert cli(tmp_path, *ONE_FIGURE, *FAKE, "--accept-stale") == 0
+    runs = all_runs(uri)
+    assert len(runs) == 4 and {r.data.tags[fp.ACCEPTED_FROM_TAG] for r in runs} == {"none"}
+    assert cli(tmp_path, *ONE_FIGURE, *FAKE) == 0 and len(all_runs(uri)) == 4
+
+
+def test_rerun_and_accept_are_exclusive(tmp_path, capsys):
+    with pytest.raises(SystemExit) as exc:
+        cli(tmp_path, *ONE_FIGURE, "--rerun-stale", "--accept-stale")
+    assert exc.value.code == 2
+    assert "--accept-stale" in capsys.readouterr().err
+
+
+# -- 3. clear errors -------------------------------------------------------------------------
+
+@pytest.mark.parametrize("uri, needle", [
+    ("garbage", "--tracking-uri=garbage: not a tracking URI"),
+    ("foo://bar", "unknown scheme 'foo'"),
+    ("sqlite:/x.db", "three or four slashes"),
+    ("http://", "no host"),
+])
+def test_bad_tracking_uri_is_refused_before_anything_is_created(tmp_path, monkeypatch, capsys, uri, needle):
+    import sweeps.run as sweeps_run
+
+    monkeypatch.chdir(tmp_path)
+    rc = sweeps_run.main([*ONE_FIGURE, *FAKE, "--tracking-uri", uri, "--results-dir", str(tmp_path / "r"),
+                          "--no-progress"])
+    assert rc == 2
+    assert needle in capsys.readouterr().err
+    # nothing was opened: no file store named after the word, no mlruns/
+    assert not {p.name for p in tmp_path.iterdir()} & {"garbage", "mlruns", "x.db", "foo:"}
+
+
+@pytest.mark.parametrize("content", [b"", b"this is not a database at all, just text\n" * 4,
+                                     b"SQLite format"], ids=["empty", "text", "truncated-header"])
+def test_file_that_is_not_an_sqlite_database_is_refused_and_left_untouched(tmp_path, capsys, content):
+    db = tmp_path / "db.sqlite"
+    db.write_bytes(content)
+    assert cli(tmp_path, *ONE_FIGURE, *FAKE) == 2
+    assert f"{db} is not an SQLite database" in capsys.readouterr().err
+    assert db.read_bytes() == content
+
+
+def test_truncated_store_is_refused_and_left_untouched(tmp_path, capsys):
+    assert cli(tmp_path, *ONE_FIGURE, *FAKE) == 0
+    db = tmp_path / "db.sqlite"
+    data = db.read_bytes()[:1000]  # the header survives, the pages do not
+    db.write_bytes(data)
+    capsys.readouterr()
+    assert cli(tmp_path, *ONE_FIGURE, *FAKE) == 2
+    err = capsys.readouterr().err
+    assert str(db) in err and "left untouched" in err
+    assert db.read_bytes() == data
+
+
+def test_sqlite_database_that_is_no_mlflow_store_is_not_migrated(tmp_path, capsys):
+    db = tmp_path / "db.sqlite"
+    with sqlite3.connect(db) as con:
+        con.execute("CREATE TABLE notes (text TEXT)")
+    before = db.read_bytes()
+    assert cli(tmp_path, *ONE_FIGURE, *FAKE) == 2
+    assert "not an MLflow tracking store" in capsys.readouterr().err
+    assert db.read_bytes() == before
+
+
+def test_failed_run_summary_shows_the_root_cause_of_a_chained_error(tmp_path, capsys):
+    argv = ("fig_jain", "--preset", "smoke", "--algorithms", "random", "--runner", "sweep_runners:chained_failure")
+    assert cli(tmp_path, *argv) == 1
+    lines = [l for l in capsys.readouterr().out.splitlines() if l.startswith("FAILED")]
+    assert len(lines) == 2
+    assert all("RuntimeError: could not write the checkpoint" in l for l in lines)
+    assert all("root cause: OSError: [Errno 28] No space left on device" in l for l in lines)
+
+
+def test_store_error_while_logging_shows_database_or_disk_is_full(tmp_path, capsys, monkeypatch):
+    import sqlalchemy.exc
+    from mlflow.exceptions import MlflowException
+
+    def full(self, run_id, files):
+        try:  # what MLflow's SQL store raises when SQLite runs out of space
+            try:
+                raise sqlite3.OperationalError("database or disk is full")
+            except sqlite3.OperationalError as orig:
+                raise sqlalchemy.exc.OperationalError("INSERT INTO metrics ...", {}, orig) from orig
+        except sqlalchemy.exc.OperationalError as exc:
+            raise MlflowException(message=exc) from exc
+
+    monkeypatch.setattr(Tracker, "_log_json", full)
+    assert cli(tmp_path, "fig_jain", "--preset", "smoke", "--algorithms", "random", "--seeds", "1", *FAKE) == 1
+    lines = [l for l in capsys.readouterr().out.splitlines() if l.startswith("FAILED")]
+    assert len(lines) == 2
+    assert all("database or disk is full" in l and "Background on this error" not in l for l in lines)
+
+
+def test_describe_error_names_the_root_cause():
+    try:
+        try:
+            raise ValueError("inner detail")
+        except ValueError as exc:
+            raise RuntimeError("outer\nsecond line") from exc
+    except RuntimeError as exc:
+        assert describe_error(exc) == "RuntimeError: outer (root cause: ValueError: inner detail)"
+
+
+# -- 4. what the MLflow UI shows -------------------------------------------------------------
+
+def test_runs_carry_unit_metrics_preset_names_and_the_training_experiment_kind(tmp_path):
+    from mlflow import MlflowClient
+
+    uri = db_uri(tmp_path)
+    assert cli(tmp_path, *ONE_FIGURE, *FAKE) == 0
+    client = MlflowClient(uri)
+    exp = client.get_experiment_by_name("uavdc")
+    assert exp.tags["mlflow.experimentKind"] == "custom_model_development"
+    for run in all_runs(uri):
+        m = run.data.metrics
+        assert run.info.run_name.startswith("smoke/")
+        assert m["eval_mean/sdc_Gbit"] == pytest.approx(m["sdc"] / 1e9)
+        assert m["eval_mean/energy_efficiency_Gbit_per_J"] == pytest.approx(m["energy_efficiency"] / 1e9)
+        assert m["eval_mean/jain"] == m["jain"]
+        assert "eval/sdc" not in m
+        episodes = client.get_metric_history(run.info.run_id, "eval_episode/sdc_Gbit")
+        assert sorted(e.step for e in episodes) == list(range(1, len(episodes) + 1)) and episodes
+
+
+def test_existing_experiment_gets_the_training_kind(tmp_path):
+    from mlflow import MlflowClient
+
+    uri = db_uri(tmp_path)
+    Tracker(uri)  # creates the store
+    client = MlflowClient(uri)
+    exp = client.get_experiment_by_name("uavdc")
+    client.delete_experiment_tag(exp.experiment_id, "mlflow.experimentKind")
+    Tracker(uri)
+    assert client.get_experiment_by_name("uavdc").tags["mlflow.experimentKind"] == "custom_model_development"
