@@ -1,9 +1,13 @@
-# The whole reproduction: `dvc repro` runs every sweep, then rebuilds reports/ from results/.
+# The whole reproduction: `dvc repro` runs every sweep, then rebuilds reports/ from
+# results/${preset}/ (results/paper/ as committed).
 #
 # Sweep stages run `python -m sweeps.run FIGURE` with the params of params.yaml. A sweep
 # resumes from the MLflow database at <project>/mlflow.db (a fixed path resolved from the code,
 # whatever directory dvc is started from; not a DVC output, so DVC never deletes it) and
-# exports results/<figure>.csv at the end. Their outputs are committed to git (cache: false)
+# exports results/${preset}/<figure>.csv at the end: every table the report of one preset reads
+# is in that preset's folder (fig_inner_loop and the diagnostics, which run on budgets of their
+# own, included), so switching the preset never overwrites another preset's tables. The paper
+# preset's folder is committed to git; the others are gitignored. Outputs are cache: false
 # and persist (persist: true: DVC does not delete them before re-running the stage, so an
 # interrupted re-run leaves the last export in place). DVC runs the stages one at a time, so
 # the stages never write the SQLite database concurrently; runs that several figures share
@@ -13,6 +17,7 @@
 stages:
   fig_training:
     cmd: python -m sweeps.run fig_training --preset ${preset} --workers ${workers} --seeds ${seeds}
+      --results-dir results/${preset}
     deps:
       - uavdc
       - sweeps
@@ -21,15 +26,16 @@ stages:
       - seeds
       - workers
     outs:
-      - results/fig_training.csv:
+      - results/${preset}/fig_training.csv:
           cache: false
           persist: true
-      - results/fig_training_history.csv:
+      - results/${preset}/fig_training_history.csv:
           cache: false
           persist: true
 
   fig_antenna:
     cmd: python -m sweeps.run fig_antenna --preset ${preset} --workers ${workers} --seeds ${seeds}
+      --results-dir results/${preset}
     deps:
       - uavdc
       - sweeps
@@ -38,7 +44,7 @@ stages:
       - seeds
       - workers
     outs:
-      - results/fig_antenna.csv:
+      - results/${preset}/fig_antenna.csv:
           cache: false
           persist: true
 
@@ -47,6 +53,7 @@ stages:
   # own a file that this stage's command also writes; DVC forbids overlapping outputs.)
   fig_power:
     cmd: python -m sweeps.run fig_power --preset ${preset} --workers ${workers} --seeds ${seeds}
+      --results-dir results/${preset}
     deps:
       - uavdc
       - sweeps
@@ -55,15 +62,16 @@ stages:
       - seeds
       - workers
     outs:
-      - results/fig_power.csv:
+      - results/${preset}/fig_power.csv:
           cache: false
           persist: true
-      - results/fig_energy.csv:
+      - results/${preset}/fig_energy.csv:
           cache: false
           persist: true
 
   fig_jain:
     cmd: python -m sweeps.run fig_jain --preset ${preset} --workers ${workers} --seeds ${seeds}
+      --results-dir results/${preset}
     deps:
       - uavdc
       - sweeps
@@ -72,12 +80,13 @@ stages:
       - seeds
       - workers
     outs:
-      - results/fig_jain.csv:
+      - results/${preset}/fig_jain.csv:
           cache: false
           persist: true
 
   fig_trajectory:
     cmd: python -m sweeps.run fig_trajectory --preset ${preset} --workers ${workers} --seeds ${seeds}
+      --results-dir results/${preset}
     deps:
       - uavdc
       - sweeps
@@ -86,13 +95,13 @@ stages:
       - seeds
       - workers
     outs:
-      - results/fig_trajectory.csv:
+      - results/${preset}/fig_trajectory.csv:
           cache: false
           persist: true
-      - results/fig_trajectory_path.csv:
+      - results/${preset}/fig_trajectory_path.csv:
           cache: false
           persist: true
-      - results/fig_trajectory_gns.csv:
+      - results/${preset}/fig_trajectory_gns.csv:
           cache: false
           persist: true
 
@@ -100,69 +109,78 @@ stages:
   # paired by seed, on the small preset of params.yaml `inner_loop`.
   fig_inner_loop:
     cmd: python -m sweeps.run fig_inner_loop --preset ${inner_loop.preset} --workers ${workers} --seeds ${inner_loop.seeds}
+      --results-dir results/${preset}
     deps:
       - uavdc
       - sweeps
     params:
+      - preset
       - inner_loop
       - workers
     outs:
-      - results/fig_inner_loop.csv:
+      - results/${preset}/fig_inner_loop.csv:
           cache: false
           persist: true
 
   # The diagnostic tables the report's analysis cites: the codebook table (no training,
   # seconds) and the inner-loop swap (5 quick RLA trainings, about a minute).
   diagnostics:
-    cmd: python -m reports.diagnostics codebook inner_loop --seeds 10
+    cmd: python -m sweeps.diagnostics codebook inner_loop --seeds 10
+      --out results/${preset}/diag_codebook.csv --inner-loop-out results/${preset}/diag_inner_loop.csv
     deps:
       - uavdc
-      - reports/diagnostics.py
+      - sweeps/diagnostics.py
     outs:
-      - results/diag_codebook.csv:
+      - results/${preset}/diag_codebook.csv:
           cache: false
-      - results/diag_inner_loop.csv:
+      - results/${preset}/diag_inner_loop.csv:
           cache: false
 
   # ALO retrained as in fig_training (same seeds, same policy), its beams replaced: separates
   # its flight from its beam branches. Paper budget, so minutes per seed.
   diag_alo:
-    cmd: python -m reports.diagnostics alo_beams --alo-preset ${alo_beams.preset} --alo-seeds ${alo_beams.seeds}
+    cmd: python -m sweeps.diagnostics alo_beams --alo-preset ${alo_beams.preset} --alo-seeds ${alo_beams.seeds}
+      --alo-out results/${preset}/diag_alo_beams.csv
     deps:
       - uavdc
-      - reports/diagnostics.py
+      - sweeps/diagnostics.py
     params:
       - alo_beams.preset
       - alo_beams.seeds
     outs:
-      - results/diag_alo_beams.csv:
+      - results/${preset}/diag_alo_beams.csv:
           cache: false
 
   # Figures and REPORT.md from the exports. Not persisted: DVC clears them first, so the
   # folder holds exactly what this build drew. The code deps are listed file by file, since
   # the outputs live inside reports/.
   report:
-    cmd: python -m reports.build --results results --out reports
+    cmd: python -m reports.build --results results/${preset} --out reports
     deps:
-      - results/fig_training.csv
-      - results/fig_training_history.csv
-      - results/fig_antenna.csv
-      - results/fig_power.csv
-      - results/fig_energy.csv
-      - results/fig_jain.csv
-      - results/fig_trajectory.csv
-      - results/fig_trajectory_path.csv
-      - results/fig_trajectory_gns.csv
-      - results/fig_inner_loop.csv
-      - results/diag_codebook.csv
-      - results/diag_inner_loop.csv
-      - results/diag_alo_beams.csv
+      - results/${preset}/fig_training.csv
+      - results/${preset}/fig_training_history.csv
+      - results/${preset}/fig_antenna.csv
+      - results/${preset}/fig_power.csv
+      - results/${preset}/fig_energy.csv
+      - results/${preset}/fig_jain.csv
+      - results/${preset}/fig_trajectory.csv
+      - results/${preset}/fig_trajectory_path.csv
+      - results/${preset}/fig_trajectory_gns.csv
+      - results/${preset}/fig_inner_loop.csv
+      - results/${preset}/diag_codebook.csv
+      - results/${preset}/diag_inner_loop.csv
+      - results/${preset}/diag_alo_beams.csv
       - reports/findings.md
       - reports/__init__.py
       - reports/aggregate.py
-      - reports/claims.py
-      - reports/plots.py
       - reports/build.py
+      - reports/claims.py
+      - reports/load.py
+      - reports/markdown.py
+      - reports/plots.py
+      - reports/sections.py
+      - reports/specs.py
+      - reports/stats.py
     outs:
       - reports/figures:
           cache: false

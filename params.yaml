@@ -4,7 +4,9 @@
 # the MLflow database (<project>/mlflow.db) are resumed, not recomputed.
 
 # Budget preset of uavdc.config.PRESETS: smoke (seconds per run, for CI), quick (minutes per
-# figure on 2 cores), paper (E_max = 500 episodes, 10 seeds: the paper's budget).
+# figure on 2 cores), paper (E_max = 500 episodes, 10 seeds: the paper's budget). Every stage
+# writes its tables to results/<preset>/ and the report is built from there, so one preset's
+# tables never replace another's (results/paper/ is committed, the others are gitignored).
 preset: paper
 
 # Seeds per grid point and algorithm, seeds 0..seeds-1. 0 = the preset's own default

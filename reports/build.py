@@ -85,7 +85,7 @@ def build(results_dir: Path = ROOT / "results", out_dir: Path = ROOT / "reports"
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m reports.build",
                                      description=__doc__.split("\n")[0])
-    parser.add_argument("--results", type=Path, default=ROOT / "results",
+    parser.add_argument("--results", type=Path, default=ROOT / "results" / "paper",
                         help="folder with the sweep export *.csv, or a folder whose paper/ "
                              "subfolder has it (default: %(default)s)")
     parser.add_argument("--out", type=Path, default=ROOT / "reports",

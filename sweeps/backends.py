@@ -14,6 +14,7 @@ record to a tracking server, and a ``sqlite:``/``file:`` URI is refused for it.
 from __future__ import annotations
 
 import ipaddress
+import os
 import socket
 from contextlib import contextmanager
 from typing import Any, Iterable, Iterator
@@ -23,13 +24,31 @@ from .tracking import is_server_uri
 from .worker import DEFAULT_RUNNER, execute
 
 __all__ = ["BACKENDS", "BackendError", "run_jobs", "dask_client", "scheduler_host",
-           "is_loopback", "check_tracking_for_cluster"]
+           "is_loopback", "check_tracking_for_cluster", "capped_workers", "oversubscription_warning"]
 
 BACKENDS = ("loky", "dask")
 
 
 class BackendError(RuntimeError):
     """The execution backend cannot be used (unreachable scheduler, ...)."""
+
+
+def capped_workers(requested: int, jobs: int) -> int:
+    """Worker processes to start: ``--workers`` but never more than there are jobs (at least 1),
+    so a sweep with 3 jobs left does not start 16 processes that each import torch."""
+    return max(1, min(requested, jobs))
+
+
+def oversubscription_warning(requested: int, cpus: int | None = None) -> str | None:
+    """A warning when ``--workers`` exceeds this machine's CPU count (``os.cpu_count()``), else
+    None. More processes than cores change no result (every job is single-threaded and seeded)
+    but each run takes longer, and the sweep as a whole no less."""
+    cpus = os.cpu_count() if cpus is None else cpus
+    if cpus is None or requested <= cpus:
+        return None
+    return (f"warning: --workers={requested} exceeds the {cpus} CPUs of this machine "
+            f"(os.cpu_count()): the workers will share cores, each run will take longer and the "
+            f"sweep no less; consider --workers {cpus}")
 
 
 def scheduler_host(address: str) -> str:
@@ -158,7 +177,7 @@ def _loky_executor(workers: int) -> Any:
     return get_reusable_executor(max_workers=workers, timeout=300, env=THREAD_ENV)
 
 
-def _loky_round(jobs: list, workers: int, runner: str) -> Iterator[dict]:
+def _loky_round(jobs: list, workers: int, runner: str, progress_dir: str | None) -> Iterator[dict]:
     """All of ``jobs`` on joblib's loky process pool (``joblib.externals.loky``, the executor
     joblib's loky backend drives). It is used directly rather than through ``joblib.Parallel``
     because ``Parallel(n_jobs=1)`` runs in the calling process: here every job runs in a worker
@@ -168,7 +187,8 @@ def _loky_round(jobs: list, workers: int, runner: str) -> Iterator[dict]:
     from concurrent.futures import as_completed
 
     executor = _loky_executor(workers)
-    futures = [executor.submit(execute, job, runner) for job in jobs]
+    # the executor hands jobs to free workers in submission order (the caller's schedule)
+    futures = [executor.submit(execute, job, runner, progress_dir) for job in jobs]
     error: BaseException | None = None
     drained = False
     try:
@@ -185,19 +205,21 @@ def _loky_round(jobs: list, workers: int, runner: str) -> Iterator[dict]:
         raise error
 
 
-def _dask_round(jobs: list, runner: str) -> Iterator[dict]:
+def _dask_round(jobs: list, runner: str, progress_dir: str | None) -> Iterator[dict]:
     """All of ``jobs`` on the active ``distributed.Client`` through joblib's dask backend."""
     from joblib import Parallel, delayed, parallel_config
 
     with parallel_config(backend="dask"):
         yield from Parallel(n_jobs=-1, return_as="generator_unordered", batch_size=1)(
-            delayed(execute)(job, runner) for job in jobs)
+            delayed(execute)(job, runner, progress_dir) for job in jobs)
 
 
 def run_jobs(jobs: Iterable[Any], *, backend: str = "loky", workers: int = 2,
-             runner: str = DEFAULT_RUNNER) -> Iterator[tuple[Any, dict]]:
-    """Run ``jobs`` and yield ``(job, outcome)`` as each completes. ``backend="dask"`` needs an
-    active ``distributed.Client`` (see :func:`dask_client`); its parallelism is the cluster's.
+             runner: str = DEFAULT_RUNNER, progress_dir: str | None = None) -> Iterator[tuple[Any, dict]]:
+    """Run ``jobs`` (started in the given order) and yield ``(job, outcome)`` as each completes.
+    ``backend="dask"`` needs an active ``distributed.Client`` (see :func:`dask_client`); its
+    parallelism is the cluster's. ``progress_dir``: a folder the workers can write, where each
+    job counts its training episodes (:func:`sweeps.worker.episode_counter`); None for none.
 
     A broken pool (a worker died) costs only the jobs it was running: what is left runs again
     in a fresh pool; if a pool breaks before returning anything, the next jobs run one at a
@@ -210,7 +232,8 @@ def run_jobs(jobs: Iterable[Any], *, backend: str = "loky", workers: int = 2,
     while pending:
         batch = [next(iter(pending.values()))] if isolate else list(pending.values())
         progressed = False
-        outcomes = _loky_round(batch, workers, runner) if backend == "loky" else _dask_round(batch, runner)
+        outcomes = (_loky_round(batch, workers, runner, progress_dir) if backend == "loky"
+                    else _dask_round(batch, runner, progress_dir))
         crash: Exception | None = None
         try:
             for outcome in outcomes:

@@ -2,7 +2,9 @@
 
 ``python -m sweeps.export FIGURE [FIGURE ...] [--preset P]`` reads the FINISHED runs of the
 experiment tagged ``figure.<FIGURE>`` and ``preset.<P>`` (the newest run per ``run_key`` when
-``--force`` made several) and writes, under ``results/`` at the project root by default:
+``--force`` made several) and writes, under ``results/<P>/`` at the project root by default
+(one folder per preset label, so a smoke or quick sweep never replaces the paper preset's
+tables; ``--results-dir`` names the folder itself):
 
 - ``<figure>.csv``: one row per run, columns :data:`RESULT_COLUMNS`;
 - ``fig_training_history.csv``: ``algorithm, seed, episode, reward, sdc`` (episode 1..E);
@@ -10,12 +12,16 @@ experiment tagged ``figure.<FIGURE>`` and ``preset.<P>`` (the newest run per ``r
   (step n = 1.. is the paper's q[n], q[1] the start) and ``fig_trajectory_gns.csv``:
   ``seed, gn, x, y`` (gn k = 1..K).
 
-``sweeps.run`` calls :func:`export_figures` at the end of every sweep.
+``sweeps.run`` calls :func:`export_figures` at the end of every sweep, after checking with
+:func:`check_results_dir` before any job starts that the folder can be written. A table that
+cannot be written raises :class:`ExportError` (exit status 1 on both CLIs); the runs stay in
+MLflow, so the same command again only exports.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import sys
@@ -28,8 +34,9 @@ import pandas as pd
 from .figures import FIGURES, resolve_figures
 from .tracking import DEFAULT_EXPERIMENT, Tracker, TrackingError, default_tracking_uri, project_root
 
-__all__ = ["RESULT_COLUMNS", "HISTORY_COLUMNS", "PATH_COLUMNS", "GN_COLUMNS",
-           "default_results_dir", "finished_runs_for", "export_figure", "export_figures", "main"]
+__all__ = ["RESULT_COLUMNS", "HISTORY_COLUMNS", "PATH_COLUMNS", "GN_COLUMNS", "ExportError",
+           "default_results_dir", "results_dir_for", "check_results_dir", "finished_runs_for",
+           "export_figure", "export_figures", "main"]
 
 RESULT_COLUMNS = ["figure", "algorithm", "seed", "M", "P_max", "K", "sdc", "energy_efficiency",
                   "jain", "train_seconds", "eval_seconds", "preset", "run_key", "run_id"]
@@ -38,8 +45,43 @@ PATH_COLUMNS = ["algorithm", "seed", "step", "x", "y", "altitude", "coverage_rad
 GN_COLUMNS = ["seed", "gn", "x", "y"]
 
 
-def default_results_dir() -> Path:
-    return project_root() / "results"
+class ExportError(RuntimeError):
+    """A table could not be written (the runs it holds are safe in the tracking store)."""
+
+
+def default_results_dir(preset: str) -> Path:
+    """``<project root>/results/<preset label>``: each preset (``paper``, ``quick``,
+    ``quick-<hash>`` with ``--set`` overrides, ...) exports into a folder of its own."""
+    if not preset or "/" in preset or "\\" in preset or preset in (".", ".."):
+        raise ValueError(f"preset={preset!r}: not usable as a folder name under results/")
+    return project_root() / "results" / preset
+
+
+def results_dir_for(preset: str, results_dir: Path | None = None) -> Path:
+    """``results_dir`` when given (``--results-dir``: that folder exactly), else the preset's."""
+    return Path(results_dir) if results_dir is not None else default_results_dir(preset)
+
+
+def check_results_dir(path: Path, *, option: str = "--results-dir") -> Path:
+    """Fail early (``ValueError`` naming ``option`` and the path) unless ``path`` is a folder
+    this process can create files in. Creates the folder (and its parents) if missing; the
+    check writes and removes one empty temporary file, so it also catches read-only mounts
+    and a root user whom permission bits do not stop."""
+    path = Path(path)
+    for parent in (path, *path.parents):  # a file anywhere on the way blocks the folder
+        if parent.exists():
+            if not parent.is_dir():
+                what = "is a file" if parent == path else f"has a file on its way ({parent})"
+                raise ValueError(f"{option}={path}: {what}, not a folder")
+            break
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=path, prefix=".write-check-"):
+            pass
+    except OSError as exc:
+        raise ValueError(f"{option}={path}: cannot write tables there "
+                         f"({type(exc).__name__}: {exc.strerror or exc})") from None
+    return path
 
 
 def finished_runs_for(tracker: Tracker, figure: str, preset: str) -> list:
@@ -91,10 +133,15 @@ def _trajectory(tracker: Tracker, run: Any) -> dict[str, Any]:
 
 
 def _write(frame: pd.DataFrame, path: Path) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(path.suffix + ".tmp")
-    frame.to_csv(tmp, index=False)
-    tmp.replace(path)  # a reader never sees half a table
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        frame.to_csv(tmp, index=False)
+        tmp.replace(path)  # a reader never sees half a table
+    except OSError as exc:
+        with contextlib.suppress(OSError):
+            tmp.unlink(missing_ok=True)
+        raise ExportError(f"cannot write {path}: {type(exc).__name__}: {exc.strerror or exc}") from exc
     return path
 
 
@@ -132,7 +179,9 @@ def export_figure(tracker: Tracker, figure: str, preset: str, results_dir: Path)
 
 def export_figures(tracker: Tracker, figures: Sequence[str], preset: str,
                    results_dir: Path | None = None) -> dict[Path, int]:
-    results_dir = Path(results_dir) if results_dir is not None else default_results_dir()
+    """Every figure's tables into ``results_dir`` (default ``results/<preset>/``); raises
+    :class:`ExportError` at the first table that cannot be written."""
+    results_dir = results_dir_for(preset, results_dir)
     out: dict[Path, int] = {}
     for figure in figures:
         out.update(export_figure(tracker, figure, preset, results_dir))
@@ -151,20 +200,26 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--preset", default="paper", help="preset tag to export (default: paper)")
     parser.add_argument("--tracking-uri", default=None, help="default: sqlite:///<project root>/mlflow.db")
     parser.add_argument("--experiment", default=DEFAULT_EXPERIMENT, help="default: %(default)s")
-    parser.add_argument("--results-dir", type=Path, default=None, help="default: <project root>/results")
+    parser.add_argument("--results-dir", type=Path, default=None,
+                        help="default: <project root>/results/<preset>")
     parser.add_argument("--connect-timeout", type=float, default=5.0, help="seconds (default: %(default)s)")
     args = parser.parse_args(argv)
     try:
         figures = resolve_figures(args.figures)
+        results_dir = check_results_dir(results_dir_for(args.preset, args.results_dir))
         tracker = Tracker(args.tracking_uri or default_tracking_uri(), args.experiment,
                           timeout=args.connect_timeout)
-        written = export_figures(tracker, figures, args.preset, args.results_dir)
     except (ValueError, TrackingError) as exc:
         parser.exit(2, f"{parser.prog}: error: {exc}\n")
+    try:
+        written = export_figures(tracker, figures, args.preset, results_dir)
+    except ExportError as exc:
+        print(f"{parser.prog}: error: export failed: {exc}", file=sys.stderr)
+        return 1
     for path, rows in written.items():
         print(f"{path}: {rows} rows")
     for figure in figures:
-        if (args.results_dir or default_results_dir()) / f"{figure}.csv" not in written:
+        if results_dir / f"{figure}.csv" not in written:
             others = [p for p in presets_with_runs(tracker, figure) if p != args.preset]
             print(f"warning: no finished runs of {figure} with preset {args.preset!r}, nothing written"
                   + (f"; presets with runs: {', '.join(others)}" if others else ""), file=sys.stderr)

@@ -23,7 +23,8 @@ from uavdc.config import AgentConfig, Scenario, get_preset
 from .figures import FIGURES, GRID_COLUMNS, resolve_figures
 
 __all__ = ["SCHEMA_VERSION", "Job", "run_key", "canonical_config", "expand_jobs",
-           "valid_algorithms", "parse_value", "parse_overrides", "parse_grid"]
+           "valid_algorithms", "parse_value", "parse_overrides", "parse_grid",
+           "training_episodes", "estimated_cost", "longest_first"]
 
 SCHEMA_VERSION = 1
 """bumped when the meaning of a configuration changes, so old runs stop matching new jobs"""
@@ -215,3 +216,52 @@ def expand_jobs(figures: Sequence[str], preset: str = "paper", *, seeds: int | N
                         job = dataclasses.replace(seen, figures=tuple(f for f in FIGURES if f in merged))
                     jobs[job.run_key] = job
     return list(jobs.values())
+
+
+# -- schedule --------------------------------------------------------------------------------
+
+OUTPUTS_PER_STEP_UNIT = 300.0
+"""branch outputs that cost as much as the rest of a training step (environment, trunk,
+replay); fitted to the paper preset's ``train_seconds`` (RLA at K = 10 / 30, ALO at M = 10 / 50)"""
+LEARNER_FACTOR = {"fdqn": 1.0, "ddqn": 0.5}
+"""per-step cost relative to FDQN: the double DQN has no noisy layers and no prioritised replay
+(DDQN-ALO ran at ~0.5x ALO's seconds on the paper grids)"""
+BEAMFORMER_FACTOR = {"sca": 5.0}
+"""per-step cost relative to the others: one SCA + SDR call (~15 ms) is about four training
+steps of the default network (README, ``python -m benchmarks.sca_timing``)"""
+REFERENCE_STEP_COST = 0.01
+"""a heuristic's evaluation step against a training step (a reference run is ~1 s)"""
+
+
+def training_episodes(job: Job) -> int:
+    """Episodes a job trains (0 for a heuristic reference, which only evaluates)."""
+    from uavdc.algorithms import get_algorithm
+
+    return 0 if get_algorithm(job.algorithm).learner is None else job.agent.episodes
+
+
+def estimated_cost(job: Job) -> float:
+    """Relative wall time of a job, in training steps of a 113-output FDQN head (RLA at K = 20
+    costs 1.38 per step): (training + evaluation episodes) x slots x (1 + branch outputs / 300)
+    x learner and beamformer factors; a reference costs 0.01 per evaluation step. Only the order matters.
+
+    Branch outputs: distance levels + heading levels + power levels x K, plus codebook beams x K
+    for the codebook learners (ALO, DDQN-ALO: 713 at M = 30, K = 20, against RLA's 113)."""
+    from uavdc.algorithms import get_algorithm
+
+    algorithm, sc = get_algorithm(job.algorithm), job.scenario
+    if algorithm.learner is None:
+        return REFERENCE_STEP_COST * job.agent.eval_episodes * sc.num_slots
+    outputs = sc.distance_levels + sc.heading_levels + sc.power_levels * sc.num_gns
+    if algorithm.beamformer == "codebook":
+        outputs += sc.num_codebook_beams * sc.num_gns
+    per_step = ((1.0 + outputs / OUTPUTS_PER_STEP_UNIT) * LEARNER_FACTOR[algorithm.learner]
+                * BEAMFORMER_FACTOR.get(algorithm.beamformer, 1.0))
+    return (job.agent.episodes + job.agent.eval_episodes) * sc.num_slots * per_step
+
+
+def longest_first(jobs: Iterable[Job]) -> list[Job]:
+    """``jobs`` by decreasing :func:`estimated_cost`, ties by name then run key, so the order is
+    a function of the job set alone. Workers take jobs in this order: the long ones start
+    first and the short ones fill the end, so no worker waits long for the last job."""
+    return sorted(jobs, key=lambda j: (-estimated_cost(j), j.name, j.run_key))

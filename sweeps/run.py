@@ -5,11 +5,15 @@ Order of work, so bad input or an unusable store fails before any job starts:
 
 1. expand the job list (:func:`sweeps.jobs.expand_jobs`: figures, preset, seeds, algorithms,
    grid and ``--set`` values are all validated here); ``--dry-run`` prints it and stops;
-2. open the tracking store and the experiment in this process (:class:`sweeps.tracking.Tracker`;
+2. check that the results folder (``results/<preset>/``, or ``--results-dir``) can be written;
+   open the tracking store and the experiment in this process (:class:`sweeps.tracking.Tracker`;
    a server is probed first), connect the Dask scheduler if asked;
 3. skip jobs with a FINISHED run of the same ``run_key`` (unless ``--force``);
-4. fan out (:func:`sweeps.backends.run_jobs`) and log each outcome as it returns;
-5. export the figures' CSVs, print a table, exit 1 if any job failed.
+4. fan out (:func:`sweeps.backends.run_jobs`) longest job first
+   (:func:`sweeps.jobs.longest_first`) on at most as many workers as jobs, and log each outcome
+   as it returns; the bar counts training episodes across all workers, fed by the workers
+   while they run (:class:`sweeps.worker.ProgressFiles`);
+5. export the figures' CSVs, print a table, exit 1 if any job failed or the export failed.
 """
 
 from __future__ import annotations
@@ -19,6 +23,8 @@ import json
 import os
 import signal
 import sys
+import tempfile
+import threading
 import time
 from contextlib import ExitStack
 from dataclasses import dataclass, field
@@ -30,14 +36,15 @@ from typing import Any, Sequence, TextIO
 from uavdc.config import PRESETS
 from uavdc.overrides import parse_overrides
 
-from .backends import (BACKENDS, BackendError, check_tracking_for_cluster, dask_client, run_jobs,
-                       worker_addresses)
-from .export import export_figures
+from .backends import (BACKENDS, BackendError, capped_workers, check_tracking_for_cluster,
+                       dask_client, is_loopback, oversubscription_warning, run_jobs,
+                       scheduler_host, worker_addresses)
+from .export import check_results_dir, export_figures, results_dir_for
 from .figures import FIGURES, resolve_figures
-from .jobs import Job, expand_jobs, parse_grid
+from .jobs import Job, expand_jobs, longest_first, parse_grid, training_episodes
 from .tracking import (DEFAULT_EXPERIMENT, Tracker, TrackingError, default_tracking_uri, describe_error,
                        root_cause_line, sweep_context)
-from .worker import DEFAULT_RUNNER
+from .worker import DEFAULT_RUNNER, ProgressFiles
 
 __all__ = ["SweepReport", "sweep", "check_options", "tls_security", "main", "build_parser"]
 
@@ -65,11 +72,72 @@ class SweepReport:
     """time this process spent logging outcomes to MLflow, all runs together"""
     export_seconds: float = 0.0
     exported: dict[Path, int] = field(default_factory=dict)
+    export_error: str | None = None
+    """why the tables could not be written (the runs are in the store: a rerun only exports)"""
+    results_dir: Path | None = None
+    workers: int = 0
+    """worker processes started (``--workers`` capped at the pending jobs; 0 if none pending)"""
+    order: list[str] = field(default_factory=list)
+    """run_keys of the pending jobs in the order they were handed to the workers"""
     interrupted: bool = False
 
     @property
     def ok(self) -> bool:
-        return not self.failed and not self.interrupted
+        return not self.failed and not self.interrupted and self.export_error is None
+
+
+class _EpisodeBar:
+    """The sweep's tqdm bar in training episodes across all workers, with an ETA: a thread
+    polls the workers' episode files every ``interval`` seconds; a job that returns counts its
+    full episodes (jobs that report nothing, e.g. on remote Dask workers or with a runner that
+    takes no ``progress``, move the bar when they end). Only references to run: counts runs."""
+
+    def __init__(self, jobs: Sequence[Job], progress_dir: str | None, *, enabled: bool,
+                 interval: float = 0.5) -> None:
+        from tqdm import tqdm
+
+        self.weights = {j.run_key: training_episodes(j) for j in jobs}
+        unit = "episode"
+        if not any(self.weights.values()):
+            self.weights, unit = {k: 1 for k in self.weights}, "run"
+        self.files = ProgressFiles(Path(progress_dir)) if progress_dir else None
+        self.returned: set[str] = set()
+        self.failed = 0
+        self.lock = threading.Lock()
+        self.bar = tqdm(total=sum(self.weights.values()), unit=unit, desc="sweep", file=sys.stderr,
+                        dynamic_ncols=True, disable=not enabled or not jobs)
+        self.stop = threading.Event()
+        self.thread = None
+        if self.files is not None and not self.bar.disable:
+            self.thread = threading.Thread(target=self._poll, args=(interval,), daemon=True)
+            self.thread.start()
+        self.refresh()
+
+    def _poll(self, interval: float) -> None:
+        while not self.stop.wait(interval):
+            self.refresh()
+
+    def refresh(self) -> None:
+        with self.lock:
+            running = [k for k in self.weights if k not in self.returned]
+            seen = self.files.episodes(running) if self.files is not None else {}
+            done = sum(self.weights[k] for k in self.returned) + sum(
+                min(n, self.weights[k]) for k, n in seen.items())
+            self.bar.update(done - self.bar.n)
+            self.bar.set_postfix(runs=f"{len(self.returned)}/{len(self.weights)}",
+                                 failed=self.failed, refresh=False)
+
+    def job_returned(self, run_key: str, ok: bool) -> None:
+        with self.lock:
+            self.returned.add(run_key)
+            self.failed += not ok
+        self.refresh()
+
+    def close(self) -> None:
+        self.stop.set()
+        if self.thread is not None:
+            self.thread.join()
+        self.bar.close()
 
 
 def _table(report: SweepReport) -> str:
@@ -165,11 +233,10 @@ def sweep(figures: Sequence[str], *, preset: str = "paper", seeds: int | None = 
           stale: str = "refuse", lease_timeout: float | None = None,
           progress: bool = True, out: TextIO | None = None, security: Any = None) -> SweepReport:
     """Run a sweep (see the module docstring). ``security``: the Dask TLS settings
-    (:func:`tls_security`), None for Dask's own configuration. Raises ``ValueError`` for bad input and
-    :class:`TrackingError` / :class:`BackendError` for an unusable store or scheduler, all
-    before any job starts; a failing job does not raise, it is in ``report.failed``."""
-    from tqdm import tqdm
-
+    (:func:`tls_security`), None for Dask's own configuration. Raises ``ValueError`` for bad input
+    (an unwritable results folder included) and :class:`TrackingError` / :class:`BackendError` for an unusable
+    store or scheduler, all before any job starts; a failing job does not raise, it is in
+    ``report.failed``, and a failed export is in ``report.export_error``."""
     t0 = time.perf_counter()
     out = out or sys.stdout
     check_options(workers=workers, backend=backend, scheduler=scheduler,
@@ -181,11 +248,18 @@ def sweep(figures: Sequence[str], *, preset: str = "paper", seeds: int | None = 
     if backend == "dask":
         check_tracking_for_cluster(uri, scheduler)
     report = SweepReport(jobs)
+    report.results_dir = check_results_dir(results_dir_for(jobs[0].preset, results_dir))
+    local_workers = backend == "loky" or scheduler is None  # --workers starts the processes
+    warning = oversubscription_warning(workers) if local_workers else None
+    if warning:
+        print(warning, file=sys.stderr)
 
     with ExitStack() as stack:
         tracker = Tracker(uri, experiment, timeout=connect_timeout)
-        if backend == "dask":
-            client = stack.enter_context(dask_client(scheduler, workers, connect_timeout, security))
+        if backend == "dask":  # (before the resume query: an unreachable scheduler fails fast)
+            # a LocalCluster of at most one worker per job
+            client = stack.enter_context(dask_client(scheduler, capped_workers(workers, len(jobs)),
+                                                     connect_timeout, security))
             check_tracking_for_cluster(uri, scheduler, worker_addresses(client))
         from .resume import Resume  # fingerprints, stale runs, leases (sweeps/resume.py)
 
@@ -195,7 +269,12 @@ def sweep(figures: Sequence[str], *, preset: str = "paper", seeds: int | None = 
         report.skipped = resume.skipped
         pending = resume.claim(pending, stack)  # a job held by another live sweep is skipped
         report.elsewhere = resume.elsewhere
-        where = scheduler or ("a local Dask cluster" if backend == "dask" else f"{workers} loky workers")
+        pending = longest_first(pending)
+        report.order = [j.run_key for j in pending]
+        if local_workers:
+            report.workers = capped_workers(workers, len(pending)) if pending else 0
+        where = scheduler or (f"a local Dask cluster of {report.workers}" if backend == "dask"
+                              else f"{report.workers} loky worker(s)")
         print(f"sweep {','.join(names)} preset={jobs[0].preset}: {len(jobs)} jobs, "
               f"{len(report.skipped)} already finished, {len(pending)} to run on {where}; "
               f"tracking {uri} experiment {experiment!r}"
@@ -203,10 +282,14 @@ def sweep(figures: Sequence[str], *, preset: str = "paper", seeds: int | None = 
         report.setup_seconds = time.perf_counter() - t0
 
         t1 = time.perf_counter()
-        bar = tqdm(total=len(pending), unit="run", desc="sweep", file=sys.stderr,
-                   dynamic_ncols=True, disable=not progress or not pending)
-        bar.set_postfix(done=0, failed=0)
-        outcomes = run_jobs(pending, backend=backend, workers=workers, runner=runner)
+        # episode files: only where the workers share this file system (loky, local Dask)
+        progress_dir = (stack.enter_context(tempfile.TemporaryDirectory(prefix="uavdc-progress-"))
+                        if progress and pending and (scheduler is None
+                                                     or is_loopback(scheduler_host(scheduler)))
+                        else None)
+        bar = _EpisodeBar(pending, progress_dir, enabled=progress)
+        outcomes = run_jobs(pending, backend=backend, workers=report.workers or 1, runner=runner,
+                            progress_dir=progress_dir)
         try:
             for job, outcome in outcomes:
                 t_log = time.perf_counter()
@@ -225,8 +308,7 @@ def sweep(figures: Sequence[str], *, preset: str = "paper", seeds: int | None = 
                 else:
                     report.failed[job.run_key] = {"run_id": run_id, "error": error,
                                                   "traceback": outcome.get("traceback")}
-                bar.update(1)
-                bar.set_postfix(done=len(report.finished), failed=len(report.failed))
+                bar.job_returned(job.run_key, status == "FINISHED")
         except KeyboardInterrupt:
             report.interrupted = True
         finally:
@@ -236,9 +318,9 @@ def sweep(figures: Sequence[str], *, preset: str = "paper", seeds: int | None = 
             # export what has finished, after failures and interruptions too
             t_export = time.perf_counter()
             try:
-                report.exported = export_figures(tracker, names, jobs[0].preset, results_dir)
+                report.exported = export_figures(tracker, names, jobs[0].preset, report.results_dir)
             except Exception as exc:  # noqa: BLE001 - never hide the sweep's own outcome
-                print(f"warning: export failed: {type(exc).__name__}: {exc}", file=out)
+                report.export_error = f"{type(exc).__name__}: {exc}"
             report.export_seconds = time.perf_counter() - t_export
 
     print(_table(report), file=out)
@@ -252,6 +334,11 @@ def sweep(figures: Sequence[str], *, preset: str = "paper", seeds: int | None = 
           + ("; interrupted" if report.interrupted else ""), file=out)
     for path, rows in report.exported.items():
         print(f"  {path} ({rows} rows)", file=out)
+    if report.export_error:
+        print(f"error: export to {report.results_dir} failed: {report.export_error}\n"
+              f"  the runs are recorded in {uri} (experiment {experiment!r}): run the same command "
+              f"again (finished runs are skipped, so it only exports), or python -m sweeps.export "
+              f"{' '.join(names)} --preset {jobs[0].preset} --results-dir DIR", file=sys.stderr)
     return report
 
 
@@ -294,7 +381,8 @@ def build_parser() -> argparse.ArgumentParser:
                              "values are JSON or a bare string, the syntax of python -m uavdc "
                              "(repeatable); runs are tagged preset <name>-<hash>")
     parser.add_argument("--workers", type=int, default=2, help="loky processes, or LocalCluster "
-                        "workers for --backend dask without --scheduler (default: 2)")
+                        "workers for --backend dask without --scheduler, at most one per job "
+                        "(default: 2)")
     parser.add_argument("--backend", choices=BACKENDS, default="loky", help="default: loky")
     parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
                         help="Dask scheduler, tcp://HOST:PORT or, with the --tls-* options, "
@@ -311,7 +399,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--tracking-uri", default=None,
                         help="MLflow tracking URI (default: sqlite:///<project root>/mlflow.db)")
     parser.add_argument("--experiment", default=DEFAULT_EXPERIMENT, help="default: %(default)s")
-    parser.add_argument("--results-dir", type=Path, default=None, help="default: <project root>/results")
+    parser.add_argument("--results-dir", type=Path, default=None,
+                        help="folder for the tables (default: <project root>/results/<preset>, "
+                             "e.g. results/quick; studies give their own)")
     parser.add_argument("--force", action="store_true", help="rerun jobs that already have a FINISHED run")
     stale = parser.add_mutually_exclusive_group()
     stale.add_argument("--rerun-stale", action="store_true",
@@ -365,7 +455,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                 os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
                 return 0
             shared = sum(len(j.figures) > 1 for j in jobs)
-            print(f"{len(jobs)} jobs ({shared} shared by several figures)", file=sys.stderr)
+            warning = (oversubscription_warning(args.workers)
+                       if args.backend == "loky" or args.scheduler is None else None)
+            if warning:
+                print(warning, file=sys.stderr)
+            print(f"{len(jobs)} jobs ({shared} shared by several figures); at most "
+                  f"{capped_workers(args.workers, len(jobs))} worker(s)", file=sys.stderr)
             return 0
         report = sweep(args.figures, preset=args.preset, seeds=args.seeds or None,
                        first_seed=args.first_seed, algorithms=algorithms,

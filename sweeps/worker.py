@@ -4,22 +4,31 @@
 so one bad run cannot take the sweep down, and it never touches MLflow: the parent process logs
 every outcome (see :mod:`sweeps.tracking`), so workers need neither a database nor network
 access to the tracking server.
+
+Progress: given a ``progress_dir``, :func:`execute` passes the runner a ``progress(episode,
+row)`` callback (when the runner takes one, as ``uavdc.training.run`` does) that appends one
+byte to ``<progress_dir>/<run_key>`` per training episode; the parent sums the file sizes for
+its bar (:class:`ProgressFiles`). The callback only writes that file, so it changes no number,
+and a write that fails switches it off instead of failing the job.
 """
 
 from __future__ import annotations
 
 import importlib
+import inspect
 import os
 import platform
 import socket
 import time
 import traceback
 from functools import lru_cache
-from typing import Any, Callable
+from pathlib import Path
+from typing import Any, Callable, Iterable
 
 from threadpoolctl import threadpool_limits
 
-__all__ = ["DEFAULT_RUNNER", "execute", "resolve_runner", "worker_versions"]
+__all__ = ["DEFAULT_RUNNER", "execute", "resolve_runner", "worker_versions", "accepts_progress",
+           "episode_counter", "ProgressFiles"]
 
 DEFAULT_RUNNER = "uavdc.training:run"
 """``module:function`` with the signature of ``uavdc.training.run(algorithm, scenario, agent,
@@ -56,9 +65,57 @@ def worker_versions() -> dict[str, str]:
     return out
 
 
-def execute(job: Any, runner: str = DEFAULT_RUNNER) -> dict[str, Any]:
+def accepts_progress(fn: Callable[..., Any]) -> bool:
+    """Whether ``fn`` takes a ``progress`` keyword (by name or through ``**kwargs``)."""
+    try:
+        params = inspect.signature(fn).parameters.values()
+    except (TypeError, ValueError):
+        return False
+    return any((p.name == "progress" and p.kind is not p.POSITIONAL_ONLY)
+               or p.kind is p.VAR_KEYWORD for p in params)
+
+
+def episode_counter(path: Path) -> Callable[[int, dict], None]:
+    """A ``progress(episode, row)`` callback appending one byte to ``path`` per call (emptied
+    first, so a job retried after a pool crash counts from 0). Best effort: after a failed write
+    it does nothing more."""
+    state = {"ok": True}
+    try:
+        path.write_bytes(b"")
+    except OSError:
+        state["ok"] = False
+
+    def progress(episode: int, row: dict) -> None:
+        if state["ok"]:
+            try:
+                with open(path, "ab") as f:
+                    f.write(b".")
+            except OSError:
+                state["ok"] = False
+    return progress
+
+
+class ProgressFiles:
+    """The parent's side: episodes done per job, read from the files of :func:`episode_counter`
+    in ``folder`` (missing file = 0)."""
+
+    def __init__(self, folder: Path) -> None:
+        self.folder = Path(folder)
+
+    def episodes(self, run_keys: Iterable[str]) -> dict[str, int]:
+        out = {}
+        for key in run_keys:
+            try:
+                out[key] = (self.folder / key).stat().st_size
+            except OSError:
+                out[key] = 0
+        return out
+
+
+def execute(job: Any, runner: str = DEFAULT_RUNNER, progress_dir: str | None = None) -> dict[str, Any]:
     """Run one :class:`sweeps.jobs.Job` with BLAS/OpenMP limited to one thread (torch threads are
-    set by the runner from ``agent.torch_threads``). Returns the outcome:
+    set by the runner from ``agent.torch_threads``); with ``progress_dir``, count its training
+    episodes there (see the module docstring). Returns the outcome:
     ``{"run_key", "ok", "result" | None, "error" | None, "traceback" | None, "start_time",
     "end_time" (epoch s), "compute_seconds" (the runner call alone), "host", "pid",
     "versions"}``."""
@@ -66,9 +123,11 @@ def execute(job: Any, runner: str = DEFAULT_RUNNER) -> dict[str, Any]:
     start, t0 = time.time(), time.perf_counter()
     try:
         fn = resolve_runner(runner)  # the first job of a worker pays the imports (harness time)
+        kwargs = ({"progress": episode_counter(Path(progress_dir) / job.run_key)}
+                  if progress_dir is not None and accepts_progress(fn) else {})
         start, t0 = time.time(), time.perf_counter()
         with threadpool_limits(limits=1):
-            result = fn(job.algorithm, job.scenario, job.agent, job.seed)
+            result = fn(job.algorithm, job.scenario, job.agent, job.seed, **kwargs)
         if not isinstance(result, dict):
             raise TypeError(f"runner {runner} returned {type(result).__name__}, expected dict")
     except Exception as exc:  # noqa: BLE001 - a failing job is data, not a crash

@@ -18,7 +18,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["fake_run", "sleepy_run", "fail_odd_seeds", "die_on_seed_one", "slow_real_run"]
+__all__ = ["fake_run", "sleepy_run", "fail_odd_seeds", "die_on_seed_one", "slow_real_run",
+           "episodic_run"]
 
 HEURISTICS = ("random", "greedy")
 
@@ -97,3 +98,13 @@ def slow_real_run(algorithm: str, scenario: Any, agent: Any, seed: int) -> dict[
 
     time.sleep(0.3)
     return run(algorithm, scenario, agent, seed)
+
+
+def episodic_run(algorithm: str, scenario: Any, agent: Any, seed: int, progress=None) -> dict[str, Any]:
+    """``fake_run`` after ``agent.episodes`` "episodes" of 0.05 s, each reported to ``progress``
+    like ``uavdc.training.train`` does (references: none)."""
+    for episode in range(1, (0 if algorithm in HEURISTICS else agent.episodes) + 1):
+        time.sleep(0.05)
+        if progress is not None:
+            progress(episode, {"reward": 0.0, "sdc": 0.0})
+    return fake_run(algorithm, scenario, agent, seed)

@@ -75,6 +75,9 @@ def _fmt(x: float) -> str:
 
 
 def cmd_train(args) -> int:
+    from tqdm import tqdm
+
+    from .algorithms import get_algorithm
     from .training import train
 
     scenario, agent = _configs(args)
@@ -83,13 +86,22 @@ def cmd_train(args) -> int:
     out = check_output_path(args.out, "--out")
     checkpoint = check_output_path(args.checkpoint, "--checkpoint")
 
-    def progress(episode: int, row: dict) -> None:
-        if args.verbose and (episode % max(1, agent.episodes // 10) == 0 or episode == agent.episodes):
-            print(f"episode {episode:4d}/{agent.episodes}  reward {_fmt(row['reward'])}  "
-                  f"SDC {row['sdc'] / 1e9:.3f} Gbit  loss {_fmt(row['loss']) if row['loss'] is not None else '-'}",
-                  file=sys.stderr)
+    # per-episode bar with ETA on stderr, display only (references do not train: no bar)
+    bar = tqdm(total=agent.episodes, unit="episode", desc=f"{args.algorithm} seed {args.seed}",
+               file=sys.stderr, dynamic_ncols=True,
+               disable=not args.progress or get_algorithm(args.algorithm).learner is None)
 
-    result = train(args.algorithm, scenario, agent, args.seed, beamformer=args.beamformer, progress=progress)
+    def progress(episode: int, row: dict) -> None:
+        bar.update(1)
+        bar.set_postfix(sdc=f"{row['sdc'] / 1e9:.3f} Gbit", refresh=False)
+        if args.verbose and (episode % max(1, agent.episodes // 10) == 0 or episode == agent.episodes):
+            bar.write(f"episode {episode:4d}/{agent.episodes}  reward {_fmt(row['reward'])}  "
+                      f"SDC {row['sdc'] / 1e9:.3f} Gbit  loss {_fmt(row['loss']) if row['loss'] is not None else '-'}",
+                      file=sys.stderr)
+
+    with bar:
+        result = train(args.algorithm, scenario, agent, args.seed, beamformer=args.beamformer,
+                       progress=progress)
     record = result.to_dict()
     record["preset"] = args.preset
     ev = record["eval"]
@@ -161,6 +173,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--eval-episodes", type=int, default=None, help="greedy evaluation episodes")
     t.add_argument("--checkpoint", default=None, help="save the trained agent here (.pt)")
     t.add_argument("-v", "--verbose", action="store_true", help="print training progress")
+    t.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True,
+                   help="a per-episode progress bar with ETA on stderr (default: on)")
     t.set_defaults(func=cmd_train)
 
     e = sub.add_parser("evaluate", help="evaluate a heuristic policy (random, greedy)")
