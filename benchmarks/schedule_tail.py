@@ -1,6 +1,6 @@
 """The idle tail of a sweep under the old job order (expansion order) and longest-first.
 
-    python benchmarks/schedule_tail.py results/paper/fig_jain.csv [--workers 2]
+    python benchmarks/schedule_tail.py results/paper/fig_jain.csv [--workers 2] [--algorithms rla,alo]
     python benchmarks/schedule_tail.py --real fig_jain --preset smoke [--workers 2]
 
 From a results table with ``train_seconds`` and ``eval_seconds`` per run (what ``sweeps.export``
@@ -66,8 +66,13 @@ def report(name: str, durations: list[float], workers: int) -> str:
     return f"{name:<22} makespan {makespan:9.1f} s   idle tail {tail:8.1f} s"
 
 
-def from_table(path: Path, workers: int) -> None:
-    matched = jobs_with_durations(pd.read_csv(path))
+def from_table(path: Path, workers: int, algorithms: list[str] | None = None) -> None:
+    table = pd.read_csv(path)
+    if algorithms:
+        table = table[table["algorithm"].isin(algorithms)]
+        if table.empty:
+            raise ValueError(f"--algorithms={','.join(algorithms)}: no such rows in {path}")
+    matched = jobs_with_durations(table)
     seconds = {job.run_key: d for job, d in matched}
     old = [d for _, d in matched]
     new = [seconds[job.run_key] for job in longest_first(job for job, _ in matched)]
@@ -87,6 +92,8 @@ def real(figure: str, preset: str, workers: int) -> None:
     from sweeps.backends import run_jobs
 
     jobs = expand_jobs([figure], preset)
+    warm = [j for j in jobs if j.algorithm in ("random", "greedy")][:workers]
+    list(run_jobs(warm, workers=workers))  # start the pool and pay the imports outside the timing
     for name, order in (("expansion order (old)", jobs), ("longest first (new)", longest_first(jobs))):
         outcomes = [outcome for _, outcome in run_jobs(order, workers=workers)]
         start = min(o["start_time"] for o in outcomes)
@@ -103,6 +110,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("table", nargs="?", type=Path, help="a results CSV with train_seconds")
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--algorithms", default=None,
+                        help="comma list: only these rows of the table (a sweep run with --algorithms)")
     parser.add_argument("--real", metavar="FIGURE", help="run FIGURE's jobs in both orders instead")
     parser.add_argument("--preset", default="smoke", help="preset of --real (default: smoke)")
     args = parser.parse_args(argv)
@@ -114,7 +123,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.real:
             real(args.real, args.preset, args.workers)
         else:
-            from_table(args.table, args.workers)
+            from_table(args.table, args.workers,
+                       args.algorithms.split(",") if args.algorithms else None)
     except (ValueError, OSError, KeyError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
