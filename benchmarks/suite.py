@@ -16,7 +16,8 @@ GROUPS = ("beamforming", "env", "train", "workers", "runs")
 KEYS = {
     "beamforming": ("sca_vs_mmse_time_ratio", "sca_mmse_rate_gap"),
     "env": ("env_steps_per_s",),
-    "train": ("train_steps_per_s",),
+    "train": ("train_steps_per_s", "train_steps_per_s_by_size", "train_steps_per_s_by_observation",
+              "alo_train_steps_per_s"),
     "workers": ("worker_scaling",),
     "runs": ("seconds_per_paper_run", "paper_preset_hours", "peak_rss_mb_per_run"),
 }
