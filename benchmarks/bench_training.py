@@ -86,7 +86,7 @@ def legacy_argmax(network) -> None:
 
 
 def learner_block(algorithm: str = "rla", seed: int = 0, config: AgentConfig | None = None, *,
-                  observation: str = "summary", legacy: bool = False
+                  observation: str = "summary", legacy: bool = False, warmup: int = 200
                   ) -> tuple[Callable[[int], float], np.ndarray]:
     """``block(n)``: n steps of ``algorithm``'s training loop (after one episode without
     updates and a warm-up), returning steps per second; and the accumulated split [act, env,
@@ -123,7 +123,7 @@ def learner_block(algorithm: str = "rla", seed: int = 0, config: AgentConfig | N
                 obs, _ = env.reset()
         return n / (time.perf_counter() - t_start)
 
-    block(max(N, cfg.batch_size) + 200)                                # updates start, warm-up
+    block(max(N, cfg.batch_size) + warmup)                             # updates start, warm-up
     split[:] = 0
     return block, split
 
@@ -135,7 +135,7 @@ def rla_block(seed: int = 0, config: AgentConfig | None = None
 
 
 def bare_dqn_block(seed: int = 0, hidden: tuple[int, int] = (256, 256), batch_size: int = 64,
-                   lr: float = 5e-4, observation: str = "summary") -> Callable[[int], float]:
+                   lr: float = 5e-4, observation: str = "summary", warmup: int = 200) -> Callable[[int], float]:
     """``block(n)``: n steps of a bare MLP DQN on the same environment and sizes (the floor),
     returning steps per second."""
     scenario = Scenario()
@@ -192,7 +192,7 @@ def bare_dqn_block(seed: int = 0, hidden: tuple[int, int] = (256, 256), batch_si
                 obs, _ = env.reset()
         return n / (time.perf_counter() - t_start)
 
-    block(batch_size + 200)                                            # warm-up
+    block(batch_size + warmup)                                         # warm-up
     return block
 
 
@@ -217,6 +217,7 @@ def run(budget: str) -> dict[str, Any]:
 
     steps, repeats = pick(budget, (40, 1), (1000, 7), (3000, 9))
     extra_steps, extra_repeats = pick(budget, (20, 1), (300, 5), (1000, 7))   # the extra tables
+    w = pick(budget, 5, 200, 200)                                      # warm-up steps after learning starts
     torch.set_num_threads(1)
     out: dict[str, Any] = {}
     with threadpool_limits(limits=1):
@@ -238,8 +239,8 @@ def run(budget: str) -> dict[str, Any]:
             ratio=ratio, note="= train_steps_per_s", within_1_3x=ratio >= 1 / 1.3)}
         for h0, h1, batch in SIZES[1:]:
             config = AgentConfig(hidden=(h0, h1), batch_size=batch)
-            block, _ = rla_block(config=config)
-            a, b, r = paired_rates(block, bare_dqn_block(hidden=(h0, h1), batch_size=batch),
+            block, _ = learner_block("rla", config=config, warmup=w)
+            a, b, r = paired_rates(block, bare_dqn_block(hidden=(h0, h1), batch_size=batch, warmup=w),
                                    extra_steps, extra_repeats)
             by_size[_size_key(h0, h1, batch)] = measurement(
                 a, "steps/s", baseline="bare MLP DQN, same widths and batch", baseline_value=b, ratio=r,
@@ -249,10 +250,10 @@ def run(budget: str) -> dict[str, Any]:
 
         by_obs: dict[str, Any] = {}
         for mode in OBSERVATION_MODES:
-            blocks = {"mode": learner_block("rla", observation=mode)[0],
-                      "floor": bare_dqn_block(observation=mode)}
+            blocks = {"mode": learner_block("rla", observation=mode, warmup=w)[0],
+                      "floor": bare_dqn_block(observation=mode, warmup=w)}
             if mode != "summary":
-                blocks["summary"] = rla_block()[0]
+                blocks["summary"] = learner_block("rla", warmup=w)[0]
             rates = interleaved_rates(blocks, extra_steps, extra_repeats)
             env = DataCollectionEnv(Scenario(), "mmse", mode)
             value = statistics.median(rates["mode"])
@@ -268,10 +269,10 @@ def run(budget: str) -> dict[str, Any]:
                 ratio_vs_floor=median_ratio(rates["mode"], rates["floor"]))
         out["train_steps_per_s_by_observation"] = by_obs
 
-        rates = interleaved_rates({"alo": learner_block("alo")[0],
-                                   "alo_before": learner_block("alo", legacy=True)[0],
-                                   "rla": rla_block()[0],
-                                   "rla_before": learner_block("rla", legacy=True)[0]},
+        rates = interleaved_rates({"alo": learner_block("alo", warmup=w)[0],
+                                   "alo_before": learner_block("alo", legacy=True, warmup=w)[0],
+                                   "rla": learner_block("rla", warmup=w)[0],
+                                   "rla_before": learner_block("rla", legacy=True, warmup=w)[0]},
                                   extra_steps, extra_repeats)
         ms = {name: 1e3 / statistics.median(r) for name, r in rates.items()}   # [ms per step]
         alo_vs_rla, before_alo_vs_rla = (median_ratio(rates["rla"], rates["alo"]),
