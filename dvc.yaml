@@ -181,6 +181,7 @@ stages:
       - reports/sections.py
       - reports/specs.py
       - reports/stats.py
+      - uavdc/provenance.py
     outs:
       - reports/figures:
           cache: false

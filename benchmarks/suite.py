@@ -8,6 +8,8 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
+from uavdc.provenance import package_versions
+
 from . import bench_beamforming, bench_env, bench_runs, bench_training, bench_workers
 
 GROUPS = ("beamforming", "env", "train", "workers", "runs")
@@ -25,17 +27,13 @@ KEYS = {
 
 
 def machine() -> dict[str, Any]:
-    import numpy
-    import torch
-
     cpu = platform.processor()
     try:
         with open("/proc/cpuinfo") as f:
             cpu = next((line.split(":", 1)[1].strip() for line in f if line.startswith("model name")), cpu)
     except OSError:
         pass
-    return {"cpu": cpu, "cpu_count": os.cpu_count(), "python": platform.python_version(),
-            "numpy": numpy.__version__, "torch": torch.__version__,
+    return {"cpu": cpu, "cpu_count": os.cpu_count(), **package_versions(("numpy", "torch")),
             "load_average_start": os.getloadavg()}
 
 

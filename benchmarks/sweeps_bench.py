@@ -41,7 +41,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def child(args: argparse.Namespace) -> None:
     """One measurement, in this (fresh) process."""
     sys.path.insert(0, str(ROOT))
-    from sweeps.jobs import parse_overrides
+    from uavdc.overrides import parse_overrides
     from sweeps.run import sweep
 
     tmp = Path(args.child)

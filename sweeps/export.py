@@ -39,7 +39,11 @@ __all__ = ["RESULT_COLUMNS", "HISTORY_COLUMNS", "PATH_COLUMNS", "GN_COLUMNS", "E
            "export_figure", "export_figures", "main"]
 
 RESULT_COLUMNS = ["figure", "algorithm", "seed", "M", "P_max", "K", "sdc", "energy_efficiency",
-                  "jain", "train_seconds", "eval_seconds", "preset", "run_key", "run_id"]
+                  "jain", "train_seconds", "eval_seconds", "preset", "run_key", "run_id",
+                  "reward", "coverage_return", "served", "beam_hit_best", "beam_hit_geometric",
+                  "beam_chance"]
+"""the per-run table; the columns after ``run_id`` are evaluation means (return, its coverage
+part, GNs served, codebook beam hit rates), empty where a run did not record them"""
 HISTORY_COLUMNS = ["algorithm", "seed", "episode", "reward", "sdc"]
 PATH_COLUMNS = ["algorithm", "seed", "step", "x", "y", "altitude", "coverage_radius", "area"]
 GN_COLUMNS = ["seed", "gn", "x", "y"]
@@ -113,7 +117,8 @@ def _result_row(run: Any, figure: str, preset: str) -> dict[str, Any]:
             # wall seconds of training / evaluation in the worker (measurements, not results:
             # they vary run to run; fig_inner_loop compares them)
             "train_seconds": m.get("train_seconds"), "eval_seconds": m.get("eval_seconds"),
-            "preset": preset, "run_key": run.data.tags["run_key"], "run_id": run.info.run_id}
+            "preset": preset, "run_key": run.data.tags["run_key"], "run_id": run.info.run_id,
+            **{name: m.get(name) for name in RESULT_COLUMNS[RESULT_COLUMNS.index("run_id") + 1:]}}
 
 
 def _history_rows(tracker: Tracker, run: Any) -> list[dict[str, Any]]:

@@ -31,10 +31,11 @@ import json
 import math
 import os
 from dataclasses import dataclass, field
-from importlib import metadata
 from importlib.util import find_spec
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
+
+from uavdc.provenance import NUMERIC_PACKAGES, package_versions
 
 __all__ = ["FINGERPRINT_TAG", "SOURCE_TAG", "ACCEPTED_FROM_TAG", "PROBE_VERSION",
            "SIGNIFICANT_DIGITS", "StaleRunsError", "probe_jobs", "result_fingerprint",
@@ -57,7 +58,7 @@ SIGNIFICANT_DIGITS = 6
 absorb the last-bit differences another BLAS build could give while any real change to a
 reward, loss or SDC shows"""
 
-_PACKAGES = ("numpy", "scipy", "torch", "gymnasium", "cvxpy", "clarabel")
+_PACKAGES = NUMERIC_PACKAGES
 """their versions are part of the cache key: an upgrade may change numbers, so it re-probes"""
 
 
@@ -148,15 +149,7 @@ def source_tree_hash(runner: str, package_dirs: Sequence[Path] | None = None) ->
 
 
 def _versions() -> dict[str, str]:
-    import platform
-
-    out = {"python": platform.python_version()}
-    for package in _PACKAGES:
-        try:
-            out[package] = metadata.version(package)
-        except metadata.PackageNotFoundError:
-            pass
-    return out
+    return package_versions(_PACKAGES)
 
 
 def cache_dir() -> Path:

@@ -19,6 +19,7 @@ from functools import cached_property
 from typing import Any, Iterable, Mapping, Sequence
 
 from uavdc.config import AgentConfig, Scenario, get_preset
+from uavdc.overrides import coerce_value, parse_overrides, parse_value
 
 from .figures import FIGURES, GRID_COLUMNS, resolve_figures
 
@@ -74,53 +75,7 @@ class Job:
                 "scenario": self.scenario.to_dict(), "agent": self.agent.to_dict()}
 
 
-# -- parsing CLI values -----------------------------------------------------------------------
-
-_FIELD_TYPES = {cls: {f.name: str(f.type) for f in dataclasses.fields(cls)}
-                for cls in (Scenario, AgentConfig)}
-
-
-def parse_value(text: str) -> Any:
-    """A CLI literal: JSON (``30``, ``0.1``, ``true``, ``[64, 64]``, ``"x"``), else the string."""
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError:
-        return text
-
-
-def _coerce(cls: type, name: str, value: Any) -> Any:
-    """Make ``value`` fit the declared type where that loses nothing (``1`` for a float field is
-    ``1.0``, a list for a tuple field is a tuple) so equal configurations hash equally; anything
-    else is left for the dataclass's own validation to reject with its message."""
-    kind = _FIELD_TYPES[cls][name]
-    if kind == "float" and isinstance(value, int) and not isinstance(value, bool):
-        return float(value)
-    if kind.startswith("tuple") and isinstance(value, list):
-        return tuple(value)
-    return value
-
-
-def parse_overrides(items: Iterable[str]) -> dict[str, Any]:
-    """``["num_slots=20", "agent.episodes=5"]`` -> ``{"scenario.num_slots": 20,
-    "agent.episodes": 5}``. A bare field name is looked up in Scenario, then AgentConfig."""
-    out: dict[str, Any] = {}
-    for item in items:
-        key, sep, raw = item.partition("=")
-        key = key.strip()
-        if not sep or not key:
-            raise ValueError(f"--set {item!r}: expected FIELD=VALUE, e.g. --set num_slots=20")
-        section, dot, name = key.rpartition(".")
-        if not dot:
-            section = ("scenario" if name in _FIELD_TYPES[Scenario]
-                       else "agent" if name in _FIELD_TYPES[AgentConfig] else "")
-        cls = {"scenario": Scenario, "agent": AgentConfig}.get(section)
-        if cls is None or name not in _FIELD_TYPES[cls]:
-            raise ValueError(f"--set {key}={raw}: unknown field {key!r}; valid: scenario fields "
-                             f"{sorted(_FIELD_TYPES[Scenario])}, agent fields "
-                             f"{sorted(_FIELD_TYPES[AgentConfig])}")
-        out[f"{section}.{name}"] = _coerce(cls, name, parse_value(raw.strip()))
-    return out
-
+# -- parsing CLI values (the override syntax itself lives in uavdc.overrides) ---------------
 
 def parse_grid(text: str) -> list[Any]:
     """``"10,20,60"`` -> ``[10, 20, 60]``."""
@@ -204,7 +159,7 @@ def expand_jobs(figures: Sequence[str], preset: str = "paper", *, seeds: int | N
             points = [scenario]
         else:
             values = fig.values(base.name) if grid is None else grid
-            points = [_build(lambda v=v: scenario.replace(**{fig.field: _coerce(Scenario, fig.field, v)}),
+            points = [_build(lambda v=v: scenario.replace(**{fig.field: coerce_value(Scenario, fig.field, v)}),
                              f"{fig_name} grid {GRID_COLUMNS[fig.field]}={v!r}") for v in values]
         for point in points:
             for algorithm in (algorithms or (*fig.algorithms, *fig.references)):

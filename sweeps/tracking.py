@@ -30,16 +30,16 @@ import json
 import math
 import os
 import socket
-import subprocess
 import sys
 import time
 import urllib.error
 import urllib.parse
 import urllib.request
 import uuid
-from functools import lru_cache
 from pathlib import Path
 from typing import Any, Iterable
+
+from uavdc.provenance import git_commit, git_dirty, package_versions, project_root
 
 from .jobs import SCHEMA_VERSION
 
@@ -67,16 +67,6 @@ _TAG_MAX = 8000
 
 class TrackingError(RuntimeError):
     """The tracking store cannot be used (unreachable server, deleted experiment, ...)."""
-
-
-@lru_cache(maxsize=1)
-def project_root() -> Path:
-    """The directory holding ``pyproject.toml`` above this package, whatever the cwd."""
-    here = Path(__file__).resolve().parent
-    for candidate in (here, *here.parents):
-        if (candidate / "pyproject.toml").is_file():
-            return candidate
-    return here.parent
 
 
 def default_tracking_uri() -> str:
@@ -206,24 +196,12 @@ def probe_server(uri: str, timeout: float) -> None:
             f"another --tracking-uri.") from None
 
 
-def _git(*args: str) -> str | None:
-    try:
-        out = subprocess.run(["git", "-C", str(project_root()), *args], capture_output=True,
-                             text=True, timeout=5, check=True)
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return out.stdout.strip()
-
-
 def sweep_context(backend: str) -> dict[str, str]:
     """Tags shared by every run of one sweep invocation."""
-    from importlib import metadata
-
-    commit = _git("rev-parse", "HEAD")
-    status = _git("status", "--porcelain", "--untracked-files=no")
+    commit, dirty = git_commit(), git_dirty()
     tags = {
         "git_commit": commit or "unknown",
-        "git_dirty": "unknown" if status is None else str(bool(status)).lower(),
+        "git_dirty": "unknown" if dirty is None else str(dirty).lower(),
         "sweeps.sweep_id": uuid.uuid4().hex,
         "sweeps.backend": backend,
         "sweeps.parent_host": socket.gethostname(),
@@ -233,11 +211,8 @@ def sweep_context(backend: str) -> dict[str, str]:
     }
     if commit:
         tags["mlflow.source.git.commit"] = commit
-    for package in ("mlflow", "joblib", "distributed"):
-        try:
-            tags[f"version.{package}"] = metadata.version(package)
-        except metadata.PackageNotFoundError:
-            pass
+    tags.update({f"version.{package}": version for package, version
+                 in package_versions(("mlflow", "joblib", "distributed"), python=False).items()})
     return tags
 
 
@@ -248,6 +223,11 @@ def flatten_params(job: Any) -> dict[str, str]:
         for name, value in values.items():
             params[f"{section}.{name}"] = json.dumps(value) if isinstance(value, list) else str(value)
     return params
+
+
+EVAL_EXTRA_METRICS = ("reward", "coverage_return", "served", "beam_hit_best", "beam_hit_geometric",
+                      "beam_chance", "beam_transmissions")
+"""evaluation means logged beside the headline (step 0), under their own names"""
 
 
 def result_metrics(result: dict, compute_seconds: float) -> list[tuple[str, float, int]]:
@@ -271,6 +251,12 @@ def result_metrics(result: dict, compute_seconds: float) -> list[tuple[str, floa
     out += [("eval_mean/sdc_Gbit", float(ev["sdc"]) / GBIT, 0),
             ("eval_mean/energy_efficiency_Gbit_per_J", float(ev["energy_efficiency"]) / GBIT, 0),
             ("eval_mean/jain", float(ev["jain"]), 0)]
+    # the return and its coverage part (eq. 15), GNs served, and for codebook runs the beam
+    # diagnostic; absent or None entries (older results, non-codebook runs) are left out
+    for name in EVAL_EXTRA_METRICS:
+        value = ev.get(name)
+        if isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value):
+            out.append((name, float(value), 0))
     out += [("eval_episode/sdc_Gbit", float(v) / GBIT, episode)
             for episode, v in enumerate(ev.get("sdc_per_episode") or [], start=1)]
     for name, value in (result.get("timing") or {}).items():

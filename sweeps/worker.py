@@ -17,7 +17,6 @@ from __future__ import annotations
 import importlib
 import inspect
 import os
-import platform
 import socket
 import time
 import traceback
@@ -26,6 +25,8 @@ from pathlib import Path
 from typing import Any, Callable, Iterable
 
 from threadpoolctl import threadpool_limits
+
+from uavdc.provenance import NUMERIC_PACKAGES, package_versions
 
 __all__ = ["DEFAULT_RUNNER", "execute", "resolve_runner", "worker_versions", "accepts_progress",
            "episode_counter", "ProgressFiles"]
@@ -49,20 +50,7 @@ def resolve_runner(spec: str) -> Callable[..., dict]:
 def worker_versions() -> dict[str, str]:
     """Versions the numbers depend on, as seen by this worker (they may differ from the parent's
     on a cluster)."""
-    from importlib import metadata
-
-    out = {"python": platform.python_version()}
-    for package in ("numpy", "scipy", "torch", "gymnasium", "cvxpy"):
-        try:
-            out[package] = metadata.version(package)
-        except metadata.PackageNotFoundError:
-            pass
-    try:
-        import uavdc
-        out["uavdc"] = getattr(uavdc, "__version__", "unknown")
-    except ImportError:
-        pass
-    return out
+    return package_versions((*NUMERIC_PACKAGES, "uavdc"))
 
 
 def accepts_progress(fn: Callable[..., Any]) -> bool:

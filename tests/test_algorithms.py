@@ -12,7 +12,7 @@ def test_roles_partition_the_registry_as_the_paper_does():
     assert reg.PROPOSALS == ("rla", "alo")
     assert reg.BENCHMARKS == ("ddqn_alo", "fbs")
     assert reg.PAPER_ALGORITHMS == ("rla", "alo", "ddqn_alo", "fbs")
-    assert set(reg.REFERENCE_ALGORITHMS) == {"random", "greedy"}
+    assert set(reg.REFERENCE_ALGORITHMS) == {"random", "greedy", "greedy_codebook"}
     assert "rla_sca" in reg.EXTRA_ALGORITHMS
     every = (*reg.PAPER_ALGORITHMS, *reg.REFERENCE_ALGORITHMS, *reg.EXTRA_ALGORITHMS)
     assert sorted(every) == sorted(reg.ALGORITHMS)  # each in exactly one role
@@ -35,7 +35,7 @@ def test_an_appended_variant_lands_before_the_benchmarks(monkeypatch):
     registry = {**reg.ALGORITHMS, variant.name: variant}
     order = sorted(registry, key=lambda n: reg._ORDER_RANK[registry[n].role])
     assert order.index("alo_mmse") < order.index("ddqn_alo")
-    assert order[-2:] == ["greedy", "random"]
+    assert order[-3:] == ["greedy", "random", "greedy_codebook"]
 
 
 @pytest.mark.parametrize("kwargs, field", [

@@ -21,6 +21,7 @@ from sweeps import backends
 from sweeps import run as sweeps_run
 from sweeps.jobs import estimated_cost, expand_jobs, longest_first
 from sweeps.worker import ProgressFiles, accepts_progress, episode_counter, execute
+from uavdc.algorithms import REFERENCE_ALGORITHMS
 
 
 def db_uri(tmp_path: Path, name: str = "db.sqlite") -> str:
@@ -69,8 +70,9 @@ def test_longest_first_is_decreasing_and_independent_of_input_order():
     costs = [estimated_cost(j) for j in order]
     assert costs == sorted(costs, reverse=True)
     assert order[0].algorithm == "alo" and order[0].scenario.num_gns == 30
-    references = sum(j.algorithm in ("random", "greedy") for j in jobs)
-    assert {j.algorithm for j in order[-references:]} == {"random", "greedy"}
+    names = set(REFERENCE_ALGORITHMS)
+    references = sum(j.algorithm in names for j in jobs)
+    assert {j.algorithm for j in order[-references:]} == names
     shuffled = jobs[:]
     random.Random(0).shuffle(shuffled)
     assert [j.run_key for j in longest_first(shuffled)] == [j.run_key for j in order]

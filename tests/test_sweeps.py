@@ -92,18 +92,18 @@ def test_dry_run_lists_expected_jobs_and_shared_jobs_once(capsys):
     assert sweeps_run.main(["all", "--preset", "smoke", "--dry-run"]) == 0
     jobs = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
     keys = [j["run_key"] for j in jobs]
-    # (4 algorithms + 2 references) x 2 seeds x 4 distinct points
-    assert len(keys) == len(set(keys)) == 48
+    # (4 algorithms + 3 references) x 2 seeds x 4 distinct points
+    assert len(keys) == len(set(keys)) == 56
     points = {(j["algorithm"], j["M"], j["P_max"], j["K"], j["seed"]) for j in jobs}
     expected = set()
-    for alg in ("rla", "alo", "ddqn_alo", "fbs", "random", "greedy"):
+    for alg in ("rla", "alo", "ddqn_alo", "fbs", "random", "greedy", "greedy_codebook"):
         for seed in (0, 1):
             expected |= {(alg, m, 0.1, 20, seed) for m in (10, 30)}
             expected |= {(alg, 30, p, 20, seed) for p in (0.01, 0.1)}
             expected |= {(alg, 30, 0.1, k, seed) for k in (10, 20)}
     assert points == expected
     default = [j for j in jobs if (j["M"], j["P_max"], j["K"]) == (30, 0.1, 20)]
-    assert len(default) == 12
+    assert len(default) == 14
     paper_figures = {n for n, f in FIGURES.items() if f.in_paper}
     assert "fig_inner_loop" not in paper_figures
     for job in default:  # the default point is one job that knows every figure it belongs to
@@ -117,15 +117,16 @@ def test_dry_run_lists_expected_jobs_and_shared_jobs_once(capsys):
 def test_paper_grids_and_defaults():
     jobs = expand_jobs(["fig_antenna"], "paper")
     assert sorted({j.scenario.num_antennas for j in jobs}) == [10, 20, 30, 40, 50]
-    assert len(jobs) == 5 * (4 + 2) * 10  # paper algorithms + random, greedy references
-    assert {j.algorithm for j in jobs} == {"rla", "alo", "ddqn_alo", "fbs", "random", "greedy"}
-    assert len(expand_jobs(["fig_power"], "quick")) == 5 * 6 * 3
+    assert len(jobs) == 5 * (4 + 3) * 10  # paper algorithms + random, greedy, greedy_codebook
+    assert {j.algorithm for j in jobs} == {"rla", "alo", "ddqn_alo", "fbs", "random", "greedy",
+                                           "greedy_codebook"}
+    assert len(expand_jobs(["fig_power"], "quick")) == 5 * 7 * 3
     assert sorted({j.scenario.p_max for j in expand_jobs(["fig_energy"], "paper")}) == [0.01, 0.02, 0.05, 0.1, 0.2]
     assert sorted({j.scenario.num_gns for j in expand_jobs(["fig_jain"], "paper")}) == [10, 15, 20, 25, 30]
     traj = expand_jobs(["fig_trajectory"], "paper")
     assert {j.algorithm for j in traj} == {"rla"} and len(traj) == 10
-    # all four grid figures share the default point: 60 + 3 * 240 jobs
-    assert len(expand_jobs(["all"], "paper")) == 60 + 3 * 240
+    # all four grid figures share the default point: 70 + 3 * 280 jobs
+    assert len(expand_jobs(["all"], "paper")) == 70 + 3 * 280
     # --algorithms replaces the references too
     assert {j.algorithm for j in expand_jobs(["fig_jain"], "paper", algorithms=["rla"])} == {"rla"}
 

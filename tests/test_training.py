@@ -74,10 +74,27 @@ def test_bad_override_names_field():
     assert res.returncode == 2 and "num_antennas=0" in res.stderr
 
 
-def test_diverging_training_stops_with_clear_error():
-    # a reward of -1e300 overflows float32 replay storage: the loss turns non-finite
+def test_diverging_training_stops_with_clear_error(monkeypatch, capsys):
+    # No in-range configuration diverges (the config's ranges refuse e.g. out_penalty=1e300 with
+    # exit 2), so make the environment's reward overflow float32 replay storage instead: the
+    # loss turns non-finite and `train` must stop with exit 3 and say why.
+    from uavdc import __main__ as cli_main
+    from uavdc.env import DataCollectionEnv as Env
+
+    real_step = Env.step
+
+    def overflowing_step(self, action):
+        obs, reward, terminated, truncated, info = real_step(self, action)
+        return obs, 1e300, terminated, truncated, info
+
+    monkeypatch.setattr(Env, "step", overflowing_step)
+    code = cli_main.main(["train", "--algorithm", "rla", "--preset", "smoke", "--no-progress"])
+    assert code == 3 and "non-finite loss" in capsys.readouterr().err
+
+
+def test_out_of_range_penalty_is_refused_before_training():
     res = cli("train", "--algorithm", "rla", "--set", "out_penalty=1e300", check=False)
-    assert res.returncode == 3 and "non-finite loss" in res.stderr
+    assert res.returncode == 2 and "out_penalty" in res.stderr
 
 
 def test_checkpoint_round_trip(tmp_path):

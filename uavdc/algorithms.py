@@ -14,7 +14,7 @@ the tuple that builds :data:`ALGORITHMS` (``docs/extending.md``).
 | rla_sca   | extra     | FDQN                                 | inner loop, the paper's SCA-SDR   |
 | greedy    | reference | nearest unserved GN, full power      | MMSE                              |
 | random    | reference | uniform random actions               | MMSE                              |
-| greedy_codebook | extra (a reference: no training) | greedy's flight, full power | strongest DFT beam of the observed channel |
+| greedy_codebook | reference | greedy's flight, full power | strongest DFT beam of the observed channel |
 
 Roles: ``proposal`` (the paper's own algorithms), ``benchmark`` (what the paper compares them
 with), ``reference`` (heuristics that do not train, not in the paper; drawn grey and dashed),
@@ -82,7 +82,7 @@ ALGORITHMS: dict[str, Algorithm] = {a.name: a for a in (
     Algorithm("fbs", "fixed", "fdqn", label="FBS", role="benchmark"),
     Algorithm("greedy", "mmse", None, policy="greedy", label="greedy (ref.)", role="reference"),
     Algorithm("random", "mmse", None, policy="random", label="random (ref.)", role="reference"),
-    Algorithm("greedy_codebook", "codebook", None, policy="greedy_codebook", label="greedy-CB (ref.)", role="extra"),
+    Algorithm("greedy_codebook", "codebook", None, policy="greedy_codebook", label="greedy-CB (ref.)", role="reference"),
     # append new algorithms here, one line each (role "extra" for our own variants)
     Algorithm("alo_vdn", "codebook", "fdqn", label="ALO-VDN (ours)",
               agent_overrides=(("q_decomposition", "vdn"),)),

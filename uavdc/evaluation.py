@@ -22,13 +22,16 @@ class EpisodeResult:
     per_gn: np.ndarray  # (K,) [bit]
     trajectory: np.ndarray  # (N+1, 2) [m]: the start, then the position after each of the N moves
     out_of_area: int  # moves that hit the border
+    coverage_return: float = 0.0  # the part of ``reward`` paid by the coverage bonus, omega * sum_n #served[n]
+    served: int = 0  # GNs scheduled at least once in the episode
     extra: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         return {"reward": self.reward, "sdc": self.sdc, "energy_efficiency": self.energy_efficiency,
                 "jain": self.jain, "fairness_fraction": self.fairness_fraction,
                 "per_gn": self.per_gn.tolist(), "trajectory": self.trajectory.tolist(),
-                "out_of_area": self.out_of_area, **self.extra}
+                "out_of_area": self.out_of_area, "coverage_return": self.coverage_return,
+                "served": self.served, **self.extra}
 
 
 def run_episode(env, policy, *, seed: int | None = None, on_step=None) -> EpisodeResult:
@@ -44,7 +47,7 @@ def run_episode(env, policy, *, seed: int | None = None, on_step=None) -> Episod
     powers = np.zeros((N, K))
     trajectory = np.zeros((N + 1, 2))
     trajectory[0] = info["position"]
-    ret, outs, n = 0.0, 0, 0
+    ret, cover, outs, n = 0.0, 0.0, 0, 0
     beams = np.zeros(3, dtype=np.int64)  # codebook: transmissions, hits on the best, on the geometric beam
     done = False
     while not done:
@@ -56,6 +59,7 @@ def run_episode(env, policy, *, seed: int | None = None, on_step=None) -> Episod
         n += 1
         trajectory[n] = info["position"]
         ret += reward
+        cover += sc.coverage_bonus * float(np.sum(info["served"]))             # eq. (15)'s R_cover[n]
         outs += int(info["out_of_area"])
         if "beam_chosen" in info:
             chosen = info["beam_chosen"]
@@ -73,7 +77,8 @@ def run_episode(env, policy, *, seed: int | None = None, on_step=None) -> Episod
         reward=ret, sdc=metrics.sdc(data[:n]),
         energy_efficiency=metrics.energy_efficiency(data[:n], powers[:n], sc.tau),
         jain=metrics.jain_index(per_gn), fairness_fraction=metrics.fairness_fraction(per_gn, sc.fairness_floor),
-        per_gn=per_gn, trajectory=trajectory[: n + 1], out_of_area=outs, extra=extra)
+        per_gn=per_gn, trajectory=trajectory[: n + 1], out_of_area=outs, coverage_return=cover,
+        served=int(np.sum(info["served"])), extra=extra)
 
 
 def evaluate(policy, env, episodes: int, seed: int) -> list[EpisodeResult]:
@@ -115,6 +120,9 @@ def summarise(results: list[EpisodeResult]) -> dict[str, Any]:
         "jain": float(np.mean(col("jain"))),
         "fairness_fraction": float(np.mean(col("fairness_fraction"))),
         "reward": float(np.mean(col("reward"))),
+        # share of the return paid by the coverage bonus (omega's weight against the data term)
+        "coverage_return": float(np.mean(col("coverage_return"))),
+        "served": float(np.mean(col("served"))),
         "sdc_per_episode": col("sdc"),
         "energy_efficiency_per_episode": col("energy_efficiency"),
         "jain_per_episode": col("jain"),

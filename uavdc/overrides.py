@@ -21,7 +21,8 @@ from typing import Any
 
 from .config import AgentConfig, Scenario
 
-__all__ = ["SECTIONS", "apply_overrides", "parse_overrides", "parse_value", "split_overrides"]
+__all__ = ["SECTIONS", "apply_overrides", "coerce_value", "parse_overrides", "parse_value",
+           "split_overrides"]
 
 SECTIONS: dict[str, type] = {"scenario": Scenario, "agent": AgentConfig}
 """override prefix -> the dataclass whose fields it names (no prefix: ``scenario``)"""
@@ -41,7 +42,7 @@ def parse_value(text: str) -> Any:
         return text
 
 
-def _coerce(cls: type, name: str, value: Any) -> Any:
+def coerce_value(cls: type, name: str, value: Any) -> Any:
     """Fit ``value`` to the declared type where nothing is lost (``1`` for a float field is
     ``1.0``, a list for a tuple field a tuple), so equal configurations hash equally; anything
     else is left to the dataclass's validation, which names the field and the value."""
@@ -97,7 +98,7 @@ def parse_overrides(items: Iterable[str], *, option: str = "--set",
         cls = SECTIONS.get(prefix)
         if cls is None or name not in _field_types(cls) or (section and prefix != section):
             raise _unknown(option, item, key, section)
-        out[f"{prefix}.{name}"] = _coerce(cls, name, parse_value(raw.strip()))
+        out[f"{prefix}.{name}"] = coerce_value(cls, name, parse_value(raw.strip()))
     return out
 
 

@@ -16,8 +16,11 @@ from importlib import metadata
 from pathlib import Path
 from typing import Iterable
 
-__all__ = ["project_root", "git", "git_commit", "git_dirty", "package_versions",
+__all__ = ["NUMERIC_PACKAGES", "project_root", "git", "git_commit", "git_dirty", "package_versions",
            "format_versions", "build_date"]
+
+NUMERIC_PACKAGES = ("numpy", "scipy", "torch", "gymnasium", "cvxpy", "clarabel")
+"""the packages whose versions can change a run's numbers (recorded with runs, part of cache keys)"""
 
 
 @lru_cache(maxsize=1)

@@ -8,7 +8,6 @@ stream and the agent's stream (network initialisation, noise, replay sampling, e
 from __future__ import annotations
 
 import dataclasses
-import platform
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,6 +22,7 @@ from .config import AgentConfig, Scenario
 from .env import DataCollectionEnv
 from .evaluation import EpisodeResult, evaluate, run_episode, summarise
 from .policies import POLICIES, make_policy
+from .provenance import package_versions
 
 __all__ = ["TrainResult", "train", "run", "greedy_policy", "make_agent"]
 
@@ -54,8 +54,7 @@ class TrainResult:
             "history": self.history,
             "eval": ev,
             "timing": self.timing,
-            "versions": {"python": platform.python_version(), "numpy": np.__version__,
-                         "torch": torch.__version__},
+            "versions": package_versions(("numpy", "torch")),
         }
 
     def save_checkpoint(self, path: str | Path) -> None:
