@@ -49,8 +49,9 @@ def sca_vs_mmse(num_antennas: int, draws: int, repeats: int, seed: int = 0) -> d
             sca(H, P, NOISE)
             first_call = time.perf_counter() - t0
         W, info = sca(H, P, NOISE, return_info=True)
-        t_sca.append(median_seconds(lambda: sca(H, P, NOISE), repeats))
-        t_mmse.append(median_seconds(lambda: mmse(H, P, NOISE), 200))
+        # the lambdas are timed at once, inside this iteration
+        t_sca.append(median_seconds(lambda: sca(H, P, NOISE), repeats))  # noqa: B023
+        t_mmse.append(median_seconds(lambda: mmse(H, P, NOISE), 200))  # noqa: B023
         r_opt = np.log2(1 + sinr(H, P, mmse(H, P, NOISE), NOISE))
         r_sca = np.log2(1 + sinr(H, P, W, NOISE))
         gaps.append(float(np.max((r_opt - r_sca) / r_opt)))

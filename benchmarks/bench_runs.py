@@ -21,8 +21,8 @@ or 2 if it was not measured), against the issue's 2 h. The runs of the other gri
 ``peak_rss_mb_per_run``: one RLA run of the paper preset with a reduced episode count in a
 fresh interpreter, which reports its own peak RSS at exit (``VmHWM`` of ``/proc/self/status``:
 ``getrusage``'s ``ru_maxrss`` would not do, it survives ``execve`` and so starts at the RSS of
-the benchmark process that forked it), at two episode counts past the start of the updates (the first update allocates the
-gradients, Adam's state and the allocator's working set: about 10 MB at once); the slope
+the benchmark process that forked it), at two episode counts past the start of the updates (the
+first update allocates the gradients, Adam's state and the allocator's working set: about 10 MB at once); the slope
 between them gives the growth per episode, and the extrapolation to E_max grows by at least
 what the replay writes per episode. The replay buffer
 (capacity 100,000, preallocated with ``np.zeros``, whose pages become resident only when

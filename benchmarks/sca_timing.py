@@ -59,7 +59,7 @@ def main(argv: list[str] | None = None) -> None:
         W, info = sca(H, P, NOISE, return_info=True, **kw)
         t_first = time.perf_counter() - t0
         repeats = 1 if kw.get("subspace") is False else args.repeats
-        t = _median_time(lambda: sca(H, P, NOISE, **kw), repeats)
+        t = _median_time(lambda: sca(H, P, NOISE, **kw), repeats)  # noqa: B023 - timed at once
         r = rate(W)
         gap = np.max((r_opt - r) / r_opt)
         print(f"{name}: {t * 1e3:9.1f} ms  (first call {t_first * 1e3:.1f} ms)  "

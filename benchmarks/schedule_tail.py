@@ -23,8 +23,8 @@ from __future__ import annotations
 import argparse
 import heapq
 import sys
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import pandas as pd
 

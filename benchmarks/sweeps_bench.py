@@ -41,8 +41,8 @@ ROOT = Path(__file__).resolve().parents[1]
 def child(args: argparse.Namespace) -> None:
     """One measurement, in this (fresh) process."""
     sys.path.insert(0, str(ROOT))
-    from uavdc.overrides import parse_overrides
     from sweeps.run import sweep
+    from uavdc.overrides import parse_overrides
 
     tmp = Path(args.child)
     report = sweep(args.figures, preset=args.preset, seeds=args.seeds,

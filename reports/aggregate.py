@@ -15,7 +15,7 @@ Input tables (the sweep export, ``results/*.csv``):
 from __future__ import annotations
 
 import re
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 import pandas as pd
@@ -119,7 +119,7 @@ def final_window_per_seed(history: pd.DataFrame, value: str,
     if not 0 < fraction <= 1:
         raise ValueError(f"fraction={fraction!r}: must lie in (0, 1]")
     parts = []
-    for alg, grp in history.groupby("algorithm", sort=True):
+    for _alg, grp in history.groupby("algorithm", sort=True):
         e_max = int(grp["episode"].max())
         w = max(1, int(np.ceil(fraction * e_max)))
         tail = grp[grp["episode"] > e_max - w]
@@ -141,7 +141,7 @@ def final_window(history: pd.DataFrame, value: str, fraction: float = 0.1,
     if not 0 < fraction <= 1:
         raise ValueError(f"fraction={fraction!r}: must lie in (0, 1]")
     parts = []
-    for alg, grp in history.groupby("algorithm", sort=True):
+    for _alg, grp in history.groupby("algorithm", sort=True):
         e_max = int(grp["episode"].max())
         w = max(1, int(np.ceil(fraction * e_max)))
         tail = grp[grp["episode"] > e_max - w]

@@ -18,8 +18,8 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import matplotlib
 
@@ -28,8 +28,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402  (after the backend is chosen)
 import seaborn as sns  # noqa: E402
 
-from uavdc.provenance import (build_date, format_versions, git_commit, git_dirty,  # noqa: E402
-                              package_versions)
+from uavdc.provenance import build_date, format_versions, git_commit, git_dirty, package_versions  # noqa: E402
 
 from .claims import evaluate_claims  # noqa: E402
 from .load import INPUTS, ROOT, load_results  # noqa: E402

@@ -5,8 +5,8 @@ Pure functions: tables and results in, markdown text out; nothing reads files or
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Sequence
 
 import numpy as np
 import pandas as pd

@@ -9,7 +9,7 @@ every figure; the heuristic references (``random``, ``greedy``) are dashed grey 
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import matplotlib.pyplot as plt
 import numpy as np

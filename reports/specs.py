@@ -15,8 +15,8 @@ of :mod:`reports.plots` draws it; ``kind`` picks the section builder of
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 from . import plots
 

@@ -16,8 +16,9 @@ from __future__ import annotations
 import ipaddress
 import os
 import socket
+from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
-from typing import Any, Iterable, Iterator
+from typing import Any
 from urllib.parse import urlsplit
 
 from .tracking import is_server_uri
@@ -103,7 +104,7 @@ def probe_scheduler(address: str, timeout: float, security: Any = None) -> None:
 
     try:
         asyncio.run(asyncio.wait_for(handshake(), timeout))
-    except (OSError, asyncio.TimeoutError, TimeoutError, ValueError, TypeError) as exc:
+    except (OSError, TimeoutError, ValueError, TypeError) as exc:
         raise BackendError(f"--scheduler={address}: Dask scheduler unreachable within {timeout:g} s "
                            f"({type(exc).__name__}: {exc or 'no handshake'}). Start one with "
                            f"`dask scheduler` and workers with `dask worker {address}`.") from None

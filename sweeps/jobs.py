@@ -14,9 +14,10 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from functools import cached_property
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any
 
 from uavdc.config import AgentConfig, Scenario, get_preset
 from uavdc.overrides import coerce_value, parse_overrides, parse_value
@@ -159,8 +160,9 @@ def expand_jobs(figures: Sequence[str], preset: str = "paper", *, seeds: int | N
             points = [scenario]
         else:
             values = fig.values(base.name) if grid is None else grid
-            points = [_build(lambda v=v: scenario.replace(**{fig.field: coerce_value(Scenario, fig.field, v)}),
-                             f"{fig_name} grid {GRID_COLUMNS[fig.field]}={v!r}") for v in values]
+            field = fig.field
+            points = [_build(lambda v=v, field=field: scenario.replace(**{field: coerce_value(Scenario, field, v)}),
+                             f"{fig_name} grid {GRID_COLUMNS[field]}={v!r}") for v in values]
         for point in points:
             for algorithm in (algorithms or (*fig.algorithms, *fig.references)):
                 for seed in range(first_seed, first_seed + seeds):

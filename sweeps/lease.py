@@ -31,8 +31,9 @@ from __future__ import annotations
 import socket
 import threading
 import time
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Callable, Iterable, Sequence
+from typing import Any
 
 __all__ = ["OWNER_TAG", "HEARTBEAT_TAG", "TAKEN_OVER_TAG", "LOST_TO_TAG", "RELEASED_TAG",
            "DEFAULT_LEASE_TIMEOUT", "CLOCK_SKEW_SECONDS", "last_heartbeat", "is_live",
@@ -211,7 +212,7 @@ class LeaseKeeper:
         while not self._stop.wait(self.interval):
             self.beat(client)
 
-    def __enter__(self) -> "LeaseKeeper":
+    def __enter__(self) -> LeaseKeeper:
         self._thread = threading.Thread(target=self._loop, name="sweeps-lease-heartbeat", daemon=True)
         self._thread.start()
         return self

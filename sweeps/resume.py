@@ -16,13 +16,12 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from contextlib import ExitStack
-from typing import Any, Sequence
+from typing import Any
 
-from .fingerprint import (FINGERPRINT_TAG, SOURCE_TAG, StaleRunsError, classify,
-                          compute_fingerprints, stale_message)
-from .lease import (CLOCK_SKEW_SECONDS, DEFAULT_LEASE_TIMEOUT, HEARTBEAT_TAG, OWNER_TAG,
-                    LeaseKeeper, claim_jobs)
+from .fingerprint import FINGERPRINT_TAG, SOURCE_TAG, StaleRunsError, classify, compute_fingerprints, stale_message
+from .lease import CLOCK_SKEW_SECONDS, DEFAULT_LEASE_TIMEOUT, HEARTBEAT_TAG, OWNER_TAG, LeaseKeeper, claim_jobs
 
 __all__ = ["STALE_POLICIES", "Resume"]
 

@@ -26,24 +26,41 @@ import sys
 import tempfile
 import threading
 import time
+from collections.abc import Sequence
 from contextlib import ExitStack
 from dataclasses import dataclass, field
 from importlib.util import find_spec
 from pathlib import Path
 from statistics import mean
-from typing import Any, Sequence, TextIO
+from typing import Any, TextIO
 
 from uavdc.config import PRESETS
 from uavdc.overrides import parse_overrides
 
-from .backends import (BACKENDS, BackendError, capped_workers, check_tracking_for_cluster,
-                       dask_client, is_loopback, oversubscription_warning, run_jobs,
-                       scheduler_host, worker_addresses)
+from .backends import (
+    BACKENDS,
+    BackendError,
+    capped_workers,
+    check_tracking_for_cluster,
+    dask_client,
+    is_loopback,
+    oversubscription_warning,
+    run_jobs,
+    scheduler_host,
+    worker_addresses,
+)
 from .export import check_results_dir, export_figures, results_dir_for
 from .figures import FIGURES, resolve_figures
 from .jobs import Job, expand_jobs, longest_first, parse_grid, training_episodes
-from .tracking import (DEFAULT_EXPERIMENT, Tracker, TrackingError, default_tracking_uri, describe_error,
-                       root_cause_line, sweep_context)
+from .tracking import (
+    DEFAULT_EXPERIMENT,
+    Tracker,
+    TrackingError,
+    default_tracking_uri,
+    describe_error,
+    root_cause_line,
+    sweep_context,
+)
 from .worker import DEFAULT_RUNNER, ProgressFiles
 
 __all__ = ["SweepReport", "sweep", "check_options", "tls_security", "main", "build_parser"]

@@ -36,8 +36,9 @@ import urllib.error
 import urllib.parse
 import urllib.request
 import uuid
+from collections.abc import Iterable
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any
 
 from uavdc.provenance import git_commit, git_dirty, package_versions, project_root
 

@@ -20,9 +20,10 @@ import os
 import socket
 import time
 import traceback
+from collections.abc import Callable, Iterable
 from functools import lru_cache
 from pathlib import Path
-from typing import Any, Callable, Iterable
+from typing import Any
 
 from threadpoolctl import threadpool_limits
 

@@ -145,7 +145,7 @@ def test_soft_update_arithmetic():
 def test_soft_update_every_interval():
     agent = make(DDQNAgent, config=CONFIG.replace(target_update_interval=3))
     before = [p.clone() for p in agent.target.parameters()]
-    for k, (obs, next_obs, reward, done) in enumerate(transitions(CONFIG.batch_size + 3)):
+    for obs, next_obs, reward, done in transitions(CONFIG.batch_size + 3):
         agent.store(obs, agent.act(obs), reward, next_obs, done)
         agent.update()
         same = all(torch.equal(a, b) for a, b in zip(before, agent.target.parameters()))

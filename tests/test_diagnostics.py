@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import pandas as pd
 import pytest
+from test_reports import write_results
 
 from reports.build import build
-from test_reports import write_results
 
 
 def _report_with(tmp_path, name: str, table: pd.DataFrame) -> str:
@@ -18,7 +18,8 @@ def _report_with(tmp_path, name: str, table: pd.DataFrame) -> str:
 
 
 def test_codebook_diagnostic_orders_the_beams(tmp_path):
-    from sweeps.diagnostics import CODEBOOK_VARIANTS, main as diag_main
+    from sweeps.diagnostics import CODEBOOK_VARIANTS
+    from sweeps.diagnostics import main as diag_main
     out = tmp_path / "diag.csv"
     assert diag_main(["codebook", "--seeds", "2", "--episodes", "2", "--antennas", "10,30",
                       "--out", str(out)]) == 0

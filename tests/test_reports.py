@@ -6,12 +6,11 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
-
 from scipy import stats as scipy_stats
 
 from reports import aggregate as agg
-from reports import stats as st
 from reports import claims as cl
+from reports import stats as st
 from reports.build import FIGURES, build, load_results, main, training_window
 
 ALGS = ("rla", "alo", "ddqn_alo", "fbs")

@@ -3,7 +3,6 @@ DPP problem cache, validation and solver-failure handling."""
 
 from __future__ import annotations
 
-
 import cvxpy as cp
 import numpy as np
 import pytest

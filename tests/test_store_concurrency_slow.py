@@ -10,10 +10,10 @@ import subprocess
 import sys
 
 import pytest
-
-from sweeps.jobs import expand_jobs
 from test_sweeps import ROOT, all_runs, finished_per_key, subprocess_env
 from test_sweeps_slow import mlflow_server  # noqa: F401 - the fixture
+
+from sweeps.jobs import expand_jobs
 
 pytestmark = pytest.mark.slow
 

@@ -16,12 +16,12 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+from test_sweeps import all_runs, cli, db_uri, finished_per_key
 
 from sweeps import fingerprint as fp
 from sweeps import lease
 from sweeps.jobs import expand_jobs
 from sweeps.tracking import Tracker, describe_error
-from test_sweeps import all_runs, cli, db_uri, finished_per_key
 
 FAKE = ("--runner", "sweep_runners:fake_run")
 ONE_FIGURE = ("fig_jain", "--preset", "smoke", "--algorithms", "random,fbs", "--seeds", "1")

@@ -303,15 +303,16 @@ def test_run_record_has_params_tags_metrics_and_artifacts(smoke_sweep):
     assert [m.step for m in sorted(history, key=lambda m: m.step)] == list(range(1, job.agent.episodes + 1))
     names = {a.path for a in client.list_artifacts(run.info.run_id)}
     assert {"run.json", "trajectory.json"} <= names
-    stored = json.loads(Path(client.download_artifacts(run.info.run_id, "run.json", str(smoke_sweep["tmp"]))).read_text())
+    artifact = client.download_artifacts(run.info.run_id, "run.json", str(smoke_sweep["tmp"]))
+    stored = json.loads(Path(artifact).read_text())
     assert stored["eval"]["sdc"] == pytest.approx(metrics["sdc"])
     assert stored["algorithm"] == "fbs" and stored["seed"] == job.seed
 
 
 def test_exported_tables_and_rebuild_from_mlflow_alone(smoke_sweep, tmp_path):
     csv = smoke_sweep["csv"]
-    expected = {f"{f}.csv" for f in FIGURES if FIGURES[f].in_paper} | {"fig_training_history.csv", "fig_trajectory_path.csv",
-                                                  "fig_trajectory_gns.csv"}
+    expected = {f"{f}.csv" for f in FIGURES if FIGURES[f].in_paper} | {
+        "fig_training_history.csv", "fig_trajectory_path.csv", "fig_trajectory_gns.csv"}
     assert set(csv) == expected
     out = smoke_sweep["tmp"] / "results"
     antenna = pd.read_csv(out / "fig_antenna.csv")
@@ -476,7 +477,8 @@ def kill_and_resume(tmp_path: Path, argv: list[str], expected_keys: set[str], ki
         try:
             deadline = time.monotonic() + 120
             while len(_finished_in_db(db)) < threshold:
-                assert proc.poll() is None, f"sweep ended before {threshold} runs: {(tmp_path / f'kill_{threshold}.log').read_text()}"
+                log = (tmp_path / f"kill_{threshold}.log").read_text()
+                assert proc.poll() is None, f"sweep ended before {threshold} runs: {log}"
                 assert time.monotonic() < deadline, "no run finished in 120 s"
                 time.sleep(0.02)
             os.kill(proc.pid, signal.SIGKILL)

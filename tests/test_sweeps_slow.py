@@ -15,10 +15,9 @@ import urllib.request
 
 import pandas as pd
 import pytest
+from test_sweeps import ROOT, all_runs, cli, db_uri, finished_per_key, free_port, kill_and_resume, subprocess_env
 
 from sweeps.jobs import expand_jobs
-from test_sweeps import (ROOT, all_runs, cli, db_uri, finished_per_key, free_port, kill_and_resume,
-                         subprocess_env)
 
 pytestmark = pytest.mark.slow
 PAPER = ["rla", "alo", "ddqn_alo", "fbs"]

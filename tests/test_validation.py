@@ -11,11 +11,10 @@ import sys
 import numpy as np
 import pytest
 
+from sweeps.figures import FIGURES
 from uavdc import config
 from uavdc.beamforming.core import _mmse, _sinr
-from uavdc.config import (AGENT_RANGES, MAX_PEAK_SNR_DB, PRESETS, SCENARIO_RANGES, AgentConfig,
-                          Scenario)
-from sweeps.figures import FIGURES
+from uavdc.config import AGENT_RANGES, MAX_PEAK_SNR_DB, PRESETS, SCENARIO_RANGES, AgentConfig, Scenario
 
 
 def _field_docs(cls: type) -> dict[str, str]:

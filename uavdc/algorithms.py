@@ -23,8 +23,8 @@ with), ``reference`` (heuristics that do not train, not in the paper; drawn grey
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import Iterable
 
 __all__ = ["Algorithm", "ALGORITHMS", "ROLES", "BEAMFORMERS", "LEARNERS", "PAPER_ALGORITHMS",
            "PROPOSALS", "BENCHMARKS", "REFERENCE_ALGORITHMS", "EXTRA_ALGORITHMS",
@@ -82,7 +82,8 @@ ALGORITHMS: dict[str, Algorithm] = {a.name: a for a in (
     Algorithm("fbs", "fixed", "fdqn", label="FBS", role="benchmark"),
     Algorithm("greedy", "mmse", None, policy="greedy", label="greedy (ref.)", role="reference"),
     Algorithm("random", "mmse", None, policy="random", label="random (ref.)", role="reference"),
-    Algorithm("greedy_codebook", "codebook", None, policy="greedy_codebook", label="greedy-CB (ref.)", role="reference"),
+    Algorithm("greedy_codebook", "codebook", None, policy="greedy_codebook", label="greedy-CB (ref.)",
+              role="reference"),
     # append new algorithms here, one line each (role "extra" for our own variants)
     Algorithm("alo_vdn", "codebook", "fdqn", label="ALO-VDN (ours)",
               agent_overrides=(("q_decomposition", "vdn"),)),

@@ -286,7 +286,7 @@ class Scenario:
         interference, with the expected array gain M (E||h||^2 = M chi). Scales the reward."""
         return self.tau * self.bandwidth * math.log2(1.0 + self.reference_snr)
 
-    def replace(self, **changes: Any) -> "Scenario":
+    def replace(self, **changes: Any) -> Scenario:
         """A validated copy with ``changes`` applied (unknown fields are an error)."""
         unknown = set(changes) - {f.name for f in dataclasses.fields(self)}
         if unknown:
@@ -440,7 +440,7 @@ class AgentConfig:
         return (self.q_decomposition != "branch_mean" or self.beam_head != "per_branch"
                 or self.beam_credit != "joint")
 
-    def replace(self, **changes: Any) -> "AgentConfig":
+    def replace(self, **changes: Any) -> AgentConfig:
         unknown = set(changes) - {f.name for f in dataclasses.fields(self)}
         if unknown:
             raise ValueError(f"unknown agent field(s): {sorted(unknown)}")

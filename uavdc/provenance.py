@@ -11,10 +11,10 @@ import datetime as dt
 import os
 import platform
 import subprocess
+from collections.abc import Iterable
 from functools import lru_cache
 from importlib import metadata
 from pathlib import Path
-from typing import Iterable
 
 __all__ = ["NUMERIC_PACKAGES", "project_root", "git", "git_commit", "git_dirty", "package_versions",
            "format_versions", "build_date"]
@@ -77,6 +77,6 @@ def build_date() -> str:
     """Now in UTC, ``YYYY-MM-DD HH:MM UTC``; ``SOURCE_DATE_EPOCH`` (integer seconds), if set,
     fixes it so a rebuild is byte-identical."""
     epoch = os.environ.get("SOURCE_DATE_EPOCH")
-    now = (dt.datetime.fromtimestamp(int(epoch), dt.timezone.utc) if epoch and epoch.isdigit()
-           else dt.datetime.now(dt.timezone.utc))
+    now = (dt.datetime.fromtimestamp(int(epoch), dt.UTC) if epoch and epoch.isdigit()
+           else dt.datetime.now(dt.UTC))
     return now.strftime("%Y-%m-%d %H:%M UTC")

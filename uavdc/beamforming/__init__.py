@@ -12,8 +12,7 @@
 SCA inner loop needs it.
 """
 
-from .core import (codebook, codebook_directions, fixed, mmse, mmse_sinr, nearest_beam, sinr, steering,
-                   strongest_beam)
+from .core import codebook, codebook_directions, fixed, mmse, mmse_sinr, nearest_beam, sinr, steering, strongest_beam
 
 __all__ = ["sinr", "mmse", "mmse_sinr", "sca", "SCAInfo", "codebook", "codebook_directions",
            "nearest_beam", "strongest_beam", "fixed", "steering"]
