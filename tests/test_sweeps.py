@@ -477,8 +477,9 @@ def kill_and_resume(tmp_path: Path, argv: list[str], expected_keys: set[str], ki
         try:
             deadline = time.monotonic() + 120
             while len(_finished_in_db(db)) < threshold:
-                log = (tmp_path / f"kill_{threshold}.log").read_text()
-                assert proc.poll() is None, f"sweep ended before {threshold} runs: {log}"
+                if proc.poll() is not None:
+                    output = (tmp_path / f"kill_{threshold}.log").read_text()
+                    pytest.fail(f"sweep ended before {threshold} runs: {output}")
                 assert time.monotonic() < deadline, "no run finished in 120 s"
                 time.sleep(0.02)
             os.kill(proc.pid, signal.SIGKILL)
