@@ -1,4 +1,4 @@
-"""The paper's claims (DESIGN.md section 5), each decided from intervals over seeds.
+"""The paper's claims (docs/model.md section 12), each decided from intervals over seeds.
 
 Each ``claim_N`` is a pure function of the (already preset-filtered) runs tables and returns a
 :class:`ClaimResult` whose verdict is ``holds``, ``fails``, ``not resolved by N seeds`` or ``not
@@ -48,7 +48,7 @@ JAIN_HIGH = 0.5
 class ClaimResult:
     number: int
     statement: str
-    """the claim as DESIGN.md section 5 words it"""
+    """the claim as docs/model.md section 12 words it"""
     rule: str
     """the exact test applied to the data"""
     outcome: str | None

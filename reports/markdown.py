@@ -171,7 +171,7 @@ def _alo_beams_md(diag: pd.DataFrame | None, source: str, **bootstrap) -> str:
 
 def claims_md(claims: list[ClaimResult]) -> str:
     out = ["## Paper claims", "",
-           "Each claim of DESIGN.md section 5, decided from 95% intervals over seeds, not from "
+           "Each claim of the paper (docs/model.md section 12), decided from 95% intervals over seeds, not from "
            "means: a comparison holds when its interval lies wholly on the claimed side, fails "
            "when it lies wholly on the other side, and is `not resolved by N seeds` when it "
            "straddles (N: the fewest seeds behind any of the claim's comparisons). Differences "

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Tuning round 1 (paper budget, seeds 100-101, never the evaluation seeds 0-9): the paper
-# algorithms and the references at DESIGN.md's start (no random warm-up, learning after one
+# algorithms and the references at the original start (no random warm-up, learning after one
 # episode), then the coverage bonus omega = 4 and 16 for RLA and ALO. Each configuration is its
 # own sweep, recorded in MLflow experiment uavdc-tuning, exported to results/tuning/<name>/.
 # (Run before random_warmup became the default; OLD spells out the start those runs had.)

@@ -2,7 +2,7 @@
 # Tuning round 2 (RLA, paper budget, seeds 100-103, never the evaluation seeds 0-9): how the
 # learner starts (uniform random warm-up of 300 steps) and the reward scale (x 0.01).
 # Outcome: the warm-up became the default (README, "Warm-up"); the reward scale did not.
-# (Run before that; OLD spells out DESIGN.md's start, learning after one 30-step episode.)
+# (Run before that; OLD spells out the original start, learning after one 30-step episode.)
 set -u
 cd "$(dirname "$0")/../.."
 S="--preset paper --seeds 4 --first-seed 100 --experiment uavdc-tuning --no-progress --algorithms rla"
