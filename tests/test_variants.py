@@ -131,3 +131,34 @@ def test_shared_beam_head_learns_angle_to_beam_on_a_toy():
     picks = np.stack([agent.act(u, explore=False)[1:] for u in test])
     accuracy = (picks == np.floor(test * W)).mean()
     assert accuracy > 2 / W, accuracy                                     # chance: 1/6
+
+
+@pytest.mark.slow
+def test_alo_plus_beams_follow_the_channel_in_the_literal_timing():
+    """End to end on the real environment: ALO+ (shared beam head, per-GN credit) under the
+    literal timing with the compact observation, after 100 short episodes, picks beams near each
+    slot's best DFT beam: the mean index distance is well below a uniform pick's (about M/3).
+    With the trunk embedding fed into the small shared head its hidden units all died, and it
+    picked one beam for every GN and slot whatever the channel."""
+    from uavdc.config import get_preset
+    from uavdc.env import DataCollectionEnv
+    from uavdc.training import train
+
+    p = get_preset("quick")
+    scenario = p.scenario.replace(slot_timing="transmit_then_move")
+    agent = p.agent.replace(observation="compact", episodes=100, eval_episodes=1)
+    trained = train("alo_plus", scenario, agent, seed=100).agent
+    env = DataCollectionEnv(scenario, beamformer="codebook", observation="compact", layout_seed=100)
+    chosen, best = [], []
+    for episode in range(3):
+        obs, _ = env.reset(seed=1000 + episode)
+        done = False
+        while not done:
+            obs, _, done, _, info = env.step(trained.act(obs, explore=False))
+            sent = info["beam_chosen"] >= 0
+            chosen += info["beam_chosen"][sent].tolist()
+            best += info["beam_best"][sent].tolist()
+    M = scenario.num_antennas
+    uniform_distance = (M * M - 1) / (3 * M)  # E|X - b| for X uniform on 0..M-1, averaged over b
+    assert len(chosen) > 50 and len(set(chosen)) > 3
+    assert np.mean(np.abs(np.subtract(chosen, best))) < 0.6 * uniform_distance

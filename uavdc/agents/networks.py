@@ -409,21 +409,28 @@ def _make_layer(n_in: int, n_out: int, noisy: bool, sigma0: float, generator: to
 
 class SharedBeamHead(nn.Module):
     """Ours: one small ReLU network applied to every GN, so the map from a GN's features
-    (its angle, gain, position, ...) to beam values is learned once from every GN's data.
+    (its angle, gain, observed strongest beam, ...) to beam values is learned once from every
+    GN's data.
 
     ``forward(h, g)``: the trunk's state embedding ``h`` ``[B, H]`` and the per-GN features
-    ``g`` ``[B, K, F]`` -> ``[B, K, n_beams]``, GN k's values computed from ``[h ; g_k]`` with
-    the same weights for every k (so permuting the GNs of ``g`` permutes the output rows).
+    ``g`` ``[B, K, F]`` -> ``[B, K, n_beams]``, GN k's values computed with the same weights for
+    every k (so permuting the GNs of ``g`` permutes the output rows). By default GN k's values
+    read ``g_k`` alone (``embed_dim=0``): a beam changes only its own GN's data, and feeding the
+    256-wide trunk embedding beside 9 GN features let the trunk's drift, driven by the joint
+    TD error, push every hidden unit of this small head negative (measured: a dead head whose
+    output no longer depended on its input, the same beam for every GN and slot). With
+    ``embed_dim > 0`` the input is ``[h ; g_k]``.
     """
 
     def __init__(self, embed_dim: int, gn_features: int, n_beams: int, hidden: int, noisy: bool,
                  sigma0: float, generator: torch.Generator) -> None:
         super().__init__()
+        self.uses_state = embed_dim > 0
         self.fc = _make_layer(embed_dim + gn_features, hidden, noisy, sigma0, generator)
         self.out = _make_layer(hidden, n_beams, noisy, sigma0, generator)
 
     def forward(self, h: torch.Tensor, g: torch.Tensor) -> torch.Tensor:
-        x = torch.cat([h.unsqueeze(1).expand(-1, g.shape[1], -1), g], dim=2)   # [B, K, H + F]
+        x = torch.cat([h.unsqueeze(1).expand(-1, g.shape[1], -1), g], dim=2) if self.uses_state else g
         return self.out(F.relu(self.fc(x)))                                     # [B, K, n_beams]
 
 
@@ -455,7 +462,7 @@ class SharedBeamQNetwork(BranchingQNetwork):
         super().__init__(obs_dim, branch_sizes, hidden, dueling, noisy, sigma0, generator)
         n_main = self.head.out_features - K * beams[0]
         self.head = _make_layer(hidden[1], n_main, noisy, sigma0, self.generator)
-        self.beam_head = SharedBeamHead(hidden[1], gn_index.shape[1], beams[0], beam_hidden, noisy,
+        self.beam_head = SharedBeamHead(0, gn_index.shape[1], beams[0], beam_hidden, noisy,
                                         sigma0, self.generator)
         self.layers = (self.fc1, self.fc2, self.head, self.beam_head.fc, self.beam_head.out)
         self._tie_noise()
