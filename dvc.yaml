@@ -182,6 +182,7 @@ stages:
       - reports/specs.py
       - reports/stats.py
       - uavdc/provenance.py
+      - results/tuning
     outs:
       - reports/figures:
           cache: false

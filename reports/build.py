@@ -32,7 +32,7 @@ from uavdc.provenance import build_date, format_versions, git_commit, git_dirty,
 
 from .claims import evaluate_claims  # noqa: E402
 from .load import INPUTS, ROOT, load_results  # noqa: E402
-from .markdown import FINDINGS, render_report  # noqa: E402
+from .markdown import FINDINGS, render_report, tuning_md  # noqa: E402
 from .sections import build_section, training_window  # noqa: E402
 from .specs import FIGURE_SPECS, FIGURES  # noqa: E402
 
@@ -56,7 +56,7 @@ def provenance(root: Path = ROOT) -> dict[str, str]:
 
 
 def build(results_dir: Path = ROOT / "results", out_dir: Path = ROOT / "reports",
-          **bootstrap) -> Path:
+          tuning_dir: Path = ROOT / "results" / "tuning", **bootstrap) -> Path:
     """Write ``<out_dir>/figures/*.png`` and ``<out_dir>/REPORT.md``; return the report path.
 
     ``bootstrap``: ``n_resamples``, ``confidence``, ``random_state`` of every interval
@@ -77,7 +77,7 @@ def build(results_dir: Path = ROOT / "results", out_dir: Path = ROOT / "reports"
     findings_path = out_dir / FINDINGS
     findings = findings_path.read_text(encoding="utf-8") if findings_path.is_file() else ""
     report.write_text(render_report(sections, claims, inputs, provenance(ROOT), findings,
-                                    **bootstrap), encoding="utf-8")
+                                    tuning_md(tuning_dir), **bootstrap), encoding="utf-8")
     return report
 
 
@@ -89,10 +89,13 @@ def main(argv: Sequence[str] | None = None) -> int:
                              "subfolder has it (default: %(default)s)")
     parser.add_argument("--out", type=Path, default=ROOT / "reports",
                         help="writes OUT/REPORT.md and OUT/figures/*.png (default: %(default)s)")
+    parser.add_argument("--tuning", type=Path, default=ROOT / "results" / "tuning",
+                        help="folder whose <study>/summary.csv tables the report lists as tuning "
+                             "studies (default: %(default)s; a missing folder lists none)")
     args = parser.parse_args(argv)
     if not args.results.is_dir():
         parser.error(f"--results={args.results}: not a folder")  # exit status 2
-    report = build(args.results, args.out)
+    report = build(args.results, args.out, args.tuning)
     print(f"wrote {report} and {report.parent / 'figures'}", file=sys.stderr)
     return 0
 

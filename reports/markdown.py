@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -227,8 +228,31 @@ def _disagreements(claims: list[ClaimResult], inputs: Inputs) -> list[str]:
     return lines
 
 
+def tuning_md(tuning_dir: Path) -> str:
+    """The tuning studies (seeds 100 and up, never the reported seeds): for every folder of
+    ``tuning_dir`` holding a ``summary.csv`` (made by ``results/tuning/collect.py``), its
+    ``about.md`` (what was varied, on which commit) and the table. Empty if there are none."""
+    studies = sorted(p.parent for p in Path(tuning_dir).glob("*/summary.csv"))
+    if not studies:
+        return ""
+    lines = ["## Tuning studies (tuning seeds, not the figures' seeds)", "",
+             "Each table: one row per configuration and algorithm, mean and per-seed evaluation "
+             "SDC [Gbit], Jain index, training reward over the last 10% of episodes, the codebook "
+             "beam hit rates against the slot's best and the geometric DFT beam (chance = 1/|W|) "
+             "and the coverage part of the evaluation return; per-run rows in `runs.csv` beside "
+             "it. Commands: `results/tuning/run_study4.sh`."]
+    for study in studies:
+        about = study / "about.md"
+        table = pd.read_csv(study / "summary.csv")
+        lines += ["", f"### `{study.name}`", ""]
+        if about.is_file():
+            lines += [about.read_text(encoding="utf-8").strip(), ""]
+        lines.append(frame_table(table.round(3)))
+    return "\n".join(lines)
+
+
 def render_report(sections: list[Section], claims: list[ClaimResult], inputs: Inputs,
-                  prov: dict[str, str], findings: str = "", **bootstrap) -> str:
+                  prov: dict[str, str], findings: str = "", tuning: str = "", **bootstrap) -> str:
     """The REPORT.md text: pure function of the sections, claims, inputs, provenance and the
     hand-written ``findings`` (markdown, may be empty); ``bootstrap`` as given to the
     intervals (named in the provenance)."""
@@ -261,6 +285,8 @@ def render_report(sections: list[Section], claims: list[ClaimResult], inputs: In
     diag = diagnostics_md(inputs)
     if diag:
         lines += ["", diag]
+    if tuning:
+        lines += ["", tuning]
     lines += ["", "## Figures", ""]
     for s in sections:
         lines += [f"### {s.title}", ""]

@@ -501,3 +501,17 @@ def test_provenance_counts_runs_that_figures_share_once():
                                   "4 core-hours of training and evaluation")
     no_key = Inputs(tables={"fig_antenna": antenna.drop(columns="run_key"), "fig_power": power})
     assert _runs_line(no_key) == "fig_antenna 2, fig_power 2"
+
+
+def test_tuning_studies_are_listed_from_their_summary_tables(tmp_path):
+    from reports.markdown import tuning_md
+
+    assert tuning_md(tmp_path) == ""  # no study: no section
+    study = tmp_path / "omega"
+    study.mkdir()
+    pd.DataFrame({"omega": [1.0, 4.0], "algorithm": ["rla", "rla"], "sdc_mean": [489.256, 401.5]}).to_csv(
+        study / "summary.csv", index=False)
+    (study / "about.md").write_text("omega in {1, 4}, seeds 100-102.\n")
+    text = tuning_md(tmp_path)
+    assert "### `omega`" in text and "omega in {1, 4}, seeds 100-102." in text
+    assert "| 1 | rla | 489.3 |" in text and "| 4 | rla | 401.5 |" in text
