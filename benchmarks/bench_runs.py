@@ -182,32 +182,34 @@ def run(budget: str, results: dict[str, Any], agent: AgentConfig | None = None) 
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m benchmarks.bench_runs [--quick] [--agent-set FIELD=VALUE ...]``: the two
+    """``python -m benchmarks.bench_runs [--quick] [--set agent.FIELD=VALUE ...]``: the two
     extrapolations for one agent configuration (e.g. another trunk width), worker scaling
     assumed 2."""
     import argparse
 
+    from uavdc.algorithms import get_algorithm
+    from uavdc.overrides import parse_overrides, split_overrides
+
     parser = argparse.ArgumentParser(prog="python -m benchmarks.bench_runs", description=main.__doc__)
     parser.add_argument("--quick", action="store_true", help="10 episodes per algorithm (default 25)")
     parser.add_argument("--budget", choices=("tiny", "quick", "full"), default=None)
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="agent.FIELD=VALUE",
+                        help="agent field override, the syntax of every CLI (e.g. --set agent.hidden=[128,128]); "
+                             "repeatable")
     parser.add_argument("--agent-set", action="append", default=[], metavar="FIELD=VALUE",
-                        help="agent field override, VALUE as JSON (e.g. hidden=[128,128]); repeatable")
+                        help="deprecated alias of --set agent.FIELD=VALUE")
     parser.add_argument("--algorithms", default=",".join(PAPER_ALGORITHMS))
     args = parser.parse_args(argv)
     budget = args.budget or ("quick" if args.quick else "full")
-    changes: dict[str, Any] = {}
-    for item in args.agent_set:
-        field, sep, value = item.partition("=")
-        if not sep:
-            parser.error(f"--agent-set {item!r}: expected FIELD=VALUE")
-        try:
-            changes[field.strip()] = json.loads(value)
-        except json.JSONDecodeError:
-            changes[field.strip()] = value                         # a bare string
     try:
-        agent = get_preset("paper").agent.replace(**changes)
+        overrides = parse_overrides(args.overrides)
+        overrides.update(parse_overrides(args.agent_set, option="--agent-set", section="agent"))
+        scenario_changes, agent_changes = split_overrides(overrides)
+        if scenario_changes:
+            raise ValueError(f"--set {sorted(scenario_changes)}: this benchmark takes agent fields only "
+                             f"(--set agent.FIELD=VALUE)")
+        agent = get_preset("paper").agent.replace(**agent_changes)
         algorithms = tuple(a.strip() for a in args.algorithms.split(",") if a.strip())
-        from uavdc.algorithms import get_algorithm
         for name in algorithms:
             get_algorithm(name)
     except (TypeError, ValueError) as exc:

@@ -49,10 +49,13 @@ def test_unknown_group_is_an_error():
 
 def test_paper_run_extrapolation_for_another_agent_config():
     proc = subprocess.run([sys.executable, "-m", "benchmarks.bench_runs", "--budget", "tiny",
-                           "--agent-set", "hidden=[32,32]", "--algorithms", "rla"],
+                           "--set", "agent.hidden=[32,32]", "--algorithms", "rla"],
                           cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert "seconds_per_paper_run[rla]" in proc.stdout and "hidden=[32, 32]" in proc.stdout
     bad = subprocess.run([sys.executable, "-m", "benchmarks.bench_runs", "--budget", "tiny",
                           "--agent-set", "hidden=[0,1]"], cwd=ROOT, capture_output=True, text=True, timeout=60)
-    assert bad.returncode == 2 and "hidden" in bad.stderr
+    assert bad.returncode == 2 and "hidden" in bad.stderr  # the deprecated alias still parses
+    scenario = subprocess.run([sys.executable, "-m", "benchmarks.bench_runs", "--budget", "tiny",
+                               "--set", "num_gns=10"], cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert scenario.returncode == 2 and "agent fields only" in scenario.stderr
