@@ -112,19 +112,23 @@ def training_curve(history: pd.DataFrame, value: str, window: int = 1,
     return seed_summary(smoothed, ["algorithm", "episode"], value, **bootstrap)
 
 
+def _final_tails(history: pd.DataFrame, fraction: float):
+    """Per algorithm (sorted): its rows in the last ``ceil(fraction * E_max)`` episodes (at least
+    one; ``E_max`` the algorithm's largest episode number) and that window length."""
+    if not 0 < fraction <= 1:
+        raise ValueError(f"fraction={fraction!r}: must lie in (0, 1]")
+    for _alg, grp in history.groupby("algorithm", sort=True):
+        e_max = int(grp["episode"].max())
+        w = max(1, int(np.ceil(fraction * e_max)))
+        yield grp[grp["episode"] > e_max - w], w
+
+
 def final_window_per_seed(history: pd.DataFrame, value: str,
                           fraction: float = 0.1) -> pd.DataFrame:
     """Per algorithm and seed: ``value`` averaged over the last ``fraction`` of training episodes
     (the window of :func:`final_window`). Returns ``algorithm, seed, <value>, window``."""
-    if not 0 < fraction <= 1:
-        raise ValueError(f"fraction={fraction!r}: must lie in (0, 1]")
-    parts = []
-    for _alg, grp in history.groupby("algorithm", sort=True):
-        e_max = int(grp["episode"].max())
-        w = max(1, int(np.ceil(fraction * e_max)))
-        tail = grp[grp["episode"] > e_max - w]
-        parts.append(tail.groupby(["algorithm", "seed"], sort=True)[value].mean().reset_index()
-                     .assign(window=w))
+    parts = [tail.groupby(["algorithm", "seed"], sort=True)[value].mean().reset_index().assign(window=w)
+             for tail, w in _final_tails(history, fraction)]
     if not parts:
         return pd.DataFrame(columns=["algorithm", "seed", value, "window"])
     return pd.concat(parts, ignore_index=True)
@@ -138,14 +142,8 @@ def final_window(history: pd.DataFrame, value: str, fraction: float = 0.1,
 
     Returns ``algorithm, mean, ci_low, ci_high, ci_method, std, n_seeds, window``.
     """
-    if not 0 < fraction <= 1:
-        raise ValueError(f"fraction={fraction!r}: must lie in (0, 1]")
-    parts = []
-    for _alg, grp in history.groupby("algorithm", sort=True):
-        e_max = int(grp["episode"].max())
-        w = max(1, int(np.ceil(fraction * e_max)))
-        tail = grp[grp["episode"] > e_max - w]
-        parts.append(seed_summary(tail, ["algorithm"], value, **bootstrap).assign(window=w))
+    parts = [seed_summary(tail, ["algorithm"], value, **bootstrap).assign(window=w)
+             for tail, w in _final_tails(history, fraction)]
     if not parts:
         return pd.DataFrame(columns=["algorithm", "mean", "ci_low", "ci_high", "ci_method", "std",
                                      "n_seeds", "window"])

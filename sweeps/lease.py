@@ -37,7 +37,7 @@ from typing import Any
 
 __all__ = ["OWNER_TAG", "HEARTBEAT_TAG", "TAKEN_OVER_TAG", "LOST_TO_TAG", "RELEASED_TAG",
            "DEFAULT_LEASE_TIMEOUT", "CLOCK_SKEW_SECONDS", "last_heartbeat", "is_live",
-           "Claims", "claim_jobs", "LeaseKeeper"]
+           "Claims", "claim_jobs", "LeaseKeeper", "pid_alive"]
 
 OWNER_TAG = "sweeps.lease.owner"
 HEARTBEAT_TAG = "sweeps.lease.heartbeat"
@@ -59,7 +59,9 @@ def last_heartbeat(run: Any) -> float:
         return (run.info.start_time or 0) / 1000.0
 
 
-def _pid_alive(pid: int) -> bool:
+def pid_alive(pid: int) -> bool:
+    """Whether a process ``pid`` exists on this host (a process we may not signal counts as
+    alive)."""
     import os
 
     try:
@@ -75,7 +77,7 @@ def is_orphan(run: Any, host: str) -> bool:
     """A run of a sweep process of this host that no longer exists."""
     tags = run.data.tags
     pid = tags.get("sweeps.parent_pid", "")
-    return tags.get("sweeps.parent_host") == host and pid.isdigit() and not _pid_alive(int(pid))
+    return tags.get("sweeps.parent_host") == host and pid.isdigit() and not pid_alive(int(pid))
 
 
 def is_live(run: Any, now: float, timeout: float, host: str | None = None) -> bool:

@@ -43,6 +43,7 @@ from typing import Any
 from uavdc.provenance import git_commit, git_dirty, package_versions, project_root
 
 from .jobs import SCHEMA_VERSION
+from .lease import pid_alive
 
 __all__ = ["DEFAULT_EXPERIMENT", "TrackingError", "Tracker", "project_root",
            "default_tracking_uri", "is_server_uri", "check_tracking_uri", "check_sqlite_file",
@@ -279,7 +280,7 @@ def _create_sqlite_store(db: Path, experiment: str, artifact_location: str) -> N
     prefix = f".{db.name}.init-"
     for stale in db.parent.glob(prefix + "*"):  # left by a sweep killed while creating
         pid = stale.name[len(prefix):]
-        if pid.isdigit() and not _pid_alive(int(pid)):
+        if pid.isdigit() and not pid_alive(int(pid)):
             stale.unlink(missing_ok=True)
     tmp = db.with_name(f"{prefix}{os.getpid()}")
     tmp.unlink(missing_ok=True)
@@ -302,16 +303,6 @@ def _create_sqlite_store(db: Path, experiment: str, artifact_location: str) -> N
                 os.replace(tmp, db)
     finally:
         tmp.unlink(missing_ok=True)
-
-
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except (PermissionError, OSError):
-        return True
-    return True
 
 
 class Tracker:
