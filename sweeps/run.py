@@ -121,8 +121,10 @@ class _EpisodeBar:
         self.returned: set[str] = set()
         self.failed = 0
         self.lock = threading.Lock()
+        # on a terminal the bar redraws twice a second; into a log (dvc repro, CI) a line every 30 s
         self.bar = tqdm(total=sum(self.weights.values()), unit=unit, desc="sweep", file=sys.stderr,
-                        dynamic_ncols=True, disable=not enabled or not jobs)
+                        dynamic_ncols=True, disable=not enabled or not jobs,
+                        mininterval=0.5 if sys.stderr.isatty() else 30.0)
         self.stop = threading.Event()
         self.thread = None
         if self.files is not None and not self.bar.disable:

@@ -88,7 +88,7 @@ def cmd_train(args) -> int:
 
     # per-episode bar with ETA on stderr, display only (references do not train: no bar)
     bar = tqdm(total=agent.episodes, unit="episode", desc=f"{args.algorithm} seed {args.seed}",
-               file=sys.stderr, dynamic_ncols=True,
+               file=sys.stderr, dynamic_ncols=True, mininterval=0.5 if sys.stderr.isatty() else 30.0,
                disable=not args.progress or get_algorithm(args.algorithm).learner is None)
 
     def progress(episode: int, row: dict) -> None:
