@@ -36,8 +36,8 @@ VARIED = [
     ("hidden", "agent", "hidden", [256, 256]),
     ("batch_size", "agent", "batch_size", 64),
     ("train_every", "agent", "train_every", 1),
-    ("q_decomposition", "agent", "q_decomposition", "mean_target"),
-    ("beam_head", "agent", "beam_head", "per_gn"),
+    ("q_decomposition", "agent", "q_decomposition", "branch_mean"),
+    ("beam_head", "agent", "beam_head", "per_branch"),
     ("beam_credit", "agent", "beam_credit", "joint"),
     ("noisy_sigma_floor", "agent", "noisy_sigma_floor", 0.0),
 ]
