@@ -171,3 +171,14 @@ def test_agent_options_checked():
         AgentConfig(reward_scale=-1.0)
     with pytest.raises(ValueError, match="random_warmup"):
         AgentConfig(random_warmup="yes")
+
+
+def test_train_every_sets_how_many_updates_a_run_makes():
+    """`train_every=k` updates once every k environment steps after the warm-up; 1 (the default)
+    updates every step. (The field used to be declared and ignored: every value trained alike.)"""
+    preset = get_preset("smoke")
+    agent = preset.agent.replace(episodes=4)
+    every_step = train("rla", preset.scenario, agent, 0).agent.updates
+    every_other = train("rla", preset.scenario, agent.replace(train_every=2), 0).agent.updates
+    assert every_step > 10
+    assert every_other == pytest.approx(every_step / 2, abs=1)

@@ -136,10 +136,13 @@ def train(algorithm: str, scenario: Scenario, agent_config: AgentConfig, seed: i
             losses: list[float] = []
 
             def learn(obs, action, reward, next_obs, terminated, info):
-                # store the transition in the replay, then one minibatch update of the online
-                # network (the soft target update runs inside the agent every 10 updates)
+                # store the transition in the replay, then, every `train_every` environment
+                # steps, one minibatch update of the online network (the soft target update runs
+                # inside the agent every `target_update_interval` updates)
                 agent.store(obs, action, cfg.reward_scale * reward, next_obs, terminated,
                             per_gn_scale * info["data"] if agent.per_gn_credit else None)
+                if agent.steps % cfg.train_every:
+                    return
                 loss = agent.update()
                 if loss is not None:
                     losses.append(loss)
