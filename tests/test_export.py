@@ -106,12 +106,13 @@ def test_committed_layout_gitignore_and_dvc_paths():
     for name, stage in stages.items():
         for entry in [*stage.get("outs", []), *stage.get("deps", [])]:
             path = entry if isinstance(entry, str) else next(iter(entry))
-            if path.startswith("results"):
+            if path.startswith("results") and path != "results/tuning":
                 paths.append(path)
         if "sweeps.run" in stage["cmd"]:
             assert "--results-dir results/${preset}" in stage["cmd"], name
     assert paths and all(p.startswith("results/${preset}/") for p in paths), paths
     assert "--results results/${preset}" in stages["report"]["cmd"]
+    assert "results/tuning" in stages["report"]["deps"]  # the report lists the tuning studies
 
 
 # -- failures --------------------------------------------------------------------------------
