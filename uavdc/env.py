@@ -131,7 +131,8 @@ class DataCollectionEnv(gym.Env):
     (covered where this slot transmitted), ``served`` (K,) bool (scheduled at least once),
     ``position`` (2,) where the UAV is after the step, ``transmit_position`` (2,) where this
     slot transmitted, ``velocity`` (2,), ``acceleration_projected`` and ``out_of_area`` (bool),
-    ``sdc`` cumulative bits; on reset ``position``, ``gn_positions`` (K, 2), ``served`` and
+    ``sdc`` cumulative bits, ``coverage_reward`` the coverage term of this slot's reward; on
+    reset ``position``, ``gn_positions`` (K, 2), ``served`` and
     ``scheduled`` (coverage at the start). With ``sca`` also ``sca_failures`` this slot. With
     ``codebook`` the beam diagnostic, (K,) int, -1 for GNs that did not transmit:
     ``beam_chosen`` (the agent's DFT beam), ``beam_best`` (the DFT beam with the largest
@@ -269,13 +270,14 @@ class DataCollectionEnv(gym.Env):
         self._served |= scheduled
         self._delivered += data
         self._sdc += float(data.sum())
-        reward = (self._sdc / self._d_ref + sc.coverage_bonus * float(self._served.sum())
+        coverage_reward = sc.coverage_bonus * float(self._served.sum())           # R_cover[n]
+        reward = (self._sdc / self._d_ref + coverage_reward
                   - (sc.out_penalty if move.out_of_area else 0.0))
         terminated = self._n >= sc.num_slots
         info.update(data=data, powers=powers, scheduled=scheduled, served=self._served.copy(),
                     position=self._position.copy(), transmit_position=np.array(tx_position, dtype=np.float64),
                     velocity=self._velocity.copy(), acceleration_projected=move.acceleration_projected,
-                    out_of_area=move.out_of_area, sdc=self._sdc)
+                    out_of_area=move.out_of_area, sdc=self._sdc, coverage_reward=coverage_reward)
         return self._observe(), float(reward), terminated, False, info
 
     # -- internals ---------------------------------------------------------------------------
