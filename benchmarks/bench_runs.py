@@ -13,10 +13,13 @@ per-step cost does not grow with the buffer's fill (sampling is O(log capacity))
 extrapolation is linear. The schedules (PER beta, DDQN epsilon) run over the shortened budget,
 which makes DDQN's early steps a little cheaper (random branches skip no work, though).
 
-``paper_preset_hours`` = 520 runs, 130 per algorithm, on 2 workers: 130 x sum of the four
-``seconds_per_paper_run`` / worker scaling (the steady-state figure of ``worker_scaling``,
-or 2 if it was not measured), against the issue's 2 h. The runs of the other grid points
-(M, P_max and K varied) are taken to cost what the default point costs.
+``paper_preset_hours`` = 130 runs per learner (13 distinct grid points x 10 seeds) of every
+learner the comparison figures run (``FIGURE_ALGORITHMS``: the paper's four, 520 runs, and our
+extra line ``alo_plus``, 130 more), on 2 workers: 130 x sum of their ``seconds_per_paper_run``
+/ worker scaling (the steady-state figure of ``worker_scaling``, or 2 if it was not measured),
+against the 2 h target, which was set for the paper's four (``paper_four_hours`` in the note and
+the entry). The runs of the other grid points (M, P_max and K varied) are taken to cost what
+the default point costs. The references train nothing (about 1 s a run) and are left out.
 
 ``peak_rss_mb_per_run``: one RLA run of the paper preset with a reduced episode count in a
 fresh interpreter, which reports its own peak RSS at exit (``VmHWM`` of ``/proc/self/status``:
@@ -37,13 +40,15 @@ import sys
 import time
 from typing import Any
 
-from uavdc.algorithms import PAPER_ALGORITHMS
+from uavdc.algorithms import FIGURE_ALGORITHMS, PAPER_ALGORITHMS
 from uavdc.config import AgentConfig, get_preset
 
 from ._common import measurement, pick
 
-PAPER_RUNS = 520
-"""unique runs of the paper preset (docs/model.md, section 11), split evenly over 4 algorithms"""
+RUNS_PER_LEARNER = 130
+"""distinct runs of the paper preset per learner (docs/model.md, section 11): 13 grid points x 10 seeds"""
+PAPER_RUNS = RUNS_PER_LEARNER * len(PAPER_ALGORITHMS)
+"""the paper's four learners' runs (520)"""
 TARGET_HOURS = 2.0
 """issue 6"""
 MEMORY_TARGET_MB = 1024.0
@@ -110,7 +115,7 @@ def replay_mb(algorithm: str, transitions: int) -> float:
 
 
 def seconds_per_paper_run(budget: str, agent: AgentConfig | None = None,
-                          algorithms: tuple[str, ...] = PAPER_ALGORITHMS) -> dict[str, Any]:
+                          algorithms: tuple[str, ...] = FIGURE_ALGORITHMS) -> dict[str, Any]:
     """``seconds_per_paper_run``: one extrapolated measurement per algorithm, for the agent
     configuration ``agent`` (default: the paper preset's)."""
     episodes, eval_episodes = pick(budget, (4, 1), (10, 2), (25, 3))
@@ -128,20 +133,27 @@ def seconds_per_paper_run(budget: str, agent: AgentConfig | None = None,
 
 def paper_preset_hours(per_alg: dict[str, Any], scaling: float | None = None) -> dict[str, Any]:
     """``paper_preset_hours`` from ``seconds_per_paper_run`` (any agent configuration): 130
-    runs per algorithm, on 2 workers with ``scaling`` (None or NaN: assume 2)."""
-    if set(per_alg) != set(PAPER_ALGORITHMS):
-        raise ValueError(f"paper_preset_hours needs seconds_per_paper_run of {list(PAPER_ALGORITHMS)}, "
-                         f"got {list(per_alg)}")
+    runs per learner of ``per_alg`` (at least the paper's four), on 2 workers with ``scaling``
+    (None or NaN: assume 2)."""
+    missing = [a for a in PAPER_ALGORITHMS if a not in per_alg]
+    if missing:
+        raise ValueError(f"paper_preset_hours needs seconds_per_paper_run of {list(PAPER_ALGORITHMS)} "
+                         f"(and any extra figure lines), got {list(per_alg)}")
     assumed = scaling is None or scaling != scaling                   # missing or NaN
     scaling = 2.0 if assumed else scaling
-    total = PAPER_RUNS / len(per_alg) * sum(m["value"] for m in per_alg.values())
+    total = RUNS_PER_LEARNER * sum(m["value"] for m in per_alg.values())
+    paper_four = RUNS_PER_LEARNER * sum(per_alg[a]["value"] for a in PAPER_ALGORITHMS) / scaling / 3600
     hours = total / scaling / 3600
+    extras = [a for a in per_alg if a not in PAPER_ALGORITHMS]
     return measurement(
-        hours, "h", baseline="issue 6 target", baseline_value=TARGET_HOURS,
-        note=(f"520 runs ({PAPER_RUNS // len(per_alg)} per algorithm) on 2 workers, worker scaling {scaling:.2f}"
+        hours, "h", baseline="target (2 h, set for the paper's four learners)", baseline_value=TARGET_HOURS,
+        note=(f"{RUNS_PER_LEARNER * len(per_alg)} runs ({RUNS_PER_LEARNER} per learner: "
+              f"{', '.join(per_alg)}) on 2 workers, worker scaling {scaling:.2f}"
               + (" (assumed: not measured)" if assumed else " (measured, steady state)")
+              + f"; the paper's four alone {paper_four:.2f} h"
+              + (f" (the rest is our extra line {', '.join(extras)})" if extras else "")
               + "; extrapolated from seconds_per_paper_run"),
-        cpu_hours=total / 3600, worker_scaling_used=scaling)
+        cpu_hours=total / 3600, worker_scaling_used=scaling, paper_four_hours=paper_four, learners=list(per_alg))
 
 
 def _config_diff(agent: AgentConfig) -> str:
@@ -198,7 +210,8 @@ def main(argv: list[str] | None = None) -> int:
                              "repeatable")
     parser.add_argument("--agent-set", action="append", default=[], metavar="FIELD=VALUE",
                         help="deprecated alias of --set agent.FIELD=VALUE")
-    parser.add_argument("--algorithms", default=",".join(PAPER_ALGORITHMS))
+    parser.add_argument("--algorithms", default=",".join(FIGURE_ALGORITHMS),
+                        help="learners to time (default: the comparison figures' learners)")
     args = parser.parse_args(argv)
     budget = args.budget or ("quick" if args.quick else "full")
     try:
@@ -217,7 +230,7 @@ def main(argv: list[str] | None = None) -> int:
     per_alg = seconds_per_paper_run(budget, agent, algorithms)
     for name, m in per_alg.items():
         print(f"seconds_per_paper_run[{name}]  {m['value']:.1f} s  ({m['note']})")
-    if set(per_alg) == set(PAPER_ALGORITHMS):
+    if set(PAPER_ALGORITHMS) <= set(per_alg):
         hours = paper_preset_hours(per_alg)
         print(f"paper_preset_hours  {hours['value']:.2f} h  ({hours['note']})")
     return 0

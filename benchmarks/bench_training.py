@@ -56,9 +56,10 @@ TARGET_STEPS_PER_S = 500.0
 """issue 3 / issue 6"""
 
 
-def _env(scenario: Scenario, seed: int, beamformer: str = "mmse", observation: str = "summary"
+def _env(scenario: Scenario, seed: int, beamformer: str = "mmse", observation: str | None = None
          ) -> tuple[DataCollectionEnv, np.ndarray]:
-    env = DataCollectionEnv(scenario, beamformer, observation, layout_seed=seed)
+    """The default scenario's env; ``observation`` None: the default agent's (``AgentConfig``)."""
+    env = DataCollectionEnv(scenario, beamformer, observation or AgentConfig().observation, layout_seed=seed)
     obs, _ = env.reset(seed=seed)
     return env, obs
 
@@ -86,18 +87,18 @@ def legacy_argmax(network) -> None:
 
 
 def learner_block(algorithm: str = "rla", seed: int = 0, config: AgentConfig | None = None, *,
-                  observation: str = "summary", legacy: bool = False, warmup: int = 200
+                  observation: str | None = None, legacy: bool = False, warmup: int = 200
                   ) -> tuple[Callable[[int], float], np.ndarray]:
     """``block(n)``: n steps of ``algorithm``'s training loop (after one episode without
     updates and a warm-up), returning steps per second; and the accumulated split [act, env,
-    store + update] in seconds (zeroed after the warm-up). ``legacy``: the padded argmax
-    (:func:`legacy_argmax`)."""
+    store + update] in seconds (zeroed after the warm-up). ``observation`` None: the config's.
+    ``legacy``: the padded argmax (:func:`legacy_argmax`)."""
     from uavdc.algorithms import get_algorithm
     from uavdc.training import make_agent
 
     algo = get_algorithm(algorithm)
     scenario, cfg = Scenario(), config or AgentConfig()
-    env, obs = _env(scenario, seed, algo.beamformer, observation)
+    env, obs = _env(scenario, seed, algo.beamformer, observation or cfg.observation)
     N = scenario.num_slots
     agent = make_agent(algo.learner, env.observation_space.shape[0], env.action_space.nvec.tolist(), cfg,
                        total_steps=cfg.episodes * N, seed=seed, learning_starts=N)
@@ -130,14 +131,16 @@ def learner_block(algorithm: str = "rla", seed: int = 0, config: AgentConfig | N
 
 def rla_block(seed: int = 0, config: AgentConfig | None = None
               ) -> tuple[Callable[[int], float], np.ndarray]:
-    """:func:`learner_block` of RLA (``summary`` observation)."""
+    """:func:`learner_block` of RLA (the config's observation)."""
     return learner_block("rla", seed, config)
 
 
-def bare_dqn_block(seed: int = 0, hidden: tuple[int, int] = (256, 256), batch_size: int = 64,
-                   lr: float = 5e-4, observation: str = "summary", warmup: int = 200) -> Callable[[int], float]:
+def bare_dqn_block(seed: int = 0, hidden: tuple[int, int] | None = None, batch_size: int | None = None,
+                   lr: float = 5e-4, observation: str | None = None, warmup: int = 200) -> Callable[[int], float]:
     """``block(n)``: n steps of a bare MLP DQN on the same environment and sizes (the floor),
-    returning steps per second."""
+    returning steps per second; None: the default agent's widths, batch and observation."""
+    hidden = hidden or AgentConfig().hidden
+    batch_size = batch_size or AgentConfig().batch_size
     scenario = Scenario()
     env, obs = _env(scenario, seed, "mmse", observation)
     nvec = env.action_space.nvec
@@ -205,7 +208,8 @@ def first_optimizer_seconds() -> float:
 
 
 SIZES = ((256, 256, 64), (128, 128, 64), (64, 64, 64), (256, 256, 32), (128, 128, 32), (64, 64, 32))
-"""(hidden[0], hidden[1], batch) of ``train_steps_per_s_by_size``; the first is the default"""
+"""(hidden[0], hidden[1], batch) of ``train_steps_per_s_by_size``; the default's entry is
+``train_steps_per_s`` itself"""
 
 
 def _size_key(h0: int, h1: int, batch: int) -> str:
@@ -234,10 +238,14 @@ def run(budget: str) -> dict[str, Any]:
             update_ms=update_ms, floor_step_ms=1e3 / floor_rate,
             torch_optim_first_construction_s=first_optimizer_seconds() if budget != "tiny" else None)
 
-        by_size: dict[str, Any] = {_size_key(*SIZES[0]): measurement(
-            ours_rate, "steps/s", baseline="bare MLP DQN, same widths and batch", baseline_value=floor_rate,
-            ratio=ratio, note="= train_steps_per_s", within_1_3x=ratio >= 1 / 1.3)}
-        for h0, h1, batch in SIZES[1:]:
+        default = AgentConfig()
+        by_size: dict[str, Any] = {}
+        for h0, h1, batch in SIZES:
+            if (h0, h1) == tuple(default.hidden) and batch == default.batch_size:
+                by_size[_size_key(h0, h1, batch)] = measurement(
+                    ours_rate, "steps/s", baseline="bare MLP DQN, same widths and batch", baseline_value=floor_rate,
+                    ratio=ratio, note="the default: = train_steps_per_s", within_1_3x=ratio >= 1 / 1.3)
+                continue
             config = AgentConfig(hidden=(h0, h1), batch_size=batch)
             block, _ = learner_block("rla", config=config, warmup=w)
             a, b, r = paired_rates(block, bare_dqn_block(hidden=(h0, h1), batch_size=batch, warmup=w),
@@ -253,7 +261,7 @@ def run(budget: str) -> dict[str, Any]:
             blocks = {"mode": learner_block("rla", observation=mode, warmup=w)[0],
                       "floor": bare_dqn_block(observation=mode, warmup=w)}
             if mode != "summary":
-                blocks["summary"] = learner_block("rla", warmup=w)[0]
+                blocks["summary"] = learner_block("rla", observation="summary", warmup=w)[0]
             rates = interleaved_rates(blocks, extra_steps, extra_repeats)
             env = DataCollectionEnv(Scenario(), "mmse", mode)
             value = statistics.median(rates["mode"])

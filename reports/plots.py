@@ -29,10 +29,11 @@ __all__ = ["algorithm_style", "plot_lines", "plot_training", "plot_antenna", "pl
 
 _PALETTE = sns.color_palette("colorblind", 10)
 _COLOURS = {"rla": _PALETTE[0], "alo": _PALETTE[1], "ddqn_alo": _PALETTE[2], "fbs": _PALETTE[3],
-            "rla_sca": _PALETTE[4]}
+            "rla_sca": _PALETTE[4], "alo_plus": _PALETTE[8]}
 _REFERENCE_STYLE = {"random": {"color": "0.55", "linestyle": (0, (5, 3)), "marker": None},
-                    "greedy": {"color": "0.3", "linestyle": (0, (5, 2, 1, 2)), "marker": None}}
-_MARKERS = {"rla": "o", "alo": "s", "ddqn_alo": "^", "fbs": "D", "rla_sca": "v"}
+                    "greedy": {"color": "0.3", "linestyle": (0, (5, 2, 1, 2)), "marker": None},
+                    "greedy_codebook": {"color": "0.15", "linestyle": (0, (1, 1.5)), "marker": None}}
+_MARKERS = {"rla": "o", "alo": "s", "ddqn_alo": "^", "fbs": "D", "rla_sca": "v", "alo_plus": "P"}
 _BAND_ALPHA = 0.2
 
 

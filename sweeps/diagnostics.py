@@ -1,8 +1,9 @@
 """Diagnostics behind the report's explanations: ``python -m sweeps.diagnostics [PART ...]``.
 
 ``codebook``: how much SDC each family of receive beams can deliver on the paper's default
-scenario when the flight is the same for all of them (the ``greedy`` reference: nearest
-unserved GN, full power), so that only the beams differ:
+scenario under the ``move_then_transmit`` timing (the only one where the two aims below
+differ) when the flight is the same for all of them (the ``greedy`` reference: nearest unserved
+GN, full power), so that only the beams differ:
 
 - ``mmse``: RLA's inner loop (closed form, channel known);
 - ``fixed``: FBS's beams (steered at each GN's geometric direction at the slot's position);
@@ -81,7 +82,10 @@ def codebook_table(seeds: Sequence[int], episodes: int = 10, preset: str = "pape
     on the layout of ``seed`` (the same layout and fading draws for every variant), for each
     number of antennas in ``antennas`` (default: the preset's M alone). The evaluation fading
     is the one ``train`` uses for that seed, so the MMSE row is the ``greedy`` reference run."""
-    base = get_preset(preset).scenario
+    # the question (what the slot's own move costs a beam aimed from where the UAV was) exists
+    # only when the move comes before the transmission; under transmit_then_move both aims
+    # are the transmitting position
+    base = replace(get_preset(preset).scenario, slot_timing="move_then_transmit")
     rows = []
     for m in antennas or (base.num_antennas,):
         scenario = replace(base, num_antennas=int(m))

@@ -32,19 +32,31 @@ from typing import Any
 
 import pandas as pd
 
+from uavdc.config import READING_FIELDS
+
 from .figures import FIGURES, resolve_figures
 from .tracking import DEFAULT_EXPERIMENT, Tracker, TrackingError, default_tracking_uri, project_root
 
-__all__ = ["RESULT_COLUMNS", "HISTORY_COLUMNS", "PATH_COLUMNS", "GN_COLUMNS", "ExportError",
+__all__ = ["RESULT_COLUMNS", "EVAL_COLUMNS", "READING_COLUMNS", "HISTORY_COLUMNS", "PATH_COLUMNS",
+           "GN_COLUMNS", "ExportError",
            "default_results_dir", "results_dir_for", "check_results_dir", "finished_runs_for",
            "export_figure", "export_figures", "main"]
 
+EVAL_COLUMNS = ["reward", "coverage_return", "served", "beam_hit_best", "beam_hit_geometric", "beam_chance"]
+"""evaluation means after ``run_id`` (return, its coverage part, GNs served, codebook beam hit
+rates), empty where a run did not record them"""
+READING_COLUMNS = {"slot_timing": "scenario.slot_timing", "observation": "agent.observation",
+                   "hidden": "agent.hidden", "batch_size": "agent.batch_size",
+                   "omega": "scenario.coverage_bonus", "fixed_beams": "scenario.fixed_beams",
+                   "codebook_size": "scenario.codebook_size"}
+"""column -> MLflow param: the readings and choices the paper leaves open that the run was
+made under, so a table says what its numbers were computed with (the report prints them per
+figure). A reading field a run's params leave out holds its former behaviour
+(``uavdc.config.READING_FIELDS``); any other missing param is left empty"""
 RESULT_COLUMNS = ["figure", "algorithm", "seed", "M", "P_max", "K", "sdc", "energy_efficiency",
                   "jain", "train_seconds", "eval_seconds", "preset", "run_key", "run_id",
-                  "reward", "coverage_return", "served", "beam_hit_best", "beam_hit_geometric",
-                  "beam_chance"]
-"""the per-run table; the columns after ``run_id`` are evaluation means (return, its coverage
-part, GNs served, codebook beam hit rates), empty where a run did not record them"""
+                  *EVAL_COLUMNS, *READING_COLUMNS]
+"""the per-run table"""
 HISTORY_COLUMNS = ["algorithm", "seed", "episode", "reward", "sdc"]
 PATH_COLUMNS = ["algorithm", "seed", "step", "x", "y", "altitude", "coverage_radius", "area"]
 GN_COLUMNS = ["seed", "gn", "x", "y"]
@@ -119,7 +131,19 @@ def _result_row(run: Any, figure: str, preset: str) -> dict[str, Any]:
             # they vary run to run; fig_inner_loop compares them)
             "train_seconds": m.get("train_seconds"), "eval_seconds": m.get("eval_seconds"),
             "preset": preset, "run_key": run.data.tags["run_key"], "run_id": run.info.run_id,
-            **{name: m.get(name) for name in RESULT_COLUMNS[RESULT_COLUMNS.index("run_id") + 1:]}}
+            **{name: m.get(name) for name in EVAL_COLUMNS},
+            **{column: _reading(run, param) for column, param in READING_COLUMNS.items()}}
+
+
+def _reading(run: Any, param: str) -> Any:
+    """A run's value of a reading param; a reading field left out of its params is the value
+    ``Scenario.to_dict`` leaves out (the code's behaviour before the field existed)."""
+    value = run.data.params.get(param)
+    if value is None and param.startswith("scenario."):
+        value = READING_FIELDS.get(param.removeprefix("scenario."))
+    if param == "agent.hidden" and value is not None:
+        value = "x".join(str(v) for v in json.loads(value))            # "[64, 64]" -> "64x64"
+    return value
 
 
 def _history_rows(tracker: Tracker, run: Any) -> list[dict[str, Any]]:

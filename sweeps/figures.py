@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from uavdc.algorithms import PAPER_ALGORITHMS, REFERENCE_ALGORITHMS
+from uavdc.algorithms import FIGURE_ALGORITHMS, REFERENCE_ALGORITHMS
 
 __all__ = ["Figure", "FIGURES", "GRID_COLUMNS", "resolve_figures"]
 
@@ -30,8 +30,9 @@ class Figure:
     """x values for the quick and paper presets"""
     smoke_grid: tuple[float, ...] = ()
     """x values for the smoke preset (a whole ``all`` sweep stays ~30 runs)"""
-    algorithms: tuple[str, ...] = PAPER_ALGORITHMS
-    """the learners compared (``uavdc.algorithms``: the paper's proposals and benchmarks)"""
+    algorithms: tuple[str, ...] = FIGURE_ALGORITHMS
+    """the learners compared (``uavdc.algorithms``: the paper's proposals and benchmarks, then
+    our variants drawn as extra labelled lines, ``FIGURE_EXTRAS``)"""
     references: tuple[str, ...] = REFERENCE_ALGORITHMS
     """heuristic reference lines run with the figure (``--algorithms`` replaces both lists)"""
     companions: tuple[str, ...] = ()

@@ -186,6 +186,9 @@ LEARNER_FACTOR = {"fdqn": 1.0, "ddqn": 0.5}
 BEAMFORMER_FACTOR = {"sca": 5.0}
 """per-step cost relative to the others: one SCA + SDR call (~15 ms) is about four training
 steps of the default network (README, ``python -m benchmarks.sca_timing``)"""
+SHARED_BEAM_HEAD_FACTOR = 1.7
+"""per-step cost of a learner with the shared beam head (``alo_plus``: 86 s a paper run against
+ALO's 51 s at the 64 x 64 trunk, tuning round 5)"""
 REFERENCE_STEP_COST = 0.01
 """a heuristic's evaluation step against a training step (a reference run is ~1 s)"""
 
@@ -214,6 +217,8 @@ def estimated_cost(job: Job) -> float:
         outputs += sc.num_codebook_beams * sc.num_gns
     per_step = ((1.0 + outputs / OUTPUTS_PER_STEP_UNIT) * LEARNER_FACTOR[algorithm.learner]
                 * BEAMFORMER_FACTOR.get(algorithm.beamformer, 1.0))
+    if dict(algorithm.agent_overrides).get("beam_head", job.agent.beam_head) == "shared":
+        per_step *= SHARED_BEAM_HEAD_FACTOR
     return (job.agent.episodes + job.agent.eval_episodes) * sc.num_slots * per_step
 
 

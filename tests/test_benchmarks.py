@@ -28,7 +28,7 @@ def test_tiny_suite_reports_every_key(tmp_path):
         assert record["results"][key]["value"] > 0
     for key in ("sca_vs_mmse_time_ratio", "sca_mmse_rate_gap"):
         assert set(record["results"][key]) == {"M=8", "M=30"}
-    assert set(record["results"]["seconds_per_paper_run"]) == {"rla", "alo", "ddqn_alo", "fbs"}
+    assert set(record["results"]["seconds_per_paper_run"]) == {"rla", "alo", "ddqn_alo", "fbs", "alo_plus"}
     assert "EXTRAPOLATED" in record["results"]["seconds_per_paper_run"]["rla"]["note"]
     assert record["results"]["train_steps_per_s"]["ratio"] > 0      # against the bare-MLP floor
     by_size = record["results"]["train_steps_per_s_by_size"]

@@ -46,7 +46,9 @@ def test_codebook_diagnostic_mmse_column_is_the_greedy_reference_run():
     p = get_preset("smoke")
     table = codebook_table([1], episodes=p.agent.eval_episodes, preset="smoke")
     mmse = table.loc[table["variant"] == "MMSE (RLA's inner loop)", "sdc"].item()
-    reference = summarise(train("greedy", p.scenario, p.agent, 1).evaluation)["sdc"]
+    # the diagnostic runs under move_then_transmit (where its two aims differ)
+    old_timing = p.scenario.replace(slot_timing="move_then_transmit")
+    reference = summarise(train("greedy", old_timing, p.agent, 1).evaluation)["sdc"]
     assert mmse == pytest.approx(reference, rel=1e-12)  # same flight, same fading
 
 

@@ -31,7 +31,7 @@ def test_registered_and_spaces():
     K, M = SMALL.num_gns, SMALL.num_antennas
     assert list(env.action_space.nvec) == [5, 8] + [5] * K + [M] * K
     obs, info = env.reset(seed=0)
-    assert obs.shape == (5 + 6 * K,) and np.all(np.isfinite(env.observation_space.high))
+    assert obs.shape == (5 + 9 * K,) and np.all(np.isfinite(env.observation_space.high))  # compact
     assert info["gn_positions"].shape == (K, 2)
 
 
@@ -118,7 +118,7 @@ def test_greedy_codebook_beams_aim_from_where_the_move_ends():
     the DFT beam nearest its direction seen from there (a regression: it used to aim from
     q[n-1], which loses most of the array gain and made the codebook look 4x worse)."""
     from uavdc.beamforming import codebook_directions
-    sc = Scenario()
+    sc = Scenario(slot_timing="move_then_transmit")
     env = DataCollectionEnv(sc, beamformer="codebook", layout_seed=2)
     policy = GreedyPolicy(env)
     _, info = env.reset(seed=0)
@@ -145,7 +145,7 @@ def test_beam_diagnostic_and_its_hit_rates():
     the slot's channel and the one nearest the geometric AoA; the evaluation pools the hits."""
     from uavdc import beamforming as bf
     from uavdc.evaluation import summarise
-    sc = SMALL.replace(area=400.0, coverage_radius=300.0)
+    sc = SMALL.replace(area=400.0, coverage_radius=300.0, slot_timing="move_then_transmit")
     env = DataCollectionEnv(sc, "codebook", "full", layout_seed=1)
     W = bf.codebook(sc.num_antennas, sc.num_codebook_beams)
     obs, info = env.reset(seed=0)

@@ -79,7 +79,7 @@ def test_quick_and_smoke_sweeps_leave_the_paper_tables_and_report_byte_identical
     quick = pd.read_csv(project_copy / "results" / "quick" / "fig_antenna.csv")
     smoke = pd.read_csv(project_copy / "results" / "smoke" / "fig_antenna.csv")
     assert set(quick["preset"]) == {"quick"} and set(smoke["preset"]) == {"smoke"}
-    assert len(quick) == 5 * 7 and len(smoke) < len(quick)  # 5 M values x 7 algorithms
+    assert len(quick) == 5 * 8 and len(smoke) < len(quick)  # 5 M values x 8 algorithms (with alo_plus)
     assert not any((project_copy / "results").glob("*.csv")), "a table outside a preset folder"
     # the exporter's default is the preset's folder too
     assert export_main(["fig_antenna", "--preset", "quick", "--tracking-uri", db_uri(tmp_path)]) == 0

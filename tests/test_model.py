@@ -189,17 +189,24 @@ def test_beamformer_inputs_rejected(case):
         bf.sinr(*random_instance(rng)[:2], np.full((8, 3), np.nan), 1.0)
 
 
-def test_reading_fields_stay_out_of_the_run_record_at_their_defaults():
-    """slot_timing and fixed_beams at their defaults leave to_dict (what the run key hashes)
-    as it was before they existed; another value is recorded and round-trips."""
+def test_reading_fields_stay_out_of_the_run_record_only_at_their_former_behaviour():
+    """slot_timing and fixed_beams at the values that behave as the code did before they
+    existed leave to_dict (what the run key hashes) as it was; any other value, the new
+    default transmit_then_move included, is recorded, so a run at today's default never shares
+    a key with an older run. Both round-trip through config_from_dict."""
     import dataclasses
 
     from uavdc.config import READING_FIELDS
     from uavdc.training import config_from_dict
     names = {f.name for f in dataclasses.fields(Scenario)}
-    assert set(Scenario().to_dict()) == names - set(READING_FIELDS)
-    literal = Scenario(slot_timing="transmit_then_move", fixed_beams="codebook_geometric")
-    assert literal.to_dict()["slot_timing"] == "transmit_then_move"
+    before = Scenario(**READING_FIELDS)
+    assert set(before.to_dict()) == names - set(READING_FIELDS)
+    assert config_from_dict(before.to_dict(), {})[0] == before
+    assert Scenario().slot_timing == "transmit_then_move"
+    assert Scenario().to_dict()["slot_timing"] == "transmit_then_move"
+    assert config_from_dict(Scenario().to_dict(), {})[0] == Scenario()
+    literal = Scenario(fixed_beams="codebook_geometric")
+    assert literal.to_dict()["fixed_beams"] == "codebook_geometric"
     assert config_from_dict(literal.to_dict(), {})[0] == literal
 
 

@@ -88,7 +88,7 @@ def test_compact_passes_check_env(timing):
 
 
 def test_summary_mode_holds_no_channel_under_the_old_timing():
-    env = DataCollectionEnv(SMALL, "mmse", "summary")
+    env = DataCollectionEnv(SMALL.replace(slot_timing="move_then_transmit"), "mmse", "summary")
     env.reset(seed=0)
     assert env.observed_channel is None
     env = DataCollectionEnv(SMALL.replace(slot_timing="transmit_then_move"), "mmse", "summary")

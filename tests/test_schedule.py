@@ -62,6 +62,9 @@ def test_cost_orders_algorithms_and_sizes_as_measured():
     sca = expand_jobs(["fig_inner_loop"], "quick", seeds=1)
     by_name = {j.algorithm: estimated_cost(j) for j in sca}
     assert by_name["rla_sca"] > 3 * by_name["rla"]
+    # alo_plus's shared beam head costs ~1.7x ALO's step
+    default = {j.algorithm: estimated_cost(j) for j in expand_jobs(["fig_training"], "paper", seeds=1)}
+    assert default["alo_plus"] > 1.5 * default["alo"]
 
 
 def test_longest_first_is_decreasing_and_independent_of_input_order():
@@ -69,7 +72,7 @@ def test_longest_first_is_decreasing_and_independent_of_input_order():
     order = longest_first(jobs)
     costs = [estimated_cost(j) for j in order]
     assert costs == sorted(costs, reverse=True)
-    assert order[0].algorithm == "alo" and order[0].scenario.num_gns == 30
+    assert order[0].algorithm == "alo_plus" and order[0].scenario.num_gns == 30
     names = set(REFERENCE_ALGORITHMS)
     references = sum(j.algorithm in names for j in jobs)
     assert {j.algorithm for j in order[-references:]} == names
@@ -106,7 +109,7 @@ def test_sweep_hands_jobs_to_the_workers_longest_first(tmp_path, monkeypatch):
     expected = [j.run_key for j in longest_first(expand_jobs(["fig_jain"], "smoke", seeds=1))]
     assert submitted == expected == report.order
     first = next(j for j in report.jobs if j.run_key == submitted[0])
-    assert first.algorithm == "alo" and first.scenario.num_gns == max(j.scenario.num_gns for j in report.jobs)
+    assert first.algorithm == "alo_plus" and first.scenario.num_gns == max(j.scenario.num_gns for j in report.jobs)
 
 
 # -- workers ---------------------------------------------------------------------------------

@@ -30,6 +30,7 @@ from sweeps.export import main as export_main
 from sweeps.figures import FIGURES
 from sweeps.jobs import expand_jobs, run_key
 from sweeps.tracking import default_tracking_uri, project_root
+from uavdc.config import get_preset
 
 ROOT = Path(__file__).resolve().parents[1]
 CHEAP = "random,greedy"
@@ -92,18 +93,18 @@ def test_dry_run_lists_expected_jobs_and_shared_jobs_once(capsys):
     assert sweeps_run.main(["all", "--preset", "smoke", "--dry-run"]) == 0
     jobs = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
     keys = [j["run_key"] for j in jobs]
-    # (4 algorithms + 3 references) x 2 seeds x 4 distinct points
-    assert len(keys) == len(set(keys)) == 56
+    # (4 algorithms + our extra line alo_plus + 3 references) x 2 seeds x 4 distinct points
+    assert len(keys) == len(set(keys)) == 64
     points = {(j["algorithm"], j["M"], j["P_max"], j["K"], j["seed"]) for j in jobs}
     expected = set()
-    for alg in ("rla", "alo", "ddqn_alo", "fbs", "random", "greedy", "greedy_codebook"):
+    for alg in ("rla", "alo", "ddqn_alo", "fbs", "alo_plus", "random", "greedy", "greedy_codebook"):
         for seed in (0, 1):
             expected |= {(alg, m, 0.1, 20, seed) for m in (10, 30)}
             expected |= {(alg, 30, p, 20, seed) for p in (0.01, 0.1)}
             expected |= {(alg, 30, 0.1, k, seed) for k in (10, 20)}
     assert points == expected
     default = [j for j in jobs if (j["M"], j["P_max"], j["K"]) == (30, 0.1, 20)]
-    assert len(default) == 14
+    assert len(default) == 16
     paper_figures = {n for n, f in FIGURES.items() if f.in_paper}
     assert "fig_inner_loop" not in paper_figures
     for job in default:  # the default point is one job that knows every figure it belongs to
@@ -117,16 +118,17 @@ def test_dry_run_lists_expected_jobs_and_shared_jobs_once(capsys):
 def test_paper_grids_and_defaults():
     jobs = expand_jobs(["fig_antenna"], "paper")
     assert sorted({j.scenario.num_antennas for j in jobs}) == [10, 20, 30, 40, 50]
-    assert len(jobs) == 5 * (4 + 3) * 10  # paper algorithms + random, greedy, greedy_codebook
-    assert {j.algorithm for j in jobs} == {"rla", "alo", "ddqn_alo", "fbs", "random", "greedy",
+    # the paper's four + our extra line alo_plus + random, greedy, greedy_codebook
+    assert len(jobs) == 5 * (4 + 1 + 3) * 10
+    assert {j.algorithm for j in jobs} == {"rla", "alo", "ddqn_alo", "fbs", "alo_plus", "random", "greedy",
                                            "greedy_codebook"}
-    assert len(expand_jobs(["fig_power"], "quick")) == 5 * 7 * 3
+    assert len(expand_jobs(["fig_power"], "quick")) == 5 * 8 * 3
     assert sorted({j.scenario.p_max for j in expand_jobs(["fig_energy"], "paper")}) == [0.01, 0.02, 0.05, 0.1, 0.2]
     assert sorted({j.scenario.num_gns for j in expand_jobs(["fig_jain"], "paper")}) == [10, 15, 20, 25, 30]
     traj = expand_jobs(["fig_trajectory"], "paper")
     assert {j.algorithm for j in traj} == {"rla"} and len(traj) == 10
-    # all four grid figures share the default point: 70 + 3 * 280 jobs
-    assert len(expand_jobs(["all"], "paper")) == 70 + 3 * 280
+    # all four grid figures share the default point: 80 + 3 * 320 jobs
+    assert len(expand_jobs(["all"], "paper")) == 80 + 3 * 320
     # --algorithms replaces the references too
     assert {j.algorithm for j in expand_jobs(["fig_jain"], "paper", algorithms=["rla"])} == {"rla"}
 
@@ -318,6 +320,14 @@ def test_exported_tables_and_rebuild_from_mlflow_alone(smoke_sweep, tmp_path):
     antenna = pd.read_csv(out / "fig_antenna.csv")
     assert list(antenna.columns) == RESULT_COLUMNS
     assert len(antenna) == 3 * 2 * 2 and sorted(antenna.M.unique()) == [10, 30]
+    # every row says which reading and network its numbers were computed under (the smoke preset's)
+    smoke = get_preset("smoke")
+    assert set(antenna.slot_timing) == {smoke.scenario.slot_timing}
+    assert set(antenna.observation) == {smoke.agent.observation}
+    assert set(antenna.hidden) == {"x".join(map(str, smoke.agent.hidden))}
+    assert set(antenna.batch_size) == {smoke.agent.batch_size}
+    assert set(antenna.omega) == {smoke.scenario.coverage_bonus}
+    assert set(antenna.fixed_beams) == {smoke.scenario.fixed_beams}
     power, energy = pd.read_csv(out / "fig_power.csv"), pd.read_csv(out / "fig_energy.csv")
     assert set(energy.figure) == {"fig_energy"}
     pd.testing.assert_frame_equal(power.drop(columns="figure"), energy.drop(columns="figure"))

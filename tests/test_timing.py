@@ -12,12 +12,14 @@ from uavdc.policies import GreedyPolicy, RandomPolicy
 
 SMALL = Scenario(num_gns=4, num_antennas=6, num_slots=8, mission_time=80.0)
 LITERAL = "transmit_then_move"
+OLD = "move_then_transmit"
 
 # Numbers of the code before slot_timing existed (commit 39454cc), from
 #   evaluate(policy, DataCollectionEnv(GOLDEN_SCENARIO, beamformer, observation, layout_seed=3),
 #            episodes=2, seed=11)
 # with RandomPolicy(env, seed=5) or GreedyPolicy(env): per episode (SDC [bit], return).
-GOLDEN_SCENARIO = Scenario(num_gns=6, num_antennas=8, num_slots=12, mission_time=120.0, area=600.0)
+GOLDEN_SCENARIO = Scenario(num_gns=6, num_antennas=8, num_slots=12, mission_time=120.0, area=600.0,
+                           slot_timing=OLD)
 GOLDEN = {
     ("mmse", "summary", "random"): ([43258203893.78882, 38310623161.51601], [107.2032057098177, 101.99552652254938]),
     ("mmse", "summary", "greedy"): ([71060037816.89832, 68834662338.6003], [278.39181718661365, 295.9786832840302]),
@@ -33,7 +35,6 @@ GOLDEN = {
 @pytest.mark.parametrize("key", sorted(GOLDEN))
 def test_move_then_transmit_reproduces_the_numbers_from_before(key):
     beamformer, observation, policy_name = key
-    assert GOLDEN_SCENARIO.slot_timing == "move_then_transmit"  # still the default
     env = DataCollectionEnv(GOLDEN_SCENARIO, beamformer, observation, layout_seed=3)
     policy = RandomPolicy(env, seed=5) if policy_name == "random" else GreedyPolicy(env)
     results = evaluate(policy, env, episodes=2, seed=11)
@@ -155,7 +156,7 @@ def test_first_and_last_slot():
     with pytest.raises(RuntimeError, match="reset"):
         env.step(policy(None, {}))
 
-    env = DataCollectionEnv(SMALL, "mmse")
+    env = DataCollectionEnv(SMALL.replace(slot_timing=OLD), "mmse")
     _, info = env.reset(seed=3)
     _, _, _, _, info = env.step(RandomPolicy(env, seed=0)(None, info))
     assert np.array_equal(info["transmit_position"], info["position"])

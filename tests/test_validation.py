@@ -82,8 +82,8 @@ def test_agent_range_ends_are_enforced(name):
 
 
 def test_agent_cross_checks():
-    with pytest.raises(ValueError, match="^batch_size=64: must be <= buffer_capacity=32"):
-        AgentConfig(buffer_capacity=32)
+    with pytest.raises(ValueError, match="^batch_size=32: must be <= buffer_capacity=16"):
+        AgentConfig(buffer_capacity=16)
     for hidden in ((0, 3), (9000, 16), (16,), [16, 16]):
         with pytest.raises(ValueError, match="^hidden="):
             AgentConfig(hidden=hidden)

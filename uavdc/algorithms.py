@@ -15,10 +15,13 @@ the tuple that builds :data:`ALGORITHMS` (``docs/extending.md``).
 | greedy    | reference | nearest unserved GN, full power      | MMSE                              |
 | random    | reference | uniform random actions               | MMSE                              |
 | greedy_codebook | reference | greedy's flight, full power | strongest DFT beam of the observed channel |
+| alo_vdn   | extra     | FDQN, joint (VDN) TD error           | DFT codebook index per GN         |
+| alo_plus  | extra, figure line | FDQN, shared beam head, per-GN beam credit, sigma floor | DFT codebook index per GN |
 
 Roles: ``proposal`` (the paper's own algorithms), ``benchmark`` (what the paper compares them
 with), ``reference`` (heuristics that do not train, not in the paper; drawn grey and dashed),
-``extra`` (our variants, run by name and never part of the paper's comparisons).
+``extra`` (our variants, run by name and never part of the paper's claims; one marked
+``figure_line``, ``alo_plus``, is drawn as an extra labelled line in every comparison figure).
 """
 
 from __future__ import annotations
@@ -27,7 +30,8 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 
 __all__ = ["Algorithm", "ALGORITHMS", "ROLES", "BEAMFORMERS", "LEARNERS", "PAPER_ALGORITHMS",
-           "PROPOSALS", "BENCHMARKS", "REFERENCE_ALGORITHMS", "EXTRA_ALGORITHMS",
+           "PROPOSALS", "BENCHMARKS", "REFERENCE_ALGORITHMS", "EXTRA_ALGORITHMS", "FIGURE_EXTRAS",
+           "FIGURE_ALGORITHMS",
            "ALGORITHM_ORDER", "get_algorithm", "algorithm_label", "order_algorithms",
            "algorithms_with_role"]
 
@@ -56,6 +60,9 @@ class Algorithm:
     agent_overrides: tuple[tuple[str, object], ...] = ()
     """AgentConfig fields this algorithm sets on top of the run's agent config (our learner
     variants, docs/agents.md)"""
+    figure_line: bool = False
+    """an ``extra`` drawn as one more labelled line in every comparison figure of the paper
+    (``FIGURE_EXTRAS``); never part of the paper's claims"""
 
     def __post_init__(self) -> None:
         if self.beamformer not in BEAMFORMERS:
@@ -70,6 +77,9 @@ class Algorithm:
         if self.role not in ROLES:
             raise ValueError(f"Algorithm {self.name!r}: role={self.role!r}; "
                              f"valid: {', '.join(ROLES)}")
+        if self.figure_line and self.role != "extra":
+            raise ValueError(f"Algorithm {self.name!r}: figure_line=True is for role 'extra' "
+                             f"(the paper's own lines are drawn anyway), got role={self.role!r}")
         if not self.label:
             object.__setattr__(self, "label", self.name)
 
@@ -87,7 +97,9 @@ ALGORITHMS: dict[str, Algorithm] = {a.name: a for a in (
     # append new algorithms here, one line each (role "extra" for our own variants)
     Algorithm("alo_vdn", "codebook", "fdqn", label="ALO-VDN (ours)",
               agent_overrides=(("q_decomposition", "vdn"),)),
-    Algorithm("alo_plus", "codebook", "fdqn", label="ALO+ (ours)",
+    # ALO with beam branches that learn (tuning round 4: 6x chance at picking the slot's best
+    # beam, 2.7x ALO's SDC), drawn beside the paper's lines in every comparison figure
+    Algorithm("alo_plus", "codebook", "fdqn", label="ALO+ (ours)", figure_line=True,
               agent_overrides=(("beam_head", "shared"), ("beam_credit", "per_gn"), ("noisy_sigma_floor", 0.5))),
 )}
 
@@ -110,6 +122,10 @@ REFERENCE_ALGORITHMS = algorithms_with_role("reference")
 """heuristic references run beside them (no training: a run is its evaluation, ~1 s)"""
 EXTRA_ALGORITHMS = algorithms_with_role("extra")
 """our variants, run by name"""
+FIGURE_EXTRAS = tuple(name for name in EXTRA_ALGORITHMS if ALGORITHMS[name].figure_line)
+"""our variants drawn as extra, labelled lines in every comparison figure: ("alo_plus",)"""
+FIGURE_ALGORITHMS = PAPER_ALGORITHMS + FIGURE_EXTRAS
+"""the learners every comparison figure runs: the paper's four, then our extra lines"""
 _ORDER_RANK = {"proposal": 0, "extra": 0, "benchmark": 1, "reference": 2}
 ALGORITHM_ORDER = tuple(sorted(ALGORITHMS, key=lambda n: _ORDER_RANK[ALGORITHMS[n].role]))
 """legend and table order: proposals and extras in registry order, then benchmarks, then

@@ -180,10 +180,11 @@ class Scenario:
     """omega, reward per GN scheduled at least once so far [D_ref units], range [0, 1e+06] (ours)"""
     out_penalty: float = 10.0
     """P_out, reward penalty for a move that would leave the area [D_ref units], range [0, 1e+06] (ours)"""
-    slot_timing: str = "move_then_transmit"
-    """order within a slot, one of SLOT_TIMINGS: ``move_then_transmit`` (fly q[n-1] -> q[n],
-    redraw the fading, transmit at q[n]) or ``transmit_then_move`` (Algorithm 1 read literally:
-    transmit at q[n] on the channel H[n] the observation holds, then fly) (ours; docs/readings.md)"""
+    slot_timing: str = "transmit_then_move"
+    """order within a slot, one of SLOT_TIMINGS: ``transmit_then_move`` (the default: Algorithm 1
+    read literally, transmit at q[n] on the channel H[n] the observation holds, then fly) or
+    ``move_then_transmit`` (fly q[n-1] -> q[n], redraw the fading, transmit at q[n]: the
+    default until tuning round 5) (docs/readings.md)"""
     fixed_beams: str = "geometric"
     """FBS's beams, one of FIXED_BEAMS: ``geometric`` (exact geometric direction from the
     transmitting position) or ``codebook_geometric`` (the DFT beam nearest the geometric
@@ -294,19 +295,21 @@ class Scenario:
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:
-        """Every field, except the reading fields at their defaults (so adding a reading
-        changes no existing run key)."""
+        """Every field, except a reading field at the value that reproduces the code from
+        before the field existed (``READING_FIELDS``), so adding a reading changed no existing
+        run key; a reading field at any other value, the current default included, is kept."""
         out = dataclasses.asdict(self)
-        for name in READING_FIELDS:
-            if out[name] == _SCENARIO_DEFAULTS[name]:
+        for name, before in READING_FIELDS.items():
+            if out[name] == before:
                 del out[name]
         return out
 
 
-READING_FIELDS = ("slot_timing", "fixed_beams")
-"""Scenario fields choosing a reading of the paper (docs/readings.md): left out of ``to_dict``
-at their defaults"""
-_SCENARIO_DEFAULTS = {f.name: f.default for f in dataclasses.fields(Scenario)}
+READING_FIELDS = {"slot_timing": "move_then_transmit", "fixed_beams": "geometric"}
+"""Scenario fields choosing a reading of the paper (docs/readings.md) -> the value that behaves
+as the code did before the field existed: left out of ``to_dict`` (and so of run keys and
+MLflow params) at that value. Not the current default: ``slot_timing``'s default changed to
+``transmit_then_move``, and a run at it must not share a key with the older runs."""
 
 
 AGENT_RANGES: dict[str, Range] = {
@@ -343,14 +346,16 @@ class AgentConfig:
 
     episodes: int = 500
     """E_max, training episodes, range [1, 1e+06]"""
-    hidden: tuple[int, int] = (256, 256)
-    """widths of the two hidden ReLU layers of the shared trunk, each in [1, 8192]"""
+    hidden: tuple[int, int] = (64, 64)
+    """widths of the two hidden ReLU layers of the shared trunk, each in [1, 8192] (ours: the paper
+    gives none; 64 x 64 since tuning round 5, the cheapest size whose SDC stays within the seed
+    spread of the earlier 256 x 256, docs/readings.md)"""
     lr: float = 5e-4
     """Adam learning rate, range (0, 1] (paper)"""
     gamma: float = 0.9
     """discount factor, range [0, 1] (paper)"""
-    batch_size: int = 64
-    """minibatch size of one update, range [1, 65536], <= buffer_capacity"""
+    batch_size: int = 32
+    """minibatch size of one update, range [1, 65536], <= buffer_capacity (ours: 32 since tuning round 5)"""
     buffer_capacity: int = 100_000
     """replay capacity [transitions], range [1, 1e+07]"""
     learning_starts: int = 0
@@ -390,10 +395,11 @@ class AgentConfig:
     """max global gradient norm per update, range (0, 1e+06]"""
     eval_episodes: int = 10
     """greedy evaluation episodes on fresh fading after training, range [1, 100000]"""
-    observation: str = "summary"
-    """one of OBSERVATION_MODES: 'summary' (per-GN large-scale features), 'full' (summary +
-    Re/Im of the M x K channel), 'compact' (summary + per-GN gain, strongest DFT beam and its
-    share of the observed channel)"""
+    observation: str = "compact"
+    """one of OBSERVATION_MODES: 'compact' (the default: summary + per-GN gain, strongest DFT
+    beam and its share of the observed channel, our compact feature of the paper's H_UAV),
+    'summary' (per-GN large-scale features only; the default until tuning round 5), 'full'
+    (summary + Re/Im of the M x K channel, the paper's state taken literally)"""
     torch_threads: int = 1
     """torch intra-op threads per run, range [1, 256] (results must not depend on machine load)"""
     # -- our variants (not in the paper; off by default, docs/agents.md) ---------------------

@@ -63,19 +63,19 @@ class DataCollectionEnv(gym.Env):
 
     ## Slot timing (``Scenario.slot_timing``; docs/readings.md)
 
-    ``move_then_transmit`` (default): slot n flies the UAV from q[n-1] to q[n] (q[0] = start,
-    see :mod:`uavdc.geometry` for the projection onto the speed and acceleration limits),
-    redraws the small-scale fading, and every GN covered at q[n] with nonzero power transmits;
-    interference is among those GNs only. The observation before slot n holds q[n-1], so a
-    channel in it is the previous slot's draw, independent of the one slot n transmits on.
-
-    ``transmit_then_move`` (Algorithm 1 literally): the observation before slot n holds q[n]
+    ``transmit_then_move`` (default, Algorithm 1 literally): the observation before slot n holds q[n]
     and the channel H[n] drawn there (all K columns); step(a) transmits at q[n] on exactly that
     H[n] with a's powers (and beams), coverage decided at q[n], scores eq. (15), then flies a's
     move to q[n+1] and draws H[n+1] there for the next observation. ``reset`` draws H[1] at
     q[1] = start. Both timings make N transmissions and N moves: here the N-th move is flown
     and constrained like any other (its P_out counts) but nothing transmits after it, since the
     mission has ended; the terminal observation (q[N+1], H[N+1]) is never acted on.
+
+    ``move_then_transmit`` (the default until tuning round 5): slot n flies the UAV from q[n-1] to q[n] (q[0] = start,
+    see :mod:`uavdc.geometry` for the projection onto the speed and acceleration limits),
+    redraws the small-scale fading, and every GN covered at q[n] with nonzero power transmits;
+    interference is among those GNs only. The observation before slot n holds q[n-1], so a
+    channel in it is the previous slot's draw, independent of the one slot n transmits on.
 
     ## Action Space
 
@@ -143,7 +143,7 @@ class DataCollectionEnv(gym.Env):
     metadata = {"render_modes": []}
 
     def __init__(self, scenario: Scenario | None = None, beamformer: str = "mmse",
-                 observation: str = "summary", layout_seed: int = 0,
+                 observation: str = "compact", layout_seed: int = 0,
                  sca_options: dict[str, Any] | None = None):
         super().__init__()
         if scenario is None:

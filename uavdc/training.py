@@ -19,7 +19,7 @@ import torch
 from threadpoolctl import threadpool_limits
 
 from .algorithms import get_algorithm
-from .config import AgentConfig, Scenario
+from .config import READING_FIELDS, AgentConfig, Scenario
 from .env import DataCollectionEnv
 from .evaluation import EpisodeResult, evaluate, run_episode, summarise
 from .policies import POLICIES, make_policy
@@ -174,7 +174,10 @@ def run(algorithm: str, scenario: Scenario, agent: AgentConfig, seed: int, **kwa
 
 
 def config_from_dict(scenario: dict[str, Any], agent: dict[str, Any]) -> tuple[Scenario, AgentConfig]:
-    """Rebuild validated configs from their ``to_dict`` forms (e.g. from a run JSON)."""
+    """Rebuild validated configs from their ``to_dict`` forms (e.g. from a run JSON). A reading
+    field missing from ``scenario`` is the value ``to_dict`` leaves out (``READING_FIELDS``: the
+    code's behaviour before the field existed), not the current default."""
+    scenario = {**READING_FIELDS, **scenario}
     agent = dict(agent)
     if "hidden" in agent:
         agent["hidden"] = tuple(agent["hidden"])
