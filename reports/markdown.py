@@ -20,7 +20,8 @@ from .claims import ClaimResult
 from .load import EXTRA_TABLES, RUN_TABLES, Inputs
 
 __all__ = ["Section", "num", "md_table", "cell", "summary_table", "metrics_table", "frame_table",
-           "diagnostics_md", "claims_md", "render_report", "FINDINGS"]
+           "diagnostics_md", "claims_md", "render_report", "configuration_md", "table_configurations",
+           "FINDINGS", "READING_LABELS"]
 
 @dataclass
 class Section:
@@ -33,6 +34,84 @@ class Section:
     """(heading, markdown table)"""
     missing: str = ""
     """why the figure was not built"""
+
+
+READING_LABELS = {"slot_timing": "slot timing", "observation": "observation", "hidden": "trunk",
+                  "batch_size": "batch", "omega": "omega", "fixed_beams": "FBS beams",
+                  "codebook_size": "codebook size (0 = M)"}
+"""the reading columns of the runs tables (``sweeps.export.READING_COLUMNS``), as the report
+names them"""
+NOT_RECORDED = "not recorded"
+
+
+def _current_defaults() -> dict[str, str]:
+    """The reading columns' values at today's code defaults, as the export writes them."""
+    from uavdc.config import AgentConfig, Scenario
+    sc, ag = Scenario(), AgentConfig()
+    return {"slot_timing": sc.slot_timing, "observation": ag.observation,
+            "hidden": "x".join(map(str, ag.hidden)), "batch_size": str(ag.batch_size),
+            "omega": num(sc.coverage_bonus), "fixed_beams": sc.fixed_beams,
+            "codebook_size": str(sc.codebook_size)}
+
+
+def _reading_value(values: pd.Series, column: str) -> str:
+    values = values.dropna()
+    if values.empty:
+        return NOT_RECORDED
+    if column == "omega":
+        distinct = sorted({num(float(v)) for v in values})
+    elif column in ("batch_size", "codebook_size"):
+        distinct = sorted({str(int(v)) for v in values})
+    else:
+        distinct = sorted({str(v) for v in values})
+    return " / ".join(distinct)
+
+
+def table_configurations(inputs: Inputs) -> dict[str, dict[str, str]]:
+    """Runs table -> {reading column -> its value(s) in the table's rows}, ``not recorded``
+    where the table lacks the column (exported before the columns existed)."""
+    out = {}
+    for name in RUN_TABLES:
+        t = inputs.get(name)
+        if t is None:
+            continue
+        out[name] = {c: _reading_value(t[c], c) if c in t.columns else NOT_RECORDED
+                     for c in READING_LABELS}
+    return out
+
+
+def configuration_md(inputs: Inputs) -> tuple[str, str]:
+    """``(summary line, section)``: which reading and network every runs table was computed
+    under (from its columns), and whether that is today's code defaults. Tables on different
+    configurations are not like for like; a claim that pools them says so here."""
+    configs = table_configurations(inputs)
+    if not configs:
+        return "", ""
+    today = _current_defaults()
+    rows, off = [], []
+    for name, values in configs.items():
+        current = all(values[c] == today[c] for c in READING_LABELS)
+        if not current and name not in EXTRA_TABLES:
+            off.append(name)
+        rows.append([f"`{name}`", *[values[c] for c in READING_LABELS], "yes" if current else "**no**"])
+    rows.append(["*today's defaults*", *[today[c] for c in READING_LABELS], ""])
+    table = md_table(["table", *READING_LABELS.values(), "on today's defaults"], rows)
+    section = "\n".join([
+        "## Configuration each table was computed under", "",
+        "From the tables' own columns (every run records its slot timing, observation, network "
+        "and the other choices the paper leaves open; `docs/readings.md` explains them). "
+        f"\"{NOT_RECORDED}\" marks a table exported before those columns existed, i.e. before "
+        "today's defaults were adopted: such a table is on an earlier configuration.", "",
+        table])
+    if off:
+        line = (f"- Configuration: {len(off)} of the paper's runs tables are **not** on today's code "
+                f"defaults ({', '.join(off)}); a claim that pools them with the others compares unlike "
+                "runs (section \"Configuration each table was computed under\"). Rerun those stages "
+                "(`dvc repro`).")
+    else:
+        line = "- Configuration: every runs table is on today's code defaults (" + ", ".join(
+            f"{READING_LABELS[c]} {today[c]}" for c in ("slot_timing", "observation", "hidden", "batch_size")) + ")."
+    return line, section
 
 
 FINDINGS = "findings.md"
@@ -272,9 +351,14 @@ def render_report(sections: list[Section], claims: list[ClaimResult], inputs: In
              + f", {counts[None]} not evaluated (of {len(claims)}).",
              f"- Presets in the data: {_presets_line(inputs)}.",
              f"- Seeds: {_seeds_line(inputs)}."]
+    config_line, config_section = configuration_md(inputs)
+    if config_line:
+        lines.append(config_line)
     if inputs.problems:
         lines.append("- Missing inputs: " + "; ".join(
             f"`{inputs.path(k)}` {v}" for k, v in inputs.problems.items()) + ".")
+    if config_section:
+        lines += ["", config_section]
     lines += ["", "## Where this reproduction disagrees with the paper", ""]
     dis = _disagreements(claims, inputs)
     lines += dis or ["- Nowhere: every claim of the paper holds on these runs."]

@@ -515,3 +515,33 @@ def test_tuning_studies_are_listed_from_their_summary_tables(tmp_path):
     text = tuning_md(tmp_path)
     assert "### `omega`" in text and "omega in {1, 4}, seeds 100-102." in text
     assert "| 1 | rla | 489.3 |" in text and "| 4 | rla | 401.5 |" in text
+
+
+def test_report_says_which_configuration_each_table_was_computed_under(tmp_path):
+    """The reading columns of the export: a table on today's defaults reads "yes"; a table on
+    another reading, or one exported before the columns existed, reads "no" and the summary
+    names it, so a half-rerun preset cannot pass for a consistent one."""
+    from reports.markdown import NOT_RECORDED, table_configurations
+    from uavdc.config import AgentConfig, Scenario
+    sc, ag = Scenario(), AgentConfig()
+    today = {"slot_timing": sc.slot_timing, "observation": ag.observation,
+             "hidden": "x".join(map(str, ag.hidden)), "batch_size": ag.batch_size,
+             "omega": sc.coverage_bonus, "fixed_beams": sc.fixed_beams, "codebook_size": sc.codebook_size}
+    folder = tmp_path / "results"
+    tables = write_results(folder)
+    for name in ("fig_training", "fig_antenna", "fig_power", "fig_energy", "fig_trajectory"):
+        tables[name].assign(**today).to_csv(folder / f"{name}.csv", index=False)
+    tables["fig_jain"].assign(**{**today, "slot_timing": "move_then_transmit"}).to_csv(
+        folder / "fig_jain.csv", index=False)
+    configs = table_configurations(load_results(folder))
+    assert configs["fig_training"]["hidden"] == today["hidden"]
+    assert configs["fig_jain"]["slot_timing"] == "move_then_transmit"
+    assert configs["fig_inner_loop"]["slot_timing"] == NOT_RECORDED     # written without the columns
+    text = build(folder, tmp_path / "out", n_resamples=100).read_text()
+    assert "## Configuration each table was computed under" in text
+    assert "1 of the paper's runs tables are **not** on today's code defaults (fig_jain)" in text
+    assert "| `fig_training` | " + " | ".join([sc.slot_timing, ag.observation]) in text
+    # every table on today's defaults (fig_inner_loop is an extra comparison, not counted)
+    tables["fig_jain"].assign(**today).to_csv(folder / "fig_jain.csv", index=False)
+    text = build(folder, tmp_path / "out", n_resamples=100).read_text()
+    assert "- Configuration: every runs table is on today's code defaults" in text
