@@ -39,7 +39,7 @@ INPUTS: dict[str, set[str]] = {
     "diag_codebook": {"M", "seed", "variant", "sdc", "energy_efficiency", "jain"},
     "diag_inner_loop": {"seed", "sdc_mmse", "sdc_sca", "eval_seconds_mmse", "eval_seconds_sca"},
     "diag_alo_beams": {"algorithm", "seed", "variant", "sdc", "energy_efficiency", "jain",
-                       "pick_is_qn_beam", "pick_is_qn1_beam", "pick_within_1_of_qn",
+                       "pick_is_qn_beam", "pick_is_other_end_beam", "pick_within_1_of_qn",
                        "transmissions", "chance"},
 }
 """input table (``<results>/<name>.csv``) -> the columns the report reads"""

@@ -239,12 +239,13 @@ def _alo_beams_md(diag: pd.DataFrame | None, source: str, **bootstrap) -> str:
         out += ["", f"{algorithm_label(alg)}:", "",
                 metrics_table(diag[diag["algorithm"] == alg], "variant", order, **bootstrap)]
     out += ["", f"How often a policy's own beam pick (acting as trained) for a GN that transmits "
-            f"is the DFT beam nearest its direction from q[n] or from q[n-1] (chance "
+            f"is the DFT beam nearest its direction from q[n], where it transmits, or from the other "
+            f"end of the slot's move (q[n-1] when the move comes first, q[n+1] when it comes after; chance "
             f"{chance:.1%}; within one index {3 * chance:.1%}):", "",
             md_table(["algorithm", "seed", "transmissions", "pick = q[n] beam",
-                       "pick = q[n-1] beam", "pick within 1 of q[n] beam"],
+                       "pick = other end's beam", "pick within 1 of q[n] beam"],
                       [[algorithm_label(r.algorithm), str(int(r.seed)), int(r.transmissions),
-                        f"{r.pick_is_qn_beam:.1%}", f"{r.pick_is_qn1_beam:.1%}",
+                        f"{r.pick_is_qn_beam:.1%}", f"{r.pick_is_other_end_beam:.1%}",
                         f"{r.pick_within_1_of_qn:.1%}"] for r in own.itertuples()])]
     return "\n".join(out)
 

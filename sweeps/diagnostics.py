@@ -31,13 +31,15 @@ eval_seconds_sca``).
 DDQN-ALO (the two codebook learners) trained exactly as in ``fig_training`` (same configuration
 and seed, so the same policy: the row ``as trained`` reproduces that figure's evaluation SDC,
 checked), then each greedy policy evaluated on the same evaluation fading with its beam
-branches overridden: beams aimed from where each move ends (q[n]), from where it starts
-(q[n-1]), or MMSE beams (its own moves and powers kept). While acting as trained it also
-records how often the beam it picked for a transmitting GN is the DFT beam nearest that GN's
-direction from q[n], from q[n-1], or within one index of the q[n] one (chance: 1/|W| and
-3/|W|). It separates "flies badly" from "the beam branches learned little". Writes
-``results/diag_alo_beams.csv`` (``algorithm, seed, variant, sdc, energy_efficiency, jain,
-pick_is_qn_beam, pick_is_qn1_beam, pick_within_1_of_qn, transmissions, chance``).
+branches overridden: beams aimed from q[n], where the slot's GNs transmit (the end of the
+slot's move under ``move_then_transmit``, the observed position under ``transmit_then_move``),
+from the other end of the slot's move (q[n-1], resp. q[n+1]), or MMSE beams (its own moves and
+powers kept). While acting as trained it also records how often the beam it picked for a
+transmitting GN is the DFT beam nearest that GN's direction from q[n], from the move's other
+end, or within one index of the q[n] one (chance: 1/|W| and 3/|W|). It separates "flies badly"
+from "the beam branches learned little". Writes ``results/diag_alo_beams.csv`` (``algorithm,
+seed, variant, sdc, energy_efficiency, jain, pick_is_qn_beam, pick_is_other_end_beam,
+pick_within_1_of_qn, transmissions, chance``).
 """
 
 from __future__ import annotations
@@ -127,8 +129,8 @@ def inner_loop_table(seeds: Sequence[int], preset: str = "quick") -> pd.DataFram
 ALO_BEAM_VARIANTS = {
     # variant: (beamformer of the env, what replaces the policy's beam branches)
     "as trained": ("codebook", None),
-    "own moves, beams aimed from q[n]": ("codebook", "landing"),
-    "own moves, beams aimed from q[n-1]": ("codebook", "current"),
+    "own moves, beams aimed from q[n]": ("codebook", "transmit"),
+    "own moves, beams aimed from the move's other end": ("codebook", "other_end"),
     "own moves, MMSE beams": ("mmse", "mmse"),
 }
 """the variants of :func:`alo_beam_table`, in report order"""
@@ -136,17 +138,21 @@ ALO_BEAM_VARIANTS = {
 
 class _BeamOverride:
     """Wraps a learned codebook policy: acts as it does but replaces its K beam indices
-    (``aim="landing"``: the DFT beam nearest each GN's direction from where the slot's move
-    ends; ``"current"``: from where it starts; ``"mmse"``: drops them, for an MMSE env; ``None``:
-    keeps them). Counts, over the GNs that transmit in a slot, how often the policy's own pick
-    is the q[n] beam, the q[n-1] beam, or within one index of the q[n] beam."""
+    (``aim="transmit"``: the DFT beam nearest each GN's direction from q[n], where the slot's
+    GNs transmit; ``"other_end"``: from the other end of the slot's move; ``"mmse"``: drops
+    them, for an MMSE env; ``None``: keeps them). Under ``move_then_transmit`` the slot
+    transmits where its move ends (the other end is q[n-1]); under ``transmit_then_move`` where
+    it starts (the other end is q[n+1]). Counts, over the GNs that transmit in a slot, how often
+    the policy's own pick is the q[n] beam, the other end's beam, or within one index of the
+    q[n] beam."""
 
     def __init__(self, policy, env: DataCollectionEnv, aim: str | None):
         self.policy, self.env, self.aim = policy, env.unwrapped, aim
         sc = self.env.scenario
         self._K, self._radius = sc.num_gns, sc.coverage_radius
         self._cb_sin = codebook_directions(sc.num_codebook_beams)               # [|W|]
-        self.counts = {"qn": 0, "qn1": 0, "within_1": 0, "transmissions": 0}
+        self._moves_first = sc.slot_timing == "move_then_transmit"
+        self.counts = {"qn": 0, "other_end": 0, "within_1": 0, "transmissions": 0}
 
     def _nearest_beams(self, position: np.ndarray):
         links = self.env.channel.links(position, self.env.gn_positions)
@@ -158,18 +164,19 @@ class _BeamOverride:
         K = self._K
         q = np.asarray(info["position"])
         landing = self.env.mover.move(q, info.get("velocity"), int(action[0]), int(action[1])).position
-        at_qn, distance = self._nearest_beams(landing)
-        at_qn1, _ = self._nearest_beams(q)
+        transmit, other_end = (landing, q) if self._moves_first else (q, landing)
+        at_qn, distance = self._nearest_beams(transmit)
+        at_other, _ = self._nearest_beams(other_end)
         tx = (distance <= self._radius) & (action[2:2 + K] > 0)      # GNs that transmit at q[n]
         picked = action[2 + K:]
         self.counts["qn"] += int((picked[tx] == at_qn[tx]).sum())
-        self.counts["qn1"] += int((picked[tx] == at_qn1[tx]).sum())
+        self.counts["other_end"] += int((picked[tx] == at_other[tx]).sum())
         self.counts["within_1"] += int((np.abs(picked[tx] - at_qn[tx]) <= 1).sum())
         self.counts["transmissions"] += int(tx.sum())
         if self.aim == "mmse":
             return action[:2 + K]
         if self.aim is not None:
-            action[2 + K:] = at_qn if self.aim == "landing" else at_qn1
+            action[2 + K:] = at_qn if self.aim == "transmit" else at_other
         return action
 
 
@@ -216,7 +223,7 @@ def alo_beam_table(seeds: Sequence[int], preset: str = "paper",
                          "sdc": ev["sdc"],
                          "energy_efficiency": ev["energy_efficiency"], "jain": ev["jain"],
                          "pick_is_qn_beam": wrapped.counts["qn"] / n,
-                         "pick_is_qn1_beam": wrapped.counts["qn1"] / n,
+                         "pick_is_other_end_beam": wrapped.counts["other_end"] / n,
                          "pick_within_1_of_qn": wrapped.counts["within_1"] / n,
                          "transmissions": wrapped.counts["transmissions"],
                          "chance": 1.0 / scenario.num_codebook_beams})

@@ -66,14 +66,14 @@ def test_alo_beam_diagnostic_reproduces_the_run_and_overrides_beams(monkeypatch,
     table = diag.alo_beam_table([0], preset="smoke")
     assert list(table["variant"]) == list(diag.ALO_BEAM_VARIANTS) * 2
     assert list(dict.fromkeys(table["algorithm"])) == ["alo", "ddqn_alo"]
-    for col in ("pick_is_qn_beam", "pick_is_qn1_beam", "pick_within_1_of_qn"):
+    for col in ("pick_is_qn_beam", "pick_is_other_end_beam", "pick_within_1_of_qn"):
         assert table[col].between(0, 1).all()
     own = table.iloc[0]
     assert own.pick_within_1_of_qn >= own.pick_is_qn_beam and own.chance == pytest.approx(1 / 30)
     assert (table["sdc"] > 0).all() and table["sdc"].nunique() > 1  # the override changes beams
     text = _report_with(tmp_path, "diag_alo_beams", table)
     assert "## Diagnostic: the codebook learners' own flights with their beams replaced" in text
-    assert "own moves, MMSE beams" in text and "pick = q[n-1] beam" in text
+    assert "own moves, MMSE beams" in text and "pick = other end's beam" in text
     assert "\nDDQN-ALO:\n" in text and "| DDQN-ALO | 0 |" in text
     # the check that the re-evaluation is the run's own: other fading must be caught
     monkeypatch.setattr(diag, "_evaluation_seed", lambda seed: 12345)
@@ -90,3 +90,26 @@ def test_inner_loop_swap_changes_the_beams_only():
     assert row.sdc_mmse > 0
     assert row.sdc_sca == pytest.approx(row.sdc_mmse, rel=1e-6)  # SCA reaches the MMSE optimum
     assert row.eval_seconds_sca > row.eval_seconds_mmse
+
+
+@pytest.mark.parametrize("timing", ["move_then_transmit", "transmit_then_move"])
+def test_alo_beam_override_aims_from_where_the_gns_transmit_in_either_timing(timing):
+    """The "aimed from q[n]" override gives every transmitting GN the DFT beam nearest its
+    direction from where the slot transmits (the env's own beam_geometric): the end of the
+    move when it comes first, the observed position when it comes after; the "other end"
+    override then misses it on most transmissions."""
+    from sweeps.diagnostics import _BeamOverride
+    from uavdc.config import Scenario
+    from uavdc.env import DataCollectionEnv
+    from uavdc.evaluation import evaluate, summarise
+    from uavdc.policies import RandomPolicy
+    sc = Scenario(num_gns=6, num_antennas=16, area=600.0, coverage_radius=300.0, slot_timing=timing)
+    env = DataCollectionEnv(sc, "codebook", layout_seed=4)
+    hits = {}
+    for aim in ("transmit", "other_end"):
+        wrapped = _BeamOverride(RandomPolicy(env, seed=1), env, aim)
+        ev = summarise(evaluate(wrapped, env, 3, seed=2))
+        hits[aim] = ev["beam_hit_geometric"]
+        assert wrapped.counts["transmissions"] > 0
+    assert hits["transmit"] == 1.0
+    assert hits["other_end"] < 0.8

@@ -104,7 +104,7 @@ def write_results(folder, skip=()) -> dict[str, pd.DataFrame]:
              for s in (0, 1) for v, base in (("mmse", 3e11), ("codebook", 1e11))]),
         "diag_alo_beams": pd.DataFrame(
             [{"algorithm": "alo", "seed": s, "variant": v, "sdc": base, "energy_efficiency": base / 1e2, "jain": 0.2,
-              "pick_is_qn_beam": 0.05, "pick_is_qn1_beam": 0.04, "pick_within_1_of_qn": 0.1,
+              "pick_is_qn_beam": 0.05, "pick_is_other_end_beam": 0.04, "pick_within_1_of_qn": 0.1,
               "transmissions": 120, "chance": 1 / 30}
              for s in (0, 1) for v, base in (("ALO as trained", 3e10), ("MMSE beams", 2e11))]),
     }
