@@ -292,12 +292,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         alo = alo_beam_table(range(args.alo_seeds), args.alo_preset)
         _write(alo, args.alo_out)
         summary = alo.groupby(["algorithm", "variant"], sort=False)[
-            ["sdc", "pick_is_qn_beam", "pick_is_qn1_beam"]].mean()
+            ["sdc", "pick_is_qn_beam", "pick_is_other_end_beam"]].mean()
         for (algorithm, variant), r in summary.iterrows():
-            line = f"{algorithm:9s} {variant:36s} SDC {r['sdc'] / 1e9:8.1f} Gbit"
+            line = f"{algorithm:9s} {variant:48s} SDC {r['sdc'] / 1e9:8.1f} Gbit"
             if variant == next(iter(ALO_BEAM_VARIANTS)):
-                line += (f"; own pick = q[n] beam {r['pick_is_qn_beam']:.1%}, q[n-1] beam "
-                         f"{r['pick_is_qn1_beam']:.1%} (chance {alo['chance'].iloc[0]:.1%})")
+                line += (f"; own pick = q[n] beam {r['pick_is_qn_beam']:.1%}, the move's other end's beam "
+                         f"{r['pick_is_other_end_beam']:.1%} (chance {alo['chance'].iloc[0]:.1%})")
             print(line, file=sys.stderr)
     return 0
 

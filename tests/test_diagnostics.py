@@ -113,3 +113,14 @@ def test_alo_beam_override_aims_from_where_the_gns_transmit_in_either_timing(tim
         assert wrapped.counts["transmissions"] > 0
     assert hits["transmit"] == 1.0
     assert hits["other_end"] < 0.8
+
+
+def test_alo_beams_cli_writes_its_table_and_prints_the_summary(tmp_path, capsys):
+    """The entry point dvc's stage diag_alo runs, end to end on the smoke preset."""
+    from sweeps.diagnostics import ALO_BEAM_VARIANTS
+    from sweeps.diagnostics import main as diag_main
+    out = tmp_path / "diag_alo_beams.csv"
+    assert diag_main(["alo_beams", "--alo-preset", "smoke", "--alo-seeds", "1", "--alo-out", str(out)]) == 0
+    table = pd.read_csv(out)
+    assert list(dict.fromkeys(table["variant"])) == list(ALO_BEAM_VARIANTS)
+    assert "the move's other end's beam" in capsys.readouterr().err

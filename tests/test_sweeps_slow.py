@@ -100,14 +100,14 @@ def test_full_smoke_sweep_with_the_paper_algorithms(tmp_path):
     assert cli(tmp_path, "all", "--preset", "smoke") == 0
     jobs = expand_jobs(["all"], "smoke")
     runs = all_runs(db_uri(tmp_path))
-    assert len(runs) == len(jobs) == 56  # 4 algorithms + 3 references, 2 seeds, 4 points
+    assert len(runs) == len(jobs) == 64  # 4 algorithms + alo_plus + 3 references, 2 seeds, 4 points
     assert finished_per_key(runs) == collections.Counter(j.run_key for j in jobs)
     history = pd.read_csv(tmp_path / "results" / "fig_training_history.csv")
     assert set(history.algorithm) == set(PAPER) and len(history) == 4 * 2 * 3
     traj = pd.read_csv(tmp_path / "results" / "fig_trajectory.csv")
     assert set(traj.algorithm) == {"rla"} and len(traj) == 2
     assert cli(tmp_path, "all", "--preset", "smoke") == 0
-    assert len(all_runs(db_uri(tmp_path))) == 56
+    assert len(all_runs(db_uri(tmp_path))) == 64
 
 
 def test_paper_algorithms_identical_under_one_and_two_workers_dask_and_in_process(tmp_path):
@@ -123,7 +123,7 @@ def test_paper_algorithms_identical_under_one_and_two_workers_dask_and_in_proces
         assert cli(tmp_path, *argv, "--backend", "dask", "--scheduler", cluster.scheduler_address,
                    db="dask.sqlite") == 0
     one, two, dask = (metrics_by_key(db_uri(tmp_path, n)) for n in ("one.sqlite", "two.sqlite", "dask.sqlite"))
-    assert len(one) == 14  # 4 paper algorithms + 3 references, 2 seeds
+    assert len(one) == 16  # 4 paper algorithms + alo_plus + 3 references, 2 seeds
     assert one == two == dask
     # the harness does not change the numbers: a direct call gives the same evaluation
     job = expand_jobs(["fig_training"], "smoke", algorithms=["alo"], seeds=1)[0]
