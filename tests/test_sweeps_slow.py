@@ -103,7 +103,7 @@ def test_full_smoke_sweep_with_the_paper_algorithms(tmp_path):
     assert len(runs) == len(jobs) == 64  # 4 algorithms + alo_plus + 3 references, 2 seeds, 4 points
     assert finished_per_key(runs) == collections.Counter(j.run_key for j in jobs)
     history = pd.read_csv(tmp_path / "results" / "fig_training_history.csv")
-    assert set(history.algorithm) == set(PAPER) and len(history) == 4 * 2 * 3
+    assert set(history.algorithm) == {*PAPER, "alo_plus"} and len(history) == 5 * 2 * 3
     traj = pd.read_csv(tmp_path / "results" / "fig_trajectory.csv")
     assert set(traj.algorithm) == {"rla"} and len(traj) == 2
     assert cli(tmp_path, "all", "--preset", "smoke") == 0
