@@ -2,6 +2,7 @@
 
     python benchmarks/schedule_tail.py results/paper/fig_jain.csv [--workers 2] [--algorithms rla,alo]
     python benchmarks/schedule_tail.py --real fig_jain --preset smoke [--workers 2]
+    python benchmarks/schedule_tail.py --tracking [URI] [--experiment uavdc] [--min-runs 20]
 
 From a results table with ``train_seconds`` and ``eval_seconds`` per run (what ``sweeps.export``
 writes), the figure's jobs are rebuilt (:func:`sweeps.jobs.expand_jobs` for the table's figure
@@ -16,6 +17,12 @@ twice, expansion order then longest-first, and reads the tail from the workers' 
 end times (per process). Nothing is logged to MLflow. Wall-clock ratios on a shared machine
 drift; the simulation is the number to quote, the real run a check that the order reaches the
 pool.
+
+``--tracking``: no simulation, no runs: the tail every sweep in a tracking store (default: the
+project's ``mlflow.db``) actually had, from its FINISHED runs' recorded end times (the worker's
+own clock) grouped by the sweep process (tag ``sweeps.sweep_id``) and worker (``worker_pid``).
+A sweep that was interrupted, or resumed with fewer jobs than workers, shows a tail that says
+nothing about the order.
 """
 
 from __future__ import annotations
@@ -23,8 +30,9 @@ from __future__ import annotations
 import argparse
 import heapq
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import pandas as pd
 
@@ -106,6 +114,52 @@ def real(figure: str, preset: str, workers: int) -> None:
               f"({len(outcomes)} jobs, {len(ends)} worker processes)")
 
 
+def recorded_tails(records: Iterable[Mapping[str, Any]], min_runs: int = 1) -> pd.DataFrame:
+    """One row per sweep process from run records ``{sweep, command, pid, start, end}`` (times
+    in seconds): its runs, worker processes, span (first start to last end) and idle tail (the
+    last worker's final end minus the first worker's, i.e. how long the first worker to run out
+    of jobs waited). Sweeps with fewer than ``min_runs`` runs are left out; a sweep with one
+    worker has no tail (NaN)."""
+    frame = pd.DataFrame(list(records), columns=["sweep", "command", "pid", "start", "end"])
+    rows = []
+    for sweep, runs in frame.groupby("sweep", sort=False):
+        if len(runs) < min_runs:
+            continue
+        last_end = runs.groupby("pid")["end"].max()
+        rows.append({"sweep": str(sweep)[:8], "command": runs["command"].iloc[0], "runs": len(runs),
+                     "workers": len(last_end),
+                     "started": pd.Timestamp(runs["start"].min(), unit="s").floor("s"),
+                     "span_s": runs["end"].max() - runs["start"].min(),
+                     "idle_tail_s": last_end.max() - last_end.min() if len(last_end) > 1 else float("nan")})
+    columns = ["sweep", "command", "runs", "workers", "started", "span_s", "idle_tail_s"]
+    return pd.DataFrame(rows, columns=columns).sort_values("started", ignore_index=True)
+
+
+def tracking_records(uri: str, experiment: str) -> list[dict[str, Any]]:
+    """The FINISHED runs of ``experiment`` in ``uri`` that a sweep recorded, as the records
+    :func:`recorded_tails` takes."""
+    from sweeps.tracking import Tracker
+
+    records = []
+    for run in Tracker(uri, experiment).search("attributes.status = 'FINISHED'"):
+        tags = run.data.tags
+        if "sweeps.sweep_id" not in tags or run.info.end_time is None:
+            continue
+        command = tags.get("sweeps.command", "").partition(" ")[2]  # the sweep's argv after argv[0]
+        records.append({"sweep": tags["sweeps.sweep_id"], "command": command[:60],
+                        "pid": tags.get("worker_pid", ""), "start": run.info.start_time / 1e3,
+                        "end": run.info.end_time / 1e3})
+    return records
+
+
+def from_tracking(uri: str, experiment: str, min_runs: int) -> None:
+    table = recorded_tails(tracking_records(uri, experiment), min_runs=min_runs)
+    if table.empty:
+        raise ValueError(f"no sweep with >= {min_runs} finished runs in experiment {experiment!r} of {uri}")
+    print(f"{uri} experiment {experiment!r}: the idle tail each sweep had (recorded end times)")
+    print(table.to_string(index=False, float_format=lambda v: f"{v:.1f}"))
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("table", nargs="?", type=Path, help="a results CSV with train_seconds")
@@ -114,13 +168,29 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="comma list: only these rows of the table (a sweep run with --algorithms)")
     parser.add_argument("--real", metavar="FIGURE", help="run FIGURE's jobs in both orders instead")
     parser.add_argument("--preset", default="smoke", help="preset of --real (default: smoke)")
+    parser.add_argument("--tracking", nargs="?", const="", metavar="URI",
+                        help="read the tails sweeps recorded in a tracking store instead "
+                             "(default URI: the project's mlflow.db)")
+    parser.add_argument("--experiment", default=None, help="experiment of --tracking (default: uavdc)")
+    parser.add_argument("--min-runs", type=int, default=20,
+                        help="--tracking: leave out sweeps with fewer finished runs (default 20)")
     args = parser.parse_args(argv)
     if args.workers < 1:
         parser.error(f"--workers={args.workers}: must be >= 1")
-    if (args.table is None) == (args.real is None):
-        parser.error("give a results CSV or --real FIGURE")
+    if sum(x is not None for x in (args.table, args.real, args.tracking)) != 1:
+        parser.error("give one of: a results CSV, --real FIGURE, --tracking [URI]")
+    if args.min_runs < 1:
+        parser.error(f"--min-runs={args.min_runs}: must be >= 1")
     try:
-        if args.real:
+        if args.tracking is not None:
+            from sweeps.tracking import DEFAULT_EXPERIMENT, TrackingError, default_tracking_uri
+
+            try:
+                from_tracking(args.tracking or default_tracking_uri(), args.experiment or DEFAULT_EXPERIMENT,
+                              args.min_runs)
+            except TrackingError as exc:
+                raise ValueError(str(exc)) from None
+        elif args.real:
             real(args.real, args.preset, args.workers)
         else:
             from_table(args.table, args.workers,

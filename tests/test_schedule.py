@@ -14,9 +14,11 @@ import threading
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
-from benchmarks.schedule_tail import simulate
+from benchmarks import schedule_tail
+from benchmarks.schedule_tail import recorded_tails, simulate
 from sweeps import backends
 from sweeps import run as sweeps_run
 from sweeps.jobs import estimated_cost, expand_jobs, longest_first
@@ -90,6 +92,38 @@ def test_simulated_tail_shrinks_with_longest_first():
     assert simulate([1, 1, 4], 2) == (5, 4)
     assert simulate([4, 1, 1], 2) == (4, 2)
     assert simulate([3], 2) == (3, 3)
+
+
+def test_recorded_tail_is_the_wait_of_the_first_worker_to_run_out():
+    """Sweep a: worker 1 ends at 10 s, worker 2 at 13 s -> tail 3 s over a 13 s span; sweep b has
+    one worker (no tail); sweep c is below min_runs and left out."""
+    records = [{"sweep": "a", "command": "fig_x", "pid": "1", "start": 0, "end": 4},
+               {"sweep": "a", "command": "fig_x", "pid": "1", "start": 4, "end": 10},
+               {"sweep": "a", "command": "fig_x", "pid": "2", "start": 0, "end": 13},
+               {"sweep": "b", "command": "fig_y", "pid": "7", "start": 100, "end": 101},
+               {"sweep": "b", "command": "fig_y", "pid": "7", "start": 101, "end": 103},
+               {"sweep": "c", "command": "fig_z", "pid": "9", "start": 200, "end": 201}]
+    table = recorded_tails(records, min_runs=2).set_index("sweep")
+    assert list(table.index) == ["a", "b"]
+    assert table.loc["a", ["runs", "workers", "span_s", "idle_tail_s"]].tolist() == [3, 2, 13, 3]
+    assert table.loc["b", "workers"] == 1 and np.isnan(table.loc["b", "idle_tail_s"])
+
+
+def test_recorded_tails_read_back_from_a_real_sweep(tmp_path, capsys):
+    """A two-worker sweep into SQLite: ``--tracking URI`` finds it with every run and at most
+    two worker processes, and its span covers the runs' seconds; an empty store is an error."""
+    uri = db_uri(tmp_path)
+    report = sweeps_run.sweep(["fig_jain"], preset="smoke", seeds=1, algorithms=["rla", "greedy"],
+                              workers=2, tracking_uri=uri, results_dir=tmp_path / "results",
+                              runner="sweep_runners:fake_run", progress=False)
+    assert report.ok
+    assert schedule_tail.main(["--tracking", uri, "--min-runs", "1"]) == 0
+    out = capsys.readouterr().out
+    row = recorded_tails(schedule_tail.tracking_records(uri, "uavdc")).iloc[0]
+    assert row["runs"] == len(report.finished) and 1 <= row["workers"] <= 2
+    assert row["command"] in out and row["span_s"] >= 0
+    assert schedule_tail.main(["--tracking", db_uri(tmp_path, "empty.sqlite")]) == 2
+    assert "no sweep" in capsys.readouterr().err
 
 
 def test_sweep_hands_jobs_to_the_workers_longest_first(tmp_path, monkeypatch):
