@@ -41,6 +41,7 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from sweeps.jobs import Job, estimated_cost, expand_jobs, longest_first  # noqa: E402
+from sweeps.tracking import DEFAULT_EXPERIMENT, Tracker, TrackingError, default_tracking_uri  # noqa: E402
 
 
 def simulate(durations: Sequence[float], workers: int) -> tuple[float, float]:
@@ -51,6 +52,13 @@ def simulate(durations: Sequence[float], workers: int) -> tuple[float, float]:
     for d in durations:
         heapq.heappush(free_at, heapq.heappop(free_at) + d)
     return max(free_at), max(free_at) - min(free_at)
+
+
+def idle_tail(last_end_by_worker: Mapping[Any, float]) -> float:
+    """How long the first worker to run out of jobs waited for the last one: the spread of
+    the workers' final end times; NaN with one worker."""
+    ends = list(last_end_by_worker.values())
+    return max(ends) - min(ends) if len(ends) > 1 else float("nan")
 
 
 def jobs_with_durations(table: pd.DataFrame) -> list[tuple[Job, float]]:
@@ -109,7 +117,7 @@ def real(figure: str, preset: str, workers: int) -> None:
         for o in outcomes:
             ends[o["pid"]] = max(ends.get(o["pid"], 0.0), o["end_time"] - start)
         makespan = max(ends.values())
-        tail = makespan - min(ends.values()) if len(ends) == workers else makespan
+        tail = idle_tail(ends) if len(ends) == workers else makespan
         print(f"{name:<22} makespan {makespan:9.1f} s   idle tail {tail:8.1f} s   "
               f"({len(outcomes)} jobs, {len(ends)} worker processes)")
 
@@ -125,12 +133,11 @@ def recorded_tails(records: Iterable[Mapping[str, Any]], min_runs: int = 1) -> p
     for sweep, runs in frame.groupby("sweep", sort=False):
         if len(runs) < min_runs:
             continue
-        last_end = runs.groupby("pid")["end"].max()
+        last_end = runs.groupby("pid")["end"].max().to_dict()
         rows.append({"sweep": str(sweep)[:8], "command": runs["command"].iloc[0], "runs": len(runs),
                      "workers": len(last_end),
                      "started": pd.Timestamp(runs["start"].min(), unit="s").floor("s"),
-                     "span_s": runs["end"].max() - runs["start"].min(),
-                     "idle_tail_s": last_end.max() - last_end.min() if len(last_end) > 1 else float("nan")})
+                     "span_s": runs["end"].max() - runs["start"].min(), "idle_tail_s": idle_tail(last_end)})
     columns = ["sweep", "command", "runs", "workers", "started", "span_s", "idle_tail_s"]
     return pd.DataFrame(rows, columns=columns).sort_values("started", ignore_index=True)
 
@@ -138,8 +145,6 @@ def recorded_tails(records: Iterable[Mapping[str, Any]], min_runs: int = 1) -> p
 def tracking_records(uri: str, experiment: str) -> list[dict[str, Any]]:
     """The FINISHED runs of ``experiment`` in ``uri`` that a sweep recorded, as the records
     :func:`recorded_tails` takes."""
-    from sweeps.tracking import Tracker
-
     records = []
     for run in Tracker(uri, experiment).search("attributes.status = 'FINISHED'"):
         tags = run.data.tags
@@ -171,7 +176,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--tracking", nargs="?", const="", metavar="URI",
                         help="read the tails sweeps recorded in a tracking store instead "
                              "(default URI: the project's mlflow.db)")
-    parser.add_argument("--experiment", default=None, help="experiment of --tracking (default: uavdc)")
+    parser.add_argument("--experiment", default=DEFAULT_EXPERIMENT,
+                        help="experiment of --tracking (default: %(default)s)")
     parser.add_argument("--min-runs", type=int, default=20,
                         help="--tracking: leave out sweeps with fewer finished runs (default 20)")
     args = parser.parse_args(argv)
@@ -183,19 +189,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(f"--min-runs={args.min_runs}: must be >= 1")
     try:
         if args.tracking is not None:
-            from sweeps.tracking import DEFAULT_EXPERIMENT, TrackingError, default_tracking_uri
-
-            try:
-                from_tracking(args.tracking or default_tracking_uri(), args.experiment or DEFAULT_EXPERIMENT,
-                              args.min_runs)
-            except TrackingError as exc:
-                raise ValueError(str(exc)) from None
+            from_tracking(args.tracking or default_tracking_uri(), args.experiment, args.min_runs)
         elif args.real:
             real(args.real, args.preset, args.workers)
         else:
             from_table(args.table, args.workers,
                        args.algorithms.split(",") if args.algorithms else None)
-    except (ValueError, OSError, KeyError) as exc:
+    except (ValueError, OSError, KeyError, TrackingError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     return 0
