@@ -14,16 +14,33 @@ process (:class:`LeaseKeeper`) rewrites the heartbeat of every run it still hold
   ``sweeps.lease.taken_over_by``) and claims the job itself. A sweep of this host whose process
   is gone is taken over at once, without waiting for the timeout.
 
-Claiming is race-safe across processes and machines without a lock: after creating its
-claims a sweep reads the store again, and for each job the oldest live claim (by start time,
-then run id) wins; a FINISHED run of the job that appeared meanwhile wins over any claim. The
-loser tags its claim ``sweeps.lease.lost_to``, marks it KILLED and deletes it. Whichever of two
-concurrent claimants reads second sees both claims, so both agree on the winner, provided the
-machines' clocks agree to well within the few milliseconds between a claim and the re-read
-(one machine always does; several need NTP). A sweep that finds its own claim taken over
-when it comes to log the outcome (its heartbeat stalled past the timeout) does not mark it
-FINISHED. Claims a sweep never used (Ctrl-C, SIGTERM, an error) are marked KILLED with
-``sweeps.lease.released`` on its way out.
+Claiming is race-safe across processes, with one of two protocols picked by the store:
+
+- *SQLite file* (the default store): the claim phase (take-overs, creating the claims, reading
+  the store again) runs under an exclusive file lock beside the database
+  (``<db>.claims.lock``, :meth:`sweeps.tracking.Tracker.claim_lock`; the OS drops it if the
+  sweep dies). Whatever another sweep claimed is committed before this one reads, so a job
+  that already has another live claim at the re-read is that sweep's (``exclusive=True``).
+  No clocks are involved.
+- *any other store* (an MLflow server, a database URI), where no lock is shared: every claim is
+  *confirmed* (tag ``sweeps.lease.confirmed``) right after it is created, and a claim whose
+  creation and confirmation took longer than ``settle`` seconds (:data:`CLAIM_SETTLE_SECONDS`)
+  is withdrawn and made again. The sweep then waits until ``settle`` (plus
+  :data:`CLOCK_MARGIN_SECONDS`) has passed since its last claim was created and reads the store
+  again: every kept claim older than one of its own is visible by then, confirmed, so for each
+  job the oldest confirmed live claim (by start time, then run id) is the same for every
+  claimant and wins. (Ordering by start time alone is not enough: a claim's start time is
+  taken before its insert commits, and under load an older claim can become visible after a
+  younger claimant has already read the store and concluded it was alone; before this rule
+  two smoke sweeps on one store occasionally ran one job twice.) This needs the machines'
+  clocks to agree to well within :data:`CLOCK_MARGIN_SECONDS` (one machine always does;
+  several need NTP).
+
+In both, a FINISHED run of the job that appeared meanwhile wins over any claim, and a loser
+tags its claim ``sweeps.lease.lost_to``, marks it KILLED and deletes it. A sweep that finds its
+own claim taken over when it comes to log the outcome (its heartbeat stalled past the timeout)
+does not mark it FINISHED. Claims a sweep never used (Ctrl-C, SIGTERM, an error) are marked
+KILLED with ``sweeps.lease.released`` on its way out.
 """
 
 from __future__ import annotations
@@ -36,18 +53,29 @@ from dataclasses import dataclass, field
 from typing import Any
 
 __all__ = ["OWNER_TAG", "HEARTBEAT_TAG", "TAKEN_OVER_TAG", "LOST_TO_TAG", "RELEASED_TAG",
-           "DEFAULT_LEASE_TIMEOUT", "CLOCK_SKEW_SECONDS", "last_heartbeat", "is_live",
-           "Claims", "claim_jobs", "LeaseKeeper", "pid_alive"]
+           "CONFIRMED_TAG", "DEFAULT_LEASE_TIMEOUT", "CLOCK_SKEW_SECONDS", "CLAIM_SETTLE_SECONDS",
+           "CLOCK_MARGIN_SECONDS", "CLAIM_ATTEMPTS", "last_heartbeat", "is_live", "Claims",
+           "claim_jobs", "LeaseKeeper", "pid_alive"]
 
 OWNER_TAG = "sweeps.lease.owner"
 HEARTBEAT_TAG = "sweeps.lease.heartbeat"
 TAKEN_OVER_TAG = "sweeps.lease.taken_over_by"
 LOST_TO_TAG = "sweeps.lease.lost_to"
 RELEASED_TAG = "sweeps.lease.released"
+CONFIRMED_TAG = "sweeps.lease.confirmed"
 DEFAULT_LEASE_TIMEOUT = 120.0
 """seconds without a heartbeat after which another sweep takes a RUNNING run over"""
 CLOCK_SKEW_SECONDS = 60.0
 """how far before its first read of the store a sweep looks for runs FINISHED meanwhile"""
+CLAIM_SETTLE_SECONDS = 1.0
+"""(stores without a shared lock) the longest a claim may take from its start time to being
+confirmed; a slower one is withdrawn and made again"""
+CLOCK_MARGIN_SECONDS = 0.25
+"""(stores without a shared lock) added to the settle wait: how far the claimants' clocks may
+disagree"""
+CLAIM_ATTEMPTS = 5
+"""(stores without a shared lock) claims of one job made before giving up on a store that
+never confirms within the settle time"""
 
 
 def last_heartbeat(run: Any) -> float:
@@ -99,22 +127,41 @@ class Claims:
     """run_key -> a FINISHED run another sweep logged while this one was starting"""
     taken_over: int = 0
     """stale RUNNING runs marked KILLED"""
+    unclaimed: list[str] = field(default_factory=list)
+    """run_keys not claimed: the store never confirmed a claim within the settle time"""
+
+
+def _order(run: Any) -> tuple[int, str]:
+    return (run.info.start_time or 0, run.info.run_id)
 
 
 def _winner(runs: Sequence[Any]) -> Any:
-    return min(runs, key=lambda r: (r.info.start_time or 0, r.info.run_id))
+    return min(runs, key=_order)
+
+
+def _withdraw(client: Any, run_id: str, lost_to: str) -> None:
+    """Tag, end and delete one of this sweep's claims that is not its to run."""
+    try:
+        client.set_tag(run_id, LOST_TO_TAG, lost_to)
+        client.set_terminated(run_id, "KILLED")
+        client.delete_run(run_id)
+    except Exception:  # noqa: BLE001 - it is not ours to run either way
+        pass
 
 
 def claim_jobs(tracker: Any, jobs: Sequence[Any], running: Iterable[Any], *, since_ms: int,
                seen_finished: set[str], owner: str, timeout: float,
-               create_claim: Callable[[Any], str]) -> Claims:
+               create_claim: Callable[[Any], str], exclusive: bool = False,
+               settle: float = CLAIM_SETTLE_SECONDS, margin: float = CLOCK_MARGIN_SECONDS,
+               attempts: int = CLAIM_ATTEMPTS) -> Claims:
     """Claim ``jobs`` for this sweep (see the module docstring).
 
     ``running`` is the RUNNING runs read *before* the FINISHED runs were (so that a run that
     finished in between has a start time after ``since_ms``, the time of that read minus
     :data:`CLOCK_SKEW_SECONDS`); ``seen_finished`` the ids of the FINISHED runs already
     considered; ``create_claim(job)`` creates the RUNNING run (all tags, owner and heartbeat
-    included) and returns its id."""
+    included) and returns its id. ``exclusive``: the caller holds the store's claim lock (no
+    other sweep claims until this returns); otherwise claims are confirmed and settled."""
     client, host, now = tracker.client, socket.gethostname(), time.time()
     keys = {j.run_key for j in jobs}
     out = Claims()
@@ -136,41 +183,66 @@ def claim_jobs(tracker: Any, jobs: Sequence[Any], running: Iterable[Any], *, sin
         except Exception:  # noqa: BLE001 - deleted or taken over meanwhile by another sweep
             pass
 
-    claims = {j.run_key: create_claim(j) for j in jobs if j.run_key not in out.elsewhere}
+    claims: dict[str, str] = {}
+    todo = [j for j in jobs if j.run_key not in out.elsewhere]
+    last_created = 0.0
+    for _ in range(1 if exclusive else max(1, attempts)):
+        slow = []
+        for job in todo:
+            began = time.time()  # <= the claim's start time (taken inside create_claim)
+            run_id = create_claim(job)
+            if not exclusive:
+                client.set_tag(run_id, CONFIRMED_TAG, "true")
+                if time.time() - began > settle:  # might be visible only after a rival's read
+                    _withdraw(client, run_id, "claim not confirmed within the settle time")
+                    slow.append(job)
+                    continue
+            claims[job.run_key] = run_id
+            last_created = time.time()  # >= the claim's start time
+        todo = slow
+        if not todo:
+            break
+    out.unclaimed = [j.run_key for j in todo]
     if not claims:
         return out
-    # Read again: every claim that existed before ours is visible now.
+    if not exclusive:  # every kept claim older than ours is confirmed and visible after this
+        time.sleep(max(0.0, last_created + settle + margin - time.time()))
+    # Read again: every claim that existed before ours (exclusive) or is older than ours and
+    # kept (otherwise) is visible now.
     now = time.time()
-    contenders: dict[str, list] = {}
+    mine = set(claims.values())
+    others: dict[str, list] = {}
+    own: dict[str, Any] = {}
     for run in tracker.search("attributes.status = 'RUNNING'"):
         key = run.data.tags.get("run_key")
-        if key in claims and (run.info.run_id == claims[key] or is_live(run, now, timeout, host)):
-            contenders.setdefault(key, []).append(run)
+        if run.info.run_id in mine:
+            own[key] = run
+        elif (key in claims and is_live(run, now, timeout, host)
+                and (exclusive or run.data.tags.get(CONFIRMED_TAG) == "true")):
+            others.setdefault(key, []).append(run)
     finished_new: dict[str, Any] = {}
     for run in tracker.search(f"attributes.status = 'FINISHED' and attributes.start_time >= {since_ms}"):
         key = run.data.tags.get("run_key")
         if key in claims and run.info.run_id not in seen_finished:
             finished_new[key] = run
     for key, run_id in claims.items():
-        lost_to = None
         if key in finished_new:
             out.finished_elsewhere[key] = finished_new[key]
-            lost_to = finished_new[key].info.run_id
-        else:
-            runs = contenders.get(key, [])
-            winner = _winner(runs) if runs else None
-            if winner is not None and winner.info.run_id == run_id:
-                out.won[key] = run_id
+            _withdraw(client, run_id, finished_new[key].info.run_id)
+            continue
+        if key not in own:  # no longer RUNNING: taken over as stale meanwhile
+            _withdraw(client, run_id, "taken over")
+            continue
+        rivals = others.get(key, [])
+        if rivals:
+            oldest = _winner(rivals)
+            # exclusive: every rival was committed before our claim, so it is older whatever
+            # the clocks say; otherwise the oldest confirmed claim, ours included, wins
+            if exclusive or _order(oldest) < _order(own[key]):
+                out.elsewhere[key] = oldest
+                _withdraw(client, run_id, oldest.info.run_id)
                 continue
-            if winner is not None:
-                out.elsewhere[key] = winner
-                lost_to = winner.info.run_id
-        try:
-            client.set_tag(run_id, LOST_TO_TAG, lost_to or "taken over")
-            client.set_terminated(run_id, "KILLED")
-            client.delete_run(run_id)
-        except Exception:  # noqa: BLE001 - it is not ours to run either way
-            pass
+        out.won[key] = run_id
     return out
 
 

@@ -21,7 +21,15 @@ from contextlib import ExitStack
 from typing import Any
 
 from .fingerprint import FINGERPRINT_TAG, SOURCE_TAG, StaleRunsError, classify, compute_fingerprints, stale_message
-from .lease import CLOCK_SKEW_SECONDS, DEFAULT_LEASE_TIMEOUT, HEARTBEAT_TAG, OWNER_TAG, LeaseKeeper, claim_jobs
+from .lease import (
+    CLAIM_SETTLE_SECONDS,
+    CLOCK_SKEW_SECONDS,
+    DEFAULT_LEASE_TIMEOUT,
+    HEARTBEAT_TAG,
+    OWNER_TAG,
+    LeaseKeeper,
+    claim_jobs,
+)
 
 __all__ = ["STALE_POLICIES", "Resume"]
 
@@ -45,6 +53,8 @@ class Resume:
         """jobs whose FINISHED runs were stale (re-run or accepted, by the policy)"""
         self.accepted = 0
         self.taken_over = 0
+        self.unclaimed: list[str] = []
+        """run_keys not claimed: the store never confirmed a claim in time (not run here)"""
         self.claims: dict[str, str] = {}
         """run_key -> this sweep's RUNNING run for the job"""
         self.keeper: LeaseKeeper | None = None
@@ -107,13 +117,16 @@ class Resume:
         # released on the way out, whatever happens after this line
         stack.callback(lambda: tracker.release(self.keeper.held()))
         stack.enter_context(self.keeper)
-        result = claim_jobs(tracker, pending, self._running, since_ms=self._since_ms,
-                            seen_finished=self._seen_finished, owner=self.owner,
-                            timeout=self.lease_timeout, create_claim=create_claim)
+        with tracker.claim_lock():
+            result = claim_jobs(tracker, pending, self._running, since_ms=self._since_ms,
+                                seen_finished=self._seen_finished, owner=self.owner,
+                                timeout=self.lease_timeout, create_claim=create_claim,
+                                exclusive=tracker.claims_are_exclusive)
         self.keeper.hold(result.won.values())
         self.claims = result.won
         self.elsewhere = result.elsewhere
         self.taken_over = result.taken_over
+        self.unclaimed = result.unclaimed
         jobs_by_key = {j.run_key: j for j in pending}
         for key, run in result.finished_elsewhere.items():
             tracker.add_membership(run, jobs_by_key[key])
@@ -134,6 +147,9 @@ class Resume:
         parts = []
         if self.elsewhere:
             parts.append(f"{len(self.elsewhere)} running in another sweep (skipped)")
+        if self.unclaimed:
+            parts.append(f"{len(self.unclaimed)} not claimed (the store did not confirm a claim "
+                         f"within {CLAIM_SETTLE_SECONDS:g} s; run again)")
         if self.taken_over:
             parts.append(f"{self.taken_over} RUNNING run(s) of dead sweeps taken over (marked KILLED)")
         if self.stale:

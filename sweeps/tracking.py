@@ -26,6 +26,7 @@ created over, reset or migrated.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -36,7 +37,7 @@ import urllib.error
 import urllib.parse
 import urllib.request
 import uuid
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -56,6 +57,8 @@ TRACKING_SCHEMES = ("sqlite", "file", *SERVER_SCHEMES, "postgresql", "mysql", "m
 """what ``--tracking-uri`` may start with (a database scheme may name a driver:
 ``postgresql+psycopg2://``)"""
 SQLITE_HEADER = b"SQLite format 3\x00"
+CLAIM_LOCK_TIMEOUT = 600.0
+"""seconds a sweep waits for another sweep's claim phase on the same SQLite file"""
 EXPERIMENT_KIND = ("mlflow.experimentKind", "custom_model_development")
 """the experiment tag with which MLflow 3's UI opens the experiment on its runs table (the
 "Model training" view) instead of the GenAI view ("Send your first trace")"""
@@ -374,6 +377,31 @@ class Tracker:
     def running_runs(self) -> list:
         """Every RUNNING run of the experiment (claims of live or dead sweeps)."""
         return self.search("attributes.status = 'RUNNING'")
+
+    # -- claiming ----------------------------------------------------------------------------
+    @property
+    def claims_are_exclusive(self) -> bool:
+        """Whether :meth:`claim_lock` is a real lock shared by every sweep on this store (an
+        SQLite file); see :mod:`sweeps.lease` for the protocol used otherwise."""
+        return _sqlite_path(self.uri) is not None
+
+    @contextlib.contextmanager
+    def claim_lock(self, timeout: float = CLAIM_LOCK_TIMEOUT) -> Iterator[None]:
+        """Hold the store's claim lock (``<db>.claims.lock`` beside an SQLite file; nothing for
+        other stores) for the duration of a sweep's claim phase."""
+        db = _sqlite_path(self.uri)
+        if db is None:
+            yield
+            return
+        from filelock import FileLock, Timeout
+
+        path = db.resolve().with_name(db.name + ".claims.lock")
+        try:
+            with FileLock(path, timeout=timeout):
+                yield
+        except Timeout:
+            raise TrackingError(f"--tracking-uri={self.uri}: another sweep has held the claim lock "
+                                f"{path} for {timeout:g} s; is a sweep on this store hung?") from None
 
     # -- maintenance -------------------------------------------------------------------------
     def add_membership(self, run: Any, job: Any) -> None:

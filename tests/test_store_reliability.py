@@ -21,7 +21,7 @@ from test_sweeps import all_runs, cli, db_uri, finished_per_key
 from sweeps import fingerprint as fp
 from sweeps import lease
 from sweeps.jobs import expand_jobs
-from sweeps.tracking import Tracker, describe_error
+from sweeps.tracking import Tracker, TrackingError, describe_error
 
 FAKE = ("--runner", "sweep_runners:fake_run")
 ONE_FIGURE = ("fig_jain", "--preset", "smoke", "--algorithms", "random,fbs", "--seeds", "1")
@@ -130,6 +130,98 @@ def test_a_run_finished_while_claiming_wins_over_the_claim(tmp_path):
     result_b = _claim(b, jobs, "sweep-b")  # B's earlier reads saw neither the claims nor the runs
     assert not result_b.won
     assert {k: r.info.run_id for k, r in result_b.finished_elsewhere.items()} == won_a
+
+
+def _claim_with_start(tracker, owner, start_ms, pause=0.0):
+    """A ``create_claim`` whose run carries the given start time, as a claim whose start time
+    was taken before a rival's but whose insert committed after it; ``pause``: seconds it then
+    takes (a busy store)."""
+    def create(job):
+        run_id = tracker.client.create_run(tracker.experiment_id, start_time=start_ms, tags={
+            "run_key": job.run_key, lease.OWNER_TAG: owner, lease.HEARTBEAT_TAG: f"{time.time():.3f}"}).info.run_id
+        time.sleep(pause)
+        return run_id
+    return create
+
+
+def test_under_the_sqlite_lock_a_claim_committed_first_wins_whatever_its_start_time(tmp_path):
+    """The race CI once caught (two smoke sweeps, one job run twice): A read the store, found
+    itself alone and won; B's claim, whose start time had been taken earlier but whose insert
+    committed later, then looked older at B's re-read, and B won too. Under the claim lock the
+    claim committed first wins."""
+    uri = db_uri(tmp_path)
+    jobs = jobs_of()[:2]
+    a, b = Tracker(uri), Tracker(uri)
+    assert a.claims_are_exclusive
+    since = int((time.time() - 60) * 1000)
+    with a.claim_lock():
+        won_a = lease.claim_jobs(a, jobs, [], since_ms=since, seen_finished=set(), owner="sweep-a",
+                                 timeout=120, exclusive=True, create_claim=lambda j: a.claim_run(
+                                     j, {"run_key": j.run_key, lease.OWNER_TAG: "sweep-a",
+                                         lease.HEARTBEAT_TAG: f"{time.time():.3f}"})).won
+    older = min(r.info.start_time for r in a.running_runs()) - 1000
+    with b.claim_lock():
+        result_b = lease.claim_jobs(b, jobs, [], since_ms=since, seen_finished=set(), owner="sweep-b",
+                                    timeout=120, exclusive=True,
+                                    create_claim=_claim_with_start(b, "sweep-b", older))
+    assert set(won_a) == {j.run_key for j in jobs}
+    assert not result_b.won
+    assert {k: r.info.run_id for k, r in result_b.elsewhere.items()} == won_a
+    assert {r.info.run_id for r in a.running_runs()} == set(won_a.values())
+
+
+def test_the_claim_lock_excludes_a_second_sweep_and_says_which_file(tmp_path):
+    uri = db_uri(tmp_path)
+    a, b = Tracker(uri), Tracker(uri)
+    with a.claim_lock():
+        with pytest.raises(TrackingError, match=r"claims\.lock for 0.2 s"):
+            with b.claim_lock(timeout=0.2):
+                pass
+    with b.claim_lock(timeout=0.2):  # free again
+        pass
+
+
+def test_without_a_lock_a_slow_claim_is_made_again_and_the_oldest_confirmed_wins(tmp_path):
+    """Stores without a shared lock (an MLflow server): B's first claim carries a start time
+    older than A's but takes longer than the settle time, so B withdraws it (A may have read
+    the store before it appeared) and claims again, now younger than A's confirmed claim."""
+    uri = db_uri(tmp_path)
+    jobs = jobs_of()[:2]
+    a, b = Tracker(uri), Tracker(uri)
+    settle = dict(settle=0.3, margin=0.05)
+    won_a = lease.claim_jobs(a, jobs, [], since_ms=int((time.time() - 60) * 1000), seen_finished=set(),
+                             owner="sweep-a", timeout=120, **settle, create_claim=lambda j: a.claim_run(
+                                 j, {"run_key": j.run_key, lease.OWNER_TAG: "sweep-a",
+                                     lease.HEARTBEAT_TAG: f"{time.time():.3f}"})).won
+    assert all(a.client.get_run(r).data.tags[lease.CONFIRMED_TAG] == "true" for r in won_a.values())
+    older = min(r.info.start_time for r in a.running_runs()) - 1000
+    calls = collections.Counter()
+    slow_then_fast = _claim_with_start(b, "sweep-b", older, pause=0.5)
+
+    def create(job):
+        calls[job.run_key] += 1
+        if calls[job.run_key] == 1:
+            return slow_then_fast(job)
+        return b.claim_run(job, {"run_key": job.run_key, lease.OWNER_TAG: "sweep-b",
+                                 lease.HEARTBEAT_TAG: f"{time.time():.3f}"})
+
+    result_b = lease.claim_jobs(b, jobs, [], since_ms=int((time.time() - 60) * 1000), seen_finished=set(),
+                                owner="sweep-b", timeout=120, **settle, create_claim=create)
+    assert set(calls.values()) == {2}
+    assert not result_b.won and not result_b.unclaimed
+    assert {k: r.info.run_id for k, r in result_b.elsewhere.items()} == won_a
+    assert {r.info.run_id for r in a.running_runs()} == set(won_a.values())
+
+
+def test_without_a_lock_a_store_that_never_confirms_in_time_leaves_the_job_unclaimed(tmp_path):
+    uri = db_uri(tmp_path)
+    jobs = jobs_of()[:1]
+    b = Tracker(uri)
+    result = lease.claim_jobs(b, jobs, [], since_ms=int((time.time() - 60) * 1000), seen_finished=set(),
+                              owner="sweep-b", timeout=120, settle=0.05, margin=0.0, attempts=2,
+                              create_claim=_claim_with_start(b, "sweep-b", int(time.time() * 1000), pause=0.1))
+    assert result.unclaimed == [jobs[0].run_key] and not result.won
+    assert not b.running_runs()  # both attempts withdrawn
 
 
 def test_interrupted_sweep_releases_the_claims_it_never_used(tmp_path, monkeypatch):
