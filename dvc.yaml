@@ -182,6 +182,10 @@ stages:
       - reports/specs.py
       - reports/stats.py
       - uavdc/provenance.py
+      - uavdc/config.py            # today's defaults, which each table is checked against
+      - uavdc/algorithms.py        # labels and order of the algorithms
+      - sweeps/export.py           # default_readings: the columns a run at today's defaults gets
+      - sweeps/tracking.py         # flatten_params, which default_readings goes through
       - results/tuning
     outs:
       - reports/figures:

@@ -45,13 +45,12 @@ NOT_RECORDED = "not recorded"
 
 
 def _current_defaults() -> dict[str, str]:
-    """The reading columns' values at today's code defaults, as the export writes them."""
-    from uavdc.config import AgentConfig, Scenario
-    sc, ag = Scenario(), AgentConfig()
-    return {"slot_timing": sc.slot_timing, "observation": ag.observation,
-            "hidden": "x".join(map(str, ag.hidden)), "batch_size": str(ag.batch_size),
-            "omega": num(sc.coverage_bonus), "fixed_beams": sc.fixed_beams,
-            "codebook_size": str(sc.codebook_size)}
+    """The reading columns' values at today's code defaults: what the export writes for a run
+    made at them (``sweeps.export.default_readings``), read the way a table's columns are."""
+    from sweeps.export import default_readings
+
+    return {column: _reading_value(pd.Series([value]), column)
+            for column, value in default_readings().items() if column in READING_LABELS}
 
 
 def _reading_value(values: pd.Series, column: str) -> str:

@@ -26,8 +26,9 @@ import json
 import os
 import sys
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import pandas as pd
@@ -35,12 +36,12 @@ import pandas as pd
 from uavdc.config import READING_FIELDS
 
 from .figures import FIGURES, resolve_figures
-from .tracking import DEFAULT_EXPERIMENT, Tracker, TrackingError, default_tracking_uri, project_root
+from .tracking import DEFAULT_EXPERIMENT, Tracker, TrackingError, default_tracking_uri, flatten_params, project_root
 
 __all__ = ["RESULT_COLUMNS", "EVAL_COLUMNS", "READING_COLUMNS", "HISTORY_COLUMNS", "PATH_COLUMNS",
            "GN_COLUMNS", "ExportError",
            "default_results_dir", "results_dir_for", "check_results_dir", "finished_runs_for",
-           "export_figure", "export_figures", "main"]
+           "export_figure", "export_figures", "reading_values", "default_readings", "main"]
 
 EVAL_COLUMNS = ["reward", "coverage_return", "served", "beam_hit_best", "beam_hit_geometric", "beam_chance"]
 """evaluation means after ``run_id`` (return, its coverage part, GNs served, codebook beam hit
@@ -132,13 +133,28 @@ def _result_row(run: Any, figure: str, preset: str) -> dict[str, Any]:
             "train_seconds": m.get("train_seconds"), "eval_seconds": m.get("eval_seconds"),
             "preset": preset, "run_key": run.data.tags["run_key"], "run_id": run.info.run_id,
             **{name: m.get(name) for name in EVAL_COLUMNS},
-            **{column: _reading(run, param) for column, param in READING_COLUMNS.items()}}
+            **reading_values(run.data.params)}
 
 
-def _reading(run: Any, param: str) -> Any:
+def reading_values(params: Mapping[str, str]) -> dict[str, Any]:
+    """The reading columns of a run logged with ``params`` (its MLflow params, as
+    :func:`sweeps.tracking.flatten_params` writes them)."""
+    return {column: _reading(params, param) for column, param in READING_COLUMNS.items()}
+
+
+def default_readings() -> dict[str, Any]:
+    """The reading columns a run made at today's code defaults gets in an exported table (the
+    report marks each table as on today's defaults or not by these)."""
+    from uavdc.config import AgentConfig, Scenario
+
+    default_job = SimpleNamespace(algorithm="rla", seed=0, scenario=Scenario(), agent=AgentConfig())
+    return reading_values(flatten_params(default_job))
+
+
+def _reading(params: Mapping[str, str], param: str) -> Any:
     """A run's value of a reading param; a reading field left out of its params is the value
     ``Scenario.to_dict`` leaves out (the code's behaviour before the field existed)."""
-    value = run.data.params.get(param)
+    value = params.get(param)
     if value is None and param.startswith("scenario."):
         value = READING_FIELDS.get(param.removeprefix("scenario."))
     if param == "agent.hidden" and value is not None:

@@ -522,11 +522,11 @@ def test_report_says_which_configuration_each_table_was_computed_under(tmp_path)
     another reading, or one exported before the columns existed, reads "no" and the summary
     names it, so a half-rerun preset cannot pass for a consistent one."""
     from reports.markdown import NOT_RECORDED, table_configurations
+    from sweeps.export import default_readings
     from uavdc.config import AgentConfig, Scenario
     sc, ag = Scenario(), AgentConfig()
-    today = {"slot_timing": sc.slot_timing, "observation": ag.observation,
-             "hidden": "x".join(map(str, ag.hidden)), "batch_size": ag.batch_size,
-             "omega": sc.coverage_bonus, "fixed_beams": sc.fixed_beams, "codebook_size": sc.codebook_size}
+    today = default_readings()  # what the export writes for a run at today's defaults
+    assert today["hidden"] == "x".join(map(str, ag.hidden)) and today["slot_timing"] == sc.slot_timing
     folder = tmp_path / "results"
     tables = write_results(folder)
     for name in ("fig_training", "fig_antenna", "fig_power", "fig_energy", "fig_trajectory"):
