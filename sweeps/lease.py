@@ -37,7 +37,15 @@ Claiming is race-safe across processes, with one of two protocols picked by the 
   several need NTP).
 
 In both, a FINISHED run of the job that appeared meanwhile wins over any claim, and a loser
-tags its claim ``sweeps.lease.lost_to``, marks it KILLED and deletes it. A sweep that finds its
+tags its claim ``sweeps.lease.lost_to``, marks it KILLED and deletes it; a claim carrying
+``lost_to`` is no rival to anyone, and an older attempt of the same sweep (a withdrawal that
+failed) is withdrawn again, not yielded to. Every claim is in the sweep's heartbeat thread from
+the moment it is created, so a claim phase longer than the lease timeout (thousands of jobs on
+a slow store) never makes its first claims look dead; and a RUNNING run that looked stale in the
+snapshot read before the claim phase is read again before it is taken over. What remains
+possible, without a lock, is that both claimants yield one job (a rival's slow claim seen
+confirmed just before it is withdrawn): each reports it as running in another sweep, and a
+rerun runs it; never that both run it. A sweep that finds its
 own claim taken over when it comes to log the outcome (its heartbeat stalled past the timeout)
 does not mark it FINISHED. Claims a sweep never used (Ctrl-C, SIGTERM, an error) are marked
 KILLED with ``sweeps.lease.released`` on its way out.
@@ -172,6 +180,20 @@ def claim_jobs(tracker: Any, jobs: Sequence[Any], running: Iterable[Any], *, sin
         if is_live(run, now, timeout, host):
             out.elsewhere.setdefault(key, run)
             continue
+        # ``running`` may be minutes old (fingerprints, the claim lock's wait): look again
+        # before taking a run over, so that a live run is never killed on an old snapshot
+        try:
+            run = client.get_run(run.info.run_id)
+        except Exception:  # noqa: BLE001 - deleted meanwhile: nothing to take over
+            continue
+        if run.info.status == "FINISHED":
+            out.finished_elsewhere[key] = run
+            continue
+        if run.info.status != "RUNNING":  # FAILED or KILLED meanwhile: the job is free
+            continue
+        if is_live(run, time.time(), timeout, host):
+            out.elsewhere.setdefault(key, run)
+            continue
         tags = {TAKEN_OVER_TAG: owner}
         if is_orphan(run, host):
             tags["sweeps.orphaned"] = "true"
@@ -184,21 +206,25 @@ def claim_jobs(tracker: Any, jobs: Sequence[Any], running: Iterable[Any], *, sin
             pass
 
     claims: dict[str, str] = {}
-    todo = [j for j in jobs if j.run_key not in out.elsewhere]
+    todo = [j for j in jobs if j.run_key not in out.elsewhere and j.run_key not in out.finished_elsewhere]
     last_created = 0.0
     for _ in range(1 if exclusive else max(1, attempts)):
         slow = []
         for job in todo:
-            began = time.time()  # <= the claim's start time (taken inside create_claim)
+            began = time.monotonic()  # before the claim's start time (taken in create_claim)
             run_id = create_claim(job)
             if not exclusive:
-                client.set_tag(run_id, CONFIRMED_TAG, "true")
-                if time.time() - began > settle:  # might be visible only after a rival's read
+                # confirm only a claim that is still in time, and keep only one whose
+                # confirmation came back in time: a later one may be visible only after a
+                # rival's re-read
+                if time.monotonic() - began <= settle:
+                    client.set_tag(run_id, CONFIRMED_TAG, "true")
+                if time.monotonic() - began > settle:
                     _withdraw(client, run_id, "claim not confirmed within the settle time")
                     slow.append(job)
                     continue
             claims[job.run_key] = run_id
-            last_created = time.time()  # >= the claim's start time
+            last_created = time.time()  # after the claim's start time
         todo = slow
         if not todo:
             break
@@ -214,11 +240,15 @@ def claim_jobs(tracker: Any, jobs: Sequence[Any], running: Iterable[Any], *, sin
     others: dict[str, list] = {}
     own: dict[str, Any] = {}
     for run in tracker.search("attributes.status = 'RUNNING'"):
-        key = run.data.tags.get("run_key")
+        key, tags = run.data.tags.get("run_key"), run.data.tags
+        if key not in claims:
+            continue
         if run.info.run_id in mine:
             own[key] = run
-        elif (key in claims and is_live(run, now, timeout, host)
-                and (exclusive or run.data.tags.get(CONFIRMED_TAG) == "true")):
+        elif tags.get(OWNER_TAG) == owner:  # an earlier attempt of ours whose withdrawal failed
+            _withdraw(client, run.info.run_id, "withdrawn again")
+        elif (LOST_TO_TAG not in tags and is_live(run, now, timeout, host)  # not being withdrawn
+                and (exclusive or tags.get(CONFIRMED_TAG) == "true")):
             others.setdefault(key, []).append(run)
     finished_new: dict[str, Any] = {}
     for run in tracker.search(f"attributes.status = 'FINISHED' and attributes.start_time >= {since_ms}"):

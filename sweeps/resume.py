@@ -107,10 +107,17 @@ class Resume:
 
         tracker = self.tracker
 
+        created: list[str] = []
+
         def create_claim(job: Any) -> str:
-            return tracker.claim_run(job, tracker.job_tags(job, self.context, {
+            run_id = tracker.claim_run(job, tracker.job_tags(job, self.context, {
                 OWNER_TAG: self.owner, HEARTBEAT_TAG: f"{time.time():.3f}",
                 FINGERPRINT_TAG: self.fingerprints[job.algorithm], SOURCE_TAG: self.source_tree[:16]}))
+            # held from now on: the heartbeat keeps it live however long the claim phase takes,
+            # and it is released on the way out if anything below fails
+            self.keeper.hold([run_id])
+            created.append(run_id)
+            return run_id
 
         self.keeper = LeaseKeeper(lambda: MlflowClient(tracking_uri=tracker.uri),
                                   interval=self.lease_timeout / 4)
@@ -122,7 +129,10 @@ class Resume:
                                 seen_finished=self._seen_finished, owner=self.owner,
                                 timeout=self.lease_timeout, create_claim=create_claim,
                                 exclusive=tracker.claims_are_exclusive)
-        self.keeper.hold(result.won.values())
+        won = set(result.won.values())
+        for run_id in created:
+            if run_id not in won:  # withdrawn (lost, slow, taken over): not ours to beat
+                self.keeper.release(run_id)
         self.claims = result.won
         self.elsewhere = result.elsewhere
         self.taken_over = result.taken_over

@@ -75,6 +75,8 @@ class SweepReport:
     """run_key -> the FINISHED run found before fan-out"""
     elsewhere: dict[str, Any] = field(default_factory=dict)
     """run_key -> the live RUNNING run of another sweep holding the job (skipped here)"""
+    unclaimed: list[str] = field(default_factory=list)
+    """run_keys this sweep could not claim (the store never confirmed a claim in time): not run"""
     finished: dict[str, dict] = field(default_factory=dict)
     """run_key -> {"run_id", "metrics", "compute_seconds"} for runs this sweep finished"""
     failed: dict[str, dict] = field(default_factory=dict)
@@ -100,7 +102,8 @@ class SweepReport:
 
     @property
     def ok(self) -> bool:
-        return not self.failed and not self.interrupted and self.export_error is None
+        return (not self.failed and not self.unclaimed and not self.interrupted
+                and self.export_error is None)
 
 
 class _EpisodeBar:
@@ -288,6 +291,7 @@ def sweep(figures: Sequence[str], *, preset: str = "paper", seeds: int | None = 
         report.skipped = resume.skipped
         pending = resume.claim(pending, stack)  # a job held by another live sweep is skipped
         report.elsewhere = resume.elsewhere
+        report.unclaimed = resume.unclaimed
         pending = longest_first(pending)
         report.order = [j.run_key for j in pending]
         if local_workers:
@@ -349,6 +353,7 @@ def sweep(figures: Sequence[str], *, preset: str = "paper", seeds: int | None = 
               f"{_failure_line(info)}", file=out)
     print(f"{len(report.finished)} finished, {len(report.failed)} failed, {len(report.skipped)} "
           f"skipped" + (f", {len(report.elsewhere)} running in another sweep" if report.elsewhere else "")
+          + (f", {len(report.unclaimed)} not claimed" if report.unclaimed else "")
           + f" in {report.setup_seconds + report.run_seconds:.1f} s"
           + ("; interrupted" if report.interrupted else ""), file=out)
     for path, rows in report.exported.items():

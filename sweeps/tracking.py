@@ -57,6 +57,9 @@ TRACKING_SCHEMES = ("sqlite", "file", *SERVER_SCHEMES, "postgresql", "mysql", "m
 """what ``--tracking-uri`` may start with (a database scheme may name a driver:
 ``postgresql+psycopg2://``)"""
 SQLITE_HEADER = b"SQLite format 3\x00"
+SEARCH_PAGE = 50_000
+"""runs per search page: MLflow's largest, so that a lease re-read is one consistent query
+(its page tokens are offsets, which runs changing status between pages would shift)"""
 CLAIM_LOCK_TIMEOUT = 600.0
 """seconds a sweep waits for another sweep's claim phase on the same SQLite file"""
 EXPERIMENT_KIND = ("mlflow.experimentKind", "custom_model_development")
@@ -170,9 +173,12 @@ def root_cause_line(traceback_text: str | None) -> str | None:
 
 
 def _sqlite_path(uri: str) -> Path | None:
-    if not uri.startswith("sqlite:///"):
+    """The file of an SQLite URI (``sqlite:///PATH``, ``sqlite+DRIVER:///PATH``, a ``?query``
+    left off); None for any other store."""
+    scheme, sep, rest = uri.partition(":///")
+    if not sep or scheme.lower().split("+", 1)[0] != "sqlite":
         return None
-    return Path(uri[len("sqlite:///"):])
+    return Path(rest.split("?", 1)[0])
 
 
 def configure_http(timeout: float) -> None:
@@ -359,7 +365,7 @@ class Tracker:
         runs, token = [], None
         while True:
             page = self.client.search_runs([self.experiment_id], filter_string,
-                                           max_results=1000, page_token=token)
+                                           max_results=SEARCH_PAGE, page_token=token)
             runs += list(page)
             token = page.token
             if not token:
@@ -380,28 +386,46 @@ class Tracker:
 
     # -- claiming ----------------------------------------------------------------------------
     @property
+    def claim_lock_path(self) -> Path | None:
+        """The claim lock of an SQLite store: ``<db>.claims.lock`` beside the database file
+        its URI names, symlinks resolved (every spelling of one file, one lock); None for other
+        stores."""
+        db = _sqlite_path(self.uri)
+        if db is None:
+            return None
+        db = db.resolve()
+        return db.with_name(db.name + ".claims.lock")
+
+    @property
     def claims_are_exclusive(self) -> bool:
         """Whether :meth:`claim_lock` is a real lock shared by every sweep on this store (an
         SQLite file); see :mod:`sweeps.lease` for the protocol used otherwise."""
-        return _sqlite_path(self.uri) is not None
+        return self.claim_lock_path is not None
 
     @contextlib.contextmanager
     def claim_lock(self, timeout: float = CLAIM_LOCK_TIMEOUT) -> Iterator[None]:
-        """Hold the store's claim lock (``<db>.claims.lock`` beside an SQLite file; nothing for
-        other stores) for the duration of a sweep's claim phase."""
-        db = _sqlite_path(self.uri)
-        if db is None:
+        """Hold the store's claim lock (:attr:`claim_lock_path`; nothing for other stores) for
+        the duration of a sweep's claim phase."""
+        path = self.claim_lock_path
+        if path is None:
             yield
             return
         from filelock import FileLock, Timeout
 
-        path = db.resolve().with_name(db.name + ".claims.lock")
+        lock = FileLock(path, timeout=timeout, mode=0o666)  # the umask decides who may share it
         try:
-            with FileLock(path, timeout=timeout):
-                yield
+            lock.acquire()
         except Timeout:
             raise TrackingError(f"--tracking-uri={self.uri}: another sweep has held the claim lock "
                                 f"{path} for {timeout:g} s; is a sweep on this store hung?") from None
+        except OSError as exc:
+            raise TrackingError(f"--tracking-uri={self.uri}: cannot open the claim lock {path}: "
+                                f"{exc.strerror or exc} (every sweep on this store needs to write "
+                                f"beside the database)") from None
+        try:
+            yield
+        finally:
+            lock.release()
 
     # -- maintenance -------------------------------------------------------------------------
     def add_membership(self, run: Any, job: Any) -> None:

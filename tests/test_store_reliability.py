@@ -213,6 +213,40 @@ def test_without_a_lock_a_slow_claim_is_made_again_and_the_oldest_confirmed_wins
     assert {r.info.run_id for r in a.running_runs()} == set(won_a.values())
 
 
+def test_without_a_lock_an_older_claim_confirmed_during_the_settle_wait_wins(tmp_path):
+    """A's claim started 50 ms before B's, and its insert and confirmation land 100 ms after
+    B's claim (within the settle time of A's start): B's re-read must wait long enough to
+    see it."""
+    import threading
+
+    uri = db_uri(tmp_path)
+    job = jobs_of()[0]
+    a, b = Tracker(uri), Tracker(uri)
+    rival = []
+
+    def late_older_claim(start_ms):
+        time.sleep(0.1)
+        run_id = _claim_with_start(a, "sweep-a", start_ms)(job)
+        a.client.set_tag(run_id, lease.CONFIRMED_TAG, "true")
+        rival.append(run_id)
+
+    def create(j):
+        start_ms = int(time.time() * 1000)
+        thread = threading.Thread(target=late_older_claim, args=(start_ms - 50,))
+        thread.start()
+        threads.append(thread)
+        return b.claim_run(j, {"run_key": j.run_key, lease.OWNER_TAG: "sweep-b",
+                               lease.HEARTBEAT_TAG: f"{time.time():.3f}"})
+
+    threads = []
+    result = lease.claim_jobs(b, [job], [], since_ms=int((time.time() - 60) * 1000), seen_finished=set(),
+                              owner="sweep-b", timeout=120, settle=0.3, margin=0.05, create_claim=create)
+    for thread in threads:
+        thread.join()
+    assert not result.won
+    assert result.elsewhere[job.run_key].info.run_id == rival[0]
+
+
 def test_without_a_lock_a_store_that_never_confirms_in_time_leaves_the_job_unclaimed(tmp_path):
     uri = db_uri(tmp_path)
     jobs = jobs_of()[:1]
@@ -222,6 +256,127 @@ def test_without_a_lock_a_store_that_never_confirms_in_time_leaves_the_job_uncla
                               create_claim=_claim_with_start(b, "sweep-b", int(time.time() * 1000), pause=0.1))
     assert result.unclaimed == [jobs[0].run_key] and not result.won
     assert not b.running_runs()  # both attempts withdrawn
+
+
+def test_every_spelling_of_one_sqlite_file_shares_one_claim_lock(tmp_path):
+    db = tmp_path / "store" / "mlflow.db"
+    db.parent.mkdir()
+    Tracker(f"sqlite:///{db}")
+    link = tmp_path / "link.db"
+    link.symlink_to(db)
+    paths = {Tracker(uri).claim_lock_path for uri in (
+        f"sqlite:///{db}", f"sqlite+pysqlite:///{db}", f"sqlite:///{db}?timeout=20", f"sqlite:///{link}")}
+    assert paths == {db.resolve().with_name("mlflow.db.claims.lock")}
+
+
+def test_a_claim_lock_that_cannot_be_opened_is_a_clear_error(tmp_path, monkeypatch):
+    import filelock
+
+    def refuse(self, *args, **kwargs):
+        raise PermissionError(13, "Permission denied", str(self.lock_file))
+
+    tracker = Tracker(db_uri(tmp_path))
+    monkeypatch.setattr(filelock.FileLock, "acquire", refuse)
+    with pytest.raises(TrackingError, match=r"--tracking-uri=sqlite.*cannot open the claim lock .*"
+                                            r"db\.sqlite\.claims\.lock: Permission denied"):
+        with tracker.claim_lock():
+            pass
+
+
+def test_sweep_claims_under_the_lock_and_holds_each_claim_as_it_is_made(tmp_path, monkeypatch):
+    """The wiring in ``Resume.claim``: claim_jobs runs exclusive with the lock held, and every
+    claim is in the heartbeat keeper from the moment it exists (a claim phase longer than the
+    lease timeout must not let another sweep think the first claims dead)."""
+    from filelock import FileLock, Timeout
+
+    from sweeps import resume
+
+    seen = []
+    real = resume.claim_jobs
+
+    def spy(tracker, jobs, running, **kwargs):
+        with pytest.raises(Timeout):
+            FileLock(tracker.claim_lock_path, timeout=0).acquire()
+        create = kwargs["create_claim"]
+
+        def create_and_look(job):
+            run_id = create(job)
+            seen.append(run_id)
+            return run_id
+
+        result = real(tracker, jobs, running, **{**kwargs, "create_claim": create_and_look})
+        seen.append(("exclusive", kwargs["exclusive"]))
+        return result
+
+    held_during = []
+    original_hold = lease.LeaseKeeper.hold
+
+    def hold(self, run_ids):
+        original_hold(self, run_ids)
+        held_during.append(set(self.held()))
+
+    monkeypatch.setattr(resume, "claim_jobs", spy)
+    monkeypatch.setattr(lease.LeaseKeeper, "hold", hold)
+    assert cli(tmp_path, *ONE_FIGURE, *FAKE) == 0
+    assert seen[-1] == ("exclusive", True)
+    claims = seen[:-1]
+    assert len(claims) == len(jobs_of())
+    assert [set(claims[:i + 1]) <= h for i, h in enumerate(held_during)] == [True] * len(claims)
+
+
+def test_a_run_that_looked_stale_in_an_old_snapshot_but_is_live_now_is_not_taken_over(tmp_path):
+    uri = db_uri(tmp_path)
+    job = jobs_of()[0]
+    other = foreign_running_run(uri, job, heartbeat=time.time() - 3600)
+    tracker = Tracker(uri)
+    snapshot = tracker.running_runs()           # read before a long wait: looks stale
+    tracker.client.set_tag(other, lease.HEARTBEAT_TAG, f"{time.time():.3f}")   # its keeper beat
+    result = _claim(tracker, [job], "sweep-b", running=snapshot)
+    assert result.taken_over == 0 and not result.won
+    assert result.elsewhere[job.run_key].info.run_id == other
+    assert tracker.client.get_run(other).info.status == "RUNNING"
+
+
+def test_without_a_lock_rivals_being_withdrawn_and_our_own_old_attempts_do_not_count(tmp_path):
+    """An older confirmed claim that its sweep is withdrawing (``lost_to`` written first) and an
+    older claim never confirmed are no rivals, and an older attempt of this sweep whose
+    withdrawal failed is withdrawn again rather than yielded to (else both sweeps could yield
+    and nobody run the job)."""
+    uri = db_uri(tmp_path)
+    jobs = jobs_of()[:3]
+    tracker = Tracker(uri)
+    old = int((time.time() - 5) * 1000)
+    withdrawing = _claim_with_start(tracker, "sweep-a", old)(jobs[0])
+    tracker.client.set_tag(withdrawing, lease.CONFIRMED_TAG, "true")
+    tracker.client.set_tag(withdrawing, lease.LOST_TO_TAG, "some-run")
+    zombie = _claim_with_start(tracker, "sweep-b", old)(jobs[1])
+    tracker.client.set_tag(zombie, lease.CONFIRMED_TAG, "true")
+    _claim_with_start(tracker, "sweep-a", old)(jobs[2])  # never confirmed: void, however old
+    result = lease.claim_jobs(tracker, jobs, [], since_ms=int((time.time() - 60) * 1000),
+                              seen_finished=set(), owner="sweep-b", timeout=120, settle=0.3, margin=0.05,
+                              create_claim=lambda j: tracker.claim_run(j, {
+                                  "run_key": j.run_key, lease.OWNER_TAG: "sweep-b",
+                                  lease.HEARTBEAT_TAG: f"{time.time():.3f}"}))
+    assert set(result.won) == {j.run_key for j in jobs}
+    assert tracker.client.get_run(zombie).info.lifecycle_stage == "deleted"
+
+
+def test_unclaimed_jobs_are_counted_in_the_last_line_and_fail_the_sweep(tmp_path, monkeypatch, capsys):
+    from sweeps import resume
+
+    held = jobs_of()[0]
+    real = resume.claim_jobs
+
+    def none_for_the_first(tracker, jobs, running, **kwargs):
+        result = real(tracker, [j for j in jobs if j.run_key != held.run_key], running, **kwargs)
+        result.unclaimed = [held.run_key]
+        return result
+
+    monkeypatch.setattr(resume, "claim_jobs", none_for_the_first)
+    assert cli(tmp_path, *ONE_FIGURE, *FAKE) == 1
+    out = capsys.readouterr().out
+    assert "1 not claimed (the store did not confirm a claim within 1 s; run again)" in out
+    assert f"{len(jobs_of()) - 1} finished, 0 failed, 0 skipped, 1 not claimed in " in out
 
 
 def test_interrupted_sweep_releases_the_claims_it_never_used(tmp_path, monkeypatch):
