@@ -107,8 +107,6 @@ class Resume:
 
         tracker = self.tracker
 
-        created: list[str] = []
-
         def create_claim(job: Any) -> str:
             run_id = tracker.claim_run(job, tracker.job_tags(job, self.context, {
                 OWNER_TAG: self.owner, HEARTBEAT_TAG: f"{time.time():.3f}",
@@ -116,7 +114,6 @@ class Resume:
             # held from now on: the heartbeat keeps it live however long the claim phase takes,
             # and it is released on the way out if anything below fails
             self.keeper.hold([run_id])
-            created.append(run_id)
             return run_id
 
         self.keeper = LeaseKeeper(lambda: MlflowClient(tracking_uri=tracker.uri),
@@ -130,8 +127,8 @@ class Resume:
                                 timeout=self.lease_timeout, create_claim=create_claim,
                                 exclusive=tracker.claims_are_exclusive)
         won = set(result.won.values())
-        for run_id in created:
-            if run_id not in won:  # withdrawn (lost, slow, taken over): not ours to beat
+        for run_id in self.keeper.held():  # every claim made above; the withdrawn ones are not
+            if run_id not in won:          # ours to beat (lost, slow, taken over)
                 self.keeper.release(run_id)
         self.claims = result.won
         self.elsewhere = result.elsewhere

@@ -93,11 +93,16 @@ def test_every_run_carries_owner_and_heartbeat_and_the_keeper_refreshes_it(tmp_p
     assert float(tracker.client.get_run(run_id).data.tags[lease.HEARTBEAT_TAG]) > time.time() - 60
 
 
+def _claimer(tracker, owner):
+    """A ``create_claim`` that makes a plain claim of ``owner`` now."""
+    return lambda j: tracker.claim_run(j, {"run_key": j.run_key, lease.OWNER_TAG: owner,
+                                           lease.HEARTBEAT_TAG: f"{time.time():.3f}"})
+
+
 def _claim(tracker, jobs, owner, running=(), seen=frozenset()):
     return lease.claim_jobs(tracker, jobs, list(running), since_ms=int((time.time() - 60) * 1000),
-                            seen_finished=set(seen), owner=owner, timeout=120, create_claim=lambda j: (
-                                tracker.claim_run(j, {"run_key": j.run_key, lease.OWNER_TAG: owner,
-                                                      lease.HEARTBEAT_TAG: f"{time.time():.3f}"})))
+                            seen_finished=set(seen), owner=owner, timeout=120,
+                            create_claim=_claimer(tracker, owner))
 
 
 def test_two_claimants_that_read_before_either_claimed_agree_on_the_oldest(tmp_path):
@@ -156,9 +161,7 @@ def test_under_the_sqlite_lock_a_claim_committed_first_wins_whatever_its_start_t
     since = int((time.time() - 60) * 1000)
     with a.claim_lock():
         won_a = lease.claim_jobs(a, jobs, [], since_ms=since, seen_finished=set(), owner="sweep-a",
-                                 timeout=120, exclusive=True, create_claim=lambda j: a.claim_run(
-                                     j, {"run_key": j.run_key, lease.OWNER_TAG: "sweep-a",
-                                         lease.HEARTBEAT_TAG: f"{time.time():.3f}"})).won
+                                 timeout=120, exclusive=True, create_claim=_claimer(a, "sweep-a")).won
     older = min(r.info.start_time for r in a.running_runs()) - 1000
     with b.claim_lock():
         result_b = lease.claim_jobs(b, jobs, [], since_ms=since, seen_finished=set(), owner="sweep-b",
@@ -190,9 +193,7 @@ def test_without_a_lock_a_slow_claim_is_made_again_and_the_oldest_confirmed_wins
     a, b = Tracker(uri), Tracker(uri)
     settle = dict(settle=0.3, margin=0.05)
     won_a = lease.claim_jobs(a, jobs, [], since_ms=int((time.time() - 60) * 1000), seen_finished=set(),
-                             owner="sweep-a", timeout=120, **settle, create_claim=lambda j: a.claim_run(
-                                 j, {"run_key": j.run_key, lease.OWNER_TAG: "sweep-a",
-                                     lease.HEARTBEAT_TAG: f"{time.time():.3f}"})).won
+                             owner="sweep-a", timeout=120, **settle, create_claim=_claimer(a, "sweep-a")).won
     assert all(a.client.get_run(r).data.tags[lease.CONFIRMED_TAG] == "true" for r in won_a.values())
     older = min(r.info.start_time for r in a.running_runs()) - 1000
     calls = collections.Counter()
@@ -202,8 +203,7 @@ def test_without_a_lock_a_slow_claim_is_made_again_and_the_oldest_confirmed_wins
         calls[job.run_key] += 1
         if calls[job.run_key] == 1:
             return slow_then_fast(job)
-        return b.claim_run(job, {"run_key": job.run_key, lease.OWNER_TAG: "sweep-b",
-                                 lease.HEARTBEAT_TAG: f"{time.time():.3f}"})
+        return _claimer(b, "sweep-b")(job)
 
     result_b = lease.claim_jobs(b, jobs, [], since_ms=int((time.time() - 60) * 1000), seen_finished=set(),
                                 owner="sweep-b", timeout=120, **settle, create_claim=create)
@@ -235,8 +235,7 @@ def test_without_a_lock_an_older_claim_confirmed_during_the_settle_wait_wins(tmp
         thread = threading.Thread(target=late_older_claim, args=(start_ms - 50,))
         thread.start()
         threads.append(thread)
-        return b.claim_run(j, {"run_key": j.run_key, lease.OWNER_TAG: "sweep-b",
-                               lease.HEARTBEAT_TAG: f"{time.time():.3f}"})
+        return _claimer(b, "sweep-b")(j)
 
     threads = []
     result = lease.claim_jobs(b, [job], [], since_ms=int((time.time() - 60) * 1000), seen_finished=set(),
@@ -354,9 +353,7 @@ def test_without_a_lock_rivals_being_withdrawn_and_our_own_old_attempts_do_not_c
     _claim_with_start(tracker, "sweep-a", old)(jobs[2])  # never confirmed: void, however old
     result = lease.claim_jobs(tracker, jobs, [], since_ms=int((time.time() - 60) * 1000),
                               seen_finished=set(), owner="sweep-b", timeout=120, settle=0.3, margin=0.05,
-                              create_claim=lambda j: tracker.claim_run(j, {
-                                  "run_key": j.run_key, lease.OWNER_TAG: "sweep-b",
-                                  lease.HEARTBEAT_TAG: f"{time.time():.3f}"}))
+                              create_claim=_claimer(tracker, "sweep-b"))
     assert set(result.won) == {j.run_key for j in jobs}
     assert tracker.client.get_run(zombie).info.lifecycle_stage == "deleted"
 
