@@ -177,6 +177,7 @@ stages:
       - reports/claims.py
       - reports/load.py
       - reports/markdown.py
+      - reports/objective.py
       - reports/plots.py
       - reports/sections.py
       - reports/specs.py

@@ -18,6 +18,7 @@ from . import aggregate as agg
 from . import stats
 from .claims import ClaimResult
 from .load import EXTRA_TABLES, RUN_TABLES, Inputs
+from .objective import objective_md
 
 __all__ = ["Section", "num", "md_table", "cell", "summary_table", "metrics_table", "frame_table",
            "diagnostics_md", "claims_md", "render_report", "configuration_md", "table_configurations",
@@ -369,6 +370,10 @@ def render_report(sections: list[Section], claims: list[ClaimResult], inputs: In
     diag = diagnostics_md(inputs)
     if diag:
         lines += ["", diag]
+    objective = objective_md(inputs.tables, {name: inputs.path(name) for name in inputs.tables},
+                             **bootstrap)
+    if objective:
+        lines += ["", objective]
     if tuning:
         lines += ["", tuning]
     lines += ["", "## Figures", ""]

@@ -43,9 +43,11 @@ __all__ = ["RESULT_COLUMNS", "EVAL_COLUMNS", "READING_COLUMNS", "HISTORY_COLUMNS
            "default_results_dir", "results_dir_for", "check_results_dir", "finished_runs_for",
            "export_figure", "export_figures", "reading_values", "default_readings", "main"]
 
-EVAL_COLUMNS = ["reward", "coverage_return", "served", "beam_hit_best", "beam_hit_geometric", "beam_chance"]
-"""evaluation means after ``run_id`` (return, its coverage part, GNs served, codebook beam hit
-rates), empty where a run did not record them"""
+EVAL_COLUMNS = ["reward", "discounted_return", "coverage_return", "served", "beam_hit_best",
+                "beam_hit_geometric", "beam_chance"]
+"""evaluation means after ``run_id`` (return, discounted return from the first slot with the
+run's gamma and reward scale, the return's coverage part, GNs served, codebook beam hit rates),
+empty (NaN) where a run did not record them"""
 READING_COLUMNS = {"slot_timing": "scenario.slot_timing", "observation": "agent.observation",
                    "hidden": "agent.hidden", "batch_size": "agent.batch_size",
                    "omega": "scenario.coverage_bonus", "fixed_beams": "scenario.fixed_beams",

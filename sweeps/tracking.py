@@ -236,9 +236,10 @@ def flatten_params(job: Any) -> dict[str, str]:
     return params
 
 
-EVAL_EXTRA_METRICS = ("reward", "coverage_return", "served", "beam_hit_best", "beam_hit_geometric",
-                      "beam_chance", "beam_transmissions")
-"""evaluation means logged beside the headline (step 0), under their own names"""
+EVAL_EXTRA_METRICS = ("reward", "discounted_return", "coverage_return", "served", "beam_hit_best",
+                      "beam_hit_geometric", "beam_chance", "beam_transmissions")
+"""evaluation means logged beside the headline (step 0), under their own names
+(``discounted_return``: the objective a learner maximises, gamma and reward scale as trained)"""
 
 
 def result_metrics(result: dict, compute_seconds: float) -> list[tuple[str, float, int]]:

@@ -9,7 +9,8 @@ import numpy as np
 
 from . import metrics
 
-__all__ = ["EpisodeResult", "evaluate", "summarise", "beam_hit_rates", "run_episode"]
+__all__ = ["EpisodeResult", "evaluate", "summarise", "beam_hit_rates", "run_episode",
+           "discounted_return"]
 
 
 @dataclass
@@ -25,13 +26,39 @@ class EpisodeResult:
     coverage_return: float = 0.0  # the part of ``reward`` paid by the coverage bonus, omega * sum_n #served[n]
     served: int = 0  # GNs scheduled at least once in the episode
     extra: dict[str, Any] = field(default_factory=dict)
+    rewards: np.ndarray | None = None  # (N,) r[n] of eq. (13) per slot, unscaled
+    discounted_return: float | None = None  # sum_n gamma^(n-1) reward_scale r[n], set by evaluate(gamma=...)
 
     def to_dict(self) -> dict[str, Any]:
-        return {"reward": self.reward, "sdc": self.sdc, "energy_efficiency": self.energy_efficiency,
-                "jain": self.jain, "fairness_fraction": self.fairness_fraction,
-                "per_gn": self.per_gn.tolist(), "trajectory": self.trajectory.tolist(),
-                "out_of_area": self.out_of_area, "coverage_return": self.coverage_return,
-                "served": self.served, **self.extra}
+        out = {"reward": self.reward, "sdc": self.sdc, "energy_efficiency": self.energy_efficiency,
+               "jain": self.jain, "fairness_fraction": self.fairness_fraction,
+               "per_gn": self.per_gn.tolist(), "trajectory": self.trajectory.tolist(),
+               "out_of_area": self.out_of_area, "coverage_return": self.coverage_return,
+               "served": self.served, **self.extra}
+        if self.rewards is not None:
+            out["rewards"] = self.rewards.tolist()
+        if self.discounted_return is not None:
+            out["discounted_return"] = self.discounted_return
+        return out
+
+
+def discounted_return(rewards, gamma: float, reward_scale: float = 1.0) -> float:
+    """The return a learner trained with discount ``gamma`` on ``reward_scale * r`` maximises,
+    from the first slot: sum_{n=1..N} gamma^(n-1) * reward_scale * r[n] (``rewards``: r[1..N]).
+    Constant reward 1, gamma 0.5, N = 3: 1 + 0.5 + 0.25 = 1.75."""
+    gamma, reward_scale = _check_discount(gamma, reward_scale)
+    r = np.asarray(rewards, dtype=float).reshape(-1)
+    return float(reward_scale * np.sum(gamma ** np.arange(r.size) * r))
+
+
+def _check_discount(gamma, reward_scale) -> tuple[float, float]:
+    if isinstance(gamma, bool) or not isinstance(gamma, (int, float, np.integer, np.floating)) \
+            or not 0.0 <= float(gamma) <= 1.0:
+        raise ValueError(f"gamma={gamma!r}: must be a number in [0, 1]")
+    if isinstance(reward_scale, bool) or not isinstance(reward_scale, (int, float, np.integer, np.floating)) \
+            or not np.isfinite(reward_scale):
+        raise ValueError(f"reward_scale={reward_scale!r}: must be a finite number")
+    return float(gamma), float(reward_scale)
 
 
 def run_episode(env, policy, *, seed: int | None = None, on_step=None) -> EpisodeResult:
@@ -47,6 +74,7 @@ def run_episode(env, policy, *, seed: int | None = None, on_step=None) -> Episod
     powers = np.zeros((N, K))
     trajectory = np.zeros((N + 1, 2))
     trajectory[0] = info["position"]
+    rewards = np.zeros(N)
     ret, cover, outs, n = 0.0, 0.0, 0, 0
     beams = np.zeros(3, dtype=np.int64)  # codebook: transmissions, hits on the best, on the geometric beam
     done = False
@@ -55,7 +83,7 @@ def run_episode(env, policy, *, seed: int | None = None, on_step=None) -> Episod
         next_obs, reward, terminated, truncated, info = env.step(action)
         if on_step is not None:
             on_step(obs, action, reward, next_obs, terminated, info)
-        data[n], powers[n] = info["data"], info["powers"]
+        data[n], powers[n], rewards[n] = info["data"], info["powers"], reward
         n += 1
         trajectory[n] = info["position"]
         ret += reward
@@ -78,15 +106,28 @@ def run_episode(env, policy, *, seed: int | None = None, on_step=None) -> Episod
         energy_efficiency=metrics.energy_efficiency(data[:n], powers[:n], sc.tau),
         jain=metrics.jain_index(per_gn), fairness_fraction=metrics.fairness_fraction(per_gn, sc.fairness_floor),
         per_gn=per_gn, trajectory=trajectory[: n + 1], out_of_area=outs, coverage_return=cover,
-        served=int(np.sum(info["served"])), extra=extra)
+        served=int(np.sum(info["served"])), extra=extra, rewards=rewards[:n])
 
 
-def evaluate(policy, env, episodes: int, seed: int) -> list[EpisodeResult]:
+def evaluate(policy, env, episodes: int, seed: int, *, gamma: float | None = None,
+             reward_scale: float = 1.0) -> list[EpisodeResult]:
     """Run ``episodes`` episodes; the first reset is seeded with ``seed`` (fresh fading), the rest
-    continue its stream. Returns the raw per-episode results."""
+    continue its stream. Returns the raw per-episode results.
+
+    ``gamma``/``reward_scale``: the discount and reward scale a learner is trained with
+    (``AgentConfig.gamma``, ``AgentConfig.reward_scale``); with ``gamma`` given every result's
+    ``discounted_return`` is :func:`discounted_return` of its per-slot rewards, the objective
+    the learner maximises (a heuristic evaluated with the same values is scored on it too).
+    Without ``gamma`` it stays None. Neither changes an action or a draw."""
     if int(episodes) < 1:
         raise ValueError(f"episodes={episodes!r}: must be >= 1")
-    return [run_episode(env, policy, seed=seed if i == 0 else None) for i in range(int(episodes))]
+    if gamma is not None:
+        _check_discount(gamma, reward_scale)
+    results = [run_episode(env, policy, seed=seed if i == 0 else None) for i in range(int(episodes))]
+    if gamma is not None:
+        for r in results:
+            r.discounted_return = discounted_return(r.rewards, gamma, reward_scale)
+    return results
 
 
 def beam_hit_rates(results: list[EpisodeResult]) -> dict[str, Any]:
@@ -107,12 +148,29 @@ def beam_hit_rates(results: list[EpisodeResult]) -> dict[str, Any]:
             "beam_transmissions": total}
 
 
-def summarise(results: list[EpisodeResult]) -> dict[str, Any]:
+def summarise(results: list[EpisodeResult], *, gamma: float | None = None,
+              reward_scale: float = 1.0) -> dict[str, Any]:
     """Means over episodes plus the per-episode lists, the per-GN mean totals, the first
     episode's trajectory and, for codebook runs, the beam hit rates (:func:`beam_hit_rates`)
-    (JSON-ready)."""
+    (JSON-ready).
+
+    ``discounted_return`` (mean over episodes) and ``discounted_return_per_episode``: with
+    ``gamma`` given, computed from each result's per-slot rewards with ``gamma`` and
+    ``reward_scale``; otherwise the results' own (set by ``evaluate(..., gamma=...)``); left
+    out when neither is available (results evaluated without a discount), so a summary of such
+    results has exactly the keys it had before."""
     def col(name):
         return [float(getattr(r, name)) for r in results]
+    if gamma is not None:
+        if any(r.rewards is None for r in results):
+            raise ValueError("summarise(gamma=...): a result has no per-slot rewards")
+        discounted = [discounted_return(r.rewards, gamma, reward_scale) for r in results]
+    elif results and all(r.discounted_return is not None for r in results):
+        discounted = col("discounted_return")
+    else:
+        discounted = None
+    extra = ({} if discounted is None else
+             {"discounted_return": float(np.mean(discounted)), "discounted_return_per_episode": discounted})
     return {
         "episodes": len(results),
         "sdc": float(np.mean(col("sdc"))),
@@ -129,4 +187,5 @@ def summarise(results: list[EpisodeResult]) -> dict[str, Any]:
         "per_gn": np.mean([r.per_gn for r in results], axis=0).tolist(),
         "trajectory": results[0].trajectory.tolist(),
         **beam_hit_rates(results),
+        **extra,
     }

@@ -1,0 +1,145 @@
+"""reports/objective.py: the learners against the heuristics on their own objective (discounted
+return) and on SDC, paired by seed, on small hand-made runs tables; the section with and without
+the ``discounted_return`` column, alone and in the built report."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from reports import objective as ob
+from reports.build import build
+
+BOOT = {"n_resamples": 200}
+SEEDS = (0, 1, 2, 3)
+# per-seed offsets of each learner from its reference, at every grid point
+RLA_MINUS_GREEDY = {"discounted_return": [1.0, 2.0, 3.0, -1.0], "sdc": [-2e9, -1e9, -3e9, -4e9]}
+ALO_MINUS_GREEDY_CB = {"discounted_return": [0.5, 0.5, 0.5, 0.5], "sdc": [1e9, 1e9, -1e9, 1e9]}
+
+
+def _runs(points=((30, 0.1, 20), (50, 0.1, 20)), objective=True) -> pd.DataFrame:
+    rows = []
+    for m, p, k in points:
+        base = {"greedy": (100.0, 300e9), "greedy_codebook": (80.0, 200e9)}
+        for s in SEEDS:
+            values = {alg: (ret + s, sdc + s * 1e9) for alg, (ret, sdc) in base.items()}
+            g, cb = values["greedy"], values["greedy_codebook"]
+            values["rla"] = (g[0] + RLA_MINUS_GREEDY["discounted_return"][s],
+                             g[1] + RLA_MINUS_GREEDY["sdc"][s])
+            values["alo"] = (cb[0] + ALO_MINUS_GREEDY_CB["discounted_return"][s],
+                             cb[1] + ALO_MINUS_GREEDY_CB["sdc"][s])
+            for alg, (ret, sdc) in values.items():
+                rows.append({"figure": "fig_antenna", "algorithm": alg, "seed": s, "M": m,
+                             "P_max": p, "K": k, "sdc": sdc, "energy_efficiency": sdc / 1e3,
+                             "jain": 0.5, "preset": "smoke", "run_key": f"{alg}-{s}-{m}-{p}-{k}",
+                             "run_id": f"id{len(rows)}", "discounted_return": ret,
+                             "slot_timing": "transmit_then_move", "observation": "compact"})
+    runs = pd.DataFrame(rows)
+    return runs if objective else runs.drop(columns="discounted_return")
+
+
+def test_paired_comparison_hand_computed():
+    c = ob.paired_comparison(np.array([2.0, 4.0, 6.0, 0.0]), np.array([1.0, 2.0, 3.0, 1.0]), **BOOT)
+    assert c["n_seeds"] == 4 and c["wins"] == 3
+    assert c["estimate"] == pytest.approx(1.25)
+    assert c["ci_low"] <= 1.25 <= c["ci_high"] and c["method"] in ("BCa", "percentile")
+    assert ob.paired_comparison(np.array([1.0]), np.array([0.0]))["outcome"] is None  # one seed
+    assert ob.paired_comparison(np.array([]), np.array([]))["n_seeds"] == 0
+    with pytest.raises(ValueError, match="equal"):
+        ob.paired_comparison(np.array([1.0, 2.0]), np.array([1.0]))
+
+
+def test_heuristics_per_learner():
+    assert ob.LEARNERS == ("rla", "alo", "ddqn_alo", "fbs", "alo_plus")
+    assert ob.heuristics_for("rla") == ob.heuristics_for("fbs") == ("greedy",)
+    for codebook in ("alo", "ddqn_alo", "alo_plus"):
+        assert ob.heuristics_for(codebook) == ("greedy", "greedy_codebook")
+
+
+def test_objective_table_pairs_by_seed_on_a_synthetic_table():
+    table = ob.objective_table(_runs(), **BOOT)
+    # 2 points x (rla: greedy; alo: greedy, greedy_codebook) x 2 metrics
+    assert len(table) == 2 * 3 * 2
+    assert set(zip(table["learner"], table["heuristic"])) == {
+        ("rla", "greedy"), ("alo", "greedy"), ("alo", "greedy_codebook")}
+    at = table.set_index(["M", "learner", "heuristic", "metric"])
+    r = at.loc[(30, "rla", "greedy", "discounted_return")]
+    assert (r["n_seeds"], r["wins"]) == (4, 3) and r["estimate"] == pytest.approx(1.25)
+    r = at.loc[(30, "rla", "greedy", "sdc")]
+    assert r["wins"] == 0 and r["estimate"] == pytest.approx(-2.5e9) and r["outcome"] == "fails"
+    r = at.loc[(50, "alo", "greedy_codebook", "discounted_return")]
+    assert r["wins"] == 4 and r["estimate"] == pytest.approx(0.5)
+    r = at.loc[(50, "alo", "greedy_codebook", "sdc")]
+    assert r["wins"] == 3 and r["estimate"] == pytest.approx(0.5e9)
+    r = at.loc[(30, "alo", "greedy", "discounted_return")]  # 80 + 0.5 against 100
+    assert r["wins"] == 0 and r["estimate"] == pytest.approx(-19.5) and r["outcome"] == "fails"
+
+    summary = ob.objective_summary(table).set_index(["learner", "heuristic", "metric"])
+    s = summary.loc[("rla", "greedy", "discounted_return")]
+    assert (s["points"], s["seed_pairs"], s["wins"]) == (2, 8, 6)
+    assert s["above"] + s["below"] + s["unresolved"] + s["no_interval"] == 2
+    s = summary.loc[("alo", "greedy", "sdc")]
+    assert (s["wins"], s["below"]) == (0, 2)
+
+
+def test_objective_table_pairs_only_seeds_both_have():
+    runs = _runs(points=((30, 0.1, 20),))
+    drop = (runs["algorithm"] == "greedy") & (runs["seed"] == 3)
+    runs.loc[(runs["algorithm"] == "rla") & (runs["seed"] == 0), "discounted_return"] = np.nan
+    table = ob.objective_table(runs[~drop], **BOOT).set_index(["learner", "heuristic", "metric"])
+    r = table.loc[("rla", "greedy", "discounted_return")]
+    assert (r["n_seeds"], r["wins"]) == (2, 2) and r["estimate"] == pytest.approx(2.5)  # seeds 1, 2
+    assert table.loc[("rla", "greedy", "sdc"), "n_seeds"] == 3
+    assert ob.objective_table(runs, ("sdc",), **BOOT)["metric"].unique().tolist() == ["sdc"]
+
+
+def test_section_with_the_column():
+    text = ob.objective_md({"fig_antenna": _runs()}, {"fig_antenna": "results/x/fig_antenna.csv"},
+                           **BOOT)
+    assert text.startswith(f"## {ob.TITLE}")
+    assert "`results/x/fig_antenna.csv`" in text
+    assert "no `discounted_return` column" not in text
+    assert "| learner | against | grid points | discounted return: learner higher | SDC: learner higher |" in text
+    assert "| RLA | greedy (ref.) | 2 | 6/8 seeds; points:" in text
+    assert "| ALO | greedy-CB (ref.) | 2 | 8/8 seeds; points: 2 above" in text
+    assert "| M=30, P_max=0.1, K=20 | RLA | greedy (ref.) | 3/4, +1.25 [" in text
+    assert "0/4, -2.5 [" in text                                        # RLA's SDC in Gbit
+    assert "SDC [Gbit]" in text
+
+
+def test_section_without_the_column_gives_the_sdc_comparisons():
+    text = ob.objective_md({"fig_antenna": _runs(objective=False)}, **BOOT)
+    assert "The runs tables have no `discounted_return` column" in text
+    assert "| learner | against | grid points | SDC: learner higher |" in text
+    assert "discounted return: learner higher" not in text
+    assert "| RLA | greedy (ref.) | 2 | 0/8 seeds; points: 0 above, 2 below" in text
+    empty = _runs()
+    empty["discounted_return"] = np.nan                                 # exported, never logged
+    assert "is empty for every learner and heuristic run" in ob.objective_md({"fig_antenna": empty}, **BOOT)
+    partial = _runs()
+    partial.loc[partial["seed"] == 0, "discounted_return"] = np.nan
+    assert "8 of 32 learner and heuristic runs have no `discounted_return`" in ob.objective_md(
+        {"fig_antenna": partial}, **BOOT)
+    assert ob.objective_md({"fig_antenna": _runs().query("algorithm in ['rla', 'alo']")}) == ""
+    assert ob.objective_md({}) == ""
+
+
+def test_section_counts_runs_shared_by_two_tables_once_and_warns_on_loose_pairing():
+    runs = _runs()
+    default = runs[runs["M"] == 30].assign(figure="fig_training")
+    loose = runs.assign(slot_timing="move_then_transmit", observation="summary")
+    once = ob.objective_md({"fig_antenna": runs, "fig_training": default}, **BOOT)
+    assert "| RLA | greedy (ref.) | 2 | 6/8 seeds" in once                     # not 9/12
+    assert "share the GN layout but not every fading draw" in ob.objective_md({"fig_antenna": loose}, **BOOT)
+    assert "not every fading draw" not in once
+
+
+@pytest.mark.parametrize("objective", [True, False])
+def test_built_report_has_the_section(tmp_path, objective):
+    folder = tmp_path / "results"
+    folder.mkdir()
+    _runs(objective=objective).to_csv(folder / "fig_antenna.csv", index=False)
+    text = build(folder, tmp_path / "out", tmp_path / "no-tuning", **BOOT).read_text()
+    assert f"## {ob.TITLE}" in text
+    assert ("The runs tables have no `discounted_return` column" in text) is (not objective)
