@@ -10,9 +10,9 @@ from typing import Any
 
 from uavdc.provenance import package_versions
 
-from . import bench_beamforming, bench_env, bench_runs, bench_training, bench_workers
+from . import bench_beamforming, bench_env, bench_runs, bench_stacked, bench_training, bench_workers
 
-GROUPS = ("beamforming", "env", "train", "workers", "runs")
+GROUPS = ("beamforming", "env", "train", "workers", "runs", "stacked")
 """in run order (``runs`` uses the worker scaling measured by ``workers``)"""
 
 KEYS = {
@@ -22,6 +22,7 @@ KEYS = {
               "alo_train_steps_per_s"),
     "workers": ("worker_scaling",),
     "runs": ("seconds_per_paper_run", "paper_preset_hours", "peak_rss_mb_per_run"),
+    "stacked": ("stacked_train_cost", "vec_env_cost", "paper_preset_hours_stacked", "stack_peak_rss_mb"),
 }
 """the result keys each group reports (``peak_rss_mb_per_run`` not at the tiny budget)"""
 
@@ -59,6 +60,8 @@ def run(groups: Sequence[str], budget: str) -> dict[str, Any]:
             results.update(bench_workers.run(budget))
         elif group == "runs":
             results.update(bench_runs.run(budget, results))
+        elif group == "stacked":
+            results.update(bench_stacked.run(budget))
         record["seconds"][group] = time.perf_counter() - t0
     record["machine"]["load_average_end"] = os.getloadavg()
     return record

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -18,14 +18,15 @@ import numpy as np
 import torch
 from threadpoolctl import threadpool_limits
 
+from . import metrics
 from .algorithms import get_algorithm
-from .config import READING_FIELDS, AgentConfig, Scenario
+from .config import AgentConfig, Scenario
 from .env import DataCollectionEnv
-from .evaluation import EpisodeResult, evaluate, run_episode, summarise
+from .evaluation import EpisodeResult, evaluate, summarise
 from .policies import POLICIES, make_policy
 from .provenance import package_versions
 
-__all__ = ["TrainResult", "train", "run", "greedy_policy", "make_agent"]
+__all__ = ["TrainResult", "train", "train_stack", "run", "run_stack", "greedy_policy", "make_agent"]
 
 RESULT_SCHEMA = 1
 
@@ -80,92 +81,178 @@ def greedy_policy(agent) -> Callable[[np.ndarray, dict], np.ndarray]:
     return lambda obs, info: agent.act(obs, explore=False)
 
 
-def train(algorithm: str, scenario: Scenario, agent_config: AgentConfig, seed: int, *,
-          beamformer: str | None = None, progress: Callable[[int, dict], None] | None = None) -> TrainResult:
-    """Train ``algorithm`` for ``agent_config.episodes`` episodes and evaluate its greedy policy
-    over ``agent_config.eval_episodes`` episodes on fresh fading.
+def _run_seeds(seed: int) -> tuple[int, int, int, np.random.SeedSequence]:
+    """The streams of one run: training fading, evaluation fading, agent, warm-up actions
+    (children 0..2 keep their streams whatever is spawned after them)."""
+    train_ss, eval_ss, agent_ss, warmup_ss = np.random.SeedSequence(seed).spawn(4)
+    return (int(train_ss.generate_state(1)[0]), int(eval_ss.generate_state(1)[0]),
+            int(agent_ss.generate_state(1)[0]), warmup_ss)
+
+
+def _check_seed(seed: Any) -> int:
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed={seed!r}: must be a non-negative integer")
+    return int(seed)
+
+
+def train_stack(algorithm: str, scenario: Scenario, agent_config: AgentConfig, seeds: Sequence[int], *,
+                beamformer: str | None = None,
+                progress: Callable[[int, list[dict]], None] | None = None) -> list[TrainResult | Exception]:
+    """Train ``algorithm`` for every seed of ``seeds`` in lockstep, one process (the
+    seed-stacked trainer), and evaluate each seed's greedy policy over
+    ``agent_config.eval_episodes`` episodes on fresh fading.
+
+    Seed s trains on its own layout, fading, noise, replay and exploration streams; the stack
+    only batches the arithmetic (:class:`uavdc.vec_env.VecDataCollectionEnv`,
+    :class:`uavdc.agents.stacked.StackedAgent`), so a seed's result does not depend on which
+    seeds share its stack (``tests/test_stacked.py`` checks it bit for bit). Returns one entry
+    per seed, in order: its :class:`TrainResult`, or the exception that failed that seed alone
+    (a non-finite reward or loss); the other seeds are unaffected.
 
     ``beamformer`` overrides the algorithm's inner loop (e.g. ``"sca"`` for RLA).
-    ``progress(episode, row)`` is called after every training episode.
+    ``progress(episode, rows)`` is called after every training episode with one history row
+    per seed.
     """
+    from .agents.stacked import StackedAgent
+    from .vec_env import VecDataCollectionEnv
+
     algo = get_algorithm(algorithm)
     if algo.agent_overrides:                                     # a named variant (ours)
         agent_config = agent_config.replace(**dict(algo.agent_overrides))
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"seed={seed!r}: must be a non-negative integer")
-    seed = int(seed)
+    seeds = [_check_seed(s) for s in seeds]
+    if not seeds:
+        raise ValueError("seeds: need at least one")
+    if len(set(seeds)) != len(seeds):
+        raise ValueError(f"seeds={seeds}: repeated seed")
     cfg = agent_config
     torch.set_num_threads(cfg.torch_threads)
-    # children 0..2 keep their streams whatever is spawned after them
-    train_ss, eval_ss, agent_ss, warmup_ss = np.random.SeedSequence(seed).spawn(4)
-    train_seed = int(train_ss.generate_state(1)[0])
-    eval_seed = int(eval_ss.generate_state(1)[0])
-    agent_seed = int(agent_ss.generate_state(1)[0])
-
+    streams = [_run_seeds(s) for s in seeds]
     # a heuristic that reads a particular observation (greedy_codebook: the compact channel
     # features) gets it whatever cfg.observation says; a learner sees cfg.observation
     observation = getattr(POLICIES.get(algo.policy), "required_observation", None) or cfg.observation
+    inner = beamformer or algo.beamformer
 
-    def make_env() -> DataCollectionEnv:
-        return DataCollectionEnv(scenario, beamformer or algo.beamformer, observation, layout_seed=seed)
+    def make_env(seed: int) -> DataCollectionEnv:
+        return DataCollectionEnv(scenario, inner, observation, layout_seed=seed)
 
-    env = make_env()
-    N = scenario.num_slots
-    history: dict[str, list[float]] = {k: [] for k in
-                                       ("reward", "sdc", "energy_efficiency", "jain", "loss", "exploration")}
+    N, S = scenario.num_slots, len(seeds)
+    history = [{k: [] for k in ("reward", "sdc", "energy_efficiency", "jain", "loss", "exploration")}
+               for _ in seeds]
     t0 = time.perf_counter()
     with threadpool_limits(limits=1):
         if algo.learner is None:  # heuristic reference: nothing to learn
-            agent = None
-            eval_policy = make_policy(algo.policy, env, seed=agent_seed)
+            stacked = None
+            agents = [None] * S
         else:
-            agent = make_agent(algo.learner, env.observation_space.shape[0], env.action_space.nvec.tolist(),
-                               cfg, total_steps=cfg.episodes * N, seed=agent_seed,
-                               learning_starts=cfg.learning_starts or max(N, cfg.episodes * N // 50),
-                               beam_branches=scenario.num_gns if env.beamformer == "codebook" else 0,
-                               gn_index=env.observation_layout.gn_index)
+            venv = VecDataCollectionEnv(scenario, seeds, inner, observation)
+            nvec = venv.action_space.nvec
+            agents = [make_agent(algo.learner, venv.observation_space.shape[0], nvec.tolist(), cfg,
+                                 total_steps=cfg.episodes * N, seed=agent_seed,
+                                 learning_starts=cfg.learning_starts or max(N, cfg.episodes * N // 50),
+                                 beam_branches=scenario.num_gns if inner == "codebook" else 0,
+                                 gn_index=venv.observation_layout.gn_index)
+                      for _, _, agent_seed, _ in streams]
+            stacked = StackedAgent(agents)
             per_gn_scale = cfg.reward_scale / scenario.reference_volume   # per-GN credit: D_k[n] / D_ref
-            nvec = env.action_space.nvec
-            warmup_rng = np.random.default_rng(warmup_ss)
-
-            def explore(obs, info):
-                if cfg.random_warmup and agent.steps < agent.learning_starts:
-                    return warmup_rng.integers(0, nvec)  # uniform over every branch
-                return agent.act(obs, explore=True)
-
-            losses: list[float] = []
-
-            def learn(obs, action, reward, next_obs, terminated, info):
-                # store the transition in the replay, then, every `train_every` environment
-                # steps, one minibatch update of the online network (the soft target update runs
-                # inside the agent every `target_update_interval` updates)
-                agent.store(obs, action, cfg.reward_scale * reward, next_obs, terminated,
-                            per_gn_scale * info["data"] if agent.per_gn_credit else None)
-                if agent.steps % cfg.train_every:
-                    return
-                loss = agent.update()
-                if loss is not None:
-                    losses.append(loss)
-
+            warmup_rngs = [np.random.default_rng(w) for *_, w in streams]
+            data = np.zeros((N, S, scenario.num_gns))
+            powers = np.zeros((N, S, scenario.num_gns))
             # Algorithm 1: for each episode, for each slot: observe, act (outer loop), solve the
-            # beamforming (inner loop, inside env.step), reward, store, sample, update.
+            # beamforming (inner loop, inside the env's step), reward, store, sample, update.
             for episode in range(1, cfg.episodes + 1):
-                losses.clear()
-                ep = run_episode(env, explore, seed=train_seed if episode == 1 else None, on_step=learn)
-                row = {"reward": ep.reward, "sdc": ep.sdc, "energy_efficiency": ep.energy_efficiency,
-                       "jain": ep.jain, "loss": float(np.mean(losses)) if losses else None,
-                       "exploration": float(agent.exploration)}
-                for key, value in row.items():
-                    history[key].append(value)
+                obs = venv.reset([t for t, *_ in streams] if episode == 1 else None)
+                returns = np.zeros(S)
+                losses: list[np.ndarray] = []
+                for n in range(N):
+                    if cfg.random_warmup and stacked.steps < stacked.learning_starts:
+                        actions = np.stack([r.integers(0, nvec) for r in warmup_rngs])  # uniform
+                    else:
+                        actions = stacked.act(obs, explore=True)                         # [S, nb]
+                    step = venv.step(actions)
+                    stacked.store(obs, actions, cfg.reward_scale * step.reward, step.obs, step.terminated,
+                                  per_gn_scale * step.data if stacked.per_gn_credit else None)
+                    if stacked.steps % cfg.train_every == 0:
+                        loss = stacked.update()
+                        if loss is not None:
+                            losses.append(loss)
+                    data[n], powers[n] = step.data, step.powers
+                    returns += step.reward
+                    obs = step.obs
+                exploration = stacked.exploration
+                mean_loss = np.mean(losses, axis=0) if losses else None
+                rows = []
+                for s in range(S):
+                    per_gn = data[:, s].sum(axis=0)
+                    row = {"reward": float(returns[s]), "sdc": metrics.sdc(data[:, s]),
+                           "energy_efficiency": metrics.energy_efficiency(data[:, s], powers[:, s], scenario.tau),
+                           "jain": metrics.jain_index(per_gn),
+                           "loss": None if mean_loss is None else float(mean_loss[s]),
+                           "exploration": float(exploration[s])}
+                    for key, value in row.items():
+                        history[s][key].append(value)
+                    rows.append(row)
                 if progress is not None:
-                    progress(episode, row)
-            eval_policy = greedy_policy(agent)
+                    progress(episode, rows)
         t1 = time.perf_counter()
-        evaluation = evaluate(eval_policy, make_env(), cfg.eval_episodes, seed=eval_seed)
-    t2 = time.perf_counter()
-    timing = {"train_seconds": t1 - t0, "eval_seconds": t2 - t1,
-              "env_steps": (cfg.episodes * N if agent is not None else 0) + cfg.eval_episodes * N}
-    return TrainResult(algo.name, seed, scenario, cfg, history, evaluation, env.gn_positions.copy(), timing, agent)
+        results: list[TrainResult | Exception] = []
+        for s, (seed, (_, eval_seed, agent_seed, _)) in enumerate(zip(seeds, streams)):
+            if stacked is not None and s in stacked.failures:
+                results.append(FloatingPointError(f"seed {seed}: {stacked.failures[s]}"))
+                continue
+            env = make_env(seed)
+            if stacked is None:
+                agent, policy = None, make_policy(algo.policy, env, seed=agent_seed)
+            else:
+                agent = stacked.export(s)
+                policy = greedy_policy(agent)
+            te = time.perf_counter()
+            evaluation = evaluate(policy, env, cfg.eval_episodes, seed=eval_seed, gamma=cfg.gamma,
+                                  reward_scale=cfg.reward_scale)
+            timing = {"train_seconds": (t1 - t0) / S, "eval_seconds": time.perf_counter() - te,
+                      "stack_size": S,
+                      "env_steps": (cfg.episodes * N if agent is not None else 0) + cfg.eval_episodes * N}
+            results.append(TrainResult(algo.name, seed, scenario, cfg, history[s], evaluation,
+                                       env.gn_positions.copy(), timing, agent))
+    return results
+
+
+def train(algorithm: str, scenario: Scenario, agent_config: AgentConfig, seed: int, *,
+          beamformer: str | None = None, progress: Callable[[int, dict], None] | None = None) -> TrainResult:
+    """Train ``algorithm`` for ``agent_config.episodes`` episodes and evaluate its greedy policy
+    over ``agent_config.eval_episodes`` episodes on fresh fading: :func:`train_stack` with one
+    seed, so a run alone has the numbers it has inside any stack.
+
+    ``beamformer`` overrides the algorithm's inner loop (e.g. ``"sca"`` for RLA).
+    ``progress(episode, row)`` is called after every training episode. Raises what failed the
+    run (``FloatingPointError`` for a non-finite reward or loss).
+    """
+    seed = _check_seed(seed)
+    hook = None if progress is None else (lambda episode, rows: progress(episode, rows[0]))
+    (result,) = train_stack(algorithm, scenario, agent_config, [seed], beamformer=beamformer, progress=hook)
+    if isinstance(result, Exception):
+        raise result
+    return result
+
+
+def run_stack(algorithm: str, scenario: Scenario, agent: AgentConfig, seeds: Sequence[int],
+              **kwargs) -> list[dict[str, Any] | Exception]:
+    """The sweep's stacked job function: :func:`train_stack` for ``seeds``, each entry the
+    JSON-ready record of one seed or the exception that failed it. If the stack itself raises
+    (an error no single seed could be blamed for), every seed is run again alone, so a
+    healthy seed still finishes, with the numbers it would have had in the stack."""
+    try:
+        results = train_stack(algorithm, scenario, agent, seeds, **kwargs)
+    except Exception:  # noqa: BLE001 - isolate the seed that broke the stack
+        if len(seeds) == 1:
+            raise
+        results = []
+        for seed in seeds:
+            try:
+                results.append(train_stack(algorithm, scenario, agent, [seed], **{
+                    k: v for k, v in kwargs.items() if k != "progress"})[0])
+            except Exception as exc:  # noqa: BLE001 - reported per seed
+                results.append(exc)
+    return [r if isinstance(r, Exception) else r.to_dict() for r in results]
 
 
 def run(algorithm: str, scenario: Scenario, agent: AgentConfig, seed: int, **kwargs) -> dict[str, Any]:
@@ -174,16 +261,20 @@ def run(algorithm: str, scenario: Scenario, agent: AgentConfig, seed: int, **kwa
 
 
 def config_from_dict(scenario: dict[str, Any], agent: dict[str, Any]) -> tuple[Scenario, AgentConfig]:
-    """Rebuild validated configs from their ``to_dict`` forms (e.g. from a run JSON). A reading
-    field missing from ``scenario`` is the value ``to_dict`` leaves out (``READING_FIELDS``: the
-    code's behaviour before the field existed), not the current default."""
-    scenario = {**READING_FIELDS, **scenario}
-    agent = dict(agent)
+    """Rebuild validated configs from their ``to_dict`` forms (e.g. from a run JSON), which hold
+    every field. A missing field is an error naming it, never filled in with today's default: a
+    record written before run-key schema 2 (``sweeps.jobs.RUN_KEY_SCHEMA``) left some fields out
+    at values that were not the defaults of today."""
+    scenario, agent = dict(scenario), dict(agent)
     if "hidden" in agent:
         agent["hidden"] = tuple(agent["hidden"])
     names_s = {f.name for f in dataclasses.fields(Scenario)}
     names_a = {f.name for f in dataclasses.fields(AgentConfig)}
-    bad = (set(scenario) - names_s) | (set(agent) - names_a)
+    bad = sorted((set(scenario) - names_s) | (set(agent) - names_a))
     if bad:
-        raise ValueError(f"unknown config field(s): {sorted(bad)}")
+        raise ValueError(f"unknown config field(s): {bad}")
+    missing = sorted([f"scenario.{n}" for n in names_s - set(scenario)] + [f"agent.{n}" for n in names_a - set(agent)])
+    if missing:
+        raise ValueError(f"missing config field(s): {missing} (a record of an older run-key schema, "
+                         "which left fields out; rebuild it with the code that wrote it)")
     return Scenario(**scenario), AgentConfig(**agent)

@@ -253,3 +253,152 @@ class PrioritizedReplay(_Storage):
             raise FloatingPointError(f"non-finite TD error in update_priorities: {td_abs!r}")
         self.tree.update(indices, priorities)
         self.max_priority = max(self.max_priority, float(priorities.max()))
+
+
+# -- the seed-stacked buffers ---------------------------------------------------------------------
+
+class StackedSumTree:
+    """S sum trees of one capacity as the rows of one array ``[S, 2 * leaf0]``: the
+    operations of :class:`SumTree`, element for element the same arithmetic, for every row at
+    once (a row's numbers never depend on the other rows)."""
+
+    def __init__(self, num_trees: int, capacity: int) -> None:
+        if num_trees < 1:
+            raise ValueError(f"num_trees={num_trees}: must be >= 1")
+        self._one = SumTree(capacity)                                  # the shape constants
+        self.capacity = self._one.capacity
+        self._leaf0, self._coarse, self._below = self._one._leaf0, self._one._coarse, self._one._below
+        self.S = int(num_trees)
+        self._tree = np.zeros((self.S, 2 * self._leaf0))               # [S, 2 * leaf0]
+        self._rows = np.arange(self.S)[:, None]                        # [S, 1]
+
+    @property
+    def total(self) -> np.ndarray:
+        return self._tree[:, 1].copy()                                 # [S]
+
+    def leaves(self, indices: np.ndarray) -> np.ndarray:
+        """Leaf values at data indices ``[S, B]``."""
+        return self._tree[self._rows, self._leaf0 + indices]
+
+    def set(self, index: int, priorities: np.ndarray) -> None:
+        """Leaf ``index`` of every tree to ``priorities`` ``[S]`` (the per-step path)."""
+        tree = self._tree
+        node = self._leaf0 + index
+        tree[:, node] = priorities
+        node >>= 1
+        while node:
+            tree[:, node] = tree[:, 2 * node] + tree[:, 2 * node + 1]
+            node >>= 1
+
+    def update(self, indices: np.ndarray, priorities: np.ndarray) -> None:
+        """Per row s, leaves ``indices[s]`` to ``priorities[s]`` (``[S, B]``; duplicates: the
+        last wins), parents recomputed level by level as in :meth:`SumTree.update`."""
+        tree, rows = self._tree, self._rows
+        nodes = np.asarray(indices, dtype=np.int64) + self._leaf0      # [S, B]
+        tree[rows, nodes] = priorities
+        level = self._leaf0 >> 1
+        while level > max(nodes.shape[1], self._coarse >> 1):
+            nodes >>= 1
+            tree[rows, nodes] = tree[rows, 2 * nodes] + tree[rows, 2 * nodes + 1]
+            level >>= 1
+        while level:
+            tree[:, level:2 * level] = tree[:, 2 * level:4 * level:2] + tree[:, 2 * level + 1:4 * level:2]
+            level >>= 1
+
+    def find(self, prefix_sums: np.ndarray) -> np.ndarray:
+        """Per row, the data index of each prefix sum ``[S, B]`` (:meth:`SumTree.find`)."""
+        values = np.array(prefix_sums, dtype=np.float64)               # [S, B]
+        coarse = self._coarse
+        cum = np.zeros((self.S, coarse + 1))
+        np.cumsum(self._tree[:, coarse:2 * coarse], axis=1, out=cum[:, 1:])
+        k = np.stack([np.searchsorted(cum[s, 1:], values[s], side="right") for s in range(self.S)])
+        np.minimum(k, coarse - 1, out=k)
+        values -= np.take_along_axis(cum, k, axis=1)
+        nodes = k + coarse                                             # [S, B]
+        for _ in range(self._below):
+            nodes <<= 1
+            left_sum = self._tree[self._rows, nodes]
+            go_right = values >= left_sum
+            np.subtract(values, left_sum, out=values, where=go_right)
+            nodes += go_right
+        return nodes - self._leaf0
+
+
+class StackedReplay:
+    """S replay buffers of one shape, stored as ``[S, C, ...]`` arrays and written in lockstep
+    (every seed adds one transition per step, so all share the write position).
+
+    Seed s draws its minibatch from its own generator ``rngs[s]``, with the arithmetic of
+    :class:`PrioritizedReplay` (``prioritized=True``: stratified proportional sampling over a
+    :class:`StackedSumTree` row, importance weights (N P(i))^-beta over the row's maximum, new
+    transitions at the row's largest priority) or :class:`UniformReplay`; ``tests/test_stacked.py``
+    checks that one row draws what the single buffer draws. ``sample`` returns a
+    :class:`ReplaySamples` whose arrays carry the leading seed axis (``[S, B, ...]``)."""
+
+    def __init__(self, capacity: int, obs_dim: int, n_branches: int, rngs, *, prioritized: bool,
+                 alpha: float = 0.6, eps: float = 1e-6, gn_rewards: int = 0) -> None:
+        self.rngs = list(rngs)
+        S = len(self.rngs)
+        if S < 1 or capacity < 1:
+            raise ValueError(f"StackedReplay: need >= 1 generator and capacity >= 1 (got {S}, {capacity})")
+        self.S, self.capacity = S, int(capacity)
+        self.obs = np.zeros((S, capacity, obs_dim), dtype=np.float32)        # [S, C, obs_dim]
+        self.next_obs = np.zeros((S, capacity, obs_dim), dtype=np.float32)
+        self.actions = np.zeros((S, capacity, n_branches), dtype=np.int64)   # [S, C, nb]
+        self.rewards = np.zeros((S, capacity), dtype=np.float32)             # [S, C]
+        self.dones = np.zeros((S, capacity), dtype=np.float32)
+        self.gn_rewards = np.zeros((S, capacity, gn_rewards), dtype=np.float32) if gn_rewards else None
+        self.prioritized = prioritized
+        self.alpha, self.eps = float(alpha), float(eps)
+        self.tree = StackedSumTree(S, capacity) if prioritized else None
+        self.max_priority = np.ones(S)                                       # [S]
+        self._rows = np.arange(S)[:, None]
+        self._pos = 0
+        self._size = 0
+
+    def __len__(self) -> int:
+        return self._size
+
+    def add(self, obs, actions, rewards, next_obs, done: bool, gn_rewards=None) -> None:
+        i = self._pos
+        self.obs[:, i], self.next_obs[:, i] = obs, next_obs
+        self.actions[:, i], self.rewards[:, i], self.dones[:, i] = actions, rewards, float(done)
+        if self.gn_rewards is not None:
+            self.gn_rewards[:, i] = gn_rewards
+        if self.prioritized:
+            self.tree.set(i, self.max_priority)
+        self._pos = (i + 1) % self.capacity
+        self._size = min(self._size + 1, self.capacity)
+
+    def sample(self, batch_size: int, beta: float = 1.0) -> ReplaySamples:
+        if self._size == 0:
+            raise ValueError("cannot sample from an empty replay buffer")
+        B = int(batch_size)
+        if self.prioritized:
+            total = self.tree.total                                          # [S]
+            segment = total / B
+            draws = np.stack([rng.random(B) for rng in self.rngs])           # [S, B], seed by seed
+            indices = self.tree.find((np.arange(B) + draws) * segment[:, None])
+            np.minimum(indices, self._size - 1, out=indices)
+            probs = self.tree.leaves(indices) / total[:, None]               # [S, B] P(i)
+            weights = (self._size * probs) ** (-beta)
+            weights /= weights.max(axis=1, keepdims=True)
+            weights = weights.astype(np.float32)
+        else:
+            indices = np.stack([rng.integers(0, self._size, size=B) for rng in self.rngs])
+            weights = np.ones((self.S, B), dtype=np.float32)
+        r = self._rows
+        return ReplaySamples(
+            obs=self.obs[r, indices], actions=self.actions[r, indices], rewards=self.rewards[r, indices],
+            next_obs=self.next_obs[r, indices], dones=self.dones[r, indices], weights=weights,
+            indices=indices, gn_rewards=None if self.gn_rewards is None else self.gn_rewards[r, indices])
+
+    def update_priorities(self, indices: np.ndarray, td_abs: np.ndarray) -> None:
+        """p = (|delta| + eps)^alpha for the sampled ``indices`` ``[S, B]`` (no-op when uniform)."""
+        if not self.prioritized:
+            return
+        priorities = (np.asarray(td_abs, dtype=np.float64) + self.eps) ** self.alpha
+        if not np.all(np.isfinite(priorities)):
+            raise FloatingPointError("non-finite TD error in update_priorities")
+        self.tree.update(indices, priorities)
+        np.maximum(self.max_priority, priorities.max(axis=1), out=self.max_priority)

@@ -1,0 +1,203 @@
+"""The seed-stacked trainer: cost per seed-step at S = 1, 5, 10, the vectorised environment's
+steps per second per seed, the paper preset in hours from stacked runs, and the peak memory
+of a stack.
+
+``stacked_train_cost``: ``uavdc.training.train_stack`` on the paper preset's scenario and
+agent, for S seeds at once, timed per training episode with its ``progress`` callback over
+the learning episodes only (after the warm-up episodes, so set-up and the uniform warm-up do
+not count). Each S is run in ``repeats`` rounds, the S values interleaved within a round so
+they see the same load; the figure is the median seconds per seed-step, and the ratio is
+against S = 1 of the same trainer in the same run (the target: S = 10 at most 1/3).
+
+``vec_env_cost``: ``VecDataCollectionEnv.step`` with uniform random actions (RLA's default
+scenario, MMSE inner loop), seconds per seed-step at S = 1, 5, 10, against S = 1 (target: S =
+10 at most 1/4), and the Gymnasium env's single step as a second baseline.
+
+``paper_preset_hours_stacked``: every job of ``sweeps.run all --preset paper`` (the
+learners of ``FIGURE_ALGORITHMS`` at 13 grid points x 10 seeds, in stacks of the 10 seeds of a
+grid point, and the three references), on 2 workers: 13 x sum over learners of (seconds of a
+stack of 10 at the default point, extrapolated to 500 episodes + 10 evaluation episodes per
+seed) / 2, plus the references at their measured seconds per run. The other grid points are
+taken to cost what the default point costs (M, P_max and K move the cost both ways). Compared
+with 4.7 h, what the same 1,040 jobs took one seed per process (the sweeps' own summary lines
+on the round-5 defaults).
+
+``stack_peak_rss_mb``: a stack of 10 RLA seeds of the paper preset, a few learning episodes,
+in a fresh interpreter that reports its peak RSS (``VmHWM``), against one seed alone.
+"""
+
+from __future__ import annotations
+
+import json
+import statistics
+import subprocess
+import sys
+import time
+from typing import Any
+
+import numpy as np
+
+from uavdc.algorithms import FIGURE_ALGORITHMS, REFERENCE_ALGORITHMS
+from uavdc.config import get_preset
+
+from ._common import measurement, pick
+
+STACK_SIZES = (1, 5, 10)
+PREVIOUS_PRESET_HOURS = 4.7
+"""the paper preset's 1,040 jobs one seed per process (sweep summaries, round-5 defaults)"""
+GRID_POINTS = 13
+SEEDS = 10
+
+
+def _stack_episode_seconds(algorithm: str, S: int, episodes: int, first_seed: int = 100) -> dict[str, float]:
+    """Per-episode wall time of a stack of S seeds: set-up plus warm-up (the episodes before
+    learning starts) and the mean learning episode, plus one evaluation episode per seed."""
+    from uavdc.training import train_stack
+
+    preset = get_preset("paper")
+    agent = preset.agent.replace(episodes=episodes, eval_episodes=1)
+    stamps: list[float] = []
+    t0 = time.perf_counter()
+    results = train_stack(algorithm, preset.scenario, agent, list(range(first_seed, first_seed + S)),
+                          progress=lambda e, rows: stamps.append(time.perf_counter()))
+    N = preset.scenario.num_slots
+    warm = -(-max(N, episodes * N // 50) // N)          # episodes before the updates start
+    warm = min(warm, len(stamps) - 2)
+    learn = (stamps[-1] - stamps[warm]) / (len(stamps) - 1 - warm)
+    evals = [r.timing["eval_seconds"] for r in results if not isinstance(r, Exception)]
+    return {"head_s": stamps[warm] - t0, "learning_episode_s": learn,
+            "eval_episode_s": float(np.mean(evals)), "warm_episodes": warm}
+
+
+def stacked_train_cost(budget: str, algorithm: str = "rla") -> dict[str, Any]:
+    episodes, repeats = pick(budget, (4, 1), (14, 3), (30, 3))
+    N = get_preset("paper").scenario.num_slots
+    _stack_episode_seconds(algorithm, 1, 3)                          # imports, first-call costs
+    per_step: dict[int, list[float]] = {S: [] for S in STACK_SIZES}
+    for _ in range(repeats):
+        for S in STACK_SIZES:
+            m = _stack_episode_seconds(algorithm, S, episodes)
+            per_step[S].append(m["learning_episode_s"] / (S * N))
+    base = statistics.median(per_step[1])
+    out = {}
+    for S in STACK_SIZES:
+        value = statistics.median(per_step[S])
+        out[f"S={S}"] = measurement(value * 1e3, "ms per seed-step", baseline="S=1", baseline_value=base * 1e3,
+                                    note=f"{algorithm}, paper preset, learning episodes, median of {repeats}"
+                                         + ("; target <= 0.333" if S == 10 else ""))
+    return out
+
+
+def vec_env_cost(budget: str) -> dict[str, Any]:
+    from uavdc.config import Scenario
+    from uavdc.env import DataCollectionEnv
+    from uavdc.vec_env import VecDataCollectionEnv
+
+    steps, repeats = pick(budget, (30, 1), (300, 3), (900, 5))
+    sc = Scenario()
+    rng = np.random.default_rng(0)
+
+    def block(S: int) -> float:
+        venv = VecDataCollectionEnv(sc, list(range(S)))
+        venv.reset(list(range(S)))
+        nvec = venv.action_space.nvec
+        actions = [np.stack([rng.integers(0, nvec) for _ in range(S)]) for _ in range(sc.num_slots)]
+        t0 = time.perf_counter()
+        for i in range(steps):
+            if i and i % sc.num_slots == 0:
+                venv.reset()
+            venv.step(actions[i % sc.num_slots])
+        return (time.perf_counter() - t0) / (steps * S)
+
+    def gym_block() -> float:
+        env = DataCollectionEnv(sc, "mmse", layout_seed=0)
+        env.reset(seed=0)
+        nvec = env.action_space.nvec
+        actions = [rng.integers(0, nvec) for _ in range(sc.num_slots)]
+        t0 = time.perf_counter()
+        for i in range(steps):
+            if i and i % sc.num_slots == 0:
+                env.reset()
+            env.step(actions[i % sc.num_slots])
+        return (time.perf_counter() - t0) / steps
+
+    block(1)
+    per_step: dict[Any, list[float]] = {S: [] for S in STACK_SIZES}
+    per_step["gym"] = []
+    for _ in range(repeats):
+        per_step["gym"].append(gym_block())
+        for S in STACK_SIZES:
+            per_step[S].append(block(S))
+    base = statistics.median(per_step[1])
+    out = {"gymnasium": measurement(statistics.median(per_step["gym"]) * 1e6, "us per step", baseline="S=1",
+                                    baseline_value=base * 1e6, note="DataCollectionEnv.step, one seed")}
+    for S in STACK_SIZES:
+        value = statistics.median(per_step[S])
+        out[f"S={S}"] = measurement(value * 1e6, "us per seed-step", baseline="S=1", baseline_value=base * 1e6,
+                                    note=f"{1 / value:,.0f} seed-steps/s" + ("; target <= 0.25" if S == 10 else ""))
+    return out
+
+
+def paper_preset_hours_stacked(budget: str) -> dict[str, Any]:
+    from uavdc.training import train
+
+    episodes = pick(budget, 4, 10, 20)
+    preset = get_preset("paper")
+    E, V = preset.agent.episodes, preset.agent.eval_episodes
+    per_learner = {}
+    for algorithm in FIGURE_ALGORITHMS:
+        m = _stack_episode_seconds(algorithm, SEEDS, episodes)
+        warm = m["warm_episodes"]
+        stack_seconds = m["head_s"] + (E - warm - 1) * m["learning_episode_s"] + SEEDS * V * m["eval_episode_s"]
+        per_learner[algorithm] = stack_seconds
+    reference_seconds = {}
+    for algorithm in REFERENCE_ALGORITHMS:
+        t0 = time.perf_counter()
+        train(algorithm, preset.scenario, preset.agent, 0)
+        reference_seconds[algorithm] = time.perf_counter() - t0
+    workers = 2
+    total = (GRID_POINTS * sum(per_learner.values())
+             + GRID_POINTS * SEEDS * sum(reference_seconds.values())) / workers
+    hours = total / 3600
+    return {"paper_preset_hours_stacked": measurement(
+        hours, "h", baseline="one seed per process (recorded)", baseline_value=PREVIOUS_PRESET_HOURS,
+        note=f"1,040 jobs on 2 workers, stacks of 10 seeds, extrapolated from {episodes} episodes; "
+             f"target <= 1.25 h",
+        stack_seconds={k: round(v, 1) for k, v in per_learner.items()},
+        reference_seconds={k: round(v, 2) for k, v in reference_seconds.items()})}
+
+
+_RSS_CHILD = """
+import json, sys
+from uavdc.config import get_preset
+from uavdc.training import train_stack
+S, episodes = int(sys.argv[1]), int(sys.argv[2])
+p = get_preset("paper")
+train_stack("rla", p.scenario, p.agent.replace(episodes=episodes, eval_episodes=1), list(range(S)))
+with open("/proc/self/status") as f:
+    hwm = next(int(line.split()[1]) for line in f if line.startswith("VmHWM"))
+print(json.dumps({"peak_rss_mb": hwm / 1024}))
+"""
+
+
+def stack_peak_rss(budget: str) -> dict[str, Any]:
+    episodes = pick(budget, 4, 12, 30)
+
+    def child(S: int) -> float:
+        out = subprocess.run([sys.executable, "-c", _RSS_CHILD, str(S), str(episodes)], check=True,
+                             capture_output=True, text=True).stdout
+        return json.loads(out.strip().splitlines()[-1])["peak_rss_mb"]
+
+    one, ten = child(1), child(10)
+    return {"stack_peak_rss_mb": measurement(
+        ten, "MB", baseline="S=1", baseline_value=one,
+        note=f"rla, paper preset, {episodes} episodes, peak RSS of the process; per seed "
+             f"{ten / 10:.0f} MB in the stack")}
+
+
+def run(budget: str) -> dict[str, Any]:
+    results = {"stacked_train_cost": stacked_train_cost(budget), "vec_env_cost": vec_env_cost(budget)}
+    results.update(paper_preset_hours_stacked(budget))
+    if budget != "tiny":
+        results.update(stack_peak_rss(budget))
+    return results

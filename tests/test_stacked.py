@@ -1,0 +1,108 @@
+"""The seed-stacked trainer: a seed's numbers never depend on which seeds share its stack."""
+
+import numpy as np
+import pytest
+import torch
+
+from uavdc.agents.replay import PrioritizedReplay, StackedReplay, UniformReplay
+from uavdc.algorithms import ALGORITHMS
+from uavdc.config import get_preset
+from uavdc.training import train, train_stack
+from uavdc.vec_env import VecDataCollectionEnv
+
+LEARNERS = [name for name, a in ALGORITHMS.items() if a.learner is not None and a.beamformer != "sca"]
+SMOKE = get_preset("smoke")
+SMOKE = SMOKE.__class__(**{**SMOKE.__dict__, "agent": SMOKE.agent.replace(episodes=8)})  # ~60 updates
+SEEDS = list(range(20, 30))
+
+
+def _same(a, b) -> bool:
+    a, b = a.to_dict(), b.to_dict()
+    return a["history"] == b["history"] and a["eval"] == b["eval"]
+
+
+@pytest.fixture(scope="module")
+def stacks():
+    """Every learner trained once as a stack of 10 seeds (smoke budget)."""
+    return {name: train_stack(name, SMOKE.scenario, SMOKE.agent, SEEDS) for name in LEARNERS}
+
+
+@pytest.mark.parametrize("algorithm", LEARNERS)
+def test_a_seed_alone_equals_the_same_seed_in_a_stack_of_ten(stacks, algorithm):
+    """Bit for bit: the training history (rewards, SDC, losses, exploration per episode), the
+    evaluation on fresh fading and the final networks."""
+    index = 3
+    alone = train(algorithm, SMOKE.scenario, SMOKE.agent, SEEDS[index])
+    in_stack = stacks[algorithm][index]
+    assert _same(alone, in_stack)
+    assert all(h is not None for h in alone.history["loss"][-1:])            # it did learn
+    for p, q in zip(alone.agent.online.state_dict().values(), in_stack.agent.online.state_dict().values()):
+        assert torch.equal(p, q)
+
+
+def test_seeds_of_a_stack_differ(stacks):
+    """The stack is not one seed copied ten times."""
+    sdc = [r.to_dict()["eval"]["sdc"] for r in stacks["rla"]]
+    assert len(set(sdc)) == len(sdc)
+
+
+def test_a_failing_seed_leaves_its_stack_mates_unchanged(monkeypatch, stacks):
+    """Seed index 2 gets a NaN reward mid-training: it alone fails, with the reason; the others
+    finish with the numbers of the stack without the fault."""
+    original = VecDataCollectionEnv.step
+    calls = {"n": 0}
+
+    def faulty(self, actions):
+        out = original(self, actions)
+        calls["n"] += 1
+        if calls["n"] == 20:
+            out.reward = out.reward.copy()
+            out.reward[2] = np.nan
+        return out
+
+    monkeypatch.setattr(VecDataCollectionEnv, "step", faulty)
+    results = train_stack("rla", SMOKE.scenario, SMOKE.agent, SEEDS)
+    assert isinstance(results[2], FloatingPointError) and "non-finite reward" in str(results[2])
+    for i, r in enumerate(results):
+        if i != 2:
+            assert _same(r, stacks["rla"][i]), i
+
+
+def test_exported_agent_acts_as_the_stack_and_checkpoints(stacks, tmp_path):
+    result = stacks["alo_plus"][0]
+    agent = result.agent
+    path = tmp_path / "agent.pt"
+    result.save_checkpoint(path)
+    loaded = type(agent).load(path)
+    obs = np.random.default_rng(0).random(agent.obs_dim).astype(np.float32)
+    assert np.array_equal(agent.act(obs, explore=False), loaded.act(obs, explore=False))
+
+
+@pytest.mark.parametrize("prioritized", [True, False])
+def test_one_row_of_the_stacked_replay_draws_what_the_single_buffer_draws(prioritized):
+    single = (PrioritizedReplay(5000, 7, 3, 0.6, rng=np.random.default_rng(3)) if prioritized
+              else UniformReplay(5000, 7, 3, rng=np.random.default_rng(3)))
+    stacked = StackedReplay(5000, 7, 3, [np.random.default_rng(9), np.random.default_rng(3)],
+                            prioritized=prioritized)
+    g = np.random.default_rng(0)
+    for t in range(1500):
+        o, n = g.random(7).astype(np.float32), g.random(7).astype(np.float32)
+        a, r = g.integers(0, 3, 3), g.random()
+        single.add(o, a, r, n, False)
+        stacked.add(np.stack([n, o]), np.stack([a, a]), np.array([0.5, r]), np.stack([o, n]), False)
+        if t > 50:
+            b1, b2 = single.sample(32, 0.5), stacked.sample(32, 0.5)
+            assert np.array_equal(b1.indices, b2.indices[1]) and np.array_equal(b1.weights, b2.weights[1])
+            assert np.array_equal(b1.obs, b2.obs[1]) and np.array_equal(b1.rewards, b2.rewards[1])
+            td = g.random((2, 32)) * 3
+            single.update_priorities(b1.indices, td[1])
+            stacked.update_priorities(b2.indices, td)
+
+
+def test_bad_stacks_are_refused():
+    with pytest.raises(ValueError, match="repeated"):
+        train_stack("rla", SMOKE.scenario, SMOKE.agent, [1, 1])
+    with pytest.raises(ValueError, match="seed"):
+        train_stack("rla", SMOKE.scenario, SMOKE.agent, [1, -2])
+    with pytest.raises(ValueError, match="at least one"):
+        train_stack("rla", SMOKE.scenario, SMOKE.agent, [])

@@ -1,0 +1,390 @@
+"""S branching agents of one configuration trained in lockstep, their parameters stacked on a
+leading seed axis (the seed-stacked trainer's learner).
+
+Why: at the default sizes (64 x 64 trunk, batch 32) one update is a few MFLOP, and a training
+step costs milliseconds of per-operation overhead, not arithmetic. Stacking S seeds turns S
+small matrix products into one batched one (``torch.baddbmm`` over ``[S, B, in] x [S, in,
+out]``) and S optimiser steps into one, so the overhead is paid once per stack.
+
+What stays per seed (so a seed's numbers never depend on its stack-mates):
+
+- construction: each seed's :class:`~uavdc.agents.base.BranchingAgent` is built as it would
+  be alone (initial weights from its own ``torch.Generator``, its own replay buffer and numpy
+  streams), then its parameters are stacked; nothing is re-drawn;
+- every random draw: noise from seed s's generator (online then target, as the single agent
+  draws them), replay sampling and epsilon from seed s's numpy generators, seed by seed;
+- every number: a batched matmul computes each slice as the plain matmul of that slice
+  (checked bit for bit by ``tests/test_stacked.py``), the loss is a sum of per-seed losses (so
+  seed s's gradient is that of its own loss), gradient clipping uses seed s's own norm, and
+  Adam is elementwise;
+- failure: a seed whose reward, loss or gradient turns non-finite is marked failed (its error
+  kept in ``failures``), its gradient is zeroed and its replay no longer updated, and the other
+  seeds go on unchanged.
+
+The update is the one of :mod:`uavdc.agents.base` (BDQ target with the double-DQN argmax,
+Huber loss weighted by the importance weights, the variants' TD terms) written with a leading
+seed axis and differentiated by autograd; the optimiser is ``torch.optim.Adam(fused=True)``
+over the stacked tensors. ``export(s)`` writes seed s's trained state back into its
+single-seed agent, which is what evaluation, checkpoints and diagnostics use.
+
+Shapes: S seeds, B batch, nb branches, n_head head outputs, K GNs.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from .base import BranchingAgent
+from .networks import NoisyLinear, SharedBeamQNetwork, greedy_runs
+from .replay import StackedReplay
+
+__all__ = ["StackedAgent"]
+
+
+_ALIGN = 16
+"""floats per seed block are padded to a multiple of this (64 bytes: one AVX-512 vector)"""
+
+
+def _padded(n: int) -> int:
+    return -(-n // _ALIGN) * _ALIGN
+
+
+class _StackedNet:
+    """The stacked parameters and noise of S copies of one network architecture.
+
+    All parameters of seed s live in row s of one buffer ``flat`` ``[S, P]``, P padded to a
+    multiple of 16 floats; ``params`` are views ``[S, *shape]`` into it, in the single
+    network's ``parameters()`` order. Why one padded buffer: an elementwise kernel over a
+    contiguous ``[S, n]`` tensor runs as one loop over S n elements, so with n not a multiple
+    of the SIMD width a seed's elements would fall on different vector lanes, or in the scalar
+    tail, depending on S, and a fused multiply-add there rounds differently from the scalar
+    path (measured: Adam on a [S, 10] bias gave seed 1 other bits at S = 3 than alone). With
+    every seed's block starting on a 64-byte boundary, element j of every seed sits on the
+    same lane whatever S is. The optimiser and the soft target update work on ``flat``, one
+    tensor. ``noise`` ``[S, sum(in + out)]``: the single network's layout (each layer's eps_in,
+    then eps_out), a view into a padded buffer likewise."""
+
+    def __init__(self, nets: Sequence[torch.nn.Module], requires_grad: bool) -> None:
+        net = nets[0]
+        S = len(nets)
+        self.template = net
+        self.layers = net.layers
+        self.noisy = net.noisy
+        self.shared_beams = isinstance(net, SharedBeamQNetwork)
+        assert [p for m in net.layers for p in m.parameters()] == list(net.parameters())
+        shapes = [p.shape for p in net.parameters()]
+        offsets = np.concatenate([[0], np.cumsum([p.numel() for p in net.parameters()])]).tolist()
+        self.flat = torch.zeros(S, _padded(offsets[-1]))                          # [S, P]
+        with torch.no_grad():
+            for s, n in enumerate(nets):
+                torch.cat([p.detach().reshape(-1) for p in n.parameters()], out=self.flat[s, :offsets[-1]])
+        self.flat.requires_grad_(requires_grad)
+        self.spans = list(zip(offsets, offsets[1:], shapes))
+        """(start, end, shape) of each parameter in a row of ``flat``"""
+        self.params = [self.flat[:, a:b].view(S, *shape) for a, b, shape in self.spans]
+        self.noise = None
+        if self.noisy:
+            n_noise = net.noise.numel()
+            self._noise_buffer = torch.zeros(S, _padded(n_noise))
+            self.noise = self._noise_buffer[:, :n_noise]                          # [S, n_noise]
+            self.noise.copy_(torch.stack([n.noise for n in nets]))
+        # per layer: (first parameter index, noise start, in, out)
+        self._layout = []
+        i = start = 0
+        for m in self.layers:
+            self._layout.append((i, start, m.in_features, m.out_features))
+            i += 4 if isinstance(m, NoisyLinear) else 2
+            start += m.in_features + m.out_features
+
+    def reset_noise(self, generators: Sequence[torch.Generator]) -> None:
+        """Each seed's resample from its own generator (as ``BranchingQNetwork.reset_noise``)."""
+        n = self.noise.shape[1]
+        for s, g in enumerate(generators):
+            torch.randn(n, generator=g, out=self.noise[s])
+        x = self._noise_buffer                                                   # padding stays 0
+        torch.copysign(x.abs().sqrt_(), x, out=x)
+
+    def weights(self, training: bool) -> list[tuple[torch.Tensor, torch.Tensor]]:
+        """(W ``[S, out, in]``, b ``[S, out]``) per layer: mu + sigma * eps in training mode for
+        noisy layers (differentiable in mu and sigma), mu in eval mode."""
+        out = []
+        for i, start, n_in, n_out in self._layout:
+            if not self.noisy:
+                out.append((self.params[i], self.params[i + 1]))
+                continue
+            w_mu, w_sigma, b_mu, b_sigma = self.params[i:i + 4]
+            if not training:
+                out.append((w_mu, b_mu))
+                continue
+            eps_in = self.noise[:, start:start + n_in]                            # [S, in]
+            eps_out = self.noise[:, start + n_in:start + n_in + n_out]            # [S, out]
+            eps_w = eps_out.unsqueeze(2) * eps_in.unsqueeze(1)                    # [S, out, in]
+            out.append((torch.addcmul(w_mu, w_sigma, eps_w), torch.addcmul(b_mu, b_sigma, eps_out)))
+        return out
+
+    def head_output(self, obs: torch.Tensor, weights) -> torch.Tensor:
+        """``[S, B, obs_dim]`` -> the flat head output ``[S, B, n_head]`` (V, the advantages,
+        then for the shared beam head the K beam blocks), as the single network's."""
+        def linear(x, wb):
+            w, b = wb
+            return torch.baddbmm(b.unsqueeze(1), x, w.transpose(1, 2))            # [S, B, out]
+
+        h = F.relu(linear(F.relu(linear(obs, weights[0])), weights[1]))          # [S, B, H2]
+        main = linear(h, weights[2])
+        if not self.shared_beams:
+            return main
+        S, B = obs.shape[:2]
+        gn_index = self.template.gn_index                                         # [K, F]
+        K = gn_index.shape[0]
+        g = obs[:, :, gn_index].reshape(S, B * K, gn_index.shape[1]).contiguous()  # [S, B*K, F]
+        beams = linear(F.relu(linear(g, weights[3])), weights[4])                 # [S, B*K, n_beams]
+        return torch.cat([main, beams.reshape(S, B, -1)], dim=2)
+
+
+class StackedAgent:
+    """Lockstep training of the single-seed agents ``agents`` (one configuration, one
+    environment shape, different seeds): ``act``, ``store`` and ``update`` take and return
+    arrays with a leading seed axis; ``export(s)`` hands seed s's state back to ``agents[s]``.
+    """
+
+    def __init__(self, agents: Sequence[BranchingAgent]) -> None:
+        if not agents:
+            raise ValueError("StackedAgent: need at least one agent")
+        first = agents[0]
+        for a in agents[1:]:
+            if (type(a) is not type(first) or a.config != first.config or a.obs_dim != first.obs_dim
+                    or a.branch_sizes != first.branch_sizes or a.total_steps != first.total_steps
+                    or a.learning_starts != first.learning_starts or a.beam_branches != first.beam_branches):
+                raise ValueError("StackedAgent: every agent must share the class, configuration and sizes")
+        self.agents = list(agents)
+        self.S = len(agents)
+        self.config = cfg = first.config
+        self.dueling, self.noisy, self.prioritized = first.dueling, first.noisy, first.prioritized
+        self.learning_starts = first.learning_starts
+        self.total_steps = first.total_steps
+        self.per_gn_credit = first.per_gn_credit
+        self._joint = first._joint
+        self._sizes = first._sizes
+        self.n_branches = first.n_branches
+        self.generators = [a.generator for a in agents]
+        self.online = _StackedNet([a.online for a in agents], requires_grad=True)
+        self.target = _StackedNet([a.target for a in agents], requires_grad=False)
+        net = first.online
+        self._size_runs = net.size_runs
+        self._n_head = int(net.centre.shape[0])
+        self._branch_offset = net.branch_offset                                  # [nb]
+        self._centre = net.centre.expand(self.S, *net.centre.shape).contiguous()  # [S, n_head, nb]
+        self.optimizer = torch.optim.Adam([self.online.flat], lr=cfg.lr, fused=True)
+        self._sigma_floors = []
+        if cfg.noisy_sigma_floor > 0:
+            for i, _, n_in, _ in self.online._layout:
+                floor = cfg.noisy_sigma_floor * cfg.noisy_sigma0 / math.sqrt(n_in)
+                self._sigma_floors += [(self.online.params[i + 1], floor), (self.online.params[i + 3], floor)]
+        # one [S, C, ...] store for the stack, each seed sampling with its own replay stream; C
+        # is capped at the transitions the run stores (a buffer that never wraps behaves alike)
+        self.buffer = StackedReplay(min(cfg.buffer_capacity, self.total_steps), first.obs_dim, self.n_branches,
+                                    [a.buffer.rng for a in agents], prioritized=self.prioritized,
+                                    alpha=cfg.per_alpha, eps=cfg.per_eps,
+                                    gn_rewards=first.beam_branches if self.per_gn_credit else 0)
+        self.steps = first.steps
+        self.updates = first.updates
+        self._fresh_noise = first._fresh_noise
+        self._training = True                       # the online net's mode (noise on)
+        self.failures: dict[int, str] = {}
+        """seed index -> why it failed; a failed seed keeps running but is no longer trained"""
+
+    # -- acting -----------------------------------------------------------------------------------
+    @property
+    def exploration(self) -> np.ndarray:
+        """Per seed ``[S]``: FDQN's mean |sigma| of the online net, DDQN's epsilon."""
+        if self.noisy:
+            with torch.no_grad():
+                sigmas = [self.online.params[i + k] for i, _, _, _ in self.online._layout for k in (1, 3)]
+                total = sum(p.abs().reshape(self.S, -1).sum(1, dtype=torch.float64) for p in sigmas)
+                return (total / sum(p[0].numel() for p in sigmas)).numpy()
+        return np.full(self.S, self._epsilon())
+
+    def _epsilon(self) -> float:
+        cfg = self.config
+        decay_steps = cfg.eps_decay_fraction * self.total_steps
+        frac = 1.0 if decay_steps <= 0 else min(1.0, self.steps / decay_steps)
+        return cfg.eps_start + (cfg.eps_end - cfg.eps_start) * frac
+
+    @torch.no_grad()
+    def greedy(self, obs: np.ndarray, training: bool) -> np.ndarray:
+        """argmax_a Q_b per seed and branch ``[S, nb]`` int64 for obs ``[S, obs_dim]``."""
+        x = torch.as_tensor(obs, dtype=torch.float32).unsqueeze(1)              # [S, 1, obs_dim]
+        out = self.online.head_output(x, self.online.weights(training and self.noisy))
+        return greedy_runs(out.reshape(self.S, -1).numpy(), self._size_runs)    # [S, nb]
+
+    def act(self, obs: np.ndarray, explore: bool = True) -> np.ndarray:
+        """One action per seed and branch, int64 ``[S, nb]`` (FDQN: greedy on a noise sample no
+        earlier action used; DDQN: epsilon-greedy per branch from each seed's stream)."""
+        if not self.noisy:
+            greedy = self.greedy(obs, training=False)
+            if not explore:
+                return greedy
+            eps = self._epsilon()
+            actions = np.empty_like(greedy)
+            for s, agent in enumerate(self.agents):
+                mask = agent.rng.random(self.n_branches) < eps                    # [nb] bool
+                random_actions = agent.rng.integers(0, self._sizes)               # [nb]
+                actions[s] = np.where(mask, random_actions, greedy[s])
+            return actions
+        if explore and not self._fresh_noise:
+            self.online.reset_noise(self.generators)
+        self._fresh_noise = False
+        return self.greedy(obs, training=explore)
+
+    # -- learning ---------------------------------------------------------------------------------
+    @property
+    def beta(self) -> float:
+        frac = min(1.0, self.steps / self.total_steps)
+        return self.config.per_beta0 + (1.0 - self.config.per_beta0) * frac
+
+    def _fail(self, s: int, message: str) -> None:
+        self.failures.setdefault(s, message)
+
+    def store(self, obs: np.ndarray, actions: np.ndarray, rewards: np.ndarray, next_obs: np.ndarray,
+              terminated: bool, gn_rewards: np.ndarray | None = None) -> None:
+        """One transition per seed: obs/next_obs ``[S, obs_dim]``, actions ``[S, nb]``, rewards
+        ``[S]``, ``gn_rewards`` ``[S, K]`` (per-GN credit). A non-finite reward fails its seed."""
+        rewards = np.asarray(rewards, dtype=np.float64)
+        finite = np.isfinite(rewards)
+        if gn_rewards is not None and self.per_gn_credit:
+            finite &= np.all(np.isfinite(gn_rewards), axis=1)
+        else:
+            gn_rewards = None
+        for s in np.flatnonzero(~finite):
+            self._fail(int(s), f"non-finite reward {rewards[s]!r} at environment step {self.steps}")
+        if self.failures:                     # a failed seed's slots hold zeros from here on
+            rewards = np.where(finite, rewards, 0.0)
+            if gn_rewards is not None:
+                gn_rewards = np.where(finite[:, None], gn_rewards, 0.0)
+        self.buffer.add(obs, actions, rewards, next_obs, terminated, gn_rewards)
+        self.steps += 1
+
+    def update(self) -> np.ndarray | None:
+        """One gradient step for every seed; the per-seed losses ``[S]`` (NaN for failed
+        seeds), or None until the buffers hold ``max(learning_starts, batch_size)``."""
+        cfg = self.config
+        B = cfg.batch_size
+        live = [s for s in range(self.S) if s not in self.failures]
+        if not live or len(self.buffer) < max(self.learning_starts, B):
+            return None
+        batch = self.buffer.sample(B, self.beta)                                 # [S, B, ...]
+        obs, next_obs = torch.from_numpy(batch.obs), torch.from_numpy(batch.next_obs)
+        actions, rewards = torch.from_numpy(batch.actions), torch.from_numpy(batch.rewards)
+        dones, is_weights = torch.from_numpy(batch.dones), torch.from_numpy(batch.weights)
+        gn_rewards = torch.from_numpy(batch.gn_rewards) if self.per_gn_credit else None   # [S, B, K]
+        if self.noisy:
+            self.online.reset_noise(self.generators)
+            self.target.reset_noise(self.generators)
+            self._fresh_noise = True
+
+        online_w = self.online.weights(True)                                      # with autograd
+        with torch.no_grad():
+            out_next = self.online.head_output(next_obs, online_w)               # [S, B, n_head]
+            next_actions = torch.from_numpy(greedy_runs(
+                out_next.reshape(-1, self._n_head).numpy(), self._size_runs)).view(self.S, B, -1)
+            target_out = self.target.head_output(next_obs, self.target.weights(True))
+            q_next, joint_next = self._branch_values(target_out, next_actions)
+        q, joint = self._branch_values(self.online.head_output(obs, online_w), actions)
+        not_done = 1.0 - dones
+        if cfg.q_decomposition == "vdn":
+            y = rewards + cfg.gamma * not_done * joint_next                       # [S, B]
+            terms = [(joint - y).unsqueeze(2)]                                    # [S, B, 1]
+        else:
+            y = rewards + cfg.gamma * not_done * q_next[..., self._joint].mean(2)
+            terms = [q[..., self._joint] - y.unsqueeze(2)]                        # [S, B, |J|]
+        if self.per_gn_credit:
+            terms.append(q[..., self._joint.stop:] - gn_rewards)                  # [S, B, K]
+        diff = torch.cat(terms, dim=2) if len(terms) > 1 else terms[0]           # [S, B, terms]
+        elementwise = F.smooth_l1_loss(diff, torch.zeros_like(diff), reduction="none")
+        losses = (elementwise.mean(2) * is_weights).mean(1)                       # [S]
+        # gradients of the parameter views, gathered into one [S, P] buffer (differentiating
+        # the flat leaf instead would make every view's backward write a zero-filled [S, P])
+        grads = torch.autograd.grad(losses.sum(), self.online.params, allow_unused=True)
+        grad = torch.zeros_like(self.online.flat)                                 # [S, P]
+        with torch.no_grad():
+            for (a, b, _), g in zip(self.online.spans, grads):
+                if g is not None:
+                    grad[:, a:b].view(g.shape).copy_(g)
+
+        with torch.no_grad():
+            # clip_grad_norm_ per seed: g * max_norm / (norm + 1e-6) where norm > max_norm
+            norms = torch.linalg.vector_norm(grad, dim=1, dtype=torch.float64)      # [S]
+            loss_values = losses.detach().double()
+            scale = torch.where(norms > cfg.grad_clip, cfg.grad_clip / (norms + 1e-6),
+                                torch.ones_like(norms)).float()                   # [S]
+            for s in live:
+                if not (math.isfinite(float(loss_values[s])) and math.isfinite(float(norms[s]))):
+                    self._fail(s, f"non-finite loss {float(loss_values[s])} (gradient norm "
+                                  f"{float(norms[s])}) at update {self.updates + 1} (environment "
+                                  f"step {self.steps}); check rewards, observations and the learning rate")
+            dead = torch.zeros(self.S, dtype=torch.bool)
+            dead[list(self.failures)] = True
+            if dead.any():
+                scale[dead] = 0.0
+                grad = torch.nan_to_num(grad, nan=0.0, posinf=0.0, neginf=0.0)
+            self.online.flat.grad = grad.mul_(scale.unsqueeze(1))
+        self.optimizer.step()
+        self.optimizer.zero_grad(set_to_none=True)
+        self.updates += 1
+        with torch.no_grad():
+            for sigma, floor in self._sigma_floors:
+                torch.copysign(sigma.abs().clamp_min_(floor), sigma, out=sigma)
+            if self.prioritized:
+                td_abs = diff.detach().abs().mean(2).numpy()                      # [S, B]
+                if self.failures:
+                    td_abs = np.where(dead.numpy()[:, None], 0.0, td_abs)
+                self.buffer.update_priorities(batch.indices, td_abs)
+            if self.updates % cfg.target_update_interval == 0:
+                self.target.flat.lerp_(self.online.flat, cfg.target_tau)
+        loss_values = loss_values.numpy().copy()
+        loss_values[dead.numpy()] = np.nan
+        return loss_values
+
+    def _branch_values(self, out: torch.Tensor, actions: torch.Tensor):
+        """:meth:`BranchingAgent.branch_values` with the seed axis: Q of the taken branch
+        actions ``[S, B, nb]`` and the joint Q ``[S, B]``, from ``out`` ``[S, B, n_head]``."""
+        taken = out.gather(2, actions + self._branch_offset)                      # [S, B, nb]
+        if not self.dueling:
+            return taken, taken[..., self._joint].sum(2)
+        q = taken + torch.bmm(out, self._centre)                                  # + V - mean_a A_b
+        value = out[..., 0]
+        joint = value + (q[..., self._joint] - value.unsqueeze(2)).sum(2)
+        if self.per_gn_credit:
+            q = torch.cat([q[..., self._joint], taken[..., self._joint.stop:]], dim=2)
+        return q, joint
+
+    # -- hand-back ----------------------------------------------------------------------------------
+    @torch.no_grad()
+    def export(self, s: int) -> BranchingAgent:
+        """Write seed ``s``'s networks, noise, optimiser state and counters into ``agents[s]``
+        (its generators and replay stream are the ones the stack used; its own replay buffer
+        stays empty, as a loaded checkpoint's) and return it."""
+        agent = self.agents[s]
+        for single, stacked in ((agent.online, self.online), (agent.target, self.target)):
+            for p, q in zip(single.parameters(), stacked.params):
+                p.copy_(q[s])
+            if stacked.noise is not None:
+                single.noise.copy_(stacked.noise[s])
+        st = self.optimizer.state.get(self.online.flat)
+        state = {}
+        if st:                                   # torch.optim.Adam's per-parameter layout
+            for i, (a, b, shape) in enumerate(self.online.spans):
+                state[i] = {"step": st["step"].clone().float().reshape(()),
+                            "exp_avg": st["exp_avg"][s, a:b].reshape(shape).clone(),
+                            "exp_avg_sq": st["exp_avg_sq"][s, a:b].reshape(shape).clone()}
+        own = agent.optimizer.state_dict()
+        own["state"] = state
+        agent.optimizer.load_state_dict(own)
+        agent.steps, agent.updates, agent._fresh_noise = self.steps, self.updates, self._fresh_noise
+        agent.online.train(True)
+        return agent
