@@ -182,7 +182,11 @@ OUTPUTS_PER_STEP_UNIT = 300.0
 replay); fitted to the paper preset's ``train_seconds`` (RLA at K = 10 / 30, ALO at M = 10 / 50)"""
 LEARNER_FACTOR = {"fdqn": 1.0, "ddqn": 0.5}
 """per-step cost relative to FDQN: the double DQN has no noisy layers and no prioritised replay
-(DDQN-ALO ran at ~0.5x ALO's seconds on the paper grids)"""
+(DDQN-ALO ran at ~0.5x ALO's seconds on the paper grids). A learner of ``uavdc.algorithms.LEARNERS``
+without an entry costs ``DEFAULT_LEARNER_FACTOR`` (FDQN's): the estimate only orders the jobs, so a
+new learner runs without one, and gets one here once its timings are known (docs/extending.md)"""
+DEFAULT_LEARNER_FACTOR = 1.0
+"""the per-step factor of a learner missing from ``LEARNER_FACTOR``"""
 BEAMFORMER_FACTOR = {"sca": 5.0}
 """per-step cost relative to the others: one SCA + SDR call (~15 ms) is about four training
 steps of the default network (README, ``python -m benchmarks.sca_timing``)"""
@@ -215,7 +219,8 @@ def estimated_cost(job: Job) -> float:
     outputs = sc.distance_levels + sc.heading_levels + sc.power_levels * sc.num_gns
     if algorithm.beamformer == "codebook":
         outputs += sc.num_codebook_beams * sc.num_gns
-    per_step = ((1.0 + outputs / OUTPUTS_PER_STEP_UNIT) * LEARNER_FACTOR[algorithm.learner]
+    learner_factor = LEARNER_FACTOR.get(algorithm.learner, DEFAULT_LEARNER_FACTOR)
+    per_step = ((1.0 + outputs / OUTPUTS_PER_STEP_UNIT) * learner_factor
                 * BEAMFORMER_FACTOR.get(algorithm.beamformer, 1.0))
     if dict(algorithm.agent_overrides).get("beam_head", job.agent.beam_head) == "shared":
         per_step *= SHARED_BEAM_HEAD_FACTOR

@@ -263,7 +263,7 @@ def result_metrics(result: dict, compute_seconds: float) -> list[tuple[str, floa
     out += [("eval_mean/sdc_Gbit", float(ev["sdc"]) / GBIT, 0),
             ("eval_mean/energy_efficiency_Gbit_per_J", float(ev["energy_efficiency"]) / GBIT, 0),
             ("eval_mean/jain", float(ev["jain"]), 0)]
-    # the return and its coverage part (eq. 15), GNs served, and for codebook runs the beam
+    # the return and its coverage part (eq. (13)), GNs served, and for codebook runs the beam
     # diagnostic; absent or None entries (older results, non-codebook runs) are left out
     for name in EVAL_EXTRA_METRICS:
         value = ev.get(name)

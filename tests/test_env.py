@@ -61,7 +61,7 @@ def test_episode_length_reward_and_info():
         assert not truncated and env.observation_space.contains(obs)
         total += info["data"].sum()
         assert info["sdc"] == pytest.approx(total)
-        # eq. (15): cumulative SDC / D_ref + omega * served - P_out * out
+        # eq. (13): cumulative SDC / D_ref + omega * served - P_out * out
         expect = total / SMALL.reference_volume + info["served"].sum() - 10.0 * info["out_of_area"]
         assert reward == pytest.approx(expect)
         assert np.all(info["data"][~info["scheduled"]] == 0)  # only scheduled GNs deliver

@@ -1,5 +1,5 @@
 """Slot timing (``Scenario.slot_timing``): what a slot does first, and that both readings keep
-the movement constraints, eq. (15) and N transmissions."""
+the movement constraints, eq. (13) and N transmissions."""
 
 import numpy as np
 import pytest

@@ -10,6 +10,7 @@ import numpy as np
 from gymnasium import spaces
 
 from . import beamforming as bf
+from .algorithms import BEAMFORMERS
 from .beamforming.core import _mmse, _sinr
 from .channel import Channel, Links
 from .config import OBSERVATION_MODES, Scenario
@@ -17,7 +18,8 @@ from .geometry import Mover, gn_layout
 
 __all__ = ["DataCollectionEnv", "BEAMFORMERS", "ObservationLayout"]
 
-BEAMFORMERS = ("mmse", "sca", "codebook", "fixed")
+# BEAMFORMERS (imported above) is the one list of the beamformers this env dispatches on: it lives
+# in uavdc.algorithms, beside the registry that checks every Algorithm against it
 
 # channel-gain feature: full-power MRC SNR 10 log10(P_max ||h_k||^2 / sigma^2) mapped from
 # [_GAIN_DB_LO, _GAIN_DB_HI] dB onto [0, 1] (clipped)
@@ -65,7 +67,7 @@ class DataCollectionEnv(gym.Env):
 
     ``transmit_then_move`` (default, Algorithm 1 literally): the observation before slot n holds q[n]
     and the channel H[n] drawn there (all K columns); step(a) transmits at q[n] on exactly that
-    H[n] with a's powers (and beams), coverage decided at q[n], scores eq. (15), then flies a's
+    H[n] with a's powers (and beams), coverage decided at q[n], scores eq. (13), then flies a's
     move to q[n+1] and draws H[n+1] there for the next observation. ``reset`` draws H[1] at
     q[1] = start. Both timings make N transmissions and N moves: here the N-th move is flown
     and constrained like any other (its P_out counts) but nothing transmits after it, since the
@@ -110,7 +112,7 @@ class DataCollectionEnv(gym.Env):
 
     ## Rewards
 
-    Eq. (15): r[n] = (sum_{i<=n} sum_k D_k[i]) / D_ref + omega * #{GNs scheduled at least once so
+    Eq. (13): r[n] = (sum_{i<=n} sum_k D_k[i]) / D_ref + omega * #{GNs scheduled at least once so
     far} - P_out * 1{the requested move would have left the area}. D_ref is the volume one GN
     delivers in one slot at distance d_th at full power without interference
     (:attr:`Scenario.reference_volume`).

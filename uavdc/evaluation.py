@@ -87,7 +87,7 @@ def run_episode(env, policy, *, seed: int | None = None, on_step=None) -> Episod
         n += 1
         trajectory[n] = info["position"]
         ret += reward
-        cover += info["coverage_reward"]                                         # eq. (15)'s R_cover[n]
+        cover += info["coverage_reward"]                                         # eq. (13)'s R_cover[n]
         outs += int(info["out_of_area"])
         if "beam_chosen" in info:
             chosen = info["beam_chosen"]

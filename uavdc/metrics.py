@@ -1,5 +1,5 @@
-"""Episode metrics: sum data collection (eq. 9), energy efficiency, Jain index (eq. 24) and the
-fraction of GNs meeting the fairness floor D_th (constraint 8).
+"""Episode metrics: sum data collection (eq. (9)), energy efficiency, Jain index (eq. (21)) and the
+fraction of GNs meeting the fairness floor D_th (constraint (8)).
 
 Array contract: ``data`` is (N, K) [bit] per slot and GN; ``powers`` (N, K) [W] the transmit
 power each GN actually used (0 when silent or unscheduled); ``tau`` [s].

@@ -1,7 +1,7 @@
 """Receive beamformers behind one contract (see :mod:`uavdc.beamforming.core`).
 
 - :func:`mmse`: closed-form max-SINR receiver, the exact optimum of (P2); RLA's default.
-- :func:`sca`: the paper's SCA with semidefinite relaxation (eqs. 17-20) in cvxpy + Clarabel
+- :func:`sca`: the paper's SCA with semidefinite relaxation (eqs. (16)-(19a)) in cvxpy + Clarabel
   (module :mod:`uavdc.beamforming.sca_sdr`).
 - :func:`codebook`: DFT beams for ALO; :func:`fixed`: geometric beams for FBS;
   :func:`nearest_beam` (the DFT beam nearest a direction) and :func:`strongest_beam` (the DFT

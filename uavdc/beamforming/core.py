@@ -1,4 +1,4 @@
-"""SINR (eq. 5) and the closed-form beamformers: MMSE (exact optimum of P2), DFT codebook
+"""SINR (eq. (5)) and the closed-form beamformers: MMSE (exact optimum of P2), DFT codebook
 (ALO) and fixed geometric beams (FBS).
 
 Contract shared by every beamformer: ``H`` is complex (M, K), column k the channel of the k-th

@@ -1,21 +1,21 @@
 """The paper's inner loop: successive convex approximation (SCA) with semidefinite relaxation
-(SDR) for the receive beams, eqs. (16)-(20) and Proposition 1, in cvxpy + Clarabel.
+(SDR) for the receive beams, eqs. (16)-(19a) and Proposition 1, in cvxpy + Clarabel.
 
 Formulation
 -----------
-With ``W_k = w_k w_k^H`` the rate of GN k (eq. 17) is
+With ``W_k = w_k w_k^H`` the rate of GN k (eq. (16)) is
 
     R_k(W_k) = log2 tr(A_k W_k) - log2 tr(B_k W_k),
     A_k = sum_{i in K} P_i h_i h_i^H + sigma^2 I,   B_k = sum_{j != k} P_j h_j h_j^H + sigma^2 I,
 
 concave minus concave. Iteration l of SCA replaces the second log by its first-order Taylor
-bound at ``W_k^(l)`` (eq. 18, ``a_k^(l) = tr(B_k W_k^(l))``) and drops the rank constraint (SDR),
+bound at ``W_k^(l)`` (eq. (17), ``a_k^(l) = tr(B_k W_k^(l))``) and drops the rank constraint (SDR),
 giving the convex problem (P3l.SDR), per GN and in natural-log units up to constants
 
     max_{W_k}  log tr(A_k W_k) - tr(B_k W_k) / tr(B_k W_k^(l))
     s.t.       tr(W_k) <= 1,  W_k >= 0 (Hermitian PSD).
 
-With ``D_th = 0`` (our default, no fairness constraint (p4b)) the objective and the constraints
+With ``D_th = 0`` (our default, no fairness constraint (18a)) the objective and the constraints
 of (P3l.SDR) separate over the GNs, so it is exactly K independent small SDPs; this module
 solves them one GN at a time, each GN with its own SCA sequence. The surrogate touches R_k at
 ``W_k^(l)`` and lower-bounds it, so the exact rate never decreases (a step that does not improve
@@ -56,7 +56,7 @@ Scaling
 The channels are ~1e-6 and sigma^2 ~ 1e-12 W, so raw traces are ~1e-12 and Clarabel would stall.
 All data are first expressed in units of the noise (channels times sqrt(P)/sigma, so the
 noise term is I). Each solve then uses ``A_k / tr(A_k W^(l))`` and ``B_k / tr(B_k W^(l))``:
-the second is eq. (18)'s own coefficient, and rescaling A_k only shifts the surrogate by a
+the second is eq. (17)'s own coefficient, and rescaling A_k only shifts the surrogate by a
 constant (log of a scale), so the maximiser is unchanged. At the expansion point the log's
 argument and the linear term both equal 1, whatever the absolute power level, and the data span
 at most the SINR range (~1e-2 .. ~1e5 for SNRs of -20..+40 dB).
@@ -116,7 +116,7 @@ class SCAInfo:
     """Diagnostics of one :func:`sca` call (also kept as ``sca.last_info``).
 
     Per-GN arrays have length K in the caller's GN order. Rates are in bit/s/Hz, exact
-    (``log2(1 + SINR)`` of the returned beams via eq. 5), not surrogate values.
+    (``log2(1 + SINR)`` of the returned beams via eq. (5)), not surrogate values.
     """
 
     iterations: np.ndarray            # (K,) int: SCA iterations (SDPs) per GN (0 if skipped)
@@ -234,7 +234,7 @@ def sca(
     expansion: str = "normalised",
     return_info: bool = False,
 ):
-    """SCA + SDR receive beamformer (paper eqs. 17-20, Proposition 1); see the module docstring.
+    """SCA + SDR receive beamformer (paper eqs. (16)-(19a), Proposition 1); see the module docstring.
 
     Parameters
     ----------
