@@ -17,8 +17,9 @@ from the project root, not the working directory: ``<project>/results`` and
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 
 import matplotlib
@@ -37,7 +38,7 @@ from .sections import build_section, training_window  # noqa: E402
 from .specs import FIGURE_SPECS, FIGURES  # noqa: E402
 
 __all__ = ["ROOT", "FIGURES", "INPUTS", "load_results", "training_window", "build",
-           "provenance", "main"]
+           "draw_figures", "figure_style", "provenance", "main"]
 
 REPORT_PACKAGES = ("uavdc", "numpy", "scipy", "pandas", "matplotlib", "seaborn", "torch",
                    "mlflow", "dvc")
@@ -55,6 +56,33 @@ def provenance(root: Path = ROOT) -> dict[str, str]:
             "versions": format_versions(package_versions(REPORT_PACKAGES))}
 
 
+@contextlib.contextmanager
+def figure_style() -> Iterator[None]:
+    """The style every figure of the report is drawn in."""
+    with plt.rc_context(_RC), sns.axes_style("whitegrid"), sns.plotting_context("notebook", 0.9):
+        yield
+
+
+def draw_figures(results_dir: Path, tables: Iterable[str] | None = None,
+                 figures_dir: Path | None = None, **bootstrap) -> list[Path]:
+    """Draw the report's figures that read one of ``tables`` (``<results_dir>/<table>.csv``
+    names; every figure if None) as the report draws them, into ``figures_dir`` (default:
+    ``results_dir``, beside the tables); return the PNGs written. A figure whose table is
+    missing is not drawn. The sweep CLI calls this on the tables it exported (``fig_antenna``:
+    ``fig_antenna.png`` and ``fig_antenna_energy.png``)."""
+    results_dir = Path(results_dir)
+    figures_dir = results_dir if figures_dir is None else Path(figures_dir)
+    wanted = None if tables is None else set(tables)
+    specs = [s for s in FIGURE_SPECS if wanted is None or s.table in wanted]
+    if not specs:
+        return []
+    figures_dir.mkdir(parents=True, exist_ok=True)
+    inputs = load_results(results_dir)
+    with figure_style():
+        sections = [build_section(spec, inputs, figures_dir, **bootstrap) for spec in specs]
+    return [figures_dir / f"{s.name}.png" for s in sections if s.png is not None]
+
+
 def build(results_dir: Path = ROOT / "results", out_dir: Path = ROOT / "reports",
           tuning_dir: Path = ROOT / "results" / "tuning", **bootstrap) -> Path:
     """Write ``<out_dir>/figures/*.png`` and ``<out_dir>/REPORT.md``; return the report path.
@@ -67,7 +95,7 @@ def build(results_dir: Path = ROOT / "results", out_dir: Path = ROOT / "reports"
     figures_dir = out_dir / "figures"
     figures_dir.mkdir(parents=True, exist_ok=True)
     inputs = load_results(results_dir)
-    with plt.rc_context(_RC), sns.axes_style("whitegrid"), sns.plotting_context("notebook", 0.9):
+    with figure_style():
         sections = [build_section(spec, inputs, figures_dir, **bootstrap) for spec in FIGURE_SPECS]
     for s in sections:
         if s.png is None:

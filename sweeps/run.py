@@ -162,23 +162,40 @@ class _EpisodeBar:
         self.bar.close()
 
 
+SUMMARY_HEADER = ("mean over each algorithm's finished and skipped runs: SDC [Gbit], energy efficiency "
+                  "[Gbit/J], Jain index; compute [s] per run finished now")
+
+
 def _table(report: SweepReport) -> str:
-    rows = [("algorithm", "jobs", "skipped", "finished", "failed", "mean sdc", "mean compute [s]")]
+    """The sweep's summary: a header naming the units, then one row per algorithm (the metrics
+    arrive in bit and bit/J, as the runs record them, and are shown in Gbit and Gbit/J)."""
+    from .tracking import GBIT
+
+    rows = [("algorithm", "jobs", "skipped", "finished", "failed", "SDC [Gbit]", "EE [Gbit/J]", "Jain",
+             "compute [s]")]
+    formats = {"sdc": (GBIT, "{:.1f}"), "energy_efficiency": (GBIT, "{:.2f}"), "jain": (1.0, "{:.3f}")}
     for algorithm in dict.fromkeys(j.algorithm for j in report.jobs):
         keys = [j.run_key for j in report.jobs if j.algorithm == algorithm]
         done = [report.finished[k] for k in keys if k in report.finished]
-        sdc = [d["metrics"].get("sdc") for d in done]
-        sdc += [report.skipped[k].data.metrics.get("sdc") for k in keys if k in report.skipped]
-        sdc = [v for v in sdc if v is not None]
+        metrics = [d["metrics"] for d in done] + [report.skipped[k].data.metrics for k in keys
+                                                  if k in report.skipped]
+        cells = []
+        for name, (scale, fmt) in formats.items():
+            values = [m.get(name) for m in metrics]
+            values = [v for v in values if v is not None]
+            cells.append(fmt.format(mean(values) / scale) if values else "-")
         rows.append((algorithm, str(len(keys)), str(sum(k in report.skipped for k in keys)),
-                     str(len(done)), str(sum(k in report.failed for k in keys)),
-                     f"{mean(sdc):.4g}" if sdc else "-",
+                     str(len(done)), str(sum(k in report.failed for k in keys)), *cells,
                      f"{mean(d['compute_seconds'] for d in done):.2f}" if done else "-"))
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
     lines = ["  ".join(c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in enumerate(zip(r, widths)))
              for r in rows]
     lines.insert(1, "  ".join("-" * w for w in widths))
-    return "\n".join(lines)
+    return "\n".join([SUMMARY_HEADER, *lines])
+
+
+DEFAULT_STACK_SIZE = 10
+"""seeds trained together per process (``--stack-size``): the paper preset's 10 seeds of a grid point"""
 
 
 def check_options(*, workers: int, backend: str, scheduler: str | None, connect_timeout: float,
@@ -497,9 +514,70 @@ def main(argv: Sequence[str] | None = None) -> int:
                        progress=not args.no_progress, security=security)
     except (ValueError, TrackingError, BackendError) as exc:
         return fail(str(exc))
+    if not report.interrupted:
+        where_things_are(report, args.tracking_uri or default_tracking_uri(), args.experiment)
     if report.interrupted:
         return 130
     return 0 if report.ok else 1
+
+
+UI_PORT = 5000
+"""the port of ``mlflow ui`` (its default) in the command the sweep prints"""
+
+
+def where_things_are(report: SweepReport, uri: str, experiment: str, out: TextIO | None = None) -> None:
+    """The end of the CLI: draw the figures of the exported tables beside them (the report's
+    drawing, :func:`reports.build.draw_figures`), then print where the tables and figures are and
+    how to open the runs in the MLflow UI. A figure that cannot be drawn is a warning: the runs
+    and the tables, which decide the exit status, are unaffected."""
+    out = out or sys.stdout
+    tables = list(report.exported)
+    figures: list[Path] = []
+    if tables:
+        try:
+            from reports.build import draw_figures
+
+            figures = draw_figures(report.results_dir, [Path(p).stem for p in tables])
+        except Exception as exc:  # noqa: BLE001 - a drawing problem never hides the sweep's outcome
+            print(f"warning: the figures were not drawn: {type(exc).__name__}: {exc}\n"
+                  f"  draw them with python -m reports.build --results {report.results_dir} "
+                  f"--out DIR", file=sys.stderr)
+    for path in tables:
+        print(f"table:  {path}", file=out)
+    for path in figures:
+        print(f"figure: {path}", file=out)
+    for line in ui_lines(uri, experiment):
+        print(line, file=out)
+
+
+def ui_lines(uri: str, experiment: str) -> list[str]:
+    """How to see the runs of ``experiment`` in ``uri``: the ``mlflow ui`` command for a local
+    store, and the URL of the experiment's training runs view (``sweeps.tracking.runs_view_url``;
+    without its ``workflowType`` MLflow 3.18 opens the GenAI page)."""
+    import shlex
+
+    from .tracking import is_server_uri, runs_view_url
+
+    experiment_id = _experiment_id(uri, experiment)
+    if experiment_id is None:
+        return [f"runs:   experiment {experiment!r} in {uri}"]
+    if uri.split(":", 1)[0].lower() == "databricks":
+        return [f"runs:   experiment {experiment!r} (id {experiment_id}) in the Databricks workspace"]
+    if is_server_uri(uri):
+        return [f"runs:   open {runs_view_url(uri, experiment_id)}"]
+    return [f"runs:   mlflow ui --backend-store-uri {shlex.quote(uri)} --port {UI_PORT}",
+            f"        then open {runs_view_url(f'http://127.0.0.1:{UI_PORT}', experiment_id)}"]
+
+
+def _experiment_id(uri: str, experiment: str) -> str | None:
+    try:
+        from mlflow import MlflowClient
+
+        found = MlflowClient(tracking_uri=uri).get_experiment_by_name(experiment)
+    except Exception:  # noqa: BLE001 - only a hint: the store was usable a moment ago
+        return None
+    return None if found is None else found.experiment_id
+
 
 
 if __name__ == "__main__":

@@ -49,7 +49,7 @@ from .lease import pid_alive
 __all__ = ["DEFAULT_EXPERIMENT", "TrackingError", "Tracker", "project_root",
            "default_tracking_uri", "is_server_uri", "check_tracking_uri", "check_sqlite_file",
            "sweep_context", "result_metrics", "flatten_params", "run_name", "describe_error",
-           "root_cause_line", "TRACKING_SCHEMES", "EXPERIMENT_KIND"]
+           "root_cause_line", "TRACKING_SCHEMES", "EXPERIMENT_KIND", "RUNS_VIEW_QUERY", "runs_view_url"]
 
 DEFAULT_EXPERIMENT = "uavdc"
 SERVER_SCHEMES = ("http", "https", "databricks")
@@ -63,8 +63,12 @@ SEARCH_PAGE = 50_000
 CLAIM_LOCK_TIMEOUT = 600.0
 """seconds a sweep waits for another sweep's claim phase on the same SQLite file"""
 EXPERIMENT_KIND = ("mlflow.experimentKind", "custom_model_development")
-"""the experiment tag with which MLflow 3's UI opens the experiment on its runs table (the
-"Model training" view) instead of the GenAI view ("Send your first trace")"""
+"""the experiment tag with which the UIs of earlier MLflow 3 releases open the experiment on its
+runs table (the "Model training" view) instead of the GenAI view ("Send your first trace").
+MLflow 3.18's UI ignores it: the page follows its ``workflowType`` (:data:`RUNS_VIEW_QUERY`)"""
+RUNS_VIEW_QUERY = "workflowType=machine_learning"
+"""the URL query that opens MLflow 3.18's UI on the "Model training" view: without it the page
+takes the browser's last choice, GenAI on a first visit, whatever :data:`EXPERIMENT_KIND` says"""
 GBIT = 1e9
 
 # MLflow's batch limits (mlflow.utils.validation): 100 params or tags, 1000 metrics per call.
@@ -79,6 +83,14 @@ class TrackingError(RuntimeError):
 
 def default_tracking_uri() -> str:
     return f"sqlite:///{project_root() / 'mlflow.db'}"
+
+
+def runs_view_url(ui_url: str, experiment_id: str) -> str:
+    """The page of the MLflow UI at ``ui_url`` (``http://127.0.0.1:5000``) that shows the training
+    runs of experiment ``experiment_id``: ``<ui_url>/#/experiments/<id>/runs?workflowType=
+    machine_learning`` (checked in a browser on MLflow 3.18)."""
+    return (f"{ui_url.rstrip('/')}/#/experiments/{urllib.parse.quote(str(experiment_id), safe='')}"
+            f"/runs?{RUNS_VIEW_QUERY}")
 
 
 def is_server_uri(uri: str) -> bool:
