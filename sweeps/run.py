@@ -579,6 +579,5 @@ def _experiment_id(uri: str, experiment: str) -> str | None:
     return None if found is None else found.experiment_id
 
 
-
 if __name__ == "__main__":
     sys.exit(main())

@@ -63,13 +63,18 @@ def test_a_learner_without_a_cost_factor_is_scheduled_at_fdqns_cost(monkeypatch)
 def test_extending_names_every_place_a_learner_is_registered():
     text = (ROOT / "docs" / "extending.md").read_text(encoding="utf-8")
     section = text.split("## Add a learner", 1)[1].split("\n## ", 1)[0]
-    for place in ("uavdc/agents/", "LEARNERS", "make_agent", "uavdc/training.py", "AgentConfig",
-                  "AGENT_RANGES", "LEARNER_FACTOR", "DEFAULT_LEARNER_FACTOR"):
+    for place in ("uavdc/agents/", "LEARNERS", "make_agent", "uavdc/training.py", "StackedAgent",
+                  "AgentConfig", "AGENT_RANGES", "LEARNER_FACTOR", "DEFAULT_LEARNER_FACTOR"):
         assert place in section, place
     # ... and those places exist under the names the page gives
-    from uavdc import training
+    from uavdc import config, training
+    from uavdc.agents.base import BranchingAgent
+    from uavdc.agents.stacked import StackedAgent
 
-    assert hasattr(training, "make_agent") and isinstance(reg.LEARNERS, tuple)
+    assert callable(training.make_agent) and isinstance(reg.LEARNERS, tuple) and config.AGENT_RANGES
+    assert all(hasattr(BranchingAgent, flag) or flag in BranchingAgent.__annotations__
+               for flag in ("dueling", "noisy", "prioritized"))
+    assert all(callable(getattr(StackedAgent, name)) for name in ("act", "update", "export"))
 
 
 # -- one equation numbering -----------------------------------------------------------------
