@@ -22,9 +22,9 @@ from typing import Any
 from urllib.parse import urlsplit
 
 from .tracking import is_server_uri
-from .worker import DEFAULT_RUNNER, execute
+from .worker import DEFAULT_RUNNER, execute_stack, resolve_stack_runner
 
-__all__ = ["BACKENDS", "BackendError", "run_jobs", "dask_client", "scheduler_host",
+__all__ = ["BACKENDS", "BackendError", "run_jobs", "stack_jobs", "dask_client", "scheduler_host",
            "is_loopback", "check_tracking_for_cluster", "capped_workers", "oversubscription_warning"]
 
 BACKENDS = ("loky", "dask")
@@ -178,18 +178,18 @@ def _loky_executor(workers: int) -> Any:
     return get_reusable_executor(max_workers=workers, timeout=300, env=THREAD_ENV)
 
 
-def _loky_round(jobs: list, workers: int, runner: str, progress_dir: str | None) -> Iterator[dict]:
-    """All of ``jobs`` on joblib's loky process pool (``joblib.externals.loky``, the executor
-    joblib's loky backend drives). It is used directly rather than through ``joblib.Parallel``
-    because ``Parallel(n_jobs=1)`` runs in the calling process: here every job runs in a worker
-    process whatever ``--workers`` is, so a dying job never takes the sweep with it and the
-    parent never imports torch. Yields every outcome that came back, then raises the pool's
-    error if some did not."""
+def _loky_round(units: list, workers: int, runner: str, progress_dir: str | None) -> Iterator[list[dict]]:
+    """All of ``units`` (tuples of jobs, each one stack) on joblib's loky process pool
+    (``joblib.externals.loky``, the executor joblib's loky backend drives). It is used
+    directly rather than through ``joblib.Parallel`` because ``Parallel(n_jobs=1)`` runs in the
+    calling process: here every stack runs in a worker process whatever ``--workers`` is, so
+    a dying job never takes the sweep with it and the parent never imports torch. Yields each
+    unit's outcomes as it comes back, then raises the pool's error if some did not."""
     from concurrent.futures import as_completed
 
     executor = _loky_executor(workers)
-    # the executor hands jobs to free workers in submission order (the caller's schedule)
-    futures = [executor.submit(execute, job, runner, progress_dir) for job in jobs]
+    # the executor hands units to free workers in submission order (the caller's schedule)
+    futures = [executor.submit(execute_stack, unit, runner, progress_dir) for unit in units]
     error: BaseException | None = None
     drained = False
     try:
@@ -206,49 +206,86 @@ def _loky_round(jobs: list, workers: int, runner: str, progress_dir: str | None)
         raise error
 
 
-def _dask_round(jobs: list, runner: str, progress_dir: str | None) -> Iterator[dict]:
-    """All of ``jobs`` on the active ``distributed.Client`` through joblib's dask backend."""
+def _dask_round(units: list, runner: str, progress_dir: str | None) -> Iterator[list[dict]]:
+    """All of ``units`` on the active ``distributed.Client`` through joblib's dask backend."""
     from joblib import Parallel, delayed, parallel_config
 
     with parallel_config(backend="dask"):
         yield from Parallel(n_jobs=-1, return_as="generator_unordered", batch_size=1)(
-            delayed(execute)(job, runner, progress_dir) for job in jobs)
+            delayed(execute_stack)(unit, runner, progress_dir) for unit in units)
+
+
+def stack_jobs(jobs: Iterable[Any], stack_size: int) -> list[tuple[Any, ...]]:
+    """Group ``jobs`` into stacks for the seed-stacked trainer: learning jobs that differ only
+    in their seed (same algorithm, scenario, agent configuration and preset), at most
+    ``stack_size`` seeds each, in increasing seed order; heuristic references and everything
+    with ``stack_size`` 1 stay alone. Stacks come in the order of their first job in
+    ``jobs`` (the caller's longest-first schedule: the seeds of a group cost alike)."""
+    from uavdc.algorithms import get_algorithm
+
+    if isinstance(stack_size, bool) or not isinstance(stack_size, int) or stack_size < 1:
+        raise ValueError(f"--stack-size={stack_size!r}: must be an integer >= 1")
+    groups: dict[Any, list] = {}
+    for job in jobs:
+        learns = stack_size > 1 and get_algorithm(job.algorithm).learner is not None
+        key = (job.algorithm, job.scenario, job.agent, job.preset) if learns else ("single", job.run_key)
+        groups.setdefault(key, []).append(job)
+    units = []
+    for members in groups.values():
+        members = sorted(members, key=lambda j: j.seed)
+        units += [tuple(members[i:i + stack_size]) for i in range(0, len(members), stack_size)]
+    return units
 
 
 def run_jobs(jobs: Iterable[Any], *, backend: str = "loky", workers: int = 2,
-             runner: str = DEFAULT_RUNNER, progress_dir: str | None = None) -> Iterator[tuple[Any, dict]]:
+             runner: str = DEFAULT_RUNNER, progress_dir: str | None = None,
+             stack_size: int = 1) -> Iterator[tuple[Any, dict]]:
     """Run ``jobs`` (started in the given order) and yield ``(job, outcome)`` as each completes.
     ``backend="dask"`` needs an active ``distributed.Client`` (see :func:`dask_client`); its
     parallelism is the cluster's. ``progress_dir``: a folder the workers can write, where each
     job counts its training episodes (:func:`sweeps.worker.episode_counter`); None for none.
+    ``stack_size`` > 1: jobs that differ only in their seed train as one stack of at most that
+    many seeds in one process (:func:`stack_jobs`), when the runner has a stacked form
+    (:func:`sweeps.worker.resolve_stack_runner`); a stack's outcomes arrive together.
 
-    A broken pool (a worker died) costs only the jobs it was running: what is left runs again
-    in a fresh pool; if a pool breaks before returning anything, the next jobs run one at a
-    time until the one that breaks it is found, recorded as failed, and the rest goes back to
-    running in parallel."""
+    A broken pool (a worker died) costs only the stacks it was running: what is left runs
+    again in a fresh pool; if a pool breaks before returning anything, the next stacks run one
+    at a time until the one that breaks it is found; a stack of several seeds that breaks a
+    pool alone is split into single seeds, and a single job that does is recorded as failed,
+    and the rest goes back to running in parallel."""
     if backend not in BACKENDS:
         raise ValueError(f"--backend={backend!r}: valid: {', '.join(BACKENDS)}")
-    pending = {job.run_key: job for job in jobs}
+    jobs = list(jobs)
+    if stack_size > 1 and resolve_stack_runner(runner) is None:
+        stack_size = 1                                   # a runner without a stacked form
+    pending = {unit[0].run_key: unit for unit in stack_jobs(jobs, stack_size)}
     isolate = False
     while pending:
         batch = [next(iter(pending.values()))] if isolate else list(pending.values())
         progressed = False
-        outcomes = (_loky_round(batch, workers, runner, progress_dir) if backend == "loky"
-                    else _dask_round(batch, runner, progress_dir))
+        rounds = (_loky_round(batch, workers, runner, progress_dir) if backend == "loky"
+                  else _dask_round(batch, runner, progress_dir))
         crash: Exception | None = None
         try:
-            for outcome in outcomes:
+            for outcomes in rounds:
                 progressed = True
-                yield pending.pop(outcome["run_key"]), outcome
+                unit = pending.pop(outcomes[0]["run_key"])
+                yield from zip(unit, outcomes)
         except Exception as exc:  # noqa: BLE001 - the pool broke, not a job (jobs never raise)
             crash = exc
         finally:
-            outcomes.close()
+            rounds.close()
         if crash is None:
             continue
         if len(batch) == 1:
-            if batch[0].run_key in pending:
-                yield pending.pop(batch[0].run_key), _crashed(batch[0], crash)
+            unit = batch[0]
+            if unit[0].run_key in pending:
+                del pending[unit[0].run_key]
+                if len(unit) == 1:
+                    yield unit[0], _crashed(unit[0], crash)
+                else:                                    # find the seed that breaks it
+                    pending = {**{job.run_key: (job,) for job in unit}, **pending}
+                    continue
             isolate = False
         elif not progressed:
             isolate = True

@@ -10,8 +10,10 @@ Order of work, so bad input or an unusable store fails before any job starts:
    a server is probed first), connect the Dask scheduler if asked;
 3. skip jobs with a FINISHED run of the same ``run_key`` (unless ``--force``);
 4. fan out (:func:`sweeps.backends.run_jobs`) longest job first
-   (:func:`sweeps.jobs.longest_first`) on at most as many workers as jobs, and log each outcome
-   as it returns; the bar counts training episodes across all workers, fed by the workers
+   (:func:`sweeps.jobs.longest_first`), the seeds of one algorithm and grid point as one stack
+   (``--stack-size``, default 10: the seed-stacked trainer, :func:`uavdc.training.train_stack`),
+   on at most as many workers as stacks, and log each run as its stack returns; the bar counts
+   training episodes across all workers, fed by the workers
    while they run (:class:`sweeps.worker.ProgressFiles`);
 5. export the figures' CSVs, print a table, exit 1 if any job failed or the export failed.
 """
@@ -47,6 +49,7 @@ from .backends import (
     oversubscription_warning,
     run_jobs,
     scheduler_host,
+    stack_jobs,
     worker_addresses,
 )
 from .export import check_results_dir, export_figures, results_dir_for
@@ -61,7 +64,7 @@ from .tracking import (
     root_cause_line,
     sweep_context,
 )
-from .worker import DEFAULT_RUNNER, ProgressFiles
+from .worker import DEFAULT_RUNNER, ProgressFiles, resolve_stack_runner
 
 __all__ = ["SweepReport", "sweep", "check_options", "tls_security", "main", "build_parser"]
 
@@ -270,7 +273,8 @@ def sweep(figures: Sequence[str], *, preset: str = "paper", seeds: int | None = 
           experiment: str = DEFAULT_EXPERIMENT, results_dir: Path | None = None,
           force: bool = False, connect_timeout: float = 5.0, runner: str = DEFAULT_RUNNER,
           stale: str = "refuse", lease_timeout: float | None = None,
-          progress: bool = True, out: TextIO | None = None, security: Any = None) -> SweepReport:
+          progress: bool = True, out: TextIO | None = None, security: Any = None,
+          stack_size: int = DEFAULT_STACK_SIZE) -> SweepReport:
     """Run a sweep (see the module docstring). ``security``: the Dask TLS settings
     (:func:`tls_security`), None for Dask's own configuration. Raises ``ValueError`` for bad input
     (an unwritable results folder included) and :class:`TrackingError` / :class:`BackendError` for an unusable
@@ -280,6 +284,7 @@ def sweep(figures: Sequence[str], *, preset: str = "paper", seeds: int | None = 
     out = out or sys.stdout
     check_options(workers=workers, backend=backend, scheduler=scheduler,
                   connect_timeout=connect_timeout, runner=runner)
+    stack_jobs([], stack_size)  # validates --stack-size
     jobs = expand_jobs(figures, preset, seeds=seeds, algorithms=algorithms, grid=grid,
                        overrides=overrides, first_seed=first_seed)
     names = resolve_figures(figures)
@@ -310,13 +315,18 @@ def sweep(figures: Sequence[str], *, preset: str = "paper", seeds: int | None = 
         report.elsewhere = resume.elsewhere
         report.unclaimed = resume.unclaimed
         pending = longest_first(pending)
-        report.order = [j.run_key for j in pending]
+        if resolve_stack_runner(runner) is None:
+            stack_size = 1                          # a runner without a stacked form
+        units = stack_jobs(pending, stack_size)     # the seeds of a grid point train as one stack
+        report.order = [j.run_key for unit in units for j in unit]
         if local_workers:
-            report.workers = capped_workers(workers, len(pending)) if pending else 0
+            report.workers = capped_workers(workers, len(units)) if pending else 0
         where = scheduler or (f"a local Dask cluster of {report.workers}" if backend == "dask"
                               else f"{report.workers} loky worker(s)")
         print(f"sweep {','.join(names)} preset={jobs[0].preset}: {len(jobs)} jobs, "
-              f"{len(report.skipped)} already finished, {len(pending)} to run on {where}; "
+              f"{len(report.skipped)} already finished, {len(pending)} to run"
+              + (f" in {len(units)} stack(s) of <= {stack_size} seeds" if stack_size > 1 and pending else "")
+              + f" on {where}; "
               f"tracking {uri} experiment {experiment!r}"
               + resume.summary(), file=out)
         report.setup_seconds = time.perf_counter() - t0
@@ -328,8 +338,9 @@ def sweep(figures: Sequence[str], *, preset: str = "paper", seeds: int | None = 
                                                      or is_loopback(scheduler_host(scheduler)))
                         else None)
         bar = _EpisodeBar(pending, progress_dir, enabled=progress)
-        outcomes = run_jobs(pending, backend=backend, workers=report.workers or 1, runner=runner,
-                            progress_dir=progress_dir)
+        outcomes = run_jobs([j for unit in units for j in unit], backend=backend,
+                            workers=report.workers or 1, runner=runner, progress_dir=progress_dir,
+                            stack_size=stack_size)
         try:
             for job, outcome in outcomes:
                 t_log = time.perf_counter()
@@ -424,6 +435,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--workers", type=int, default=2, help="loky processes, or LocalCluster "
                         "workers for --backend dask without --scheduler, at most one per job "
                         "(default: 2)")
+    parser.add_argument("--stack-size", type=int, default=DEFAULT_STACK_SIZE, metavar="S",
+                        help="train the seeds of one algorithm and grid point together, at most S "
+                             "per process (the seed-stacked trainer: a seed's numbers do not "
+                             "depend on its stack); 1: one seed per process (default: "
+                             f"{DEFAULT_STACK_SIZE})")
     parser.add_argument("--backend", choices=BACKENDS, default="loky", help="default: loky")
     parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
                         help="Dask scheduler, tcp://HOST:PORT or, with the --tls-* options, "
@@ -511,7 +527,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                        connect_timeout=args.connect_timeout, runner=args.runner,
                        stale="rerun" if args.rerun_stale else "accept" if args.accept_stale else "refuse",
                        lease_timeout=args.lease_timeout,
-                       progress=not args.no_progress, security=security)
+                       progress=not args.no_progress, security=security, stack_size=args.stack_size)
     except (ValueError, TrackingError, BackendError) as exc:
         return fail(str(exc))
     if not report.interrupted:

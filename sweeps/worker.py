@@ -20,7 +20,7 @@ import os
 import socket
 import time
 import traceback
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -29,8 +29,8 @@ from threadpoolctl import threadpool_limits
 
 from uavdc.provenance import NUMERIC_PACKAGES, package_versions
 
-__all__ = ["DEFAULT_RUNNER", "execute", "resolve_runner", "worker_versions", "accepts_progress",
-           "episode_counter", "ProgressFiles"]
+__all__ = ["DEFAULT_RUNNER", "execute", "execute_stack", "resolve_runner", "resolve_stack_runner",
+           "worker_versions", "accepts_progress", "episode_counter", "ProgressFiles"]
 
 DEFAULT_RUNNER = "uavdc.training:run"
 """``module:function`` with the signature of ``uavdc.training.run(algorithm, scenario, agent,
@@ -45,6 +45,15 @@ def resolve_runner(spec: str) -> Callable[..., dict]:
     if not callable(fn):
         raise ValueError(f"--runner={spec!r}: {module} has no function {attr!r}")
     return fn
+
+
+def resolve_stack_runner(spec: str) -> Callable[..., list] | None:
+    """The stacked form of runner ``module:function``: ``module.function_stack(algorithm,
+    scenario, agent, seeds) -> [dict | Exception per seed]`` (``uavdc.training.run_stack``),
+    or None when the module has none (then a stack runs seed by seed)."""
+    module, _, attr = spec.partition(":")
+    fn = getattr(importlib.import_module(module), f"{attr}_stack", None)
+    return fn if callable(fn) else None
 
 
 @lru_cache(maxsize=1)
@@ -128,3 +137,46 @@ def execute(job: Any, runner: str = DEFAULT_RUNNER, progress_dir: str | None = N
             "traceback": tb, "start_time": start, "end_time": time.time(),
             "compute_seconds": compute, "host": socket.gethostname(), "pid": os.getpid(),
             "versions": worker_versions()}
+
+
+def execute_stack(jobs: Sequence[Any], runner: str = DEFAULT_RUNNER,
+                  progress_dir: str | None = None) -> list[dict[str, Any]]:
+    """Run jobs that differ only in their seed as one stack (one call of the runner's stacked
+    form, see :func:`resolve_stack_runner`), or one by one (:func:`execute`) for a single job
+    or a runner without one. One outcome per job, in order, shaped as :func:`execute`'s; in a
+    stack every job gets the stack's start and end time, ``compute_seconds`` = the stack's
+    time / its seeds, and ``stack_size``. A seed that failed gets its own error; the others
+    are unaffected."""
+    jobs = list(jobs)
+    stack_fn = resolve_stack_runner(runner) if len(jobs) > 1 else None
+    if stack_fn is None:
+        return [execute(job, runner, progress_dir) for job in jobs]
+    first = jobs[0]
+    kwargs: dict[str, Any] = {}
+    if progress_dir is not None and accepts_progress(stack_fn):
+        counters = [episode_counter(Path(progress_dir) / job.run_key) for job in jobs]
+        kwargs["progress"] = lambda episode, rows: [c(episode, r) for c, r in zip(counters, rows)]
+    start, t0 = time.time(), time.perf_counter()
+    try:
+        with threadpool_limits(limits=1):
+            results = stack_fn(first.algorithm, first.scenario, first.agent, [job.seed for job in jobs], **kwargs)
+        if len(results) != len(jobs):
+            raise TypeError(f"runner {runner}_stack returned {len(results)} results for {len(jobs)} seeds")
+    except Exception as exc:  # noqa: BLE001 - the whole stack failed: every seed records it
+        results = [exc] * len(jobs)
+    compute = (time.perf_counter() - t0) / len(jobs)
+    end = time.time()
+    outcomes = []
+    for job, result in zip(jobs, results):
+        error = tb = None
+        if isinstance(result, Exception):
+            error = f"{type(result).__name__}: {result}"
+            tb = "".join(traceback.format_exception(result))
+            result = None
+        elif not isinstance(result, dict):
+            error, result = f"runner {runner}_stack returned {type(result).__name__}, expected dict", None
+        outcomes.append({"run_key": job.run_key, "ok": error is None, "result": result, "error": error,
+                         "traceback": tb, "start_time": start, "end_time": end, "compute_seconds": compute,
+                         "stack_size": len(jobs), "host": socket.gethostname(), "pid": os.getpid(),
+                         "versions": worker_versions()})
+    return outcomes

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 __all__ = ["fake_run", "sleepy_run", "fail_odd_seeds", "die_on_seed_one", "slow_real_run",
-           "episodic_run"]
+           "episodic_run", "stacked_fake_run", "stacked_fake_run_stack"]
 
 HEURISTICS = ("random", "greedy")
 
@@ -108,3 +108,26 @@ def episodic_run(algorithm: str, scenario: Any, agent: Any, seed: int, progress=
         if progress is not None:
             progress(episode, {"reward": 0.0, "sdc": 0.0})
     return fake_run(algorithm, scenario, agent, seed)
+
+
+def stacked_fake_run(algorithm: str, scenario: Any, agent: Any, seed: int) -> dict[str, Any]:
+    """``fake_run``, failing a learner's seed 3 (the single-seed form of :func:`stacked_fake_run_stack`)."""
+    if seed == 3 and algorithm not in HEURISTICS:
+        raise FloatingPointError("injected non-finite loss for seed 3")
+    return fake_run(algorithm, scenario, agent, seed)
+
+
+def stacked_fake_run_stack(algorithm: str, scenario: Any, agent: Any, seeds: list[int]) -> list:
+    """The stacked form the sweep looks up (``<runner>_stack``): one entry per seed, seed 3 an
+    exception; appends the seeds of each call as a JSON line to ``$UAVDC_STACK_LOG``."""
+    log = os.environ.get("UAVDC_STACK_LOG")
+    if log:
+        with open(log, "a") as f:
+            f.write(json.dumps({"algorithm": algorithm, "seeds": list(seeds)}) + "\n")
+    out = []
+    for seed in seeds:
+        try:
+            out.append(stacked_fake_run(algorithm, scenario, agent, seed))
+        except FloatingPointError as exc:
+            out.append(exc)
+    return out
