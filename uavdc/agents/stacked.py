@@ -66,8 +66,10 @@ class _StackedNet:
     path (measured: Adam on a [S, 10] bias gave seed 1 other bits at S = 3 than alone). With
     every seed's block starting on a 64-byte boundary, element j of every seed sits on the
     same lane whatever S is. The optimiser and the soft target update work on ``flat``, one
-    tensor. ``noise`` ``[S, sum(in + out)]``: the single network's layout (each layer's eps_in,
-    then eps_out), a view into a padded buffer likewise."""
+    tensor. Weight matrices are stored transposed, ``[S, in, out]`` (the single layer's
+    ``[out, in]``), so that ``x @ W^T`` is one ``baddbmm`` on contiguous operands and autograd
+    returns their gradients contiguous. ``noise`` ``[S, sum(in + out)]``: the single network's
+    layout (each layer's eps_in, then eps_out), a view into a padded buffer likewise."""
 
     def __init__(self, nets: Sequence[torch.nn.Module], requires_grad: bool) -> None:
         net = nets[0]
@@ -77,15 +79,18 @@ class _StackedNet:
         self.noisy = net.noisy
         self.shared_beams = isinstance(net, SharedBeamQNetwork)
         assert [p for m in net.layers for p in m.parameters()] == list(net.parameters())
-        shapes = [p.shape for p in net.parameters()]
+        def stored(p: torch.Tensor) -> torch.Tensor:                             # weights as [in, out]
+            return p.detach().t() if p.dim() == 2 else p.detach()
+
+        shapes = [stored(p).shape for p in net.parameters()]
         offsets = np.concatenate([[0], np.cumsum([p.numel() for p in net.parameters()])]).tolist()
         self.flat = torch.zeros(S, _padded(offsets[-1]))                          # [S, P]
         with torch.no_grad():
             for s, n in enumerate(nets):
-                torch.cat([p.detach().reshape(-1) for p in n.parameters()], out=self.flat[s, :offsets[-1]])
+                torch.cat([stored(p).reshape(-1) for p in n.parameters()], out=self.flat[s, :offsets[-1]])
         self.flat.requires_grad_(requires_grad)
         self.spans = list(zip(offsets, offsets[1:], shapes))
-        """(start, end, shape) of each parameter in a row of ``flat``"""
+        """(start, end, stored shape) of each parameter in a row of ``flat``"""
         self.params = [self.flat[:, a:b].view(S, *shape) for a, b, shape in self.spans]
         self.noise = None
         if self.noisy:
@@ -109,30 +114,43 @@ class _StackedNet:
         x = self._noise_buffer                                                   # padding stays 0
         torch.copysign(x.abs().sqrt_(), x, out=x)
 
-    def weights(self, training: bool) -> list[tuple[torch.Tensor, torch.Tensor]]:
-        """(W ``[S, out, in]``, b ``[S, out]``) per layer: mu + sigma * eps in training mode for
-        noisy layers (differentiable in mu and sigma), mu in eval mode."""
+    def weights(self, mode: str) -> list[tuple[torch.Tensor, ...]]:
+        """Per layer, what :meth:`head_output` multiplies by, in one of three modes:
+
+        - ``"mean"``: (W^T ``[S, in, out]``, b ``[S, out]``): the plain layer, or a noisy
+          layer's means (eval mode);
+        - ``"composed"``: noisy layers as (mu + sigma * eps)^T and b, built once, differentiable
+          in mu and sigma (the update's online net);
+        - ``"factorised"``: noisy layers as (mu^T, sigma^T, b, eps_in, eps_out), for
+          x W^T = x mu^T + eps_out * ((x * eps_in) sigma^T) without building W (acting and the
+          target net: no gradient, and two products are cheaper than building W).
+        Without noise every mode is ``"mean"``."""
         out = []
         for i, start, n_in, n_out in self._layout:
-            if not self.noisy:
-                out.append((self.params[i], self.params[i + 1]))
+            if not self.noisy or mode == "mean":
+                k = 2 if self.noisy else 1
+                out.append((self.params[i], self.params[i + k]))
                 continue
             w_mu, w_sigma, b_mu, b_sigma = self.params[i:i + 4]
-            if not training:
-                out.append((w_mu, b_mu))
-                continue
             eps_in = self.noise[:, start:start + n_in]                            # [S, in]
             eps_out = self.noise[:, start + n_in:start + n_in + n_out]            # [S, out]
-            eps_w = eps_out.unsqueeze(2) * eps_in.unsqueeze(1)                    # [S, out, in]
-            out.append((torch.addcmul(w_mu, w_sigma, eps_w), torch.addcmul(b_mu, b_sigma, eps_out)))
+            bias = torch.addcmul(b_mu, b_sigma, eps_out)                          # [S, out]
+            if mode == "composed":
+                eps_w = eps_in.unsqueeze(2) * eps_out.unsqueeze(1)                # [S, in, out]
+                out.append((torch.addcmul(w_mu, w_sigma, eps_w), bias))
+            else:
+                out.append((w_mu, w_sigma, bias, eps_in.unsqueeze(1), eps_out.unsqueeze(1)))
         return out
 
     def head_output(self, obs: torch.Tensor, weights) -> torch.Tensor:
         """``[S, B, obs_dim]`` -> the flat head output ``[S, B, n_head]`` (V, the advantages,
         then for the shared beam head the K beam blocks), as the single network's."""
-        def linear(x, wb):
-            w, b = wb
-            return torch.baddbmm(b.unsqueeze(1), x, w.transpose(1, 2))            # [S, B, out]
+        def linear(x, layer):
+            if len(layer) == 2:
+                w_t, b = layer
+                return torch.baddbmm(b.unsqueeze(1), x, w_t)                      # [S, B, out]
+            mu_t, sigma_t, b, eps_in, eps_out = layer
+            return torch.baddbmm(b.unsqueeze(1), x, mu_t).addcmul_(torch.bmm(x * eps_in, sigma_t), eps_out)
 
         h = F.relu(linear(F.relu(linear(obs, weights[0])), weights[1]))          # [S, B, H2]
         main = linear(h, weights[2])
@@ -178,8 +196,9 @@ class StackedAgent:
         self._size_runs = net.size_runs
         self._n_head = int(net.centre.shape[0])
         self._branch_offset = net.branch_offset                                  # [nb]
-        self._centre = net.centre.expand(self.S, *net.centre.shape).contiguous()  # [S, n_head, nb]
         self.optimizer = torch.optim.Adam([self.online.flat], lr=cfg.lr, fused=True)
+        self._grad = torch.zeros_like(self.online.flat)
+        self._runs = net.size_runs            # (first head column, branches, size) per run
         self._sigma_floors = []
         if cfg.noisy_sigma_floor > 0:
             for i, _, n_in, _ in self.online._layout:
@@ -219,7 +238,7 @@ class StackedAgent:
     def greedy(self, obs: np.ndarray, training: bool) -> np.ndarray:
         """argmax_a Q_b per seed and branch ``[S, nb]`` int64 for obs ``[S, obs_dim]``."""
         x = torch.as_tensor(obs, dtype=torch.float32).unsqueeze(1)              # [S, 1, obs_dim]
-        out = self.online.head_output(x, self.online.weights(training and self.noisy))
+        out = self.online.head_output(x, self.online.weights("factorised" if training else "mean"))
         return greedy_runs(out.reshape(self.S, -1).numpy(), self._size_runs)    # [S, nb]
 
     def act(self, obs: np.ndarray, explore: bool = True) -> np.ndarray:
@@ -287,12 +306,12 @@ class StackedAgent:
             self.target.reset_noise(self.generators)
             self._fresh_noise = True
 
-        online_w = self.online.weights(True)                                      # with autograd
+        online_w = self.online.weights("composed")                                # with autograd
         with torch.no_grad():
             out_next = self.online.head_output(next_obs, online_w)               # [S, B, n_head]
             next_actions = torch.from_numpy(greedy_runs(
                 out_next.reshape(-1, self._n_head).numpy(), self._size_runs)).view(self.S, B, -1)
-            target_out = self.target.head_output(next_obs, self.target.weights(True))
+            target_out = self.target.head_output(next_obs, self.target.weights("factorised"))
             q_next, joint_next = self._branch_values(target_out, next_actions)
         q, joint = self._branch_values(self.online.head_output(obs, online_w), actions)
         not_done = 1.0 - dones
@@ -310,7 +329,7 @@ class StackedAgent:
         # gradients of the parameter views, gathered into one [S, P] buffer (differentiating
         # the flat leaf instead would make every view's backward write a zero-filled [S, P])
         grads = torch.autograd.grad(losses.sum(), self.online.params, allow_unused=True)
-        grad = torch.zeros_like(self.online.flat)                                 # [S, P]
+        grad = self._grad                                                         # [S, P], padding 0
         with torch.no_grad():
             for (a, b, _), g in zip(self.online.spans, grads):
                 if g is not None:
@@ -318,7 +337,7 @@ class StackedAgent:
 
         with torch.no_grad():
             # clip_grad_norm_ per seed: g * max_norm / (norm + 1e-6) where norm > max_norm
-            norms = torch.linalg.vector_norm(grad, dim=1, dtype=torch.float64)      # [S]
+            norms = torch.linalg.vector_norm(grad, dim=1).double()                # [S]
             loss_values = losses.detach().double()
             scale = torch.where(norms > cfg.grad_clip, cfg.grad_clip / (norms + 1e-6),
                                 torch.ones_like(norms)).float()                   # [S]
@@ -331,7 +350,7 @@ class StackedAgent:
             dead[list(self.failures)] = True
             if dead.any():
                 scale[dead] = 0.0
-                grad = torch.nan_to_num(grad, nan=0.0, posinf=0.0, neginf=0.0)
+                torch.nan_to_num(grad, nan=0.0, posinf=0.0, neginf=0.0, out=grad)
             self.online.flat.grad = grad.mul_(scale.unsqueeze(1))
         self.optimizer.step()
         self.optimizer.zero_grad(set_to_none=True)
@@ -356,9 +375,14 @@ class StackedAgent:
         taken = out.gather(2, actions + self._branch_offset)                      # [S, B, nb]
         if not self.dueling:
             return taken, taken[..., self._joint].sum(2)
-        q = taken + torch.bmm(out, self._centre)                                  # + V - mean_a A_b
-        value = out[..., 0]
-        joint = value + (q[..., self._joint] - value.unsqueeze(2)).sum(2)
+        value = out[..., 0]                                                       # [S, B]
+        means = torch.cat([out[..., c:c + k * n].unflatten(-1, (k, n)).mean(-1) for c, k, n in self._runs],
+                          dim=-1)                                                 # [S, B, nb] mean_a A_b
+        centred = taken - means                                                   # A_b(a_b) - mean_a A_b
+        q = centred + value.unsqueeze(-1)                                         # Q_b = V + centred A_b
+        # Q_joint = V + sum_J centred A_b, summed without V inside (a sum over an expanded V
+        # in the backward reduced differently at different S)
+        joint = value + centred[..., self._joint].sum(2)
         if self.per_gn_credit:
             q = torch.cat([q[..., self._joint], taken[..., self._joint.stop:]], dim=2)
         return q, joint
@@ -372,16 +396,20 @@ class StackedAgent:
         agent = self.agents[s]
         for single, stacked in ((agent.online, self.online), (agent.target, self.target)):
             for p, q in zip(single.parameters(), stacked.params):
-                p.copy_(q[s])
+                p.copy_(q[s].t() if p.dim() == 2 else q[s])
             if stacked.noise is not None:
                 single.noise.copy_(stacked.noise[s])
         st = self.optimizer.state.get(self.online.flat)
         state = {}
         if st:                                   # torch.optim.Adam's per-parameter layout
+            def single(buf, a, b, shape):                                     # [out, in] for weights
+                x = buf[s, a:b].reshape(shape)
+                return (x.t() if x.dim() == 2 else x).contiguous()
+
             for i, (a, b, shape) in enumerate(self.online.spans):
                 state[i] = {"step": st["step"].clone().float().reshape(()),
-                            "exp_avg": st["exp_avg"][s, a:b].reshape(shape).clone(),
-                            "exp_avg_sq": st["exp_avg_sq"][s, a:b].reshape(shape).clone()}
+                            "exp_avg": single(st["exp_avg"], a, b, shape),
+                            "exp_avg_sq": single(st["exp_avg_sq"], a, b, shape)}
         own = agent.optimizer.state_dict()
         own["state"] = state
         agent.optimizer.load_state_dict(own)
