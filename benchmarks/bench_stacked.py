@@ -70,7 +70,7 @@ def _stack_episode_seconds(algorithm: str, S: int, episodes: int, first_seed: in
 
 
 def stacked_train_cost(budget: str, algorithm: str = "rla") -> dict[str, Any]:
-    episodes, repeats = pick(budget, (4, 1), (14, 3), (30, 3))
+    episodes, repeats = pick(budget, (3, 1), (14, 3), (30, 3))
     N = get_preset("paper").scenario.num_slots
     _stack_episode_seconds(algorithm, 1, 3)                          # imports, first-call costs
     per_step: dict[int, list[float]] = {S: [] for S in STACK_SIZES}
@@ -141,15 +141,16 @@ def vec_env_cost(budget: str) -> dict[str, Any]:
 def paper_preset_hours_stacked(budget: str) -> dict[str, Any]:
     from uavdc.training import train
 
-    episodes = pick(budget, 4, 10, 20)
+    episodes = pick(budget, 3, 10, 20)
+    seeds = pick(budget, 2, SEEDS, SEEDS)           # tiny: a stack of 2 (numbers meaningless)
     preset = get_preset("paper")
     E, V = preset.agent.episodes, preset.agent.eval_episodes
     per_learner = {}
     for algorithm in FIGURE_ALGORITHMS:
-        m = _stack_episode_seconds(algorithm, SEEDS, episodes)
+        m = _stack_episode_seconds(algorithm, seeds, episodes)
         warm = m["warm_episodes"]
-        stack_seconds = m["head_s"] + (E - warm - 1) * m["learning_episode_s"] + SEEDS * V * m["eval_episode_s"]
-        per_learner[algorithm] = stack_seconds
+        stack_seconds = m["head_s"] + (E - warm - 1) * m["learning_episode_s"] + seeds * V * m["eval_episode_s"]
+        per_learner[algorithm] = stack_seconds * SEEDS / seeds
     reference_seconds = {}
     for algorithm in REFERENCE_ALGORITHMS:
         t0 = time.perf_counter()
@@ -181,23 +182,22 @@ print(json.dumps({"peak_rss_mb": hwm / 1024}))
 
 
 def stack_peak_rss(budget: str) -> dict[str, Any]:
-    episodes = pick(budget, 4, 12, 30)
+    episodes, S = pick(budget, (3, 2), (12, 10), (30, 10))
 
     def child(S: int) -> float:
         out = subprocess.run([sys.executable, "-c", _RSS_CHILD, str(S), str(episodes)], check=True,
                              capture_output=True, text=True).stdout
         return json.loads(out.strip().splitlines()[-1])["peak_rss_mb"]
 
-    one, ten = child(1), child(10)
+    one, many = child(1), child(S)
     return {"stack_peak_rss_mb": measurement(
-        ten, "MB", baseline="S=1", baseline_value=one,
-        note=f"rla, paper preset, {episodes} episodes, peak RSS of the process; per seed "
-             f"{ten / 10:.0f} MB in the stack")}
+        many, "MB", baseline="S=1", baseline_value=one,
+        note=f"rla, paper preset, S={S}, {episodes} episodes, peak RSS of the process; "
+             f"{(many - one) / (S - 1):.0f} MB per extra seed")}
 
 
 def run(budget: str) -> dict[str, Any]:
     results = {"stacked_train_cost": stacked_train_cost(budget), "vec_env_cost": vec_env_cost(budget)}
     results.update(paper_preset_hours_stacked(budget))
-    if budget != "tiny":
-        results.update(stack_peak_rss(budget))
+    results.update(stack_peak_rss(budget))
     return results
