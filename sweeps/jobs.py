@@ -1,9 +1,10 @@
 """A sweep is an explicit list of jobs (the figures and grids: docs/model.md section 11).
 
 A :class:`Job` is one training-and-evaluation run: algorithm, scenario, agent configuration and
-seed, plus the figures and preset it is recorded under. Its ``run_key`` hashes the canonical
-configuration only (not the figure, not the preset name), so a configuration that several
-figures share, such as the default point, is one job that knows all its figures.
+seed, plus the figures and preset it is recorded under. Its ``run_key`` hashes the whole
+configuration (every field, under :data:`RUN_KEY_SCHEMA`) and nothing else (not the figure, not
+the preset name), so a configuration that several figures share, such as the default point, is
+one job that knows all its figures.
 
 Everything here is pure: building a job list touches neither MLflow nor worker processes, and
 every bad input raises ``ValueError`` naming the field and the value before any job starts.
@@ -24,22 +25,30 @@ from uavdc.overrides import coerce_value, parse_overrides, parse_value
 
 from .figures import FIGURES, GRID_COLUMNS, resolve_figures
 
-__all__ = ["SCHEMA_VERSION", "Job", "run_key", "canonical_config", "expand_jobs",
+__all__ = ["RUN_KEY_SCHEMA", "SCHEMA_VERSION", "Job", "run_key", "canonical_config", "expand_jobs",
            "valid_algorithms", "parse_value", "parse_overrides", "parse_grid",
            "training_episodes", "estimated_cost", "longest_first"]
 
-SCHEMA_VERSION = 1
-"""bumped when the meaning of a configuration changes, so old runs stop matching new jobs"""
+RUN_KEY_SCHEMA = 2
+"""the version of what a run key hashes (:func:`canonical_config`), hashed with it and recorded
+on every run as the tag ``schema_version``. Bump it whenever a Scenario or AgentConfig field is
+added, removed or renamed or changes its meaning or unit (tests/test_sweeps.py pins the field
+list to it): runs of another schema match no job and are not exported. 1: reading and variant
+fields left out at their former values; 2: every field at every value."""
+SCHEMA_VERSION = RUN_KEY_SCHEMA
+"""the same number under its older name (the ``schema_version`` tag)"""
 
 
 def canonical_config(algorithm: str, scenario: Scenario, agent: AgentConfig, seed: int) -> dict:
-    """What a run's result depends on, as plain JSON data."""
-    return {"schema": SCHEMA_VERSION, "algorithm": algorithm, "seed": seed,
+    """What a run's result depends on, as plain JSON data: the schema, the algorithm, the seed
+    and every Scenario and AgentConfig field (``to_dict`` writes each one at every value)."""
+    return {"schema": RUN_KEY_SCHEMA, "algorithm": algorithm, "seed": seed,
             "scenario": scenario.to_dict(), "agent": agent.to_dict()}
 
 
 def run_key(algorithm: str, scenario: Scenario, agent: AgentConfig, seed: int) -> str:
-    """sha256 (hex) of the canonical JSON of the configuration."""
+    """sha256 (hex) of the canonical JSON (sorted keys, no whitespace) of
+    :func:`canonical_config`."""
     text = json.dumps(canonical_config(algorithm, scenario, agent, seed), sort_keys=True,
                       separators=(",", ":"), allow_nan=False)
     return hashlib.sha256(text.encode()).hexdigest()

@@ -7,12 +7,15 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from benchmarks.suite import KEYS
 
 ROOT = Path(__file__).resolve().parents[1]
 MEASUREMENT = {"value", "unit", "baseline", "baseline_value", "ratio", "note"}
 
 
+@pytest.mark.slow
 def test_tiny_suite_reports_every_key(tmp_path):
     out = tmp_path / "bench.json"
     proc = subprocess.run([sys.executable, "-m", "benchmarks", "--budget", "tiny", "--out", str(out)],

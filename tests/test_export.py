@@ -66,20 +66,26 @@ def test_default_results_folder_is_per_preset(project_copy):
             default_results_dir(bad)
 
 
-def test_quick_and_smoke_sweeps_leave_the_paper_tables_and_report_byte_identical(project_copy, tmp_path, capsys):
-    """The README's first command (fig_antenna on quick; one seed here, fake runner) and the
-    smoke `all` sweep, with the default results folder."""
+@pytest.mark.parametrize("smoke_all", [False, pytest.param(True, marks=pytest.mark.slow)],
+                         ids=["quick", "quick+smoke_all"])
+def test_quick_and_smoke_sweeps_leave_the_paper_tables_and_report_byte_identical(project_copy, tmp_path, capsys,
+                                                                                 smoke_all):
+    """The README's first command (fig_antenna on quick; one seed here, fake runner) and, in
+    the slow tier, the smoke `all` sweep, with the default results folder."""
     before = snapshot(project_copy)
     assert before, "no committed paper tables to protect"
     base = ["--tracking-uri", db_uri(tmp_path), "--runner", FAKE, "--no-progress"]
     assert sweeps_run.main(["fig_antenna", "--preset", "quick", "--seeds", "1", *base]) == 0
-    assert sweeps_run.main(["all", "--preset", "smoke", "--seeds", "1", *base]) == 0
+    if smoke_all:
+        assert sweeps_run.main(["all", "--preset", "smoke", "--seeds", "1", *base]) == 0
     after = snapshot(project_copy)
     assert {k: v for k, v in after.items() if k.startswith(("results/paper/", "reports/"))} == before
     quick = pd.read_csv(project_copy / "results" / "quick" / "fig_antenna.csv")
-    smoke = pd.read_csv(project_copy / "results" / "smoke" / "fig_antenna.csv")
-    assert set(quick["preset"]) == {"quick"} and set(smoke["preset"]) == {"smoke"}
-    assert len(quick) == 5 * 8 and len(smoke) < len(quick)  # 5 M values x 8 algorithms (with alo_plus)
+    assert set(quick["preset"]) == {"quick"}
+    assert len(quick) == 5 * 8  # 5 M values x 8 algorithms (with alo_plus)
+    if smoke_all:
+        smoke = pd.read_csv(project_copy / "results" / "smoke" / "fig_antenna.csv")
+        assert set(smoke["preset"]) == {"smoke"} and len(smoke) < len(quick)
     assert not any((project_copy / "results").glob("*.csv")), "a table outside a preset folder"
     # the exporter's default is the preset's folder too
     assert export_main(["fig_antenna", "--preset", "quick", "--tracking-uri", db_uri(tmp_path)]) == 0
@@ -181,3 +187,69 @@ def test_export_cli_exits_1_when_a_table_cannot_be_written(tmp_path, monkeypatch
     assert export_main(["fig_jain", "--preset", "smoke", "--tracking-uri", db_uri(tmp_path),
                         "--results-dir", str(tmp_path / "r2")]) == 1
     assert "export failed" in capsys.readouterr().err
+
+
+def test_runs_of_an_older_run_key_schema_are_run_again_and_never_exported(tmp_path, capsys):
+    """Run-key schema 2 hashes every field, so the runs a store holds from schema 1 (tag
+    ``schema_version`` 1, a key of the configuration without its reading and variant fields)
+    match no job: a sweep on such a store runs the jobs again, without an error, and both
+    exports (the sweep's and the CLI's) write today's runs alone and say how many they left out."""
+    from mlflow import MlflowClient
+
+    results = tmp_path / "results"
+    argv = ["fig_jain", "--preset", "smoke", "--algorithms", "greedy", "--seeds", "1", "--runner", FAKE,
+            "--tracking-uri", db_uri(tmp_path), "--results-dir", str(results), "--no-progress"]
+    assert sweeps_run.main(argv) == 0
+    jobs = len(expand_jobs(["fig_jain"], "smoke", algorithms=["greedy"], seeds=1))
+    client = MlflowClient(db_uri(tmp_path))
+    exp = client.get_experiment_by_name("uavdc")
+    for run in client.search_runs([exp.experiment_id], "attributes.status = 'FINISHED'"):
+        # what the code before schema 2 recorded: its own key, schema_version 1
+        client.set_tag(run.info.run_id, "schema_version", "1")
+        client.set_tag(run.info.run_id, "run_key", "schema1-" + run.data.tags["run_key"])
+    capsys.readouterr()
+    assert sweeps_run.main(argv) == 0
+    captured = capsys.readouterr()
+    assert f"{jobs} finished, 0 failed, 0 skipped" in captured.out     # run again, not resumed
+    warning = f"{jobs} FINISHED run(s) of another run-key schema left out (schema 1: {jobs};"
+    assert warning in captured.err
+    assert finished_runs(db_uri(tmp_path)) == 2 * jobs
+    table = pd.read_csv(results / "fig_jain.csv")
+    assert len(table) == jobs and not table["run_key"].str.startswith("schema1-").any()
+    assert export_main(["fig_jain", "--preset", "smoke", "--tracking-uri", db_uri(tmp_path),
+                        "--results-dir", str(tmp_path / "again")]) == 0
+    assert warning in capsys.readouterr().err
+    assert pd.read_csv(tmp_path / "again" / "fig_jain.csv")["run_key"].tolist() == table["run_key"].tolist()
+
+
+def test_tuning_collect_reads_the_current_schema_only(tmp_path, capsys):
+    """results/tuning/collect.py takes every knob from the run's record (no table of former
+    defaults); a run of an older run-key schema, whose record left fields out, is skipped and
+    counted on stderr."""
+    import importlib.util
+
+    from mlflow import MlflowClient
+    from sweep_runners import fake_run
+
+    from sweeps.jobs import RUN_KEY_SCHEMA
+    from uavdc.config import get_preset
+
+    spec = importlib.util.spec_from_file_location("collect", ROOT / "results" / "tuning" / "collect.py")
+    collect = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(collect)
+    client = MlflowClient(db_uri(tmp_path))
+    exp = client.create_experiment("study")
+    p = get_preset("smoke")
+    ids = {}
+    for schema, seed in (("1", 0), (str(RUN_KEY_SCHEMA), 1), (str(RUN_KEY_SCHEMA), 2)):
+        record = fake_run("greedy", p.scenario, p.agent, seed)
+        if schema == "1":  # as schema 1 recorded it: the reading field left out
+            del record["scenario"]["slot_timing"]
+        run = client.create_run(exp, tags={"schema_version": schema})
+        client.log_dict(run.info.run_id, record, "run.json")
+        client.set_terminated(run.info.run_id, "FINISHED")
+        ids[run.info.run_id] = schema
+    frame = collect.collect(db_uri(tmp_path), "study")
+    assert sorted(frame["run_id"]) == sorted(k for k, v in ids.items() if v != "1")
+    assert "skipped 1 FINISHED run(s) of another run-key schema" in capsys.readouterr().err
+    assert set(frame["slot_timing"]) == {p.scenario.slot_timing} and set(frame["hidden"]) == {"64x64"}

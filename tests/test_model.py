@@ -189,25 +189,29 @@ def test_beamformer_inputs_rejected(case):
         bf.sinr(*random_instance(rng)[:2], np.full((8, 3), np.nan), 1.0)
 
 
-def test_reading_fields_stay_out_of_the_run_record_only_at_their_former_behaviour():
-    """slot_timing and fixed_beams at the values that behave as the code did before they
-    existed leave to_dict (what the run key hashes) as it was; any other value, the new
-    default transmit_then_move included, is recorded, so a run at today's default never shares
-    a key with an older run. Both round-trip through config_from_dict."""
+def test_to_dict_writes_every_field_at_every_value_and_config_from_dict_needs_them_all():
+    """Run records, MLflow params and run keys hold the whole configuration: every Scenario and
+    AgentConfig field at any value (slot_timing and fixed_beams at move_then_transmit /
+    geometric and the variant fields at their defaults too, which run-key schema 1 left out),
+    and config_from_dict rebuilds it. A record that lacks a field (written under schema 1) is
+    refused by name, not completed with today's default."""
     import dataclasses
 
-    from uavdc.config import READING_FIELDS
     from uavdc.training import config_from_dict
-    names = {f.name for f in dataclasses.fields(Scenario)}
-    before = Scenario(**READING_FIELDS)
-    assert set(before.to_dict()) == names - set(READING_FIELDS)
-    assert config_from_dict(before.to_dict(), {})[0] == before
-    assert Scenario().slot_timing == "transmit_then_move"
-    assert Scenario().to_dict()["slot_timing"] == "transmit_then_move"
-    assert config_from_dict(Scenario().to_dict(), {})[0] == Scenario()
-    literal = Scenario(fixed_beams="codebook_geometric")
-    assert literal.to_dict()["fixed_beams"] == "codebook_geometric"
-    assert config_from_dict(literal.to_dict(), {})[0] == literal
+    names_s = {f.name for f in dataclasses.fields(Scenario)}
+    names_a = {f.name for f in dataclasses.fields(AgentConfig)}
+    agent = AgentConfig()
+    assert set(agent.to_dict()) == names_a and agent.to_dict()["beam_head"] == "per_branch"
+    for sc in (Scenario(), Scenario(slot_timing="move_then_transmit", fixed_beams="geometric"),
+               Scenario(fixed_beams="codebook_geometric")):
+        assert set(sc.to_dict()) == names_s
+        assert config_from_dict(sc.to_dict(), agent.to_dict()) == (sc, agent)
+    older = Scenario(slot_timing="move_then_transmit").to_dict()
+    del older["slot_timing"]
+    with pytest.raises(ValueError, match=r"missing config field.*scenario\.slot_timing"):
+        config_from_dict(older, agent.to_dict())
+    with pytest.raises(ValueError, match=r"missing config field.*agent\.beam_head"):
+        config_from_dict(Scenario().to_dict(), {k: v for k, v in agent.to_dict().items() if k != "beam_head"})
 
 
 def test_nearest_and_strongest_beam_hand_cases():

@@ -370,6 +370,7 @@ def test_build_writes_every_figure_and_the_report(tmp_path):
     assert "seed 1 (the first of 2 seeds)" in text  # the trajectory names its seed
 
 
+@pytest.mark.slow  # two full builds; test_build_writes_every_figure_and_the_report builds one
 def test_build_is_deterministic(tmp_path):
     write_results(tmp_path / "results")
     build(tmp_path / "results", tmp_path / "a", n_resamples=200)
@@ -412,6 +413,7 @@ def test_report_flags_disagreement(tmp_path):
     assert "smoke" in text and "Not on the paper preset" in text
 
 
+@pytest.mark.slow  # the default tier builds with build() and runs uavdc-report --help (test_cli.py)
 def test_cli(tmp_path):
     write_results(tmp_path / "results", skip=("fig_trajectory_gns",))
     assert main(["--results", str(tmp_path / "results"), "--out", str(tmp_path / "o")]) == 0
@@ -463,6 +465,11 @@ def test_findings_are_included_verbatim(tmp_path):
     text = build(tmp_path / "results", out, n_resamples=100).read_text()
     assert "## Why: analysis of the disagreements" in text
     assert "The coverage bonus is too small." in text
+
+
+@pytest.mark.slow  # a second full build
+def test_no_findings_no_analysis_section(tmp_path):
+    write_results(tmp_path / "results")
     assert "## Why" not in build(tmp_path / "results", tmp_path / "bare", n_resamples=100).read_text()
 
 

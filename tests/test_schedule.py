@@ -246,6 +246,7 @@ def test_only_references_count_runs(tmp_path, capsys):
     assert "2/2" in err and "run/s" in err
 
 
+@pytest.mark.slow  # default tier: test_train_cli_bar_on_stderr_changes_no_number (the same callback)
 def test_progress_changes_no_number_in_a_sweep(tmp_path, capsys):
     """The real runner on the smoke preset, the same jobs with the bar and without it."""
     kwargs = dict(preset="smoke", seeds=1, algorithms=["rla", "ddqn_alo"], runner="uavdc.training:run")

@@ -453,9 +453,7 @@ def test_source_tree_hash_sees_a_comment_and_the_cache_is_keyed_by_it(tmp_path):
     assert calls == [["random"]] and again == first
 
 
-def test_every_run_is_tagged_with_its_algorithms_fingerprint(tmp_path):
-    assert cli(tmp_path, *ONE_FIGURE, *FAKE) == 0
-    runs = all_runs(db_uri(tmp_path))
+def assert_tagged_with_their_algorithms_fingerprint(runs) -> None:
     by_algorithm = collections.defaultdict(set)
     for run in runs:
         by_algorithm[run.data.tags["algorithm"]].add(run.data.tags[fp.FINGERPRINT_TAG])
@@ -464,9 +462,16 @@ def test_every_run_is_tagged_with_its_algorithms_fingerprint(tmp_path):
     assert by_algorithm["random"] != by_algorithm["fbs"]
 
 
+@pytest.mark.slow  # the default tier checks the same on the first sweep of the next test
+def test_every_run_is_tagged_with_its_algorithms_fingerprint(tmp_path):
+    assert cli(tmp_path, *ONE_FIGURE, *FAKE) == 0
+    assert_tagged_with_their_algorithms_fingerprint(all_runs(db_uri(tmp_path)))
+
+
 def test_changed_behaviour_refuses_to_resume_and_the_two_ways_out(tmp_path, capsys):
     uri = db_uri(tmp_path)
     assert cli(tmp_path, *ONE_FIGURE, *FAKE) == 0
+    assert_tagged_with_their_algorithms_fingerprint(all_runs(uri))
     first = {r.info.run_id for r in all_runs(uri)}
     capsys.readouterr()
     # a pure refactor: same numbers, so nothing re-runs

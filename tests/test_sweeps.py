@@ -162,6 +162,50 @@ def test_run_key_hashes_configuration_not_figure_or_preset():
     assert one.run_key == run_key("random", a.scenario.replace(p_max=1.0), a.agent, 0)
 
 
+def test_run_key_hashes_every_field_at_every_value_under_the_schema():
+    """The key is sha256 of the whole configuration: the schema (RUN_KEY_SCHEMA = 2), the
+    algorithm, the seed and every Scenario and AgentConfig field, also at the values schema 1
+    left out (move_then_transmit, geometric, the variant fields' defaults), so a change of any
+    field changes it."""
+    import dataclasses
+    import hashlib
+
+    from sweeps.jobs import RUN_KEY_SCHEMA, SCHEMA_VERSION, canonical_config
+    from uavdc.config import AgentConfig, Scenario
+
+    sc, ag = Scenario(slot_timing="move_then_transmit", fixed_beams="geometric"), AgentConfig()
+    cfg = canonical_config("rla", sc, ag, 3)
+    assert cfg["schema"] == RUN_KEY_SCHEMA == SCHEMA_VERSION == 2
+    assert set(cfg["scenario"]) == {f.name for f in dataclasses.fields(Scenario)}
+    assert set(cfg["agent"]) == {f.name for f in dataclasses.fields(AgentConfig)}
+    assert cfg["scenario"]["slot_timing"] == "move_then_transmit" and cfg["agent"]["beam_head"] == "per_branch"
+    text = json.dumps(cfg, sort_keys=True, separators=(",", ":"))
+    assert run_key("rla", sc, ag, 3) == hashlib.sha256(text.encode()).hexdigest()
+    assert run_key("rla", sc, ag.replace(beam_head_hidden=32), 3) != run_key("rla", sc, ag, 3)
+
+
+# the fields run-key schema 2 hashes; a change to them changes what a key means
+SCHEMA_FIELDS = {2: "e169b78057392500"}
+
+
+def test_run_key_schema_is_bumped_with_the_configuration_fields():
+    """Adding, removing or renaming a Scenario or AgentConfig field changes what run keys hash:
+    bump RUN_KEY_SCHEMA (sweeps/jobs.py) and record the new digest here, so the export never
+    puts runs of the two layouts side by side (it reads the current schema's runs only)."""
+    import dataclasses
+    import hashlib
+
+    from sweeps.jobs import RUN_KEY_SCHEMA
+    from uavdc.config import AgentConfig, Scenario
+
+    names = [f"scenario.{f.name}:{f.type}" for f in dataclasses.fields(Scenario)]
+    names += [f"agent.{f.name}:{f.type}" for f in dataclasses.fields(AgentConfig)]
+    digest = hashlib.sha256(",".join(sorted(names)).encode()).hexdigest()[:16]
+    assert SCHEMA_FIELDS.get(RUN_KEY_SCHEMA) == digest, (
+        f"the configuration's fields changed (digest {digest}): bump RUN_KEY_SCHEMA in "
+        "sweeps/jobs.py and add its digest to SCHEMA_FIELDS in tests/test_sweeps.py")
+
+
 # -- bad input -------------------------------------------------------------------------------
 
 def test_unknown_figure_lists_the_valid_ones(tmp_path, capsys):
@@ -232,7 +276,7 @@ def test_unreachable_tracking_server_fails_within_seconds(tmp_path, capsys, sile
     assert "tracking server unreachable" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("silent", [False, True], ids=["refused", "silent"])
+@pytest.mark.parametrize("silent", [False, pytest.param(True, marks=pytest.mark.slow)], ids=["refused", "silent"])
 def test_unreachable_scheduler_fails_within_seconds(tmp_path, capsys, silent):
     with unreachable_port(silent) as port:
         t0 = time.monotonic()
@@ -378,7 +422,7 @@ def test_job_that_raises_is_failed_with_its_error_while_others_finish(tmp_path, 
     assert status == {"FINISHED": 4, "FAILED": 8}
 
 
-@pytest.mark.parametrize("workers", ["1", "2"])
+@pytest.mark.parametrize("workers", [pytest.param("1", marks=pytest.mark.slow), "2"])
 def test_worker_that_dies_is_failed_and_the_others_finish(tmp_path, workers):
     argv = ("fig_antenna", "--preset", "smoke", "--algorithms", CHEAP, "--runner", "sweep_runners:die_on_seed_one",
             "--workers", workers)
@@ -426,10 +470,12 @@ def test_orphaned_running_run_is_ignored_repeated_and_marked_killed(tmp_path):
         j.run_key for j in expand_jobs(["fig_jain"], "smoke", algorithms=["random"], seeds=1))
 
 
-def test_one_job_gives_identical_metrics_under_one_and_two_workers(tmp_path):
+@pytest.mark.parametrize("algorithms,seeds", [("rla,random", "1"),
+                                               pytest.param("rla,fbs,random", "2", marks=pytest.mark.slow)])
+def test_one_job_gives_identical_metrics_under_one_and_two_workers(tmp_path, algorithms, seeds):
     from mlflow import MlflowClient
 
-    argv = ("fig_training", "--preset", "smoke", "--algorithms", "rla,fbs,random", "--seeds", "2")
+    argv = ("fig_training", "--preset", "smoke", "--algorithms", algorithms, "--seeds", seeds)
     assert cli(tmp_path, *argv, "--workers", "1", db="one.sqlite") == 0
     assert cli(tmp_path, *argv, "--workers", "2", db="two.sqlite") == 0
     results = []
@@ -440,12 +486,13 @@ def test_one_job_gives_identical_metrics_under_one_and_two_workers(tmp_path):
                               [m.value for m in sorted(client.get_metric_history(r.info.run_id, "train/reward"),
                                                        key=lambda m: m.step)])
                         for key, r in runs.items()})
-    assert len(results[0]) == 6
+    assert len(results[0]) == len(algorithms.split(",")) * int(seeds)
     assert results[0] == results[1]
     # --workers 1 still runs every job in a worker process, not in the sweep's own
     assert str(os.getpid()) not in {r.data.tags["worker_pid"] for r in all_runs(db_uri(tmp_path, "one.sqlite"))}
 
 
+@pytest.mark.slow  # the default tier reaches Dask in test_unreachable_scheduler_fails_within_seconds
 def test_dask_local_cluster_on_loopback_runs_a_smoke_sweep(tmp_path):
     from distributed import LocalCluster
 
@@ -512,6 +559,7 @@ def kill_and_resume(tmp_path: Path, argv: list[str], expected_keys: set[str], ki
     assert all(r.info.status in ("FINISHED", "KILLED", "RUNNING") for r in runs)
 
 
+@pytest.mark.slow  # default tier: test_orphaned_running_run_is_ignored_repeated_and_marked_killed
 def test_sigkill_mid_sweep_resumes_to_exactly_one_finished_run_per_job(tmp_path):
     argv = ["all", "--preset", "smoke", "--algorithms", CHEAP, "--seeds", "2", "--workers", "2",
             "--runner", "sweep_runners:slow_real_run"]

@@ -19,12 +19,11 @@ def cli(*args, check=True):
     return subprocess.run([sys.executable, "-m", "uavdc", *args], capture_output=True, text=True, check=check)
 
 
-@pytest.mark.parametrize("algorithm", sorted(set(ALGORITHMS) - {"rla_sca"}))
-def test_every_algorithm_runs_through_the_cli(algorithm, tmp_path):
-    out = tmp_path / "run.json"
-    res = cli("train", "--algorithm", algorithm, "--preset", "smoke", "--seed", "0", "--out", str(out))
-    assert "SDC" in res.stdout
-    rec = json.loads(out.read_text())
+CLI_ALGORITHMS = sorted(set(ALGORITHMS) - {"rla_sca"})
+
+
+def check_record(rec: dict, algorithm: str) -> None:
+    """A run record of ``algorithm`` on the smoke preset, seed 0."""
     sc = get_preset("smoke").scenario
     assert rec["algorithm"] == algorithm and rec["seed"] == 0
     assert rec["scenario"] == sc.to_dict()
@@ -36,6 +35,22 @@ def test_every_algorithm_runs_through_the_cli(algorithm, tmp_path):
     assert len(ev["gn_positions"]) == sc.num_gns
 
 
+@pytest.mark.parametrize("algorithm", CLI_ALGORITHMS)
+def test_every_algorithm_trains_and_records(algorithm):
+    """In this process (the CLI of each is the slow tier's, rla's below)."""
+    p = get_preset("smoke")
+    check_record(json.loads(json.dumps(train(algorithm, p.scenario, p.agent, 0).to_dict())), algorithm)
+
+
+@pytest.mark.parametrize("algorithm", [a if a == "rla" else pytest.param(a, marks=pytest.mark.slow)
+                                       for a in CLI_ALGORITHMS])
+def test_every_algorithm_runs_through_the_cli(algorithm, tmp_path):
+    out = tmp_path / "run.json"
+    res = cli("train", "--algorithm", algorithm, "--preset", "smoke", "--seed", "0", "--out", str(out))
+    assert "SDC" in res.stdout
+    check_record(json.loads(out.read_text()), algorithm)
+
+
 def test_rla_with_sca_inner_loop_runs():
     sc = Scenario(num_gns=3, num_antennas=4, num_slots=4, mission_time=40.0, area=300.0)
     res = train("rla", sc, AgentConfig(episodes=1, eval_episodes=1, hidden=(16, 16), batch_size=2), 0,
@@ -43,6 +58,20 @@ def test_rla_with_sca_inner_loop_runs():
     assert len(res.history["sdc"]) == 1 and res.evaluation[0].sdc >= 0
 
 
+def test_same_seed_identical_record_in_process():
+    """The fast tier's version of the next test: one process, two trainings of one seed."""
+    p = get_preset("smoke")
+
+    def record(seed):
+        rec = train("rla", p.scenario, p.agent, seed).to_dict()
+        rec.pop("timing")
+        return json.loads(json.dumps(rec))
+
+    first = record(3)
+    assert record(3) == first and record(4)["eval"]["sdc"] != first["eval"]["sdc"]
+
+
+@pytest.mark.slow
 def test_same_seed_identical_json(tmp_path):
     a, b = tmp_path / "a.json", tmp_path / "b.json"
     for path in (a, b):

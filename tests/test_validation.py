@@ -5,8 +5,10 @@ overflow (or silently give SDC 0) are refused by name before any work starts."""
 import ast
 import inspect
 import math
+import re
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,6 +17,8 @@ from sweeps.figures import FIGURES
 from uavdc import config
 from uavdc.beamforming.core import _mmse, _sinr
 from uavdc.config import AGENT_RANGES, MAX_PEAK_SNR_DB, PRESETS, SCENARIO_RANGES, AgentConfig, Scenario
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def _field_docs(cls: type) -> dict[str, str]:
@@ -41,6 +45,28 @@ def test_every_numeric_field_has_a_range_quoted_in_its_docstring(cls, ranges):
     if cls is Scenario:
         for name in ("start_x", "start_y"):
             assert "range [0, area]" in docs[name]
+
+
+HISTORY = re.compile(r"tuning round|round \d|default until|(until|since) (tuning|round)|the earlier|"
+                     r"formerly|used to|no longer", re.IGNORECASE)
+"""phrases of a tuning history, which CHANGELOG.md holds (a field's docstring says what it is)"""
+
+
+@pytest.mark.parametrize("cls,ranges", [(Scenario, SCENARIO_RANGES), (AgentConfig, AGENT_RANGES)])
+def test_field_docstrings_give_what_unit_range_and_source_not_history(cls, ranges):
+    """Every field has a docstring that names its unit (the range's, in brackets), quotes its
+    range (above) and its source, ``(paper ...)`` or ``(ours ...)``, and tells no tuning
+    history ("since round 5", "the default until ..."): that is CHANGELOG.md's."""
+    import dataclasses
+
+    docs = _field_docs(cls)
+    assert set(docs) == {f.name for f in dataclasses.fields(cls)}, "fields without a docstring"
+    for name, doc in docs.items():
+        assert not HISTORY.search(doc), (name, HISTORY.search(doc).group(0), doc)
+        assert re.search(r"\((paper|ours)\b", doc), ("no source", name, doc)
+    for name, rng in ranges.items():
+        assert not rng.unit or f"[{rng.unit}]" in docs[name], ("unit", name, docs[name])
+    assert (ROOT / "CHANGELOG.md").is_file()
 
 
 @pytest.mark.parametrize("changes,field", [

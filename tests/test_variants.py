@@ -100,7 +100,7 @@ def test_sigma_floor_keeps_the_noise():
 
 
 def test_variant_fields_are_validated_and_default_off():
-    assert not AgentConfig().variant and "beam_head" not in AgentConfig().to_dict()
+    assert not AgentConfig().variant and AgentConfig().to_dict()["beam_head"] == "per_branch"
     with pytest.raises(ValueError, match="q_decomposition"):
         AgentConfig(q_decomposition="sum")
     with pytest.raises(ValueError, match="beam_credit"):

@@ -125,7 +125,7 @@ class Scenario:
     ours where it is silent; docs/model.md, section 8, lists each with its source."""
 
     area: float = 1000.0
-    """side of the square flying region [m], range [1, 100000] (paper)"""
+    """L, side of the square flying region [m], range [1, 100000] (paper)"""
     num_gns: int = 20
     """K, number of ground nodes, fixed and uniform in the area, range [1, 1000] (paper)"""
     num_antennas: int = 30
@@ -146,13 +146,14 @@ class Scenario:
     a_max: float = 3.0
     """a_max, maximum UAV acceleration [m/s^2], range (0, 1000], with a_max tau >= V_max + V_min (ours)"""
     start_x: float = 0.0
-    """x of the start position q[1] [m], range [0, area] (ours: the (0, 0) corner)"""
+    """x of the start position q[1], every episode [m], range [0, area] (ours: the (0, 0) corner)"""
     start_y: float = 0.0
-    """y of the start position q[1] [m], range [0, area]"""
+    """y of the start position q[1], every episode [m], range [0, area] (ours: the (0, 0) corner)"""
     beta0_db: float = -60.0
-    """beta_0, large-scale gain at 1 m [dB], range [-200, 0] (ours)"""
+    """beta_0, large-scale gain at 1 m [dB], range [-200, 0] (ours: common in UAV papers)"""
     pathloss_exponent: float = 2.2
-    """alpha, path-loss exponent, chi = beta_0 d^-alpha with d the 3-D distance, range [1, 8] (ours)"""
+    """alpha, path-loss exponent, chi = beta_0 d^-alpha with d the 3-D distance, range [1, 8]
+    (ours: common in UAV papers)"""
     num_paths: int = 4
     """C, multipath components per GN, range [1, 64] (ours)"""
     aoa_spread_deg: float = 15.0
@@ -175,16 +176,19 @@ class Scenario:
     power_levels: int = 5
     """G, discrete power levels g/(G-1) * P_max, g = 0..G-1; level 0 is silent, range [2, 101] (ours)"""
     codebook_size: int = 0
-    """DFT codebook size for ALO; 0 means M beams, range [0, 4096] (ours)"""
+    """|W|, number of beams of the DFT receive codebook (the beams the codebook learners and
+    ``greedy_codebook`` pick from); 0 means M beams, range [0, 4096] (ours)"""
     coverage_bonus: float = 1.0
-    """omega, reward per GN scheduled at least once so far [D_ref units], range [0, 1e+06] (ours)"""
+    """omega, reward per GN scheduled at least once so far [D_ref units], range [0, 1e+06]
+    (ours; tuning studies results/tuning/omega*)"""
     out_penalty: float = 10.0
     """P_out, reward penalty for a move that would leave the area [D_ref units], range [0, 1e+06] (ours)"""
     slot_timing: str = "transmit_then_move"
-    """order within a slot, one of SLOT_TIMINGS: ``transmit_then_move`` (the default: Algorithm 1
-    read literally, transmit at q[n] on the channel H[n] the observation holds, then fly) or
-    ``move_then_transmit`` (fly q[n-1] -> q[n], redraw the fading, transmit at q[n]: the
-    default until tuning round 5) (docs/readings.md)"""
+    """order within a slot, one of SLOT_TIMINGS: ``transmit_then_move`` (Algorithm 1 read
+    literally: transmit at q[n] on the channel H[n] the observation holds, then fly) or
+    ``move_then_transmit`` (fly q[n-1] -> q[n], redraw the fading, transmit at q[n]) (ours: a
+    reading of Algorithm 1, chosen on tuning seeds 100-105, results/tuning/readings and final;
+    docs/readings.md)"""
     fixed_beams: str = "geometric"
     """FBS's beams, one of FIXED_BEAMS: ``geometric`` (exact geometric direction from the
     transmitting position) or ``codebook_geometric`` (the DFT beam nearest the geometric
@@ -295,21 +299,9 @@ class Scenario:
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:
-        """Every field, except a reading field at the value that reproduces the code from
-        before the field existed (``READING_FIELDS``), so adding a reading changed no existing
-        run key; a reading field at any other value, the current default included, is kept."""
-        out = dataclasses.asdict(self)
-        for name, before in READING_FIELDS.items():
-            if out[name] == before:
-                del out[name]
-        return out
-
-
-READING_FIELDS = {"slot_timing": "move_then_transmit", "fixed_beams": "geometric"}
-"""Scenario fields choosing a reading of the paper (docs/readings.md) -> the value that behaves
-as the code did before the field existed: left out of ``to_dict`` (and so of run keys and
-MLflow params) at that value. Not the current default: ``slot_timing``'s default changed to
-``transmit_then_move``, and a run at it must not share a key with the older runs."""
+        """Every field, at every value, as plain JSON data: what run records, MLflow params and
+        run keys (``sweeps.jobs.canonical_config``) hold."""
+        return dataclasses.asdict(self)
 
 
 AGENT_RANGES: dict[str, Range] = {
@@ -345,81 +337,90 @@ class AgentConfig:
     """Outer-loop learner and training budget (docs/model.md, section 9)."""
 
     episodes: int = 500
-    """E_max, training episodes, range [1, 1e+06]"""
+    """E_max, training episodes, range [1, 1e+06] (ours: the paper names E_max, no value)"""
     hidden: tuple[int, int] = (64, 64)
-    """widths of the two hidden ReLU layers of the shared trunk, each in [1, 8192] (ours: the paper
-    gives none; 64 x 64 since tuning round 5, the cheapest size whose SDC stays within the seed
-    spread of the earlier 256 x 256, docs/readings.md)"""
+    """g_1, g_2, widths (units) of the two hidden ReLU layers of the shared trunk, each in
+    [1, 8192] (paper: two hidden ReLU layers; the widths ours, chosen on tuning seeds 100-105,
+    results/tuning/netsize and final, docs/readings.md)"""
     lr: float = 5e-4
     """Adam learning rate, range (0, 1] (paper)"""
     gamma: float = 0.9
     """discount factor, range [0, 1] (paper)"""
     batch_size: int = 32
-    """minibatch size of one update, range [1, 65536], <= buffer_capacity (ours: 32 since tuning round 5)"""
+    """minibatch size of one update [transitions], range [1, 65536], <= buffer_capacity (ours:
+    chosen on tuning seeds 100-105, results/tuning/netsize and final)"""
     buffer_capacity: int = 100_000
-    """replay capacity [transitions], range [1, 1e+07]"""
+    """replay capacity [transitions], range [1, 1e+07] (ours)"""
     learning_starts: int = 0
-    """transitions collected before the first update, range [0, 1e+09]; 0 means 2% of the training steps
-    (E_max * N / 50), at least one episode (N): 300 for the paper budget (tuned on seeds
-    100-103, never the evaluation seeds; results/tuning/)"""
+    """transitions collected before the first update [transitions], range [0, 1e+09]; 0 means
+    2% of the training steps (E_max * N / 50), at least one episode (N): 300 for the paper
+    budget (ours: tuned on seeds 100-103, never the evaluation seeds; results/tuning/warmup)"""
     random_warmup: bool = True
-    """act uniformly at random (every branch) until ``learning_starts`` transitions are stored,
-    as Stable-Baselines3's DQN does. False: the untrained network acts, whose noisy-net argmax
-    is nearly deterministic, so the first replay holds one trajectory over and over (on tuning
-    seed 100 RLA then never left a 112 Gbit policy; with the warm-up: 507 Gbit)"""
+    """True: act uniformly at random (every branch) until ``learning_starts`` transitions are
+    stored, as Stable-Baselines3's DQN does; False: the untrained network acts, whose noisy-net
+    argmax is nearly deterministic, so the first replay holds one trajectory over and over
+    (ours: tuned on seeds 100-103, results/tuning/base and warmup)"""
     reward_scale: float = 1.0
     """the learner stores ``reward_scale * r``: the same optimal policy, Q-values on another
     scale (what the Huber loss's unit threshold and Adam see); histories report r itself;
-    range [1e-06, 1e+06] (with the scenario's bounds every stored reward stays far inside float32)"""
+    range [1e-06, 1e+06] (with the scenario's bounds every stored reward stays far inside
+    float32) (ours; tuning studies results/tuning/scale and alo_scale)"""
     train_every: int = 1
-    """environment steps between updates (1: one update per step, Algorithm 1), range [1, 10000]"""
+    """environment steps between updates [steps], range [1, 10000]; 1: one update per step
+    (paper: Algorithm 1)"""
     target_update_interval: int = 10
-    """updates between soft target updates, range [1, 1e+06] (paper: 10)"""
+    """updates between soft target updates [updates], range [1, 1e+06] (paper)"""
     target_tau: float = 0.05
-    """soft target update rate, theta' <- tau*theta + (1-tau)*theta', range (0, 1] (paper: 0.05)"""
+    """tau_bar, soft target update rate, theta' <- tau*theta + (1-tau)*theta', range (0, 1] (paper)"""
     noisy_sigma0: float = 0.5
-    """initial noise scale sigma_0 of the factorised-Gaussian noisy layers, range [0, 10]"""
+    """sigma_0, initial noise scale of the factorised-Gaussian noisy layers, range [0, 10]
+    (ours: NoisyNet's factorised value)"""
     per_alpha: float = 0.6
-    """prioritisation exponent of prioritised replay, range [0, 1] (0: uniform)"""
+    """prioritisation exponent of prioritised replay, range [0, 1]; 0: uniform (ours: Schaul
+    et al.'s proportional value)"""
     per_beta0: float = 0.4
-    """initial importance-sampling exponent, annealed linearly to 1 over training, range [0, 1]"""
+    """initial importance-sampling exponent, annealed linearly to 1 over training, range [0, 1]
+    (ours: Schaul et al.)"""
     per_eps: float = 1e-6
-    """added to |TD error| so no transition gets priority 0, range (0, 1]"""
+    """added to |TD error| so no transition gets priority 0, range (0, 1] (ours)"""
     eps_start: float = 1.0
-    """DDQN epsilon-greedy: initial epsilon, range [0, 1]"""
+    """DDQN epsilon-greedy: initial epsilon, range [0, 1] (ours)"""
     eps_end: float = 0.05
-    """DDQN epsilon-greedy: final epsilon, range [0, 1]"""
+    """DDQN epsilon-greedy: final epsilon, range [0, 1] (ours)"""
     eps_decay_fraction: float = 0.5
-    """DDQN epsilon-greedy: fraction of training steps over which epsilon decays linearly, range [0, 1]"""
+    """DDQN epsilon-greedy: fraction of training steps over which epsilon decays linearly, range
+    [0, 1] (ours)"""
     grad_clip: float = 10.0
-    """max global gradient norm per update, range (0, 1e+06]"""
+    """max global gradient norm per update, range (0, 1e+06] (ours)"""
     eval_episodes: int = 10
-    """greedy evaluation episodes on fresh fading after training, range [1, 100000]"""
+    """greedy evaluation episodes on fresh fading after training [episodes], range [1, 100000] (ours)"""
     observation: str = "compact"
-    """one of OBSERVATION_MODES: 'compact' (the default: summary + per-GN gain, strongest DFT
-    beam and its share of the observed channel, our compact feature of the paper's H_UAV),
-    'summary' (per-GN large-scale features only; the default until tuning round 5), 'full'
-    (summary + Re/Im of the M x K channel, the paper's state taken literally)"""
+    """the state vector, one of OBSERVATION_MODES: 'compact' (summary + per-GN gain, strongest
+    DFT beam and its share of the observed channel: a compact feature of the paper's H_UAV),
+    'summary' (per-GN large-scale features only), 'full' (summary + Re/Im of the M x K channel,
+    the paper's state taken literally) (ours: chosen on tuning seeds 100-105,
+    results/tuning/readings and final; docs/readings.md)"""
     torch_threads: int = 1
-    """torch intra-op threads per run, range [1, 256] (results must not depend on machine load)"""
+    """torch intra-op threads per run, range [1, 256] (ours: 1, so results do not depend on
+    machine load)"""
     # -- our variants (not in the paper; off by default, docs/agents.md) ---------------------
     q_decomposition: str = "branch_mean"
     """one of Q_DECOMPOSITIONS: 'branch_mean' (BDQ: every branch regresses on
-    y = r + gamma mean_b Q'_b) or 'vdn' (ours: Q(s, a) = V + sum_b centred A_b(s, a_b), one
-    TD error per transition on the joint Q)"""
+    y = r + gamma mean_b Q'_b) or 'vdn' (Q(s, a) = V + sum_b centred A_b(s, a_b), one TD error
+    per transition on the joint Q) (ours: a variant; docs/agents.md)"""
     beam_head: str = "per_branch"
     """one of BEAM_HEADS: 'per_branch' (the K beam branches are columns of the head) or
-    'shared' (ours: one small network applied to each GN's features and the trunk's state
-    embedding gives that GN's beam values); codebook learners only"""
+    'shared' (one small network applied to each GN's features and the trunk's state embedding
+    gives that GN's beam values); codebook learners only (ours: a variant; docs/agents.md)"""
     beam_head_hidden: int = 64
-    """hidden width of the shared beam head, range [1, 8192]"""
+    """hidden width (units) of the shared beam head, range [1, 8192] (ours: a variant; docs/agents.md)"""
     beam_credit: str = "joint"
     """one of BEAM_CREDITS: 'joint' (beam branches learn from the joint reward) or 'per_gn'
-    (ours: GN k's beam branch regresses on reward_scale * D_k[n] / D_ref, the data GN k
-    delivers in the slot); codebook learners only"""
+    (GN k's beam branch regresses on reward_scale * D_k[n] / D_ref, the data GN k delivers in
+    the slot); codebook learners only (ours: a variant; docs/agents.md)"""
     noisy_sigma_floor: float = 0.0
-    """ours: after every update each noise scale keeps |sigma| >= floor * sigma0 / sqrt(fan_in)
-    (this fraction of its initial value), range [0, 1]; 0 = off"""
+    """after every update each noise scale keeps |sigma| >= floor * sigma0 / sqrt(fan_in)
+    (this fraction of its initial value), range [0, 1]; 0 = off (ours: a variant; docs/agents.md)"""
 
     def __post_init__(self) -> None:
         _check_ranges(self, AGENT_RANGES)
@@ -455,19 +456,11 @@ class AgentConfig:
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:
-        """Every field, except the variant fields at their defaults (so adding a variant
-        changes no existing run key)."""
+        """Every field, at every value, as plain JSON data (``hidden`` as a list): what run
+        records, MLflow params and run keys (``sweeps.jobs.canonical_config``) hold."""
         out = dataclasses.asdict(self)
         out["hidden"] = list(self.hidden)
-        for name in VARIANT_FIELDS:
-            if out[name] == _AGENT_DEFAULTS[name]:
-                del out[name]
         return out
-
-
-VARIANT_FIELDS = ("q_decomposition", "beam_head", "beam_head_hidden", "beam_credit", "noisy_sigma_floor")
-"""AgentConfig fields of our learner variants: left out of ``to_dict`` at their defaults"""
-_AGENT_DEFAULTS = {f.name: f.default for f in dataclasses.fields(AgentConfig)}
 
 
 @dataclass(frozen=True)

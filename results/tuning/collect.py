@@ -9,6 +9,11 @@ GNs served, the codebook beam hit rates where the run recorded them) and the tra
 averaged over the last 10% of episodes, read from each run's ``run.json`` artifact, so runs made
 before a metric was logged still give what their result dict holds. Printing ``--summary``
 adds the mean and the per-seed values per configuration and algorithm.
+
+Only runs of the current run-key schema (tag ``schema_version`` = ``sweeps.jobs.RUN_KEY_SCHEMA``)
+are collected: their records hold every configuration field. Runs of an older schema, whose
+records left fields out at their former values, are counted on stderr and skipped; collect them
+with the code of the commit their study ran on (``run_study*.sh`` names it).
 """
 
 from __future__ import annotations
@@ -23,31 +28,32 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from sweeps.jobs import RUN_KEY_SCHEMA
+
 GBIT = 1e9
 
-# (column, section, field, default): the knobs the tuning studies turn; a run that predates a
-# field (left out of its config at the default) gets the default
+# (column, section, field): the knobs the tuning studies turn
 VARIED = [
-    ("slot_timing", "scenario", "slot_timing", "move_then_transmit"),
-    ("omega", "scenario", "coverage_bonus", 1.0),
-    ("fixed_beams", "scenario", "fixed_beams", "geometric"),
-    ("codebook_size", "scenario", "codebook_size", 0),
-    ("observation", "agent", "observation", "summary"),
-    ("hidden", "agent", "hidden", [256, 256]),
-    ("batch_size", "agent", "batch_size", 64),
-    ("train_every", "agent", "train_every", 1),
-    ("q_decomposition", "agent", "q_decomposition", "branch_mean"),
-    ("beam_head", "agent", "beam_head", "per_branch"),
-    ("beam_credit", "agent", "beam_credit", "joint"),
-    ("noisy_sigma_floor", "agent", "noisy_sigma_floor", 0.0),
+    ("slot_timing", "scenario", "slot_timing"),
+    ("omega", "scenario", "coverage_bonus"),
+    ("fixed_beams", "scenario", "fixed_beams"),
+    ("codebook_size", "scenario", "codebook_size"),
+    ("observation", "agent", "observation"),
+    ("hidden", "agent", "hidden"),
+    ("batch_size", "agent", "batch_size"),
+    ("train_every", "agent", "train_every"),
+    ("q_decomposition", "agent", "q_decomposition"),
+    ("beam_head", "agent", "beam_head"),
+    ("beam_credit", "agent", "beam_credit"),
+    ("noisy_sigma_floor", "agent", "noisy_sigma_floor"),
 ]
 EVAL = ["reward", "coverage_return", "served", "beam_hit_best", "beam_hit_geometric", "beam_chance"]
 
 
 def run_row(result: dict, run) -> dict:
     row = {"run_id": run.info.run_id, "algorithm": result["algorithm"], "seed": result["seed"]}
-    for column, section, name, default in VARIED:
-        value = result[section].get(name, default)
+    for column, section, name in VARIED:
+        value = result[section][name]
         row[column] = "x".join(map(str, value)) if isinstance(value, list) else value
     ev = result["eval"]
     row["sdc_Gbit"] = ev["sdc"] / GBIT
@@ -70,6 +76,14 @@ def collect(tracking_uri: str, experiment: str) -> pd.DataFrame:
     if exp is None:
         raise SystemExit(f"--experiment={experiment!r}: not in {tracking_uri}")
     runs = client.search_runs([exp.experiment_id], "attributes.status = 'FINISHED'", max_results=50_000)
+    current = [r for r in runs if r.data.tags.get("schema_version") == str(RUN_KEY_SCHEMA)]
+    if len(current) < len(runs):
+        print(f"skipped {len(runs) - len(current)} FINISHED run(s) of another run-key schema than "
+              f"{RUN_KEY_SCHEMA} (their records leave fields out; collect them with the code they "
+              "ran on)", file=sys.stderr)
+    if not current:
+        raise SystemExit(f"--experiment={experiment!r}: no FINISHED runs of run-key schema {RUN_KEY_SCHEMA}")
+    runs = current
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for run in runs:
