@@ -29,7 +29,7 @@ __all__ = ["RUN_KEY_SCHEMA", "SCHEMA_VERSION", "Job", "run_key", "canonical_conf
            "valid_algorithms", "parse_value", "parse_overrides", "parse_grid",
            "training_episodes", "estimated_cost", "longest_first"]
 
-RUN_KEY_SCHEMA = 2
+RUN_KEY_SCHEMA = 3
 """the version of what a run key hashes (:func:`canonical_config`), hashed with it and recorded
 on every run as the tag ``schema_version``. Bump it whenever a Scenario or AgentConfig field is
 added, removed or renamed or changes its meaning or unit (tests/test_sweeps.py pins the field

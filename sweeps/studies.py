@@ -62,7 +62,12 @@ STUDIES: dict[str, Study] = {s.name: s for s in (
            "hard_target": ("agent.target_tau=1.0", "agent.target_update_interval=500"),
            "warmup_3000": ("agent.learning_starts=3000",),
            "batch_64": ("agent.batch_size=64",),
-           "replay_20k": ("agent.buffer_capacity=20000",)}),
+           "replay_20k": ("agent.buffer_capacity=20000",),
+           # labelled variants of ours: the greedy flyer's episodes as the warm-up (DQfD-style)
+           "greedy_warmup": ("agent.warmup_policy=greedy",),
+           "greedy_warmup_3000": ("agent.warmup_policy=greedy", "agent.learning_starts=3000")},
+          extra={"greedy_warmup": "ours: demonstrations instead of the uniform warm-up",
+                 "greedy_warmup_3000": "ours: 100 episodes of demonstrations"}),
     Study("r6_alo_plus_beams",
           "ALO+ beam head towards the information limit: the one-hot of the observed strongest "
           "beam as a head input, the beam loss masked to transmitting GNs (ours)",

@@ -106,3 +106,77 @@ def test_bad_stacks_are_refused():
         train_stack("rla", SMOKE.scenario, SMOKE.agent, [1, -2])
     with pytest.raises(ValueError, match="at least one"):
         train_stack("rla", SMOKE.scenario, SMOKE.agent, [])
+
+
+def test_beam_onehot_names_each_codebook_direction():
+    from uavdc.agents.networks import beam_onehot
+    from uavdc.beamforming import codebook_directions
+
+    for n in (8, 30, 50):
+        sin = torch.as_tensor(codebook_directions(n), dtype=torch.float32)
+        assert torch.equal(beam_onehot(sin, n), torch.eye(n))
+
+
+@pytest.mark.parametrize("extra", [{"beam_input": "onehot"},
+                                   {"beam_input": "onehot", "beam_loss": "transmitting"}])
+def test_alo_plus_beam_variants_keep_a_seed_its_own(extra):
+    cfg = SMOKE.agent.replace(**extra)
+    stack = train_stack("alo_plus", SMOKE.scenario, cfg, [5, 6, 7])
+    alone = train("alo_plus", SMOKE.scenario, cfg, 6)
+    assert _same(stack[1], alone)
+    assert alone.agent.online.beam_head.fc.in_features == len(alone.agent.gn_names) + SMOKE.scenario.num_codebook_beams
+
+
+def test_beam_variants_name_what_they_need():
+    with pytest.raises(ValueError, match="beam_input='onehot': needs beam_head='shared'"):
+        train("alo", SMOKE.scenario, SMOKE.agent.replace(beam_input="onehot"), 0)
+    with pytest.raises(ValueError, match="beam_loss='transmitting': needs beam_credit='per_gn'"):
+        train("alo", SMOKE.scenario, SMOKE.agent.replace(beam_loss="transmitting"), 0)
+    with pytest.raises(ValueError, match="beam_input"):
+        SMOKE.agent.replace(beam_input="nope")
+
+
+def test_masked_beam_loss_ignores_silent_gns():
+    """With beam_loss='transmitting' a transition in which no GN transmitted moves no beam-head
+    weight: its per-GN targets are masked out."""
+    from uavdc.agents.stacked import StackedAgent
+    from uavdc.training import make_agent
+
+    cfg = SMOKE.agent.replace(beam_head="shared", beam_credit="per_gn", beam_input="onehot",
+                              beam_loss="transmitting", batch_size=4, learning_starts=4)
+    venv = VecDataCollectionEnv(SMOKE.scenario, [0], "codebook", "compact")
+    layout = venv.observation_layout
+    agent = make_agent("fdqn", venv.observation_space.shape[0], venv.action_space.nvec.tolist(), cfg, 100, 0, 4,
+                       beam_branches=SMOKE.scenario.num_gns, gn_index=layout.gn_index, gn_names=layout.gn_names)
+    stacked = StackedAgent([agent])
+    obs = venv.reset([0])
+    K = SMOKE.scenario.num_gns
+    for _ in range(4):
+        actions = np.stack([np.random.default_rng(0).integers(0, venv.action_space.nvec)])
+        step = venv.step(actions)
+        stacked.store(obs, actions, step.reward, step.obs, False, np.ones((1, K)), gn_mask=np.zeros((1, K), bool))
+        obs = step.obs
+    before = [p.detach().clone() for p in stacked.online.params]
+    stacked.update()
+    beam_params = range(12, 20)                       # beam_head.fc, beam_head.out: mu, sigma, bias
+    # Adam's first step moves a parameter by lr * sign(g) unless g == 0 exactly
+    assert all(torch.equal(before[i], stacked.online.params[i]) for i in beam_params)
+    assert not torch.equal(before[0], stacked.online.params[0])
+
+
+def test_greedy_warmup_fills_the_replay_with_the_greedy_flight():
+    """warmup_policy='greedy': the warm-up episodes are the greedy flyer's (same SDC as the
+    greedy reference on the training fading), and a seed stays its own."""
+    from uavdc.evaluation import run_episode
+    from uavdc.policies import make_policy
+    from uavdc.training import _run_seeds
+
+    cfg = SMOKE.agent.replace(warmup_policy="greedy", learning_starts=10 * SMOKE.scenario.num_slots)
+    stack = train_stack("rla", SMOKE.scenario, cfg, [4, 5])
+    alone = train("rla", SMOKE.scenario, cfg, 5)
+    assert _same(stack[1], alone)
+    env = VecDataCollectionEnv(SMOKE.scenario, [5]).single(0)
+    greedy = make_policy("greedy", env)
+    train_seed = _run_seeds(5)[0]
+    first = run_episode(env, greedy, seed=train_seed)
+    assert alone.history["sdc"][0] == pytest.approx(first.sdc, rel=1e-9)

@@ -163,7 +163,7 @@ def test_run_key_hashes_configuration_not_figure_or_preset():
 
 
 def test_run_key_hashes_every_field_at_every_value_under_the_schema():
-    """The key is sha256 of the whole configuration: the schema (RUN_KEY_SCHEMA = 2), the
+    """The key is sha256 of the whole configuration: the schema (RUN_KEY_SCHEMA = 3), the
     algorithm, the seed and every Scenario and AgentConfig field, also at the values schema 1
     left out (move_then_transmit, geometric, the variant fields' defaults), so a change of any
     field changes it."""
@@ -175,7 +175,7 @@ def test_run_key_hashes_every_field_at_every_value_under_the_schema():
 
     sc, ag = Scenario(slot_timing="move_then_transmit", fixed_beams="geometric"), AgentConfig()
     cfg = canonical_config("rla", sc, ag, 3)
-    assert cfg["schema"] == RUN_KEY_SCHEMA == SCHEMA_VERSION == 2
+    assert cfg["schema"] == RUN_KEY_SCHEMA == SCHEMA_VERSION == 3
     assert set(cfg["scenario"]) == {f.name for f in dataclasses.fields(Scenario)}
     assert set(cfg["agent"]) == {f.name for f in dataclasses.fields(AgentConfig)}
     assert cfg["scenario"]["slot_timing"] == "move_then_transmit" and cfg["agent"]["beam_head"] == "per_branch"
@@ -184,8 +184,8 @@ def test_run_key_hashes_every_field_at_every_value_under_the_schema():
     assert run_key("rla", sc, ag.replace(beam_head_hidden=32), 3) != run_key("rla", sc, ag, 3)
 
 
-# the fields run-key schema 2 hashes; a change to them changes what a key means
-SCHEMA_FIELDS = {2: "e169b78057392500"}
+# the fields run-key schema 3 hashes; a change to them changes what a key means
+SCHEMA_FIELDS = {2: "e169b78057392500", 3: "29ceb369d2216b53"}
 
 
 def test_run_key_schema_is_bumped_with_the_configuration_fields():

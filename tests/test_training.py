@@ -108,13 +108,14 @@ def test_diverging_training_stops_with_clear_error(monkeypatch, capsys):
     # exit 2), so make the environment's reward overflow float32 replay storage instead: the
     # loss turns non-finite and `train` must stop with exit 3 and say why.
     from uavdc import __main__ as cli_main
-    from uavdc.env import DataCollectionEnv as Env
+    from uavdc.vec_env import VecDataCollectionEnv as Env  # what training steps
 
     real_step = Env.step
 
-    def overflowing_step(self, action):
-        obs, reward, terminated, truncated, info = real_step(self, action)
-        return obs, 1e300, terminated, truncated, info
+    def overflowing_step(self, actions):
+        out = real_step(self, actions)
+        out.reward = out.reward * 0 + 1e300
+        return out
 
     monkeypatch.setattr(Env, "step", overflowing_step)
     code = cli_main.main(["train", "--algorithm", "rla", "--preset", "smoke", "--no-progress"])

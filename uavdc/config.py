@@ -23,6 +23,9 @@ OBSERVATION_MODES = ("summary", "full", "compact")
 Q_DECOMPOSITIONS = ("branch_mean", "vdn")
 BEAM_HEADS = ("per_branch", "shared")
 BEAM_CREDITS = ("joint", "per_gn")
+BEAM_INPUTS = ("features", "onehot")
+WARMUP_POLICIES = ("uniform", "greedy")
+BEAM_LOSSES = ("all", "transmitting")
 """the environment's observation vectors (``uavdc.env.DataCollectionEnv``, docs/readings.md)"""
 SLOT_TIMINGS = ("move_then_transmit", "transmit_then_move")
 """what a slot does first (docs/readings.md): fly, then transmit on fresh fading at q[n]; or
@@ -360,6 +363,11 @@ class AgentConfig:
     stored, as Stable-Baselines3's DQN does; False: the untrained network acts, whose noisy-net
     argmax is nearly deterministic, so the first replay holds one trajectory over and over
     (ours: tuned on seeds 100-103, results/tuning/base and warmup)"""
+    warmup_policy: str = "uniform"
+    """one of WARMUP_POLICIES: who acts during the warm-up (with ``random_warmup``):
+    'uniform' (every branch uniformly at random) or 'greedy' (the greedy flyer of
+    ``uavdc.policies``, full power, so the replay starts with demonstrations, as in DQfD,
+    Hester et al. 2018, without its supervised loss) (ours: a variant; docs/agents.md)"""
     reward_scale: float = 1.0
     """the learner stores ``reward_scale * r``: the same optimal policy, Q-values on another
     scale (what the Huber loss's unit threshold and Adam see); histories report r itself;
@@ -418,6 +426,15 @@ class AgentConfig:
     """one of BEAM_CREDITS: 'joint' (beam branches learn from the joint reward) or 'per_gn'
     (GN k's beam branch regresses on reward_scale * D_k[n] / D_ref, the data GN k delivers in
     the slot); codebook learners only (ours: a variant; docs/agents.md)"""
+    beam_input: str = "features"
+    """one of BEAM_INPUTS: what the shared beam head reads per GN: 'features' (GN k's
+    observation entries) or 'onehot' (those and a one-hot of the DFT beam the compact
+    observation names as the strongest, |W| entries); needs beam_head='shared' and the
+    compact observation (ours: a variant; docs/agents.md)"""
+    beam_loss: str = "all"
+    """one of BEAM_LOSSES: which per-GN beam TD terms count: 'all' (every GN, every slot) or
+    'transmitting' (only GNs that transmitted in the slot; a silent GN's beam changes
+    nothing, its target is 0); needs beam_credit='per_gn' (ours: a variant; docs/agents.md)"""
     noisy_sigma_floor: float = 0.0
     """after every update each noise scale keeps |sigma| >= floor * sigma0 / sqrt(fan_in)
     (this fraction of its initial value), range [0, 1]; 0 = off (ours: a variant; docs/agents.md)"""
@@ -436,7 +453,8 @@ class AgentConfig:
         if self.observation not in OBSERVATION_MODES:
             _fail("observation", self.observation, f"must be one of {OBSERVATION_MODES}")
         for name, valid in (("q_decomposition", Q_DECOMPOSITIONS), ("beam_head", BEAM_HEADS),
-                            ("beam_credit", BEAM_CREDITS)):
+                            ("beam_credit", BEAM_CREDITS), ("beam_input", BEAM_INPUTS),
+                            ("beam_loss", BEAM_LOSSES), ("warmup_policy", WARMUP_POLICIES)):
             if getattr(self, name) not in valid:
                 _fail(name, getattr(self, name), f"must be one of {valid}")
 

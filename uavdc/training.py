@@ -66,14 +66,15 @@ class TrainResult:
 
 
 def make_agent(learner: str, obs_dim: int, branch_sizes, config: AgentConfig, total_steps: int,
-               seed: int, learning_starts: int, *, beam_branches: int = 0, gn_index=None):
+               seed: int, learning_starts: int, *, beam_branches: int = 0, gn_index=None, gn_names=None):
     """``beam_branches``/``gn_index``: the codebook branches and the observation layout, used
     by the variants (``beam_head``, ``beam_credit``; docs/agents.md)."""
     from .agents import DDQNAgent, FDQNAgent
 
     cls = {"fdqn": FDQNAgent, "ddqn": DDQNAgent}[learner]
     return cls(obs_dim, branch_sizes, config, total_steps=total_steps, seed=seed,
-               learning_starts=learning_starts, beam_branches=beam_branches, gn_index=gn_index)
+               learning_starts=learning_starts, beam_branches=beam_branches, gn_index=gn_index,
+               gn_names=gn_names)
 
 
 def greedy_policy(agent) -> Callable[[np.ndarray, dict], np.ndarray]:
@@ -150,27 +151,38 @@ def train_stack(algorithm: str, scenario: Scenario, agent_config: AgentConfig, s
                                  total_steps=cfg.episodes * N, seed=agent_seed,
                                  learning_starts=cfg.learning_starts or max(N, cfg.episodes * N // 50),
                                  beam_branches=scenario.num_gns if inner == "codebook" else 0,
-                                 gn_index=venv.observation_layout.gn_index)
+                                 gn_index=venv.observation_layout.gn_index,
+                                 gn_names=venv.observation_layout.gn_names)
                       for _, _, agent_seed, _ in streams]
             stacked = StackedAgent(agents)
             per_gn_scale = cfg.reward_scale / scenario.reference_volume   # per-GN credit: D_k[n] / D_ref
             warmup_rngs = [np.random.default_rng(w) for *_, w in streams]
+            if cfg.warmup_policy == "greedy":                 # demonstrations (ours: DQfD-style)
+                demonstrators = [make_policy("greedy", venv.single(s)) for s in range(S)]
             data = np.zeros((N, S, scenario.num_gns))
             powers = np.zeros((N, S, scenario.num_gns))
             # Algorithm 1: for each episode, for each slot: observe, act (outer loop), solve the
             # beamforming (inner loop, inside the env's step), reward, store, sample, update.
             for episode in range(1, cfg.episodes + 1):
                 obs = venv.reset([t for t, *_ in streams] if episode == 1 else None)
+                if cfg.warmup_policy == "greedy":
+                    for s, d in enumerate(demonstrators):
+                        d.reset(venv.info(s))
                 returns = np.zeros(S)
                 losses: list[np.ndarray] = []
                 for n in range(N):
                     if cfg.random_warmup and stacked.steps < stacked.learning_starts:
-                        actions = np.stack([r.integers(0, nvec) for r in warmup_rngs])  # uniform
+                        if cfg.warmup_policy == "greedy":
+                            actions = np.stack([d(obs[s], {**venv.info(s), **({"data": data[n - 1, s]} if n else {})})
+                                                for s, d in enumerate(demonstrators)])
+                        else:
+                            actions = np.stack([r.integers(0, nvec) for r in warmup_rngs])  # uniform
                     else:
                         actions = stacked.act(obs, explore=True)                         # [S, nb]
                     step = venv.step(actions)
                     stacked.store(obs, actions, cfg.reward_scale * step.reward, step.obs, step.terminated,
-                                  per_gn_scale * step.data if stacked.per_gn_credit else None)
+                                  per_gn_scale * step.data if stacked.per_gn_credit else None,
+                                  gn_mask=step.powers > 0)
                     if stacked.steps % cfg.train_every == 0:
                         loss = stacked.update()
                         if loss is not None:

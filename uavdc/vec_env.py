@@ -109,6 +109,13 @@ class VecDataCollectionEnv:
         self._n = 0
         self._started = False
 
+    def info(self, index: int) -> dict:
+        """Copy ``index``'s state as the Gymnasium env's ``info`` after its last step (or reset):
+        ``position``, ``served``, ``velocity`` (None before the first move), for heuristic
+        policies acting inside the stack (the greedy warm-up)."""
+        return {"position": self._position[index].copy(), "served": self._served[index].copy(),
+                "velocity": self._velocity[index].copy() if self._has_velocity else None}
+
     def single(self, index: int) -> DataCollectionEnv:
         """The Gymnasium env of copy ``index`` (its layout; fresh episode state)."""
         return DataCollectionEnv(self.scenario, self.beamformer, self.observation_mode,

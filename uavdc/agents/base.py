@@ -94,7 +94,8 @@ class BranchingAgent:
 
     def __init__(self, obs_dim: int, branch_sizes: Sequence[int], config: AgentConfig,
                  total_steps: int, seed: int, *, learning_starts: int | None = None,
-                 beam_branches: int = 0, gn_index: np.ndarray | None = None) -> None:
+                 beam_branches: int = 0, gn_index: np.ndarray | None = None,
+                 gn_names: Sequence[str] | None = None) -> None:
         _check_count("obs_dim", obs_dim, 1)
         sizes = [int(n) for n in branch_sizes]
         if not sizes or min(sizes) < 1:
@@ -126,6 +127,19 @@ class BranchingAgent:
         self.beam_branches = int(beam_branches)
         """the last ``beam_branches`` branches pick one codebook beam per GN (ALO: K)"""
         self.gn_index = None if gn_index is None else np.asarray(gn_index, dtype=np.int64)
+        self.gn_names = None if gn_names is None else tuple(gn_names)
+        # (checked here, not in AgentConfig: an algorithm's overrides, alo_plus's
+        # beam_head='shared' say, apply on top of the run's configuration)
+        if config.beam_input == "onehot" and config.beam_head != "shared":
+            raise ValueError(f"beam_input='onehot': needs beam_head='shared' (got {config.beam_head!r})")
+        if config.beam_loss == "transmitting" and config.beam_credit != "per_gn":
+            raise ValueError(f"beam_loss='transmitting': needs beam_credit='per_gn' (got {config.beam_credit!r})")
+        onehot_feature = None
+        if config.beam_input == "onehot":
+            if self.gn_names is None or "best_beam_sin" not in self.gn_names:
+                raise ValueError("beam_input='onehot': needs gn_names with 'best_beam_sin' "
+                                 "(env.observation_layout.gn_names of the compact observation)")
+            onehot_feature = self.gn_names.index("best_beam_sin")
         self.per_gn_credit = config.beam_credit == "per_gn"
         n_joint = len(sizes) - (self.beam_branches if self.per_gn_credit else 0)
         self._joint = slice(0, n_joint)                                    # branches of the joint reward
@@ -141,7 +155,7 @@ class BranchingAgent:
                 return SharedBeamQNetwork(self.obs_dim, sizes, self.gn_index, config.hidden,
                                           dueling=self.dueling, noisy=self.noisy,
                                           sigma0=config.noisy_sigma0, generator=self.generator,
-                                          beam_hidden=config.beam_head_hidden)
+                                          beam_hidden=config.beam_head_hidden, onehot_feature=onehot_feature)
             return BranchingQNetwork(self.obs_dim, sizes, config.hidden, dueling=self.dueling,
                                      noisy=self.noisy, sigma0=config.noisy_sigma0,
                                      generator=self.generator)
@@ -224,6 +238,9 @@ class BranchingAgent:
     def update(self) -> float | None:
         """One gradient step on a minibatch; None until the buffer holds enough transitions."""
         cfg = self.config
+        if cfg.beam_loss != "all":
+            raise NotImplementedError("beam_loss='transmitting' trains in the seed-stacked trainer "
+                                      "(uavdc.agents.stacked.StackedAgent), which stores the transmit masks")
         batch_size = cfg.batch_size
         if len(self.buffer) < max(self.learning_starts, batch_size):
             return None
@@ -392,6 +409,7 @@ class BranchingAgent:
             "learning_starts": self.learning_starts,
             "beam_branches": self.beam_branches,
             "gn_index": None if self.gn_index is None else self.gn_index.tolist(),
+            "gn_names": None if self.gn_names is None else list(self.gn_names),
             "state": self.state_dict(),
         }, path)
 
@@ -411,6 +429,7 @@ class BranchingAgent:
         agent = cls(payload["obs_dim"], payload["branch_sizes"], config, payload["total_steps"],
                     payload["seed"], learning_starts=payload["learning_starts"],
                     beam_branches=payload.get("beam_branches", 0),
-                    gn_index=None if payload.get("gn_index") is None else np.asarray(payload["gn_index"]))
+                    gn_index=None if payload.get("gn_index") is None else np.asarray(payload["gn_index"]),
+                    gn_names=payload.get("gn_names"))
         agent.load_state_dict(payload["state"])
         return agent

@@ -21,7 +21,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-__all__ = ["NoisyLinear", "BranchingQNetwork", "SharedBeamHead", "SharedBeamQNetwork"]
+__all__ = ["NoisyLinear", "BranchingQNetwork", "SharedBeamHead", "SharedBeamQNetwork", "beam_onehot"]
 
 
 def _own_generator() -> torch.Generator:
@@ -403,6 +403,14 @@ class BranchingQNetwork(nn.Module):
         return [p for name, p in self.named_parameters() if name.endswith("_sigma")]
 
 
+def beam_onehot(sin_beam: torch.Tensor, n_beams: int) -> torch.Tensor:
+    """One-hot ``[..., n_beams]`` of the DFT beam whose direction is ``sin_beam`` ``[...]``:
+    beam i points at sin(rho_i) = -1 + (2i + 1) / n_beams (``beamforming.codebook_directions``),
+    so i = (sin + 1) n_beams / 2 - 1/2, rounded (the directions lie 2 / n_beams apart)."""
+    index = torch.round((sin_beam + 1.0) * (n_beams / 2) - 0.5).long().clamp_(0, n_beams - 1)
+    return F.one_hot(index, n_beams).to(sin_beam.dtype)
+
+
 def _make_layer(n_in: int, n_out: int, noisy: bool, sigma0: float, generator: torch.Generator) -> nn.Module:
     return NoisyLinear(n_in, n_out, sigma0, generator) if noisy else _linear(n_in, n_out, generator)
 
@@ -448,7 +456,7 @@ class SharedBeamQNetwork(BranchingQNetwork):
     def __init__(self, obs_dim: int, branch_sizes: Sequence[int], gn_index: np.ndarray,
                  hidden: Sequence[int] = (256, 256), dueling: bool = True, noisy: bool = False,
                  sigma0: float = 0.5, generator: torch.Generator | None = None,
-                 beam_hidden: int = 64) -> None:
+                 beam_hidden: int = 64, onehot_feature: int | None = None) -> None:
         gn_index = np.asarray(gn_index)
         if gn_index.ndim != 2 or gn_index.size == 0:
             raise ValueError(f"gn_index shape {gn_index.shape}: need [K, F] with K, F >= 1")
@@ -462,8 +470,13 @@ class SharedBeamQNetwork(BranchingQNetwork):
         super().__init__(obs_dim, branch_sizes, hidden, dueling, noisy, sigma0, generator)
         n_main = self.head.out_features - K * beams[0]
         self.head = _make_layer(hidden[1], n_main, noisy, sigma0, self.generator)
-        self.beam_head = SharedBeamHead(0, gn_index.shape[1], beams[0], beam_hidden, noisy,
-                                        sigma0, self.generator)
+        if onehot_feature is not None and not 0 <= onehot_feature < gn_index.shape[1]:
+            raise ValueError(f"onehot_feature={onehot_feature}: must index one of the {gn_index.shape[1]} GN features")
+        self.onehot_feature = onehot_feature
+        """GN feature holding the observed strongest beam's sin(rho), read as a one-hot (or None)"""
+        self.n_beams = beams[0]
+        self.beam_head = SharedBeamHead(0, gn_index.shape[1] + (beams[0] if onehot_feature is not None else 0),
+                                        beams[0], beam_hidden, noisy, sigma0, self.generator)
         self.layers = (self.fc1, self.fc2, self.head, self.beam_head.fc, self.beam_head.out)
         self._tie_noise()
         self.register_buffer("gn_index", torch.as_tensor(gn_index, dtype=torch.int64), persistent=False)
@@ -471,8 +484,16 @@ class SharedBeamQNetwork(BranchingQNetwork):
     def head_output(self, obs: torch.Tensor, weights=None) -> torch.Tensor:   # [B, obs] -> [B, n_head]
         """The flat head output, through the modules (autograd-friendly; ``weights`` unused)."""
         h = self._trunk(obs)                                                    # [B, H2]
-        beams = self.beam_head(h, obs[:, self.gn_index])                       # [B, K, n_beams]
+        beams = self.beam_head(h, self.gn_features(obs))                       # [B, K, n_beams]
         return torch.cat([self.head(h), beams.flatten(1)], dim=1)
+
+    def gn_features(self, obs: torch.Tensor) -> torch.Tensor:                # [..., obs] -> [..., K, F']
+        """What the beam head reads per GN: GN k's observation entries, and with
+        ``onehot_feature`` the one-hot of its observed strongest beam (F' = F + n_beams)."""
+        g = obs[..., self.gn_index]                                             # [..., K, F]
+        if self.onehot_feature is None:
+            return g
+        return torch.cat([g, beam_onehot(g[..., self.onehot_feature], self.n_beams)], dim=-1)
 
     def greedy_one(self, obs: torch.Tensor) -> np.ndarray:                   # [obs_dim] -> [nb]
         return greedy_runs(self.head_output(obs[None]).numpy(), self.size_runs)[0]

@@ -132,6 +132,8 @@ class ReplaySamples(NamedTuple):
     """[B] int64 buffer slots, for ``update_priorities``"""
     gn_rewards: np.ndarray | None = None
     """[B, K] float32 per-GN rewards (buffers built with ``gn_rewards=K``), else None"""
+    gn_mask: np.ndarray | None = None
+    """[B, K] float32, 1 where GN k transmitted (stacked buffers built with ``gn_masks=True``)"""
 
 
 class _Storage:
@@ -336,7 +338,7 @@ class StackedReplay:
     :class:`ReplaySamples` whose arrays carry the leading seed axis (``[S, B, ...]``)."""
 
     def __init__(self, capacity: int, obs_dim: int, n_branches: int, rngs, *, prioritized: bool,
-                 alpha: float = 0.6, eps: float = 1e-6, gn_rewards: int = 0) -> None:
+                 alpha: float = 0.6, eps: float = 1e-6, gn_rewards: int = 0, gn_masks: bool = False) -> None:
         self.rngs = list(rngs)
         S = len(self.rngs)
         if S < 1 or capacity < 1:
@@ -348,6 +350,7 @@ class StackedReplay:
         self.rewards = np.zeros((S, capacity), dtype=np.float32)             # [S, C]
         self.dones = np.zeros((S, capacity), dtype=np.float32)
         self.gn_rewards = np.zeros((S, capacity, gn_rewards), dtype=np.float32) if gn_rewards else None
+        self.gn_mask = np.zeros((S, capacity, gn_rewards), dtype=np.float32) if gn_rewards and gn_masks else None
         self.prioritized = prioritized
         self.alpha, self.eps = float(alpha), float(eps)
         self.tree = StackedSumTree(S, capacity) if prioritized else None
@@ -359,8 +362,10 @@ class StackedReplay:
     def __len__(self) -> int:
         return self._size
 
-    def add(self, obs, actions, rewards, next_obs, done: bool, gn_rewards=None) -> None:
+    def add(self, obs, actions, rewards, next_obs, done: bool, gn_rewards=None, gn_mask=None) -> None:
         i = self._pos
+        if self.gn_mask is not None:
+            self.gn_mask[:, i] = gn_mask
         self.obs[:, i], self.next_obs[:, i] = obs, next_obs
         self.actions[:, i], self.rewards[:, i], self.dones[:, i] = actions, rewards, float(done)
         if self.gn_rewards is not None:
@@ -391,7 +396,8 @@ class StackedReplay:
         return ReplaySamples(
             obs=self.obs[r, indices], actions=self.actions[r, indices], rewards=self.rewards[r, indices],
             next_obs=self.next_obs[r, indices], dones=self.dones[r, indices], weights=weights,
-            indices=indices, gn_rewards=None if self.gn_rewards is None else self.gn_rewards[r, indices])
+            indices=indices, gn_rewards=None if self.gn_rewards is None else self.gn_rewards[r, indices],
+            gn_mask=None if self.gn_mask is None else self.gn_mask[r, indices])
 
     def update_priorities(self, indices: np.ndarray, td_abs: np.ndarray) -> None:
         """p = (|delta| + eps)^alpha for the sampled ``indices`` ``[S, B]`` (no-op when uniform)."""

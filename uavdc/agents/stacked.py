@@ -159,7 +159,7 @@ class _StackedNet:
         S, B = obs.shape[:2]
         gn_index = self.template.gn_index                                         # [K, F]
         K = gn_index.shape[0]
-        g = obs[:, :, gn_index].reshape(S, B * K, gn_index.shape[1]).contiguous()  # [S, B*K, F]
+        g = self.template.gn_features(obs).reshape(S, B * K, -1).contiguous()     # [S, B*K, F']
         beams = linear(F.relu(linear(g, weights[3])), weights[4])                 # [S, B*K, n_beams]
         return torch.cat([main, beams.reshape(S, B, -1)], dim=2)
 
@@ -209,7 +209,8 @@ class StackedAgent:
         self.buffer = StackedReplay(min(cfg.buffer_capacity, self.total_steps), first.obs_dim, self.n_branches,
                                     [a.buffer.rng for a in agents], prioritized=self.prioritized,
                                     alpha=cfg.per_alpha, eps=cfg.per_eps,
-                                    gn_rewards=first.beam_branches if self.per_gn_credit else 0)
+                                    gn_rewards=first.beam_branches if self.per_gn_credit else 0,
+                                    gn_masks=cfg.beam_loss == "transmitting")
         self.steps = first.steps
         self.updates = first.updates
         self._fresh_noise = first._fresh_noise
@@ -270,9 +271,10 @@ class StackedAgent:
         self.failures.setdefault(s, message)
 
     def store(self, obs: np.ndarray, actions: np.ndarray, rewards: np.ndarray, next_obs: np.ndarray,
-              terminated: bool, gn_rewards: np.ndarray | None = None) -> None:
+              terminated: bool, gn_rewards: np.ndarray | None = None, gn_mask: np.ndarray | None = None) -> None:
         """One transition per seed: obs/next_obs ``[S, obs_dim]``, actions ``[S, nb]``, rewards
-        ``[S]``, ``gn_rewards`` ``[S, K]`` (per-GN credit). A non-finite reward fails its seed."""
+        ``[S]``, ``gn_rewards`` ``[S, K]`` (per-GN credit), ``gn_mask`` ``[S, K]`` bool (GN k
+        transmitted; kept with ``beam_loss='transmitting'``). A non-finite reward fails its seed."""
         rewards = np.asarray(rewards, dtype=np.float64)
         finite = np.isfinite(rewards)
         if gn_rewards is not None and self.per_gn_credit:
@@ -285,7 +287,9 @@ class StackedAgent:
             rewards = np.where(finite, rewards, 0.0)
             if gn_rewards is not None:
                 gn_rewards = np.where(finite[:, None], gn_rewards, 0.0)
-        self.buffer.add(obs, actions, rewards, next_obs, terminated, gn_rewards)
+        if self.buffer.gn_mask is not None and gn_mask is None:
+            raise ValueError("beam_loss='transmitting': store() needs gn_mask, the GNs that transmitted")
+        self.buffer.add(obs, actions, rewards, next_obs, terminated, gn_rewards, gn_mask)
         self.steps += 1
 
     def update(self) -> np.ndarray | None:
@@ -322,7 +326,10 @@ class StackedAgent:
             y = rewards + cfg.gamma * not_done * q_next[..., self._joint].mean(2)
             terms = [q[..., self._joint] - y.unsqueeze(2)]                        # [S, B, |J|]
         if self.per_gn_credit:
-            terms.append(q[..., self._joint.stop:] - gn_rewards)                  # [S, B, K]
+            beam_terms = q[..., self._joint.stop:] - gn_rewards                   # [S, B, K]
+            if batch.gn_mask is not None:                                         # transmitting GNs only
+                beam_terms = beam_terms * torch.from_numpy(batch.gn_mask)
+            terms.append(beam_terms)
         diff = torch.cat(terms, dim=2) if len(terms) > 1 else terms[0]           # [S, B, terms]
         elementwise = F.smooth_l1_loss(diff, torch.zeros_like(diff), reduction="none")
         losses = (elementwise.mean(2) * is_weights).mean(1)                       # [S]
@@ -415,4 +422,19 @@ class StackedAgent:
         agent.optimizer.load_state_dict(own)
         agent.steps, agent.updates, agent._fresh_noise = self.steps, self.updates, self._fresh_noise
         agent.online.train(True)
+        self._export_replay(s, agent.buffer)
         return agent
+
+    def _export_replay(self, s: int, buf) -> None:
+        """Seed ``s``'s stored transitions (and priorities) into its single-seed buffer ``buf``,
+        which the stack left empty: the exported agent holds what it learned from."""
+        src = self.buffer
+        n = len(src)                                      # <= buf.capacity: the stack's C is capped
+        buf.obs[:n], buf.next_obs[:n] = src.obs[s, :n], src.next_obs[s, :n]
+        buf.actions[:n], buf.rewards[:n], buf.dones[:n] = src.actions[s, :n], src.rewards[s, :n], src.dones[s, :n]
+        if buf.gn_rewards is not None and src.gn_rewards is not None:
+            buf.gn_rewards[:n] = src.gn_rewards[s, :n]
+        buf._size, buf._pos = n, src._pos if buf.capacity == src.capacity else n % buf.capacity
+        if self.prioritized and n:
+            buf.tree.update(np.arange(n), src.tree.leaves(np.tile(np.arange(n), (self.S, 1)))[s])
+            buf.max_priority = float(src.max_priority[s])
