@@ -10,6 +10,7 @@ in the tracking store (default: the project's ``mlflow.db``).
     python -m sweeps.studies list
     python -m sweeps.studies run r6_rla_optimiser            # every configuration of a study
     python -m sweeps.studies run r6_rla_optimiser --only lr_1e-3,base --seeds 110-119
+    python -m sweeps.studies summary r6_rla_optimiser        # per configuration, paired by seed
 
 Rerunning a study resumes it (finished runs are skipped). Folders of ``results/tuning/``
 without a study here are older rounds, described by ``results/tuning/README.md``.
@@ -134,6 +135,49 @@ def run_study(study: Study, *, only: Sequence[str] | None = None, seeds: tuple[i
     return failed
 
 
+REFERENCE = {"rla": "greedy", "fbs": "greedy", "alo": "greedy_codebook", "ddqn_alo": "greedy_codebook",
+             "alo_plus": "greedy_codebook", "alo_vdn": "greedy_codebook", "rla_sca": "greedy"}
+"""the heuristic each learner is held against: greedy's flight, and greedy_codebook's beams
+for the codebook learners (same layouts and fading at the same seed)"""
+
+
+def summarise_study(study: Study, seeds: tuple[int, int] | None = None) -> pd.DataFrame:
+    """One row per configuration and learner of ``study`` (its exported ``fig_training.csv``):
+    mean SDC [Gbit] and discounted return (the learner's own objective, gamma as trained) over
+    the seeds, and against the heuristic of :data:`REFERENCE` on the same seeds the wins and the
+    mean paired difference with its 95% BCa interval; written to
+    ``results/tuning/<study>/summary[_sFIRST-LAST].csv``."""
+    from reports.stats import difference_interval
+
+    first, stop = seeds or study.seeds
+    suffix = "" if (first, stop) == study.seeds else f"_s{first}-{stop - 1}"
+    rows = []
+    for name in study.configs:
+        table = TUNING / study.name / f"{name}{suffix}" / f"{study.figure}.csv"
+        if not table.exists():
+            continue
+        runs = pd.read_csv(table)
+        runs = runs[(runs["seed"] >= first) & (runs["seed"] < stop)]
+        for learner, reference in REFERENCE.items():
+            if learner not in set(runs["algorithm"]) or reference not in set(runs["algorithm"]):
+                continue
+            wide = runs[runs["algorithm"].isin([learner, reference])].pivot_table(
+                index="seed", columns="algorithm", values=["sdc", "discounted_return"]).dropna()
+            row = {"config": name, "learner": learner, "reference": reference, "seeds": len(wide),
+                   "commit": runs["commit"].iloc[0][:10] if "commit" in runs else ""}
+            for metric, scale in (("sdc", 1e-9), ("discounted_return", 1.0)):
+                a, b = wide[metric][learner].to_numpy() * scale, wide[metric][reference].to_numpy() * scale
+                estimate, low, high, _ = difference_interval(a, b, paired=True)
+                row.update({f"{metric}": a.mean(), f"{metric}_reference": b.mean(),
+                            f"{metric}_wins": int((a > b).sum()), f"{metric}_diff": estimate,
+                            f"{metric}_low": low, f"{metric}_high": high})
+            rows.append(row)
+    out = pd.DataFrame(rows)
+    if not out.empty:
+        out.round(4).to_csv(TUNING / study.name / f"summary{suffix}.csv", index=False)
+    return out
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m sweeps.studies", description=__doc__.split("\n\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -146,7 +190,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     run.add_argument("--workers", type=int, default=2)
     run.add_argument("--tracking-uri", default=None)
     run.add_argument("--no-progress", action="store_true")
+    summary = sub.add_parser("summary", help="per configuration: means and paired differences against the heuristic")
+    summary.add_argument("studies", nargs="+", choices=sorted(STUDIES))
+    summary.add_argument("--seeds", type=_seed_range, default=None, metavar="FIRST-LAST")
     args = parser.parse_args(argv)
+    if args.command == "summary":
+        with pd.option_context("display.width", 200, "display.max_columns", 30):
+            for name in args.studies:
+                table = summarise_study(STUDIES[name], args.seeds)
+                print(f"{name} (SDC in Gbit; differences learner - reference, 95% BCa, paired by seed)")
+                print(table.to_string(index=False, float_format=lambda x: f"{x:.1f}") if not table.empty
+                      else "  no exported tables yet")
+        return 0
     if args.command == "list":
         for study in STUDIES.values():
             print(f"{study.name}: {study.question}\n  {study.figure} x {', '.join(study.algorithms)}, "
