@@ -4,8 +4,10 @@
     python -m benchmarks                              # the full budget (tens of minutes)
     python -m benchmarks --quick --only env,train     # some groups
 
-Groups: beamforming (SCA vs MMSE), env (environment steps/s), train (RLA training steps/s),
-workers (1 vs 2 worker sweep), runs (seconds per paper run, paper-preset hours, peak RSS).
+Groups: beamforming (SCA vs MMSE), env (environment steps/s), train (the single-seed agent's
+RLA training steps/s, the one-seed baseline), workers (1 vs 2 worker sweep), runs (seconds per
+paper run, paper-preset hours, peak RSS), stacked (the seed-stacked trainer at S = 1, 5, 10).
+The benchmarks the suite does not run have a module each: ``benchmarks/__init__.py``.
 One torch thread and one BLAS thread throughout, like a sweep worker. Timings are never
 asserted: the machine may be shared, read the ratios.
 """

@@ -1,4 +1,5 @@
-"""Environment steps per second: the default scenario with the ``mmse`` inner loop, one core.
+"""Environment steps per second: the default scenario with the ``mmse`` inner loop and the
+``summary`` observation, one core (the ``env`` group of ``python -m benchmarks``).
 
 Actions are drawn up front (uniform over the MultiDiscrete space, seeded) so the figure is the
 environment alone; resets at episode ends are included, as in a rollout. The baseline is the
@@ -10,8 +11,10 @@ The issue's target (5,000 steps/s) is reported as a second ratio. Blocks of the 
 
 The observation modes' step cost rides along in the same record (``observation_modes``): for
 ``full`` and ``compact``, in both slot timings, steps per second of the ``mmse`` env against
-the ``summary`` mode in the same timing, alternating blocks as above (``ratio`` < 1: slower).
-``python -m benchmarks.bench_env [tiny|quick|full]`` prints them.
+the ``summary`` mode in the same timing, alternating blocks as above (``ratio`` < 1: slower);
+the default observation (``AgentConfig().observation``, ``compact`` since tuning round 5) is
+one of them. ``python -m benchmarks --only env`` prints them with the table
+(``env_steps_per_s.observation_modes[<timing>/<mode>]``).
 """
 
 from __future__ import annotations
@@ -77,17 +80,8 @@ def run(budget: str) -> dict[str, Any]:
         modes = observation_costs(*pick(budget, (100, 1), (1000, 5), (2000, 7)))
     return {"env_steps_per_s": measurement(
         mmse, "steps/s", baseline="same env, fixed beams (no inner-loop solve)", baseline_value=fixed,
-        ratio=ratio, note=f"default Scenario (K=20, M=30), random actions; target {TARGET_STEPS_PER_S:.0f}/s",
+        ratio=ratio, note=(f"default Scenario (K=20, M=30), summary observation, random actions; "
+                           f"target {TARGET_STEPS_PER_S:.0f}/s"),
         ratio_vs_target=mmse / TARGET_STEPS_PER_S, step_ms=1e3 / mmse, fixed_step_ms=1e3 / fixed,
         observation_modes=modes)}
 
-
-if __name__ == "__main__":
-    import sys
-
-    budget = sys.argv[1] if len(sys.argv) > 1 else "quick"
-    with threadpool_limits(limits=1):
-        costs = observation_costs(*pick(budget, (100, 1), (1000, 5), (2000, 7)))
-    for name, m in costs.items():
-        print(f"{name:32s} {m['value']:8.0f} steps/s  summary {m['baseline_value']:8.0f} steps/s  "
-              f"ratio {m['ratio']:.2f}  ({m['step_ms']:.3f} vs {m['baseline_step_ms']:.3f} ms/step)")

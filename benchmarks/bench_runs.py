@@ -1,17 +1,25 @@
 """Whole runs: seconds per paper-preset run per algorithm, the paper preset in hours, and the
 peak memory of one run.
 
+The ``runs`` group of ``python -m benchmarks``; ``python -m benchmarks.bench_runs --set
+agent.FIELD=VALUE`` runs the two extrapolations for another agent configuration.
+
 ``seconds_per_paper_run`` is an extrapolation, not a full run: a few episodes of the paper
 preset (default scenario, E_max = 500 episodes of N = 30 slots, 10 evaluation episodes) through
-``uavdc.training.train``, timed per episode with its ``progress`` callback, then
+``uavdc.training.train`` (the seed-stacked trainer with one seed), timed per episode with its
+``progress`` callback, then
 
-    T = (time to the end of episode 3: set-up, and the episodes before updates start)
+    T = (time to the end of episode 3: set-up, the warm-up and the first updates)
         + (500 - 3) x (mean time of a learning episode) + 10 x (time of one eval episode).
 
-(Updates start once the replay holds max(N, batch) = 64 transitions, in episode 3.) The
-per-step cost does not grow with the buffer's fill (sampling is O(log capacity)), so the
-extrapolation is linear. The schedules (PER beta, DDQN epsilon) run over the shortened budget,
-which makes DDQN's early steps a little cheaper (random branches skip no work, though).
+Updates start once the replay holds max(learning_starts, batch) transitions, learning_starts
+defaulting to max(N, E_max N / 50): in the shortened run max(30, 32) = 32, in episode 2; in a
+paper run 300, after 10 episodes of uniformly random warm-up. The extrapolation so charges
+7 of those cheap warm-up episodes as learning episodes (an overestimate of at most 7 / 497 of
+the learning time). The per-step cost does not grow with the buffer's fill (sampling is
+O(log capacity)), so the extrapolation is linear. The schedules (PER beta, DDQN epsilon) run
+over the shortened budget, which makes DDQN's early steps a little cheaper (random branches
+skip no work, though).
 
 ``paper_preset_hours`` = 130 runs per learner (13 distinct grid points x 10 seeds) of every
 learner the comparison figures run (``FIGURE_ALGORITHMS``: the paper's four, 520 runs, and our
@@ -19,7 +27,10 @@ extra line ``alo_plus``, 130 more), on 2 workers: 130 x sum of their ``seconds_p
 / worker scaling (the steady-state figure of ``worker_scaling``, or 2 if it was not measured),
 against the 2 h target, which was set for the paper's four (``paper_four_hours`` in the note and
 the entry). The runs of the other grid points (M, P_max and K varied) are taken to cost what
-the default point costs. The references train nothing (about 1 s a run) and are left out.
+the default point costs. The references train nothing (about 1 s a run) and are left out. It
+is the figure of one seed per process (``sweeps.run --stack-size 1``); sweeps train the 10
+seeds of a grid point as one stack by default, which ``paper_preset_hours_stacked``
+(:mod:`benchmarks.bench_stacked`) extrapolates.
 
 ``peak_rss_mb_per_run``: one RLA run of the paper preset with a reduced episode count in a
 fresh interpreter, which reports its own peak RSS at exit (``VmHWM`` of ``/proc/self/status``:
@@ -58,7 +69,7 @@ MEMORY_TARGET_MB = 1024.0
 def paper_run_seconds(algorithm: str, episodes: int, eval_episodes: int, seed: int = 0,
                       agent: AgentConfig | None = None) -> dict[str, float]:
     """Extrapolated wall time of one paper-preset run of ``algorithm`` (see the module doc),
-    with ``agent`` (default: the paper preset's) in place of the paper's agent configuration;
+    with ``agent`` (default: the paper preset's, = ``AgentConfig()``) as its agent configuration;
     its ``episodes`` and ``eval_episodes`` are the budget extrapolated to."""
     from uavdc.training import train
 

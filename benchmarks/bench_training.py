@@ -1,8 +1,19 @@
-"""RLA training steps per second (environment step + act + store + one FDQN update), one core.
+"""The single-seed agent's training step per second (environment step + act + store + one FDQN
+update), one core: the one-seed baseline of the ``train`` group.
 
-The loop is the trainer's (``uavdc.training.train``): default scenario, the paper's agent
-configuration (trunk 256 x 256, batch 64, replay 100,000), one update per environment step,
-one torch thread; measured after learning starts. Two baselines from the same run:
+What it measures now: the loop of the single-seed agent, :class:`~uavdc.agents.BranchingAgent`
+(``FDQNAgent`` / ``DDQNAgent`` as ``uavdc.training.make_agent`` builds them): ``act``,
+``env.step``, ``store`` and the agent's own ``update`` (the hand-written backward,
+``BranchingQNetwork.train_forward`` / ``backward_taken``), one update per environment step.
+That update no longer trains runs: every run trains through the seed-stacked trainer,
+``uavdc.training.train_stack`` (``train(seed)`` is a stack of one; docs/agents.md, "The
+seed-stacked trainer"), whose cost per seed-step at S = 1, 5, 10 is the ``stacked`` group's
+``stacked_train_cost`` (:mod:`benchmarks.bench_stacked`) and whose seconds per run are the
+``runs`` group's (:mod:`benchmarks.bench_runs`). This group stays as the one-seed baseline:
+what one network's update costs by hand, against the floor below. Set-up: the default
+scenario and the default agent configuration (``AgentConfig()``, which is the paper preset's:
+trunk 64 x 64, batch 32, replay 100,000, the ``compact`` observation), one torch thread;
+measured after learning starts. Two baselines from the same run:
 
 - the issue's target, 500 steps/s;
 - the floor: a bare DQN step on the same environment and layer sizes (a plain 3-layer MLP to
@@ -14,22 +25,25 @@ one torch thread; measured after learning starts. Two baselines from the same ru
 Blocks of the two alternate (the ratio is the median of the per-pair ratios), so a burst of
 load on a shared machine hits both.
 
-More figures, each against a baseline measured in the same run with alternating blocks:
+More figures of the same single-seed loop, each against a baseline measured in the same run
+with alternating blocks:
 
 - ``train_steps_per_s_by_size``: RLA at trunk widths 256 x 256, 128 x 128, 64 x 64 and
-  batch 64 and 32, each against the bare MLP DQN of the same widths and batch (ratio = ours /
-  floor, so "within 1.3x of a bare MLP DQN of the same sizes" reads as ratio >= 1/1.3 = 0.77);
+  batch 64 and 32 (64 x 64 / batch 32 is the default, = ``train_steps_per_s``), each against
+  the bare MLP DQN of the same widths and batch (ratio = ours / floor, so "within 1.3x of a
+  bare MLP DQN of the same sizes" reads as ratio >= 1/1.3 = 0.77);
 - ``train_steps_per_s_by_observation``: RLA with each observation mode (``summary``,
   ``compact``, ``full``: Re/Im of the channel, ~1,300 inputs at the defaults) against RLA with
   ``summary`` (ratio < 1: the mode costs more per step), and the bare DQN on that input;
-- ``alo_train_steps_per_s``: ALO (K codebook branches of M = 30 beams) and RLA with the
-  current per-branch argmax against the same learners with the argmax of the padded
-  ``[B, n_branches, G]`` tensor the agents used before (``legacy_argmax``; the same actions and
-  losses bit for bit), four blocks alternating; and ALO's step cost relative to RLA's.
+- ``alo_train_steps_per_s``: ALO (K codebook branches of M = 30 beams) against RLA, the same
+  loop, blocks alternating (ratio < 1: ALO's step costs more; ``alo_step_over_rla`` is the
+  inverse).
 
-Also reported: the split of our step into act / environment / store + update, and the one-off
+Also reported: the split of the step into act / environment / store + update, and the one-off
 cost of the first ``torch.optim`` optimiser of a process (it imports ``torch._dynamo``;
-measured in a fresh interpreter), which the agents no longer pay (``uavdc.agents.optim``).
+measured in a fresh interpreter), which the single-seed agent does not pay
+(``uavdc.agents.optim.FusedAdam``) and the stacked trainer pays once per process
+(``StackedAgent`` builds a ``torch.optim.Adam``).
 """
 
 from __future__ import annotations
@@ -64,35 +78,14 @@ def _env(scenario: Scenario, seed: int, beamformer: str = "mmse", observation: s
     return env, obs
 
 
-def legacy_argmax(network) -> None:
-    """Give ``network`` (a :class:`~uavdc.agents.networks.BranchingQNetwork`) the per-branch
-    argmax the agents used before the run-view argmax: over the head output padded to
-    ``[B, n_branches, G]`` with -inf (torch ``argmax``), and at act time over a numpy copy
-    padded the same way. The same indices; kept here as the "before" of the comparison."""
-    pad_index = network.pad_index.numpy()
-    nb, G = network.n_branches, network.max_size
-
-    def greedy(out):
-        return network._padded(out, float("-inf")).argmax(2)
-
-    def greedy_one(obs):
-        x = obs
-        for i, m in enumerate(network.layers):
-            x = m.forward_one(x) if network.noisy else torch.addmv(m.bias, m.weight, x)
-            if i < 2:
-                x = x.relu_()
-        return np.append(x.numpy(), -np.inf)[pad_index].reshape(nb, G).argmax(1)
-
-    network.greedy, network.greedy_one = greedy, greedy_one
-
-
 def learner_block(algorithm: str = "rla", seed: int = 0, config: AgentConfig | None = None, *,
-                  observation: str | None = None, legacy: bool = False, warmup: int = 200
+                  observation: str | None = None, warmup: int = 200
                   ) -> tuple[Callable[[int], float], np.ndarray]:
-    """``block(n)``: n steps of ``algorithm``'s training loop (after one episode without
-    updates and a warm-up), returning steps per second; and the accumulated split [act, env,
-    store + update] in seconds (zeroed after the warm-up). ``observation`` None: the config's.
-    ``legacy``: the padded argmax (:func:`legacy_argmax`)."""
+    """``block(n)``: n steps of ``algorithm``'s single-seed training loop (``act``, ``env.step``,
+    ``store``, ``update`` of one :class:`~uavdc.agents.BranchingAgent`; after one episode
+    without updates and a warm-up), returning steps per second; and the accumulated split
+    [act, env, store + update] in seconds (zeroed after the warm-up). ``observation`` None:
+    the config's."""
     from uavdc.algorithms import get_algorithm
     from uavdc.training import make_agent
 
@@ -102,8 +95,6 @@ def learner_block(algorithm: str = "rla", seed: int = 0, config: AgentConfig | N
     N = scenario.num_slots
     agent = make_agent(algo.learner, env.observation_space.shape[0], env.action_space.nvec.tolist(), cfg,
                        total_steps=cfg.episodes * N, seed=seed, learning_starts=N)
-    if legacy:
-        legacy_argmax(agent.online)
     split = np.zeros(3)                                                 # act, env, store + update
 
     def block(n: int) -> float:
@@ -231,7 +222,8 @@ def run(budget: str) -> dict[str, Any]:
         out["train_steps_per_s"] = measurement(
             ours_rate, "steps/s", baseline="bare MLP DQN step, same env and sizes (floor)",
             baseline_value=floor_rate, ratio=ratio,
-            note=(f"RLA, default scenario, paper agent config, 1 torch thread; target "
+            note=(f"RLA, single-seed agent (runs train stacked), default scenario and agent config, "
+                  f"1 torch thread; target "
                   f"{TARGET_STEPS_PER_S:.0f}/s; split act {act_ms:.2f} / env {env_ms:.2f} / "
                   f"store+update {update_ms:.2f} ms"),
             ratio_vs_target=ours_rate / TARGET_STEPS_PER_S, act_ms=act_ms, env_ms=env_ms,
@@ -269,8 +261,8 @@ def run(budget: str) -> dict[str, Any]:
             by_obs[mode] = measurement(
                 value, "steps/s", baseline="RLA with the summary observation, same run",
                 baseline_value=statistics.median(rates.get("summary", rates["mode"])), ratio=vs_summary,
-                note=(f"RLA, observation {mode!r} ({env.observation_space.shape[0]} inputs), paper agent "
-                      f"config; {median_ratio(rates['mode'], rates['floor']):.2f} x the bare DQN on "
+                note=(f"RLA, observation {mode!r} ({env.observation_space.shape[0]} inputs), default "
+                      f"agent config; {median_ratio(rates['mode'], rates['floor']):.2f} x the bare DQN on "
                       f"the same input"),
                 inputs=int(env.observation_space.shape[0]), step_ms=1e3 / value,
                 floor_steps_per_s=statistics.median(rates["floor"]),
@@ -278,22 +270,13 @@ def run(budget: str) -> dict[str, Any]:
         out["train_steps_per_s_by_observation"] = by_obs
 
         rates = interleaved_rates({"alo": learner_block("alo", warmup=w)[0],
-                                   "alo_before": learner_block("alo", legacy=True, warmup=w)[0],
-                                   "rla": learner_block("rla", warmup=w)[0],
-                                   "rla_before": learner_block("rla", legacy=True, warmup=w)[0]},
-                                  extra_steps, extra_repeats)
-        ms = {name: 1e3 / statistics.median(r) for name, r in rates.items()}   # [ms per step]
-        alo_vs_rla, before_alo_vs_rla = (median_ratio(rates["rla"], rates["alo"]),
-                                         median_ratio(rates["rla_before"], rates["alo_before"]))
-        out["alo_train_steps_per_s"] = {
-            learner: measurement(
-                statistics.median(rates[learner]), "steps/s",
-                baseline="the same learner with the padded argmax (before)",
-                baseline_value=statistics.median(rates[f"{learner}_before"]),
-                ratio=median_ratio(rates[learner], rates[f"{learner}_before"]),
-                note=(f"{ms[learner]:.2f} ms/step against {ms[learner + '_before']:.2f} before; "
-                      f"ALO costs {alo_vs_rla:.2f} x RLA per step ({before_alo_vs_rla:.2f} x before)"),
-                step_ms=ms[learner], step_ms_before=ms[f"{learner}_before"],
-                alo_step_over_rla=alo_vs_rla, alo_step_over_rla_before=before_alo_vs_rla)
-            for learner in ("alo", "rla")}
+                                   "rla": learner_block("rla", warmup=w)[0]}, extra_steps, extra_repeats)
+        alo_rate, rla_rate = statistics.median(rates["alo"]), statistics.median(rates["rla"])
+        alo_over_rla = median_ratio(rates["rla"], rates["alo"])          # ALO's step cost / RLA's
+        out["alo_train_steps_per_s"] = measurement(
+            alo_rate, "steps/s", baseline="RLA, the same single-seed loop, same run", baseline_value=rla_rate,
+            ratio=median_ratio(rates["alo"], rates["rla"]),
+            note=(f"ALO (K codebook branches of M = 30 beams), default agent config; {1e3 / alo_rate:.2f} "
+                  f"ms/step against RLA's {1e3 / rla_rate:.2f}: ALO costs {alo_over_rla:.2f} x RLA per step"),
+            step_ms=1e3 / alo_rate, rla_step_ms=1e3 / rla_rate, alo_step_over_rla=alo_over_rla)
     return out

@@ -20,16 +20,12 @@ import numpy as np
 
 from uavdc.beamforming import mmse, sca, sinr
 
-try:
-    from ._common import median_seconds as _median_time
-    from .bench_beamforming import NOISE, draw_inputs
-except ImportError:                                   # run as a script: python benchmarks/sca_timing.py
-    from benchmarks._common import median_seconds as _median_time
-    from benchmarks.bench_beamforming import NOISE, draw_inputs
+from ._common import median_seconds as _median_time
+from .bench_beamforming import NOISE, draw_inputs
 
 
 def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.sca_timing", description=__doc__.splitlines()[0])
     ap.add_argument("--antennas", type=int, default=30)
     ap.add_argument("--snr", type=float, nargs="+", default=[5.0, 15.0, 25.0])
     ap.add_argument("--seed", type=int, default=0)

@@ -1,8 +1,8 @@
 """The idle tail of a sweep under the old job order (expansion order) and longest-first.
 
-    python benchmarks/schedule_tail.py results/paper/fig_jain.csv [--workers 2] [--algorithms rla,alo]
-    python benchmarks/schedule_tail.py --real fig_jain --preset smoke [--workers 2]
-    python benchmarks/schedule_tail.py --tracking [URI] [--experiment uavdc] [--min-runs 20]
+    python -m benchmarks.schedule_tail results/paper/fig_jain.csv [--workers 2] [--algorithms rla,alo]
+    python -m benchmarks.schedule_tail --real fig_jain --preset smoke [--workers 2]
+    python -m benchmarks.schedule_tail --tracking [URI] [--experiment uavdc] [--min-runs 20]
 
 From a results table with ``train_seconds`` and ``eval_seconds`` per run (what ``sweeps.export``
 writes), the figure's jobs are rebuilt (:func:`sweeps.jobs.expand_jobs` for the table's figure
@@ -36,12 +36,8 @@ from typing import Any
 
 import pandas as pd
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
-
-from sweeps.jobs import Job, estimated_cost, expand_jobs, longest_first  # noqa: E402
-from sweeps.tracking import DEFAULT_EXPERIMENT, Tracker, TrackingError, default_tracking_uri  # noqa: E402
+from sweeps.jobs import Job, estimated_cost, expand_jobs, longest_first
+from sweeps.tracking import DEFAULT_EXPERIMENT, Tracker, TrackingError, default_tracking_uri
 
 
 def simulate(durations: Sequence[float], workers: int) -> tuple[float, float]:
@@ -166,7 +162,7 @@ def from_tracking(uri: str, experiment: str, min_runs: int) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.schedule_tail", description=__doc__.split("\n\n")[0])
     parser.add_argument("table", nargs="?", type=Path, help="a results CSV with train_seconds")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--algorithms", default=None,

@@ -68,13 +68,17 @@ def run(groups: Sequence[str], budget: str) -> dict[str, Any]:
 
 
 def leaves(results: dict[str, Any]) -> list[tuple[str, dict[str, Any]]]:
-    """(name, measurement) for every measurement, nested ones named ``key[sub]``."""
+    """(name, measurement) for every measurement, nested ones named ``key[sub]``, and those a
+    measurement carries in a field (a dict of measurements) ``key.field[sub]``."""
     out = []
     for key, entry in results.items():
-        if "value" in entry:
-            out.append((key, entry))
-        else:
-            out.extend((f"{key}[{sub}]", m) for sub, m in entry.items())
+        named = [(key, entry)] if "value" in entry else [(f"{key}[{sub}]", m) for sub, m in entry.items()]
+        for name, m in named:
+            out.append((name, m))
+            out.extend((f"{name}.{field}[{sub}]", inner) for field, value in m.items()
+                       if isinstance(value, dict) and value
+                       and all(isinstance(v, dict) and "value" in v for v in value.values())
+                       for sub, inner in value.items())
     return out
 
 

@@ -1,8 +1,8 @@
 """Benchmark of the sweep harness: the same job list on 1 worker and on 2, and the harness
 overhead per job.
 
-    python benchmarks/sweeps_bench.py                       # all --preset smoke, 1 vs 2 workers
-    python benchmarks/sweeps_bench.py --set agent.episodes=30 --out bench.json
+    python -m benchmarks.sweeps_bench                       # all --preset smoke, 1 vs 2 workers
+    python -m benchmarks.sweeps_bench --set agent.episodes=30 --out bench.json
 
 Each measurement is a fresh process (cold worker pool, fresh SQLite DB in a temporary
 directory), so the two worker counts pay the same start-up. Reported per worker count W:
@@ -40,7 +40,6 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def child(args: argparse.Namespace) -> None:
     """One measurement, in this (fresh) process."""
-    sys.path.insert(0, str(ROOT))
     from sweeps.run import sweep
     from uavdc.overrides import parse_overrides
 
@@ -61,8 +60,8 @@ def child(args: argparse.Namespace) -> None:
 def measure(args: argparse.Namespace, workers: int, runner: str, algorithms: str | None = None,
             label: str | None = None) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
-        cmd = [sys.executable, __file__, *args.figures, "--preset", args.preset, "--workers", str(workers),
-               "--runner", runner, "--child", tmp]
+        cmd = [sys.executable, "-m", "benchmarks.sweeps_bench", *args.figures, "--preset", args.preset,
+               "--workers", str(workers), "--runner", runner, "--child", tmp]
         if args.seeds:
             cmd += ["--seeds", str(args.seeds)]
         if algorithms or args.algorithms:
@@ -90,7 +89,7 @@ def measure(args: argparse.Namespace, workers: int, runner: str, algorithms: str
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.sweeps_bench", description=__doc__.split("\n\n")[0])
     parser.add_argument("figures", nargs="*", default=["all"])
     parser.add_argument("--preset", default="smoke")
     parser.add_argument("--seeds", type=int, default=None)
@@ -103,7 +102,6 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--workers", type=int, default=1, help=argparse.SUPPRESS)
     parser.add_argument("--child", default=None, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
-    args.figures = args.figures or ["all"]
     if args.child:
         child(args)
         return 0

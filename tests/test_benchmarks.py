@@ -1,18 +1,122 @@
-"""The benchmark suite runs through its CLI on the tiny budget and reports the documented keys.
+"""The benchmark suite runs through its CLI on the tiny budget and reports the documented keys;
+every benchmark runs one way (``python -m benchmarks ...``), as documented.
 
 Timings are never asserted (the numbers of the tiny budget mean nothing anyway)."""
 
+import ast
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
 
-from benchmarks.suite import KEYS
+import benchmarks
+from benchmarks.suite import GROUPS, KEYS
+from uavdc.config import AgentConfig
 
 ROOT = Path(__file__).resolve().parents[1]
 MEASUREMENT = {"value", "unit", "baseline", "baseline_value", "ratio", "note"}
+MODULES = sorted((ROOT / "benchmarks").glob("*.py"))
+DOCUMENTS = [ROOT / "README.md", ROOT / "dvc.yaml", *sorted((ROOT / "docs").glob("*.md")),
+             *sorted((ROOT / "results").rglob("*.md")), *sorted((ROOT / "tests").glob("*.py")), *MODULES]
+"""where benchmark commands are written down (reports/ is generated from the report's own sources)"""
+MODULE_COMMAND = re.compile(r"python3? -m benchmarks\.(\w+)")
+SCRIPT_COMMAND = re.compile(r"python3? (?:\./)?benchmarks/\w+\.py|[\"']benchmarks/\w+\.py[\"']")
+
+
+def with_main(path: Path) -> bool:
+    return 'if __name__ == "__main__":' in path.read_text()
+
+
+def documented_modules() -> dict[str, list[str]]:
+    """benchmark module -> the files that name ``python -m benchmarks.<module>``."""
+    found: dict[str, list[str]] = {}
+    for doc in DOCUMENTS:
+        for name in MODULE_COMMAND.findall(doc.read_text()):
+            found.setdefault(name, []).append(str(doc.relative_to(ROOT)))
+    return found
+
+
+def test_no_benchmark_module_edits_sys_path_or_falls_back_to_a_script_import():
+    for path in MODULES:
+        tree = ast.parse(path.read_text())
+        for node in ast.walk(tree):
+            assert not (isinstance(node, ast.Attribute) and ast.unparse(node) == "sys.path"), \
+                f"{path.name}:{node.lineno} touches sys.path"
+            if isinstance(node, ast.Try):
+                caught = " ".join(ast.unparse(h.type) for h in node.handlers if h.type is not None)
+                assert "ImportError" not in caught, f"{path.name}:{node.lineno}: an import fallback"
+
+
+def test_no_benchmark_module_patches_objects_or_reads_private_attributes():
+    """A benchmark measures code as it ships: it replaces no method or field of an object
+    (attribute assignment, setattr, mock) and reaches into no private member."""
+    for path in MODULES:
+        tree = ast.parse(path.read_text())
+        for node in ast.walk(tree):
+            if isinstance(node, (ast.Assign, ast.AugAssign, ast.AnnAssign)):
+                targets = node.targets if isinstance(node, ast.Assign) else [node.target]
+                patched = [ast.unparse(e) for t in targets for e in ast.walk(t) if isinstance(e, ast.Attribute)]
+                assert not patched, f"{path.name}:{node.lineno} assigns {patched}"
+            if isinstance(node, ast.Call):
+                assert ast.unparse(node.func) not in ("setattr", "delattr"), f"{path.name}:{node.lineno}"
+            if isinstance(node, ast.Attribute):
+                private = node.attr.startswith("_") and not node.attr.startswith("__")
+                assert not private, f"{path.name}:{node.lineno} reads {ast.unparse(node)}"
+            if isinstance(node, (ast.Import, ast.ImportFrom)):
+                names = [getattr(node, "module", None) or ""] + [a.name for a in node.names]
+                assert not any("mock" in n or "monkeypatch" in n for n in names), f"{path.name}:{node.lineno}"
+
+
+def test_benchmarks_are_documented_one_way_and_each_module_command_exists():
+    for doc in DOCUMENTS:
+        scripts = SCRIPT_COMMAND.findall(doc.read_text())
+        assert not scripts, f"{doc.relative_to(ROOT)} runs a benchmark by its path: {scripts}"
+    documented = documented_modules()
+    with_cli = {p.stem for p in MODULES if with_main(p) and p.stem != "__main__"}
+    assert set(documented) == with_cli, f"documented {documented}, with a __main__: {sorted(with_cli)}"
+    # the package's list of commands names every one, and every group of the suite
+    listed = set(MODULE_COMMAND.findall(benchmarks.__doc__))
+    assert listed == with_cli
+    assert all(f"``{group}``" in benchmarks.__doc__ for group in GROUPS)
+    for doc in DOCUMENTS:
+        for only in re.findall(r"python3? -m benchmarks [^\n`]*--only ([\w,]+)", doc.read_text()):
+            assert set(only.split(",")) <= set(GROUPS), f"{doc.relative_to(ROOT)}: --only {only}"
+
+
+def test_documented_module_commands_run_from_any_directory(tmp_path):
+    for name in sorted(documented_modules()):
+        proc = subprocess.run([sys.executable, "-m", f"benchmarks.{name}", "--help"], cwd=tmp_path,
+                              capture_output=True, text=True, timeout=120)
+        assert proc.returncode == 0, (name, proc.stderr)
+        assert f"usage: python -m benchmarks.{name}" in proc.stdout
+
+
+def test_documented_group_command_runs_and_prints_nested_measurements(tmp_path):
+    """``python -m benchmarks --budget tiny --only env`` from another directory; the table
+    shows the observation modes' costs (carried inside env_steps_per_s), which bench_env no
+    longer prints on its own."""
+    proc = subprocess.run([sys.executable, "-m", "benchmarks", "--budget", "tiny", "--only", "env"],
+                          cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert "env_steps_per_s " in proc.stdout
+    assert "env_steps_per_s.observation_modes[transmit_then_move/compact]" in proc.stdout
+
+
+def test_benchmark_docstrings_describe_the_default_sizes():
+    """Where a benchmark's docstring says which trunk and batch it measures, they are
+    AgentConfig's defaults (not the 256 x 256 / batch 64 of before tuning round 5)."""
+    default = AgentConfig()
+    expected = (*default.hidden, default.batch_size)
+    seen = []
+    for path in MODULES:
+        doc = ast.get_docstring(ast.parse(path.read_text())) or ""
+        for sizes in re.findall(r"trunk (\d+) x (\d+), batch (\d+)", doc):
+            assert tuple(map(int, sizes)) == expected, f"{path.name}: trunk {sizes} described, default {expected}"
+            seen.append(path.name)
+    assert "bench_training.py" in seen
 
 
 @pytest.mark.slow
@@ -40,8 +144,9 @@ def test_tiny_suite_reports_every_key(tmp_path):
     by_obs = record["results"]["train_steps_per_s_by_observation"]
     assert {"summary", "compact", "full"} <= set(by_obs) and by_obs["summary"]["ratio"] == 1.0
     assert by_obs["full"]["inputs"] > 1000 > by_obs["summary"]["inputs"]
-    alo = record["results"]["alo_train_steps_per_s"]
-    assert set(alo) == {"alo", "rla"} and alo["alo"]["alo_step_over_rla"] > 0
+    alo = record["results"]["alo_train_steps_per_s"]                # ALO against RLA, no "before"
+    assert MEASUREMENT <= set(alo) and alo["ratio"] > 0 and alo["alo_step_over_rla"] > 0
+    assert "before" not in json.dumps(alo)
 
 
 def test_unknown_group_is_an_error():

@@ -231,10 +231,32 @@ def test_train_forward_and_backward_match_autograd(dueling, noisy):
         torch.testing.assert_close(g, r, rtol=1e-5, atol=1e-6)
 
 
+def padded_argmax(network):
+    """Give ``network`` the per-branch argmax the agents used before the run-view argmax (the
+    reference of the test below, from public attributes only): over the head output padded to
+    ``[B, n_branches, G]`` with -inf (torch ``argmax``), and at act time over a numpy copy
+    padded the same way."""
+    pad_index = network.pad_index.numpy()
+    nb, G = network.n_branches, network.max_size
+
+    def greedy(out):
+        padded = F.pad(out, (0, 1), value=float("-inf")).index_select(1, network.pad_index)
+        return padded.view(-1, nb, G).argmax(2)
+
+    def greedy_one(obs):
+        x = obs
+        for i, m in enumerate(network.layers):
+            x = m.forward_one(x) if network.noisy else torch.addmv(m.bias, m.weight, x)
+            if i < 2:
+                x = x.relu_()
+        return np.append(x.numpy(), -np.inf)[pad_index].reshape(nb, G).argmax(1)
+
+    network.greedy, network.greedy_one = greedy, greedy_one
+
+
 def test_run_argmax_equals_the_padded_argmax_in_training():
     """The run-view argmax (greedy, greedy_one) takes the actions and reports the losses of
     the padded argmax it replaced, bit for bit, on ALO-like branches (runs of 5, 8, 5 x 3, 7 x 3)."""
-    from benchmarks.bench_training import legacy_argmax
     from uavdc.agents import FDQNAgent
     from uavdc.config import AgentConfig
 
@@ -244,7 +266,7 @@ def test_run_argmax_equals_the_padded_argmax_in_training():
     def trajectory(legacy):
         agent = FDQNAgent(obs_dim, sizes, config, 100, 4, learning_starts=8)
         if legacy:
-            legacy_argmax(agent.online)
+            padded_argmax(agent.online)
         rng = np.random.default_rng(0)
         actions, losses = [], []
         for _ in range(40):

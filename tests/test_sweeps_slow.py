@@ -151,8 +151,8 @@ def test_sigkill_at_every_phase_resumes_to_exactly_one_finished_run_per_job(tmp_
 
 def test_benchmark_script_runs_and_writes_json(tmp_path):
     out = tmp_path / "bench.json"
-    done = subprocess.run([sys.executable, "benchmarks/sweeps_bench.py", "fig_jain", "--algorithms", "random,greedy",
-                           "--seeds", "2", "--out", str(out)], cwd=ROOT, env=subprocess_env(),
+    done = subprocess.run([sys.executable, "-m", "benchmarks.sweeps_bench", "fig_jain", "--algorithms",
+                           "random,greedy", "--seeds", "2", "--out", str(out)], cwd=ROOT, env=subprocess_env(),
                           capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stdout + done.stderr
     data = json.loads(out.read_text())
