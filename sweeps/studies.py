@@ -24,6 +24,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 from uavdc.provenance import project_root
@@ -66,7 +67,8 @@ STUDIES: dict[str, Study] = {s.name: s for s in (
            "replay_20k": ("agent.buffer_capacity=20000",),
            # labelled variants of ours: the greedy flyer's episodes as the warm-up (DQfD-style)
            "greedy_warmup": ("agent.warmup_policy=greedy",),
-           "greedy_warmup_3000": ("agent.warmup_policy=greedy", "agent.learning_starts=3000")},
+           "greedy_warmup_3000": ("agent.warmup_policy=greedy", "agent.learning_starts=3000"),
+           "batch_64_greedy_warmup": ("agent.batch_size=64", "agent.warmup_policy=greedy")},
           extra={"greedy_warmup": "ours: demonstrations instead of the uniform warm-up",
                  "greedy_warmup_3000": "ours: 100 episodes of demonstrations"}),
     Study("r6_alo_plus_beams",
@@ -110,8 +112,10 @@ def _with_commits(table: Path, tracking_uri: str | None) -> None:
 
 
 def run_study(study: Study, *, only: Sequence[str] | None = None, seeds: tuple[int, int] | None = None,
-              workers: int = 2, tracking_uri: str | None = None, progress: bool = True) -> int:
-    """Run (or resume) the configurations of ``study``; returns the number of failed runs."""
+              workers: int = 2, tracking_uri: str | None = None, progress: bool = True,
+              root: Path = TUNING) -> int:
+    """Run (or resume) the configurations of ``study`` into ``root/<study>/``; returns the
+    number of failed runs."""
     from .run import sweep
 
     names = list(only or study.configs)
@@ -124,7 +128,7 @@ def run_study(study: Study, *, only: Sequence[str] | None = None, seeds: tuple[i
 
     failed = 0
     for name in names:
-        folder = TUNING / study.name / (name if (first, stop) == study.seeds else f"{name}_s{first}-{stop - 1}")
+        folder = root / study.name / (name if (first, stop) == study.seeds else f"{name}_s{first}-{stop - 1}")
         report = sweep([study.figure], preset=study.preset, seeds=stop - first, first_seed=first,
                        algorithms=list(study.algorithms), overrides=parse_overrides(list(study.configs[name])),
                        workers=workers, tracking_uri=tracking_uri, experiment=study.name,
@@ -141,11 +145,12 @@ REFERENCE = {"rla": "greedy", "fbs": "greedy", "alo": "greedy_codebook", "ddqn_a
 for the codebook learners (same layouts and fading at the same seed)"""
 
 
-def summarise_study(study: Study, seeds: tuple[int, int] | None = None) -> pd.DataFrame:
+def summarise_study(study: Study, seeds: tuple[int, int] | None = None, root: Path = TUNING) -> pd.DataFrame:
     """One row per configuration and learner of ``study`` (its exported ``fig_training.csv``):
     mean SDC [Gbit] and discounted return (the learner's own objective, gamma as trained) over
     the seeds, and against the heuristic of :data:`REFERENCE` on the same seeds the wins and the
-    mean paired difference with its 95% BCa interval; written to
+    mean paired difference with its 95% BCa interval, the mean per-seed SDC ratio, and for the
+    codebook learners the best-beam hit rate; written to
     ``results/tuning/<study>/summary[_sFIRST-LAST].csv``."""
     from reports.stats import difference_interval
 
@@ -153,7 +158,7 @@ def summarise_study(study: Study, seeds: tuple[int, int] | None = None) -> pd.Da
     suffix = "" if (first, stop) == study.seeds else f"_s{first}-{stop - 1}"
     rows = []
     for name in study.configs:
-        table = TUNING / study.name / f"{name}{suffix}" / f"{study.figure}.csv"
+        table = root / study.name / f"{name}{suffix}" / f"{study.figure}.csv"
         if not table.exists():
             continue
         runs = pd.read_csv(table)
@@ -171,10 +176,13 @@ def summarise_study(study: Study, seeds: tuple[int, int] | None = None) -> pd.Da
                 row.update({f"{metric}": a.mean(), f"{metric}_reference": b.mean(),
                             f"{metric}_wins": int((a > b).sum()), f"{metric}_diff": estimate,
                             f"{metric}_low": low, f"{metric}_high": high})
+            row["sdc_ratio"] = float(np.mean(wide["sdc"][learner] / wide["sdc"][reference]))   # paired, per seed
+            if "beam_hit_best" in runs:
+                row["beam_hit_best"] = runs.loc[runs["algorithm"] == learner, "beam_hit_best"].mean()
             rows.append(row)
     out = pd.DataFrame(rows)
     if not out.empty:
-        out.round(4).to_csv(TUNING / study.name / f"summary{suffix}.csv", index=False)
+        out.round(4).to_csv(root / study.name / f"summary{suffix}.csv", index=False)
     return out
 
 

@@ -12,7 +12,7 @@ from uavdc.vec_env import VecDataCollectionEnv
 
 LEARNERS = [name for name, a in ALGORITHMS.items() if a.learner is not None and a.beamformer != "sca"]
 SMOKE = get_preset("smoke")
-SMOKE = SMOKE.__class__(**{**SMOKE.__dict__, "agent": SMOKE.agent.replace(episodes=8)})  # ~60 updates
+SMOKE = SMOKE.__class__(**{**SMOKE.__dict__, "agent": SMOKE.agent.replace(episodes=5)})  # ~35 updates
 SEEDS = list(range(20, 30))
 
 

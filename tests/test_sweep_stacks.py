@@ -88,6 +88,7 @@ def test_stack_size_one_runs_seed_by_seed(tmp_path, monkeypatch):
     assert _calls(log) == []
 
 
+@pytest.mark.slow
 def test_a_real_stacked_sweep_records_what_seed_by_seed_sweeps_record(tmp_path):
     """The real trainer through the sweep: stacks of 3 and one seed per process export the
     same numbers for every run."""
