@@ -175,6 +175,7 @@ stages:
       - reports/aggregate.py
       - reports/build.py
       - reports/claims.py
+      - reports/diagnostics.py
       - reports/load.py
       - reports/markdown.py
       - reports/objective.py
@@ -185,8 +186,6 @@ stages:
       - uavdc/provenance.py
       - uavdc/config.py            # today's defaults, which each table is checked against
       - uavdc/algorithms.py        # labels and order of the algorithms
-      - sweeps/export.py           # default_readings: the columns a run at today's defaults gets
-      - sweeps/tracking.py         # flatten_params, which default_readings goes through
       - results/tuning
     outs:
       - reports/figures:

@@ -25,7 +25,7 @@ from uavdc.algorithms import order_algorithms
 from .stats import CONFIDENCE, N_RESAMPLES, RANDOM_STATE, mean_interval
 
 __all__ = [
-    "METRICS", "seed_summary", "sweep_summary",
+    "METRICS", "seed_summary", "sweep_summary", "metrics_summary", "combine_runs",
     "smooth_history", "training_curve", "final_window", "final_window_per_seed", "select_preset", "pick_trajectory",
     "si_scale",
 ]
@@ -84,6 +84,34 @@ def sweep_summary(runs: pd.DataFrame, x: str, metrics: Sequence[str] = METRICS,
                                      "ci_method", "std", "n_seeds"])
     out = pd.concat(parts, ignore_index=True)
     return out[["metric", *[c for c in out.columns if c != "metric"]]]
+
+
+def metrics_summary(runs: pd.DataFrame, column: str = "algorithm",
+                    metrics: Sequence[str] = METRICS, **bootstrap) -> pd.DataFrame:
+    """Per value of ``column`` (algorithms by default): mean and CI of each metric over seeds.
+
+    Returns the long table ``metric, <column>, mean, ci_low, ci_high, ci_method, std,
+    n_seeds``, one row per (metric, value); metrics absent from ``runs`` are skipped."""
+    parts = [seed_summary(runs, [column], m, **bootstrap).assign(metric=m)
+             for m in metrics if m in runs.columns]
+    if not parts:
+        return pd.DataFrame(columns=["metric", column, "mean", "ci_low", "ci_high", "ci_method",
+                                     "std", "n_seeds"])
+    out = pd.concat(parts, ignore_index=True)
+    return out[["metric", *[c for c in out.columns if c != "metric"]]]
+
+
+def combine_runs(tables) -> pd.DataFrame:
+    """Union of runs tables (``tables``: name -> table or None) with runs that several tables
+    share counted once (by ``run_key`` where every row has one, else by preset, algorithm, seed
+    and grid point)."""
+    parts = [t for t in tables.values() if t is not None and not t.empty]
+    if not parts:
+        return pd.DataFrame()
+    runs = pd.concat(parts, ignore_index=True)
+    key = ["run_key"] if "run_key" in runs.columns and runs["run_key"].notna().all() else \
+        [c for c in ("preset", "algorithm", "seed", "M", "P_max", "K") if c in runs.columns]
+    return runs.drop_duplicates(subset=key).reset_index(drop=True)
 
 
 def smooth_history(history: pd.DataFrame, value: str, window: int = 1) -> pd.DataFrame:

@@ -8,8 +8,10 @@ version metadata, so the same tables give the same bytes (REPORT.md differs only
 provenance: date and commit; ``SOURCE_DATE_EPOCH`` fixes the date).
 
 The pieces: :mod:`reports.load` (inputs), :mod:`reports.specs` (one spec per figure),
-:mod:`reports.sections` (spec -> PNG, caption, tables), :mod:`reports.plots` (drawing),
-:mod:`reports.claims` (verdicts), :mod:`reports.markdown` (the page). Defaults are resolved
+:mod:`reports.sections` (spec -> PNG and the numbers under it), :mod:`reports.plots` (drawing),
+:mod:`reports.claims` (verdicts, as tidy tables), :mod:`reports.objective` and
+:mod:`reports.diagnostics` (the other sections' numbers), :mod:`reports.markdown` (the one
+renderer: every sentence and table of the page). Defaults are resolved
 from the project root, not the working directory: ``<project>/results`` and
 ``<project>/reports``.
 """
@@ -32,8 +34,10 @@ import seaborn as sns  # noqa: E402
 from uavdc.provenance import build_date, format_versions, git_commit, git_dirty, package_versions  # noqa: E402
 
 from .claims import evaluate_claims  # noqa: E402
-from .load import INPUTS, ROOT, load_results  # noqa: E402
-from .markdown import FINDINGS, render_report, tuning_md  # noqa: E402
+from .diagnostics import diagnostics_data  # noqa: E402
+from .load import INPUTS, ROOT, load_results, load_tuning  # noqa: E402
+from .markdown import FINDINGS, render_report  # noqa: E402
+from .objective import objective_result  # noqa: E402
 from .sections import build_section, training_window  # noqa: E402
 from .specs import FIGURE_SPECS, FIGURES  # noqa: E402
 
@@ -105,7 +109,10 @@ def build(results_dir: Path = ROOT / "results", out_dir: Path = ROOT / "reports"
     findings_path = out_dir / FINDINGS
     findings = findings_path.read_text(encoding="utf-8") if findings_path.is_file() else ""
     report.write_text(render_report(sections, claims, inputs, provenance(ROOT), findings,
-                                    tuning_md(tuning_dir), **bootstrap), encoding="utf-8")
+                                    load_tuning(tuning_dir),
+                                    objective=objective_result(inputs.tables, **bootstrap),
+                                    diagnostics=diagnostics_data(inputs, **bootstrap), **bootstrap),
+                      encoding="utf-8")
     return report
 
 

@@ -17,8 +17,8 @@ from uavdc.provenance import project_root
 
 from .aggregate import select_preset
 
-__all__ = ["ROOT", "INPUTS", "RUN_TABLES", "EXTRA_TABLES", "Inputs", "load_results",
-           "find_results_dir"]
+__all__ = ["ROOT", "INPUTS", "RUN_TABLES", "EXTRA_TABLES", "READING_FIELDS", "Inputs",
+           "TuningStudy", "load_results", "find_results_dir", "default_readings", "load_tuning"]
 
 ROOT = project_root()
 """the project root (the folder holding ``reports/``)"""
@@ -49,6 +49,29 @@ RUN_TABLES = ("fig_training", "fig_antenna", "fig_power", "fig_energy", "fig_jai
 EXTRA_TABLES = ("fig_inner_loop",)
 """runs tables of comparisons the paper does not make, on a small preset of their own (not
 counted when the report says whether the paper's figures ran on the paper preset)"""
+
+
+READING_FIELDS = {"slot_timing": ("scenario", "slot_timing"), "observation": ("agent", "observation"),
+                  "hidden": ("agent", "hidden"), "batch_size": ("agent", "batch_size"),
+                  "omega": ("scenario", "coverage_bonus"), "fixed_beams": ("scenario", "fixed_beams"),
+                  "codebook_size": ("scenario", "codebook_size")}
+"""the reading columns of the runs tables -> the configuration field each records (section,
+field of ``uavdc.config``): what the export writes per run (``sweeps.export.READING_COLUMNS``;
+``tests/test_reports.py`` checks the two agree)"""
+
+
+def default_readings() -> dict[str, str]:
+    """The reading columns' values a run made at today's code defaults has in an exported table
+    (as text: a list field joined by ``x``, ``hidden`` (64, 64) -> ``64x64``); the report marks
+    each table as on today's defaults or not by these."""
+    from uavdc.config import AgentConfig, Scenario
+
+    config = {"scenario": Scenario().to_dict(), "agent": AgentConfig().to_dict()}
+    out = {}
+    for column, (section, name) in READING_FIELDS.items():
+        value = config[section][name]
+        out[column] = "x".join(map(str, value)) if isinstance(value, (list, tuple)) else str(value)
+    return out
 
 
 @dataclass
@@ -118,3 +141,25 @@ def load_results(results_dir: Path) -> Inputs:
             inputs.presets[name] = (kept, dropped)
         inputs.tables[name] = table
     return inputs
+
+
+@dataclass(frozen=True)
+class TuningStudy:
+    """One tuning study (``<tuning>/<name>/summary.csv``, made by ``results/tuning/collect.py``)."""
+    name: str
+    about: str | None
+    """its ``about.md`` (what was varied, on which commit), stripped; None if absent"""
+    table: pd.DataFrame
+    """its ``summary.csv``"""
+
+
+def load_tuning(tuning_dir: Path) -> list[TuningStudy]:
+    """Every folder of ``tuning_dir`` holding a ``summary.csv``, sorted by name (none if the
+    folder is missing)."""
+    studies = []
+    for study in sorted(p.parent for p in Path(tuning_dir).glob("*/summary.csv")):
+        about = study / "about.md"
+        studies.append(TuningStudy(study.name,
+                                   about.read_text(encoding="utf-8").strip() if about.is_file() else None,
+                                   pd.read_csv(study / "summary.csv")))
+    return studies

@@ -11,27 +11,28 @@ with an observation of the channel) every slot draws the whole channel whatever 
 so a learner and a heuristic of one seed see the same layouts and fading
 (``tests/test_evaluation.py``). Each comparison is therefore paired by seed.
 
-Two layers, as in :mod:`reports.claims`: pure functions that turn the runs tables into numbers
-(:func:`paired_comparison`: arrays in, numbers out; :func:`objective_table`,
-:func:`objective_summary`: tables in, tables out), and :func:`objective_md`, the one place
-where the section's sentences are written.
+Pure functions, as in :mod:`reports.claims`: :func:`paired_comparison` (arrays in, numbers
+out), :func:`objective_table`, :func:`objective_summary` (tables in, tables out) and
+:func:`objective_result` (everything the section shows). The section's sentences are written
+by :func:`reports.markdown.objective_md`, from those tables.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
+from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
 
-from uavdc.algorithms import FIGURE_ALGORITHMS, algorithm_label, get_algorithm
+from uavdc.algorithms import FIGURE_ALGORITHMS, get_algorithm
 
-from .aggregate import si_scale
-from .claims import _combine_runs
-from .stats import FAILS, HOLDS, METHOD_NOTE, UNRESOLVED, difference_interval, verdict
+from .aggregate import combine_runs
+from .stats import FAILS, HOLDS, UNRESOLVED, difference_interval, verdict
 
-__all__ = ["OBJECTIVE", "LEARNERS", "SOURCES", "TITLE", "heuristics_for", "paired_comparison",
-           "objective_table", "objective_summary", "objective_md"]
+__all__ = ["OBJECTIVE", "LEARNERS", "SOURCES", "TABLE_COLUMNS", "ObjectiveResult",
+           "heuristics_for", "paired_comparison", "objective_table", "objective_summary",
+           "objective_availability", "loose_pairing_runs", "objective_result"]
 
 OBJECTIVE = "discounted_return"
 """the runs tables' column of the learner's own objective"""
@@ -40,7 +41,6 @@ LEARNERS = FIGURE_ALGORITHMS
 SOURCES = ("fig_training", "fig_antenna", "fig_power", "fig_jain")
 """runs tables whose grid points are compared (fig_energy holds fig_power's runs; a run that
 several tables share counts once)"""
-TITLE = "Learners against the heuristics on their own objective"
 GRID = ("M", "P_max", "K")
 TABLE_COLUMNS = ["M", "P_max", "K", "learner", "heuristic", "metric", "n_seeds", "wins",
                  "estimate", "ci_low", "ci_high", "method", "outcome"]
@@ -133,142 +133,68 @@ def objective_summary(table: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=cols)
 
 
-# -- the section's text (every sentence of it is written here) ------------------------------
+# -- what the section is computed from (its words are reports.markdown's) -----------------
 
-def _point_label(r) -> str:
-    return f"M={int(r.M)}, P_max={r.P_max:g}, K={int(r.K)}" if np.isfinite(r.M) else "all runs"
-
-
-def _diff_cell(r, scale: float) -> str:
-    if r.n_seeds == 0:
-        return "no common seed"
-    text = f"{r.wins}/{r.n_seeds}, {r.estimate / scale:+.4g}"
-    if np.isfinite(r.ci_low):
-        text += f" [{r.ci_low / scale:+.4g}, {r.ci_high / scale:+.4g}]"
-    return text
-
-
-def _count_cell(s) -> str:
-    if s is None:
-        return "–"
-    parts = [f"{s.above} above", f"{s.below} below", f"{s.unresolved} unresolved"]
-    if s.no_interval:
-        parts.append(f"{s.no_interval} no interval")
-    return f"{s.wins}/{s.seed_pairs} seeds; points: " + ", ".join(parts)
+@dataclass(frozen=True)
+class ObjectiveResult:
+    """The section's data: :func:`objective_result`'s answer."""
+    used: tuple[str, ...]
+    """the :data:`SOURCES` tables read"""
+    runs: pd.DataFrame
+    """their runs, shared runs once"""
+    availability: dict
+    """:func:`objective_availability` of ``runs``"""
+    loose_pairs: int
+    """:func:`loose_pairing_runs` of ``runs``"""
+    metrics: tuple[str, ...]
+    """the metrics compared: (``discounted_return``, ``sdc``), or (``sdc``,) when the column is
+    unusable"""
+    table: pd.DataFrame
+    """:func:`objective_table`"""
+    summary: pd.DataFrame
+    """:func:`objective_summary`"""
 
 
-def _objective_state(runs: pd.DataFrame) -> tuple[bool, str]:
-    """(is the objective usable, a sentence on its availability)."""
+def objective_availability(runs: pd.DataFrame) -> dict:
+    """Whether the objective column can be compared: ``state`` is ``no_column`` (the tables
+    lack it), ``empty`` (no learner or heuristic run has a value), ``partial`` (``lacking`` of
+    the ``compared`` learner and heuristic runs have none) or ``ok``; ``usable`` is False for
+    the first two."""
     if OBJECTIVE not in runs.columns:
-        return False, (f"The runs tables have no `{OBJECTIVE}` column (exported before the "
-                       "evaluation logged it), so only the SDC comparisons are given; rerun "
-                       "the sweeps (or re-export runs that logged it) to compare the learners on "
-                       "their own objective.")
+        return {"usable": False, "state": "no_column", "lacking": 0, "compared": 0}
     values = pd.to_numeric(runs[OBJECTIVE], errors="coerce")
     compared = runs["algorithm"].isin([*LEARNERS, "greedy", "greedy_codebook"])
     lacking = int((values.isna() & compared).sum())
     if values[compared].notna().sum() == 0:
-        return False, (f"The `{OBJECTIVE}` column is empty for every learner and heuristic run "
-                       "(runs made before the evaluation logged it), so only the SDC "
-                       "comparisons are given.")
-    if lacking:
-        return True, (f"{lacking} of {int(compared.sum())} learner and heuristic runs have no "
-                      f"`{OBJECTIVE}` (made before the evaluation logged it); those seeds are "
-                      "left out of the discounted-return pairs.")
-    return True, ""
+        return {"usable": False, "state": "empty", "lacking": lacking,
+                "compared": int(compared.sum())}
+    return {"usable": True, "state": "partial" if lacking else "ok", "lacking": lacking,
+            "compared": int(compared.sum())}
 
 
-def objective_md(tables: Mapping[str, pd.DataFrame | None], sources: Mapping[str, str] | None = None,
-                 **bootstrap) -> str:
-    """The report section: ``tables`` (name -> runs table, one preset each, as
-    :class:`reports.load.Inputs` holds them; the :data:`SOURCES` are read), ``sources`` (name ->
-    how the report cites it). Empty when no source table holds a learner and a heuristic."""
-    sources = sources or {}
+def loose_pairing_runs(runs: pd.DataFrame) -> int:
+    """How many runs pair on the layout but not on every fading draw: ``move_then_transmit``
+    with the ``summary`` observation draws only the transmitting GNs' channels, so the fading
+    stream depends on the actions (0 when the tables lack the reading columns)."""
+    if not {"slot_timing", "observation"} <= set(runs.columns):
+        return 0
+    return int(((runs["slot_timing"] == "move_then_transmit")
+                & (runs["observation"] == "summary")).sum())
+
+
+def objective_result(tables: Mapping[str, pd.DataFrame | None],
+                     **bootstrap) -> ObjectiveResult | None:
+    """The section's numbers from ``tables`` (name -> runs table, one preset each, as
+    :class:`reports.load.Inputs` holds them; the :data:`SOURCES` are read). None when no
+    source table holds a learner and a heuristic."""
     used = {name: tables.get(name) for name in SOURCES
             if tables.get(name) is not None and not tables.get(name).empty}
-    runs = _combine_runs(used)
+    runs = combine_runs(used)
     if runs.empty or not (set(runs["algorithm"]) & set(LEARNERS)) \
             or not (set(runs["algorithm"]) & {"greedy", "greedy_codebook"}):
-        return ""
-    usable, availability = _objective_state(runs)
-    metrics = (OBJECTIVE, "sdc") if usable else ("sdc",)
+        return None
+    availability = objective_availability(runs)
+    metrics = (OBJECTIVE, "sdc") if availability["usable"] else ("sdc",)
     table = objective_table(runs, metrics, **bootstrap)
-    summary = objective_summary(table)
-    cited = ", ".join(f"`{sources.get(n, n + '.csv')}`" for n in used)
-    out = [f"## {TITLE}", "",
-           "Ours, not a paper claim: does each learner do better than the heuristic references "
-           "on the objective it is trained to maximise? That objective is the discounted return "
-           "from the first slot, sum_n gamma^(n-1) reward_scale r[n] with r[n] of eq. (13) and "
-           f"gamma, reward_scale as trained (column `{OBJECTIVE}`, the mean over the evaluation "
-           "episodes); the references are evaluated with the same agent configuration, so with "
-           "the same gamma and reward scale. Every learner is held against `greedy`, the "
-           "codebook learners (ALO, DDQN-ALO, ALO+) also against `greedy_codebook`. Pairs are "
-           "by seed at one grid point (M, P_max, K): a seed fixes the GN layout and the "
-           "evaluation fading stream, and every slot draws the whole channel whatever the "
-           "actions, so both see the same layouts and fading. Per pair: seeds where the learner "
-           "is higher, out of the seeds both ran, and the mean paired difference learner - "
-           f"heuristic with its {METHOD_NOTE}; a point is `above` when the interval lies wholly "
-           "above 0, `below` when wholly below, else `unresolved`. No correction for the number "
-           f"of comparisons. Source: {cited}, runs that several tables share counted once."]
-    if availability:
-        out += ["", availability]
-    notes = _pairing_notes(runs)
-    if notes:
-        out += ["", notes]
-    if table.empty:
-        return "\n".join([*out, "", "No grid point has a learner and its heuristic."])
-    by = {(s.learner, s.heuristic, s.metric): s for s in summary.itertuples()}
-    pairs = list(dict.fromkeys(zip(table["learner"], table["heuristic"])))
-    header = ["learner", "against", "grid points",
-              *(["discounted return: learner higher"] if usable else []), "SDC: learner higher"]
-    rows = [[algorithm_label(lrn), algorithm_label(h),
-             str(max((by[(lrn, h, m)].points for m in metrics if (lrn, h, m) in by), default=0)),
-             *[_count_cell(by.get((lrn, h, m))) for m in metrics]] for lrn, h in pairs]
-    out += ["", "Per learner, over the grid points: seeds where the learner is higher (summed "
-            "over the points) and how many points' intervals lie above, below or around 0:", "",
-            _md_table(header, rows)]
-    sdc = table[table["metric"] == "sdc"]
-    scale, unit = si_scale(pd.concat([sdc["estimate"], sdc["ci_low"], sdc["ci_high"]]).dropna(), "bit")
-    scales = {OBJECTIVE: 1.0, "sdc": scale}
-    wide = []
-    for (point, lrn, h), grp in _by_pair(table):
-        cells = {r.metric: _diff_cell(r, scales[r.metric]) for r in grp.itertuples()}
-        wide.append([point, algorithm_label(lrn), algorithm_label(h),
-                     *[cells.get(m, "–") for m in metrics]])
-    header = ["grid point", "learner", "against",
-              *(["discounted return: higher / n, mean difference [95% CI]"] if usable else []),
-              f"SDC [{unit}]: higher / n, mean difference [95% CI]"]
-    out += ["", f"<details><summary>Every grid point ({len(wide)} pairs)</summary>", "",
-            _md_table(header, wide), "", "</details>"]
-    return "\n".join(out)
-
-
-def _by_pair(table: pd.DataFrame):
-    """``((point label, learner, heuristic), rows)`` in grid, learner and heuristic order."""
-    keys = list(dict.fromkeys(zip(table["M"], table["P_max"], table["K"], table["learner"],
-                                  table["heuristic"])))
-    order = {a: i for i, a in enumerate(LEARNERS)}
-    keys.sort(key=lambda k: (k[0], k[1], k[2], order[k[3]], k[4]))
-    for m, p, k, lrn, h in keys:
-        grp = table[(table["M"] == m) & (table["P_max"] == p) & (table["K"] == k)
-                    & (table["learner"] == lrn) & (table["heuristic"] == h)]
-        yield (_point_label(grp.iloc[0]), lrn, h), grp
-
-
-def _pairing_notes(runs: pd.DataFrame) -> str:
-    """A warning where the pairing shares the layout but not the fading: ``move_then_transmit``
-    with the ``summary`` observation draws only the transmitting GNs' channels, so the fading
-    stream depends on the actions."""
-    if not {"slot_timing", "observation"} <= set(runs.columns):
-        return ""
-    loose = (runs["slot_timing"] == "move_then_transmit") & (runs["observation"] == "summary")
-    if not loose.any():
-        return ""
-    return (f"{int(loose.sum())} runs are on `move_then_transmit` with the `summary` observation, "
-            "where a slot draws only the transmitting GNs' channels: there a learner and a "
-            "heuristic of one seed share the GN layout but not every fading draw.")
-
-
-def _md_table(header, rows) -> str:
-    from .markdown import md_table  # markdown imports the claims; imported here to avoid a cycle
-    return md_table(header, rows)
+    return ObjectiveResult(tuple(used), runs, availability, loose_pairing_runs(runs), metrics,
+                           table, objective_summary(table))

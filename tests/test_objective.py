@@ -10,6 +10,7 @@ import pytest
 
 from reports import objective as ob
 from reports.build import build
+from reports.markdown import OBJECTIVE_TITLE, objective_md
 
 BOOT = {"n_resamples": 200}
 SEEDS = (0, 1, 2, 3)
@@ -94,10 +95,15 @@ def test_objective_table_pairs_only_seeds_both_have():
     assert ob.objective_table(runs, ("sdc",), **BOOT)["metric"].unique().tolist() == ["sdc"]
 
 
+def _section(tables, sources=None, **bootstrap) -> str:
+    """The section as the report writes it: the numbers, then the renderer."""
+    return objective_md(ob.objective_result(tables, **bootstrap), sources)
+
+
 def test_section_with_the_column():
-    text = ob.objective_md({"fig_antenna": _runs()}, {"fig_antenna": "results/x/fig_antenna.csv"},
-                           **BOOT)
-    assert text.startswith(f"## {ob.TITLE}")
+    text = _section({"fig_antenna": _runs()}, {"fig_antenna": "results/x/fig_antenna.csv"},
+                    **BOOT)
+    assert text.startswith(f"## {OBJECTIVE_TITLE}")
     assert "`results/x/fig_antenna.csv`" in text
     assert "no `discounted_return` column" not in text
     assert "| learner | against | grid points | discounted return: learner higher | SDC: learner higher |" in text
@@ -109,30 +115,48 @@ def test_section_with_the_column():
 
 
 def test_section_without_the_column_gives_the_sdc_comparisons():
-    text = ob.objective_md({"fig_antenna": _runs(objective=False)}, **BOOT)
+    text = _section({"fig_antenna": _runs(objective=False)}, **BOOT)
     assert "The runs tables have no `discounted_return` column" in text
     assert "| learner | against | grid points | SDC: learner higher |" in text
     assert "discounted return: learner higher" not in text
     assert "| RLA | greedy (ref.) | 2 | 0/8 seeds; points: 0 above, 2 below" in text
     empty = _runs()
     empty["discounted_return"] = np.nan                                 # exported, never logged
-    assert "is empty for every learner and heuristic run" in ob.objective_md({"fig_antenna": empty}, **BOOT)
+    assert "is empty for every learner and heuristic run" in _section({"fig_antenna": empty}, **BOOT)
     partial = _runs()
     partial.loc[partial["seed"] == 0, "discounted_return"] = np.nan
-    assert "8 of 32 learner and heuristic runs have no `discounted_return`" in ob.objective_md(
+    assert "8 of 32 learner and heuristic runs have no `discounted_return`" in _section(
         {"fig_antenna": partial}, **BOOT)
-    assert ob.objective_md({"fig_antenna": _runs().query("algorithm in ['rla', 'alo']")}) == ""
-    assert ob.objective_md({}) == ""
+    assert ob.objective_result({"fig_antenna": _runs().query("algorithm in ['rla', 'alo']")}) is None
+    assert ob.objective_result({}) is None and objective_md(None) == ""
 
 
 def test_section_counts_runs_shared_by_two_tables_once_and_warns_on_loose_pairing():
     runs = _runs()
     default = runs[runs["M"] == 30].assign(figure="fig_training")
     loose = runs.assign(slot_timing="move_then_transmit", observation="summary")
-    once = ob.objective_md({"fig_antenna": runs, "fig_training": default}, **BOOT)
+    once = _section({"fig_antenna": runs, "fig_training": default}, **BOOT)
     assert "| RLA | greedy (ref.) | 2 | 6/8 seeds" in once                     # not 9/12
-    assert "share the GN layout but not every fading draw" in ob.objective_md({"fig_antenna": loose}, **BOOT)
+    assert "share the GN layout but not every fading draw" in _section({"fig_antenna": loose}, **BOOT)
     assert "not every fading draw" not in once
+
+
+def test_objective_result_is_numbers_only():
+    """What the section is written from: which column is usable, how many runs pair loosely."""
+    runs = _runs()
+    assert ob.objective_availability(runs) == {"usable": True, "state": "ok", "lacking": 0,
+                                               "compared": 32}
+    assert ob.objective_availability(runs.drop(columns="discounted_return"))["state"] == "no_column"
+    partial = runs.assign(discounted_return=np.where(runs["seed"] == 0, np.nan,
+                                                     runs["discounted_return"]))
+    assert ob.objective_availability(partial) == {"usable": True, "state": "partial",
+                                                  "lacking": 8, "compared": 32}
+    assert ob.loose_pairing_runs(runs) == 0
+    assert ob.loose_pairing_runs(runs.assign(slot_timing="move_then_transmit",
+                                             observation="summary")) == len(runs)
+    result = ob.objective_result({"fig_antenna": runs, "fig_jain": None}, **BOOT)
+    assert result.used == ("fig_antenna",) and result.metrics == (ob.OBJECTIVE, "sdc")
+    assert list(result.table.columns) == ob.TABLE_COLUMNS and len(result.summary) == 3 * 2
 
 
 @pytest.mark.parametrize("objective", [True, False])
@@ -141,5 +165,5 @@ def test_built_report_has_the_section(tmp_path, objective):
     folder.mkdir()
     _runs(objective=objective).to_csv(folder / "fig_antenna.csv", index=False)
     text = build(folder, tmp_path / "out", tmp_path / "no-tuning", **BOOT).read_text()
-    assert f"## {ob.TITLE}" in text
+    assert f"## {OBJECTIVE_TITLE}" in text
     assert ("The runs tables have no `discounted_return` column" in text) is (not objective)

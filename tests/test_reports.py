@@ -10,6 +10,7 @@ from scipy import stats as scipy_stats
 
 from reports import aggregate as agg
 from reports import claims as cl
+from reports import markdown as md
 from reports import stats as st
 from reports.build import FIGURES, build, load_results, main, training_window
 
@@ -218,16 +219,16 @@ def test_all_claims_hold_on_consistent_data():
     res = cl.evaluate_claims(_synthetic())
     assert [c.number for c in res] == [1, 2, 3, 4, 5]
     for c in res:
-        assert c.holds is True, (c.number, c.explanation)
-        assert not c.numbers.empty and c.explanation and c.rule
+        assert c.holds is True, (c.number, md.claim_explanation(c))
+        assert not c.comparisons.empty and md.claim_explanation(c) and md.claim_rule(c)
 
 
 def test_claim_1_fails_when_alo_reward_far_or_sdc_higher():
     hist = _history()
     hist.loc[hist["algorithm"] == "alo", "reward"] *= 0.5  # 50% below RLA
     c = cl.claim_1(hist, _runs("fig_training", None, None))
-    assert c.holds is False and "of RLA's reward (tolerance 10%): fails" in c.explanation
-    part_c = c.numbers.set_index("part").loc["c"]
+    assert c.holds is False and "of RLA's reward (tolerance 10%): fails" in md.claim_explanation(c)
+    part_c = c.comparisons.set_index("part").loc["c"]
     assert part_c["outcome"] == "fails" and part_c["estimate"] < 0
     runs = _runs("fig_training", None, None)
     runs.loc[runs["algorithm"] == "alo", "sdc"] *= 2  # ALO beats RLA on SDC
@@ -238,15 +239,16 @@ def test_claim_1_writes_sdc_in_gbit():
     runs = _runs("fig_training", None, None)
     c = cl.claim_1(_history(), runs)
     means = runs.groupby("algorithm")["sdc"].mean() / 1e9
-    assert f"RLA - ALO SDC {means['rla'] - means['alo']:.4g} Gbit" in c.explanation
-    assert "e+" not in c.explanation
-    row = c.numbers.set_index("part").loc["d"]  # (b) compares the same pair: RLA is highest
+    assert f"RLA - ALO SDC {means['rla'] - means['alo']:.4g} Gbit" in md.claim_explanation(c)
+    assert "e+" not in md.claim_explanation(c)
+    row = md.claim_table(c).set_index("part").loc["d"]  # (b) compares the same pair: RLA is highest
     assert row["unit"] == "Gbit" and row["estimate"] == pytest.approx(means["rla"] - means["alo"])
 
 
 def test_claim_1_undecided_without_history():
     c = cl.claim_1(None, _runs("fig_training", None, None))
-    assert c.holds is None and "training history" in c.explanation
+    assert c.holds is None and "training history" in md.claim_explanation(c)
+    assert c.missing == ("fig_training_history",)
 
 
 def test_claim_2_fails_at_one_grid_point():
@@ -255,12 +257,13 @@ def test_claim_2_fails_at_one_grid_point():
     jain.loc[(jain["algorithm"] == "fbs") & (jain["K"] == 30), "jain"] = 0.99
     c = cl.claim_2({"fig_jain": jain})
     assert c.holds is False
-    bad = c.numbers[c.numbers["outcome"] != "holds"]
+    bad = c.parts[c.parts["outcome"] != "holds"]
     assert list(bad["metric"]) == ["jain"] and list(bad["K"]) == [30]
-    assert list(bad["outcome"]) == ["fails"] and bad["weakest"].item().endswith("FBS")
+    assert list(bad["outcome"]) == ["fails"] and bad["weakest_baseline"].item() == "fbs"
     # each proposal counted on its own (3 K values; FBS is fairest at K = 30)
-    assert "RLA alone beats both at 3/3 (sdc), 3/3 (energy_efficiency), 2/3 (jain)" in c.explanation
-    assert "ALO alone beats both at 3/3 (sdc), 3/3 (energy_efficiency), 2/3 (jain)" in c.explanation
+    text = md.claim_explanation(c)
+    assert "RLA alone beats both at 3/3 (sdc), 3/3 (energy_efficiency), 2/3 (jain)" in text
+    assert "ALO alone beats both at 3/3 (sdc), 3/3 (energy_efficiency), 2/3 (jain)" in text
 
 
 def test_claim_2_is_not_resolved_when_seeds_overlap_although_the_means_order():
@@ -272,10 +275,10 @@ def test_claim_2_is_not_resolved_when_seeds_overlap_although_the_means_order():
     means = jain[jain["K"] == 30].groupby("algorithm")["jain"].mean()
     assert means["fbs"] < min(means["rla"], means["alo"])  # the old rule: holds
     c = cl.claim_2({"fig_jain": jain})
-    assert c.outcome == "unresolved" and c.verdict == "not resolved by 3 seeds"
-    row = c.numbers[(c.numbers["metric"] == "jain") & (c.numbers["K"] == 30)].iloc[0]
+    assert c.outcome == "unresolved" and md.verdict_text(c) == "not resolved by 3 seeds"
+    row = c.parts[(c.parts["metric"] == "jain") & (c.parts["K"] == 30)].iloc[0]
     assert row["outcome"] == "unresolved" and row["weakest_ci_low"] < 0 < row["weakest_ci_high"]
-    assert "not resolved: jain at 1 point(s)" in c.explanation
+    assert "not resolved: jain at 1 point(s)" in md.claim_explanation(c)
 
 
 def test_claim_5_is_not_resolved_when_the_interval_straddles_the_threshold():
@@ -283,8 +286,8 @@ def test_claim_5_is_not_resolved_when_the_interval_straddles_the_threshold():
     alo = runs["algorithm"] == "alo"
     runs.loc[alo, "jain"] = runs.loc[alo, "seed"].map({0: 0.3, 1: 0.6, 2: 0.75})  # mean 0.55
     c = cl.claim_5(runs)
-    assert c.verdict == "not resolved by 3 seeds" and c.holds is None
-    assert "not resolved at K = 10, 20" in c.explanation
+    assert md.verdict_text(c) == "not resolved by 3 seeds" and c.holds is None
+    assert "not resolved at K = 10, 20" in md.claim_explanation(c)
 
 
 def test_claim_verdicts_combine_fails_first_then_missing_then_unresolved():
@@ -300,7 +303,8 @@ def test_claim_verdicts_combine_fails_first_then_missing_then_unresolved():
 def test_claim_2_counts_shared_runs_once():
     t = _synthetic()
     c = cl.claim_2({"fig_power": t["fig_power"], "fig_energy": t["fig_energy"]})
-    assert len(c.numbers) == 3 * 3  # 3 grid points x 3 metrics, not doubled
+    assert len(c.parts) == 3 * 3  # 3 grid points x 3 metrics, not doubled
+    assert len(c.comparisons) == 3 * 3 * 4  # and 4 proposal - benchmark pairs at each
 
 
 def test_claim_2_undecided_without_benchmarks():
@@ -313,14 +317,14 @@ def test_claim_3_fails_when_sdc_falls_with_m():
     mask = runs["algorithm"] == "fbs"
     runs.loc[mask, "sdc"] = runs.loc[mask, "sdc"] * (60 - runs.loc[mask, "M"]) ** 2  # falls with M
     c = cl.claim_3(runs, _runs("fig_power", "P_max", (0.01, 0.1)))
-    assert c.holds is False and "FBS" in c.explanation
-    row = c.numbers.set_index(["figure", "algorithm"]).loc[("fig_antenna", "FBS")]
+    assert c.holds is False and "FBS" in md.claim_explanation(c)
+    row = md.claim_table(c).set_index(["figure", "algorithm"]).loc[("fig_antenna", "FBS")]
     # pooled over seeds with ties in M: every run at a larger M is below every run at a
     # smaller one, rho = -sqrt(0.9) (the x ties), and the interval lies below 0
     assert row["spearman"] == pytest.approx(-np.sqrt(0.9)) and row["down_steps"] == 2
     assert row["ci_high"] < 0 and row["outcome"] == "fails"
     # means in the figure's unit: RLA's power means are its seed means in Gbit
-    rla = c.numbers.set_index(["figure", "algorithm"]).loc[("fig_power", "RLA")]
+    rla = md.claim_table(c).set_index(["figure", "algorithm"]).loc[("fig_power", "RLA")]
     power = _runs("fig_power", "P_max", (0.01, 0.1))
     expect = power[power["algorithm"] == "rla"].groupby("P_max")["sdc"].mean() / 1e9
     assert rla["unit"] == "Gbit" and rla["first"] == pytest.approx(expect.iloc[0])
@@ -328,7 +332,7 @@ def test_claim_3_fails_when_sdc_falls_with_m():
 
 def test_claim_3_undecided_with_one_figure_missing():
     c = cl.claim_3(_runs("fig_antenna", "M", (10, 30, 50)), None)
-    assert c.holds is None and "fig_power" in c.explanation
+    assert c.holds is None and "fig_power" in md.claim_explanation(c)
 
 
 def test_claim_4_fails_when_ee_grows():
@@ -344,11 +348,11 @@ def test_claim_5_threshold_and_benchmarks():
     low = runs.copy()
     low.loc[low["algorithm"] == "alo", "jain"] = 0.4  # below the 0.5 threshold
     c = cl.claim_5(low)
-    assert c.holds is False and "0.5" in c.rule
+    assert c.holds is False and "0.5" in md.claim_rule(c)
     beaten = runs.copy()
     beaten.loc[beaten["algorithm"] == "ddqn_alo", "jain"] = 0.99  # a benchmark is fairer:
     c = cl.claim_5(beaten)  # claim 2's business, shown but not part of this verdict
-    assert c.holds is True and not c.numbers["above_benchmarks"].any()
+    assert c.holds is True and not c.parts["above_benchmarks"].any()
     assert cl.claim_5(None).holds is None
 
 
@@ -511,15 +515,16 @@ def test_provenance_counts_runs_that_figures_share_once():
 
 
 def test_tuning_studies_are_listed_from_their_summary_tables(tmp_path):
+    from reports.load import load_tuning
     from reports.markdown import tuning_md
 
-    assert tuning_md(tmp_path) == ""  # no study: no section
+    assert load_tuning(tmp_path) == [] and tuning_md([]) == ""  # no study: no section
     study = tmp_path / "omega"
     study.mkdir()
     pd.DataFrame({"omega": [1.0, 4.0], "algorithm": ["rla", "rla"], "sdc_mean": [489.256, 401.5]}).to_csv(
         study / "summary.csv", index=False)
     (study / "about.md").write_text("omega in {1, 4}, seeds 100-102.\n")
-    text = tuning_md(tmp_path)
+    text = tuning_md(load_tuning(tmp_path))
     assert "### `omega`" in text and "omega in {1, 4}, seeds 100-102." in text
     assert "| 1 | rla | 489.3 |" in text and "| 4 | rla | 401.5 |" in text
 
@@ -552,3 +557,201 @@ def test_report_says_which_configuration_each_table_was_computed_under(tmp_path)
     tables["fig_jain"].assign(**today).to_csv(folder / "fig_jain.csv", index=False)
     text = build(folder, tmp_path / "out", n_resamples=100).read_text()
     assert "- Configuration: every runs table is on today's code defaults" in text
+
+
+# -- claims as tidy tables, one renderer, no formatting from sweeps/ ------------------------
+
+def _one_point(sdc: dict[str, float], seeds=(0, 1, 2)) -> pd.DataFrame:
+    """One grid point; ``sdc[alg] + seed`` per seed, so every paired difference is the same on
+    every seed and its interval is the point [d, d] (BCa undefined: percentile)."""
+    return pd.DataFrame([{"algorithm": alg, "seed": s, **DEFAULT, "preset": "smoke",
+                          "sdc": base + s, "run_key": f"{alg}-{s}"}
+                         for alg, base in sdc.items() for s in seeds])
+
+
+def test_claim_2_is_a_tidy_table_of_comparisons_with_hand_computed_verdicts():
+    # means: RLA 11, ALO 9, DDQN-ALO 6, FBS 10; ALO - FBS = -1 on every seed: fails
+    c = cl.claim_2({"fig_antenna": _one_point({"rla": 10.0, "alo": 8.0, "ddqn_alo": 5.0,
+                                               "fbs": 9.0})}, n_resamples=200)
+    t = c.comparisons
+    assert list(t.columns) == cl.COMPARISON_COLUMNS and len(t) == 4   # sdc only: 4 pairs
+    assert list(zip(t["algorithm"], t["baseline"])) == [("rla", "ddqn_alo"), ("rla", "fbs"),
+                                                       ("alo", "ddqn_alo"), ("alo", "fbs")]
+    assert list(t["estimate"]) == pytest.approx([5.0, 1.0, 3.0, -1.0])
+    assert list(t["ci_low"]) == pytest.approx([5.0, 1.0, 3.0, -1.0])
+    assert list(t["ci_high"]) == pytest.approx([5.0, 1.0, 3.0, -1.0])
+    assert list(t["outcome"]) == ["holds", "holds", "holds", "fails"]
+    assert list(t["algorithm_mean"]) == [11.0, 11.0, 9.0, 9.0]
+    assert list(t["baseline_mean"]) == [6.0, 10.0, 6.0, 10.0]
+    assert set(t["metric"]) == {"sdc"} and set(t["unit"]) == {"bit"} and t["paired"].all()
+    assert (t["n_seeds"] == 3).all() and (t["M"] == 30).all() and (t["K"] == 20).all()
+    part = c.parts.iloc[0]
+    assert (part["weakest_algorithm"], part["weakest_baseline"]) == ("alo", "fbs")
+    assert part["weakest_ci_low"] == pytest.approx(-0.1)              # -1 / FBS's mean 10
+    assert part["rla_beats_both"] and not part["alo_beats_both"]
+    assert part["outcome"] == "fails" and c.outcome == "fails" and not c.complete  # no EE, Jain
+
+
+def test_claim_1_part_c_is_within_the_tolerance_of_rla_reward():
+    # constant rewards: RLA 100 on every seed, ALO 95: (ALO - RLA) / |100| = -5%, within 10%
+    hist = pd.DataFrame([{"algorithm": alg, "seed": s, "episode": e, "reward": r, "sdc": 1.0}
+                         for alg, r in (("rla", 100.0), ("alo", 95.0), ("ddqn_alo", 50.0),
+                                        ("fbs", 40.0))
+                         for s in (0, 1, 2) for e in range(1, 11)])
+    c = cl.claim_1(hist, _runs("fig_training", None, None), n_resamples=200)
+    row = c.comparisons.set_index("part").loc["c"]
+    assert (row["algorithm"], row["baseline"], row["test"]) == ("alo", "rla", "within")
+    assert row["threshold"] == cl.REWARD_CLOSE_TOL and row["estimate"] == pytest.approx(-5.0)
+    assert row["outcome"] == "holds" and row["figure"] == "fig_training_history"
+    assert list(c.parts["part"]) == ["a", "b", "c", "d"] and (c.parts["outcome"] == "holds").all()
+    assert cl.within_tolerance(-6.0, -4.0, 100.0, 0.1) == "holds"
+    assert cl.within_tolerance(-30.0, -20.0, 100.0, 0.1) == "fails"
+    assert cl.within_tolerance(-15.0, -5.0, 100.0, 0.1) == "unresolved"
+    assert cl.within_tolerance(-1.0, 1.0, 0.0, 0.1) == "fails"
+
+
+_VOCABULARY = {"part": {"", "a", "b", "c", "d"}, "metric": {"reward", *agg.METRICS},
+               "unit": {"", "bit", "bit/J"}, "statistic": {"difference", "spearman", "mean"},
+               "test": {"above", "below", "at_least", "within"}, "x": {"", "M", "P_max", "K"},
+               "method": {"BCa", "percentile", "none"}}
+
+
+def test_every_claim_returns_numbers_and_keys_never_sentences():
+    """The claims' tables hold numbers and keys from a closed vocabulary; every word of the
+    report about them is the renderer's."""
+    from uavdc.algorithms import PAPER_ALGORITHMS
+    res = cl.evaluate_claims(_synthetic(), n_resamples=100)
+    table = cl.claims_table(res)
+    assert list(table.columns) == cl.COMPARISON_COLUMNS
+    # claim 1: 3 + 3 + 1 + 1; claim 2: 7 distinct points x 3 metrics x 4 pairs; claim 3: 2
+    # figures x 4 algorithms; claim 4: 4; claim 5: 3 K x 2 proposals
+    assert table.groupby("claim").size().to_dict() == {1: 8, 2: 84, 3: 8, 4: 4, 5: 6}
+    for column, allowed in _VOCABULARY.items():
+        assert set(table[column]) <= allowed, column
+    assert set(table["algorithm"]) <= set(PAPER_ALGORITHMS)
+    assert set(table["baseline"]) <= {"", *PAPER_ALGORITHMS}
+    assert set(table["outcome"]) == {"holds"}
+    for c in res:
+        assert list(c.parts.columns) == cl.PART_COLUMNS[c.number]
+        assert not {"statement", "rule", "explanation"} & set(vars(c))
+
+
+def test_combine_reads_nan_as_a_part_without_an_interval():
+    assert cl.combine(["holds", float("nan")]) is None  # pandas' None in a column of outcomes
+    assert cl.combine(["holds", np.nan, "fails"]) == "fails"
+
+
+def test_claim_5_is_not_evaluated_when_a_proposal_has_one_seed_at_some_k():
+    """ALO ran one seed at K = 20: no interval there, so the claim cannot hold (it did: the
+    parts' None became NaN in their table and counted as a pass)."""
+    runs = _runs("fig_jain", "K", (10, 20))
+    runs = runs[~((runs["algorithm"] == "alo") & (runs["K"] == 20) & (runs["seed"] > 0))]
+    c = cl.claim_5(runs, n_resamples=100)
+    assert c.outcome is None and c.holds is None and md.verdict_text(c) == "not evaluated"
+    assert "1 no interval" in md.claim_explanation(c)
+
+
+def _trend_result() -> cl.ClaimResult:
+    """Claim 4 as tables, by hand: RLA's EE falls (rho -0.9 [-1, -0.8]), ALO's is undecided."""
+    def comparison(alg, rho, low, high, outcome):
+        return {**dict.fromkeys(cl.COMPARISON_COLUMNS, np.nan), "claim": 4, "part": "",
+                "figure": "fig_energy", "preset": "", "x": "P_max", "metric": "energy_efficiency",
+                "unit": "bit/J", "statistic": "spearman", "algorithm": alg, "baseline": "",
+                "test": "below", "threshold": 0.0, "estimate": rho, "ci_low": low, "ci_high": high,
+                "method": "BCa", "paired": None, "n_seeds": 3, "outcome": outcome}
+    means = pd.DataFrame([{**dict.fromkeys(cl.MEAN_COLUMNS, np.nan), "claim": 4,
+                           "figure": "fig_energy", "P_max": p, "x": "P_max",
+                           "metric": "energy_efficiency", "unit": "bit/J", "algorithm": alg,
+                           "mean": m, "n_seeds": 3}
+                          for alg, ms in (("rla", (4e9, 2e9)), ("alo", (1e9, 1.5e9)))
+                          for p, m in zip((0.01, 0.1), ms)], columns=cl.MEAN_COLUMNS)
+    parts = pd.DataFrame([{"figure": "fig_energy", "algorithm": "rla", "x": "P_max",
+                           "down_steps": 1, "up_steps": 0, "n_seeds": 3, "outcome": "holds"},
+                          {"figure": "fig_energy", "algorithm": "alo", "x": "P_max",
+                           "down_steps": 0, "up_steps": 1, "n_seeds": 3,
+                           "outcome": "unresolved"}], columns=cl.PART_COLUMNS[4])
+    comparisons = pd.DataFrame([comparison("rla", -0.9, -1.0, -0.8, "holds"),
+                                comparison("alo", 0.1, -0.4, 0.5, "unresolved")],
+                               columns=cl.COMPARISON_COLUMNS)
+    return cl.ClaimResult(4, "unresolved", comparisons, parts, means, used=("fig_energy",))
+
+
+def test_the_renderer_writes_a_claim_from_its_tables():
+    c = _trend_result()
+    assert md.verdict_text(c) == "not resolved by 3 seeds"
+    assert md.claim_statement(c) == "Energy efficiency falls as P_max grows."
+    assert md.claim_explanation(c) == ("fig_energy: Spearman RLA -0.90 [-1.00, -0.80], "
+                                       "ALO +0.10 [-0.40, +0.50] -> not resolved for ALO")
+    text = md.claims_md([c])
+    assert "### Claim 4: not resolved by 3 seeds" in text
+    assert "| 4 | Energy efficiency falls as P_max grows. | **not resolved by 3 seeds** |" in text
+    # one SI unit for the figure (Gbit/J), the means along the grid in it
+    assert ("| fig_energy | RLA | P_max | 0.01, 0.1 | Gbit/J | 4, 2 | 4 | 2 | -0.9 | -1 | -0.8 "
+            "| BCa | 1 | 0 | 3 | holds |") in text
+    assert "| fig_energy | ALO | P_max | 0.01, 0.1 | Gbit/J | 1, 1.5 | 1 | 1.5 | 0.1 |" in text
+
+
+def test_the_renderer_writes_claim_1_part_c_relative_to_rla():
+    row = {**dict.fromkeys(cl.COMPARISON_COLUMNS, np.nan), "claim": 1, "part": "c",
+           "figure": "fig_training_history", "preset": "", "x": "", "metric": "reward", "unit": "",
+           "statistic": "difference", "algorithm": "alo", "baseline": "rla", "algorithm_mean": 95.0,
+           "baseline_mean": 100.0, "test": "within", "threshold": 0.1, "estimate": -5.0,
+           "ci_low": -6.0, "ci_high": -4.0, "method": "percentile", "paired": True, "n_seeds": 3,
+           "outcome": "holds"}
+    c = cl.ClaimResult(1, None, pd.DataFrame([row], columns=cl.COMPARISON_COLUMNS),
+                       complete=False, missing=("fig_training",))
+    assert md.claim_explanation(c) == (
+        "(c) ALO - RLA reward -5 [-6, -4] = -5.0% [-6.0%, -4.0%] of RLA's reward (tolerance "
+        "10%): holds (missing: fig_training evaluation runs)")
+    assert md.frame_table(md.claim_table(c)).splitlines()[-1] == (
+        "| c | ALO - RLA reward | - | -5 | -6 | -4 | percentile | yes | 3 | holds |")
+
+
+def test_reports_imports_nothing_from_sweeps():
+    """Formatting and model knowledge the report needs live in reports/ (or uavdc/); the
+    sweeps/ package runs and exports, the report only reads its tables."""
+    import ast
+    from pathlib import Path
+    root = Path(__file__).resolve().parents[1] / "reports"
+    bad = []
+    for path in sorted(root.rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import)
+                     else [node.module or ""] if isinstance(node, ast.ImportFrom) and not node.level
+                     else [])
+            bad += [f"{path.name}:{node.lineno} {n}" for n in names if n.split(".")[0] == "sweeps"]
+    assert not bad, bad
+
+
+def test_the_report_reads_todays_defaults_as_the_export_writes_them():
+    from reports.load import READING_FIELDS, default_readings
+    from sweeps.export import READING_COLUMNS
+    from sweeps.export import default_readings as exported
+    assert {c: ".".join(f) for c, f in READING_FIELDS.items()} == READING_COLUMNS
+    assert default_readings() == exported()
+
+
+def test_diagnostics_use_the_builds_bootstrap(tmp_path):
+    """``build(..., n_resamples=N)`` draws every interval with N resamples, the diagnostics'
+    too (they used the default 2000 whatever the build was given)."""
+    rng = np.random.default_rng(5)
+    diag = pd.DataFrame([{"M": 30, "seed": s, "variant": v, "sdc": base * rng.uniform(0.5, 1.5),
+                          "energy_efficiency": 1e9, "jain": 0.5}
+                         for s in range(6) for v, base in (("mmse", 3e11), ("codebook", 1e11))])
+    text = _report_with(tmp_path, "diag_codebook", diag)
+    section = text.split("## Diagnostic: one flight, five families of beams")[1].split("\n## ")[0]
+    s = agg.seed_summary(diag, ["variant"], "sdc", n_resamples=100).set_index("variant")
+    assert md.cell(s.loc["mmse"], 1e9) in section
+    s = agg.seed_summary(diag, ["variant"], "sdc").set_index("variant")
+    assert md.cell(s.loc["mmse"], 1e9) not in section
+
+
+def test_the_report_stage_depends_on_every_module_of_the_report_and_on_no_sweep_code():
+    from pathlib import Path
+
+    import yaml
+    root = Path(__file__).resolve().parents[1]
+    deps = yaml.safe_load((root / "dvc.yaml").read_text())["stages"]["report"]["deps"]
+    modules = {p.relative_to(root).as_posix() for p in (root / "reports").glob("*.py")}
+    assert modules <= set(deps), sorted(modules - set(deps))
+    assert not [d for d in deps if d.startswith("sweeps")]
