@@ -30,8 +30,8 @@ import numpy as np
 from gymnasium.utils import seeding
 
 from . import beamforming as bf
-from .config import OBSERVATION_MODES, Scenario
-from .env import _GAIN_DB_HI, _GAIN_DB_LO, BEAMFORMERS, DataCollectionEnv
+from .config import Scenario
+from .env import _GAIN_DB_HI, _GAIN_DB_LO, DataCollectionEnv
 from .geometry import _SLACK, Mover, gn_layout
 
 __all__ = ["VecDataCollectionEnv", "VecStep"]
@@ -62,15 +62,12 @@ class VecDataCollectionEnv:
 
     def __init__(self, scenario: Scenario, layout_seeds, beamformer: str = "mmse",
                  observation: str = "compact", sca_options: dict | None = None) -> None:
-        if not isinstance(scenario, Scenario):
-            raise TypeError(f"scenario: expected a uavdc.Scenario, got {type(scenario).__name__}")
-        if beamformer not in BEAMFORMERS:
-            raise ValueError(f"beamformer={beamformer!r}: unknown; valid: {list(BEAMFORMERS)}")
-        if observation not in OBSERVATION_MODES:
-            raise ValueError(f"observation={observation!r}: unknown; valid: {list(OBSERVATION_MODES)}")
         seeds = [int(s) for s in np.atleast_1d(layout_seeds)]
         if not seeds or min(seeds) < 0:
             raise ValueError(f"layout_seeds={layout_seeds!r}: need >= 1 non-negative seed")
+        # the spaces and the observation layout are the Gymnasium env's (which also checks
+        # the scenario, the beamformer and the observation mode, naming the bad one)
+        template = DataCollectionEnv(scenario, beamformer, observation, layout_seed=seeds[0])
         self.scenario = sc = scenario
         self.beamformer = beamformer
         self.observation_mode = observation
@@ -78,8 +75,6 @@ class VecDataCollectionEnv:
         self.layout_seeds = tuple(seeds)
         self.num_envs = S = len(seeds)
         K, M, C = sc.num_gns, sc.num_antennas, sc.num_paths
-        # the spaces and the observation layout are the Gymnasium env's
-        template = DataCollectionEnv(sc, beamformer, observation, layout_seed=seeds[0])
         self.observation_space = template.observation_space
         self.action_space = template.action_space
         self.observation_layout = template.observation_layout
