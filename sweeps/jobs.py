@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from functools import cached_property
 from typing import Any
 
+from uavdc.algorithms import check_agent_config
 from uavdc.config import AgentConfig, Scenario, get_preset
 from uavdc.overrides import coerce_value, parse_overrides, parse_value
 
@@ -174,6 +175,7 @@ def expand_jobs(figures: Sequence[str], preset: str = "paper", *, seeds: int | N
                              f"{fig_name} grid {GRID_COLUMNS[field]}={v!r}") for v in values]
         for point in points:
             for algorithm in (algorithms or (*fig.algorithms, *fig.references)):
+                check_agent_config(algorithm, agent)       # before any job runs
                 for seed in range(first_seed, first_seed + seeds):
                     job = Job(algorithm, point, agent, seed, label, (fig_name,))
                     seen = jobs.get(job.run_key)

@@ -180,3 +180,14 @@ def test_greedy_warmup_fills_the_replay_with_the_greedy_flight():
     train_seed = _run_seeds(5)[0]
     first = run_episode(env, greedy, seed=train_seed)
     assert alone.history["sdc"][0] == pytest.approx(first.sdc, rel=1e-9)
+
+
+def test_a_sweep_refuses_a_variant_its_algorithm_cannot_train_before_any_job():
+    from sweeps.jobs import expand_jobs
+    from uavdc.overrides import parse_overrides
+
+    with pytest.raises(ValueError, match=r"beam_input='onehot'.*'rla'"):
+        expand_jobs(["fig_training"], "smoke", overrides=parse_overrides(["agent.beam_input=onehot"]))
+    jobs = expand_jobs(["fig_training"], "smoke", algorithms=["alo_plus", "greedy_codebook"],
+                       overrides=parse_overrides(["agent.beam_input=onehot", "agent.beam_loss=transmitting"]))
+    assert {j.algorithm for j in jobs} == {"alo_plus", "greedy_codebook"}

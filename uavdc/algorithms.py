@@ -32,7 +32,7 @@ from dataclasses import dataclass
 __all__ = ["Algorithm", "ALGORITHMS", "ROLES", "BEAMFORMERS", "LEARNERS", "PAPER_ALGORITHMS",
            "PROPOSALS", "BENCHMARKS", "REFERENCE_ALGORITHMS", "EXTRA_ALGORITHMS", "FIGURE_EXTRAS",
            "FIGURE_ALGORITHMS",
-           "ALGORITHM_ORDER", "get_algorithm", "algorithm_label", "order_algorithms",
+           "ALGORITHM_ORDER", "get_algorithm", "check_agent_config", "algorithm_label", "order_algorithms",
            "algorithms_with_role"]
 
 ROLES = ("proposal", "benchmark", "extra", "reference")
@@ -130,6 +130,29 @@ _ORDER_RANK = {"proposal": 0, "extra": 0, "benchmark": 1, "reference": 2}
 ALGORITHM_ORDER = tuple(sorted(ALGORITHMS, key=lambda n: _ORDER_RANK[ALGORITHMS[n].role]))
 """legend and table order: proposals and extras in registry order, then benchmarks, then
 references (``sorted`` is stable), so an appended variant lands before the benchmarks"""
+
+
+def check_agent_config(name: str, agent) -> None:
+    """Refuse, before any work, an agent configuration that algorithm ``name`` cannot train
+    once its own overrides are applied (the variants' preconditions: ``beam_input='onehot'``
+    needs the shared beam head, ``beam_loss='transmitting'`` the per-GN beam credit, both the
+    codebook's beam branches). ``ValueError`` naming the field and the algorithm."""
+    algorithm = get_algorithm(name)
+    if algorithm.learner is None:
+        return                                               # a heuristic trains nothing
+    cfg = agent.replace(**dict(algorithm.agent_overrides)) if algorithm.agent_overrides else agent
+    needs = (("beam_head", "shared", None), ("beam_credit", "per_gn", None),
+             ("beam_input", "onehot", ("beam_head", "shared")),
+             ("beam_loss", "transmitting", ("beam_credit", "per_gn")))
+    for field, value, requires in needs:
+        if getattr(cfg, field) != value:
+            continue
+        if algorithm.beamformer != "codebook":
+            raise ValueError(f"{field}={value!r}: algorithm {name!r} has no beam branches "
+                             f"(beamformer {algorithm.beamformer!r}); it is for the codebook learners")
+        if requires and getattr(cfg, requires[0]) != requires[1]:
+            raise ValueError(f"{field}={value!r}: needs {requires[0]}={requires[1]!r} "
+                             f"(algorithm {name!r} has {getattr(cfg, requires[0])!r})")
 
 
 def get_algorithm(name: str) -> Algorithm:

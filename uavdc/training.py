@@ -19,7 +19,7 @@ import torch
 from threadpoolctl import threadpool_limits
 
 from . import metrics
-from .algorithms import get_algorithm
+from .algorithms import check_agent_config, get_algorithm
 from .config import AgentConfig, Scenario
 from .env import DataCollectionEnv
 from .evaluation import EpisodeResult, evaluate, summarise
@@ -118,6 +118,7 @@ def train_stack(algorithm: str, scenario: Scenario, agent_config: AgentConfig, s
     from .vec_env import VecDataCollectionEnv
 
     algo = get_algorithm(algorithm)
+    check_agent_config(algorithm, agent_config)
     if algo.agent_overrides:                                     # a named variant (ours)
         agent_config = agent_config.replace(**dict(algo.agent_overrides))
     seeds = [_check_seed(s) for s in seeds]
