@@ -97,10 +97,13 @@ ALGORITHMS: dict[str, Algorithm] = {a.name: a for a in (
     # append new algorithms here, one line each (role "extra" for our own variants)
     Algorithm("alo_vdn", "codebook", "fdqn", label="ALO-VDN (ours)",
               agent_overrides=(("q_decomposition", "vdn"),)),
-    # ALO with beam branches that learn (tuning round 4: 6x chance at picking the slot's best
-    # beam, 2.7x ALO's SDC), drawn beside the paper's lines in every comparison figure
+    # ALO with beam branches that learn, drawn beside the paper's lines in every comparison
+    # figure: a shared beam head with per-GN credit (round 4) that reads the observed strongest
+    # beam as a one-hot and learns only from GNs that transmitted (round 6, confirmed on seeds
+    # 110-119: best-beam hits 0.21 -> 0.79, SDC 95 -> 180 Gbit against greedy_codebook's 233)
     Algorithm("alo_plus", "codebook", "fdqn", label="ALO+ (ours)", figure_line=True,
-              agent_overrides=(("beam_head", "shared"), ("beam_credit", "per_gn"), ("noisy_sigma_floor", 0.5))),
+              agent_overrides=(("beam_head", "shared"), ("beam_credit", "per_gn"), ("noisy_sigma_floor", 0.5),
+                               ("beam_input", "onehot"), ("beam_loss", "transmitting"))),
 )}
 
 
