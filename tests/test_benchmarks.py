@@ -155,6 +155,7 @@ def test_unknown_group_is_an_error():
     assert proc.returncode == 2 and "nope" in proc.stderr
 
 
+@pytest.mark.slow  # default tier <= ~4 min on 2 cores; CI runs the slow tier
 def test_paper_run_extrapolation_for_another_agent_config():
     proc = subprocess.run([sys.executable, "-m", "benchmarks.bench_runs", "--budget", "tiny",
                            "--set", "agent.hidden=[32,32]", "--algorithms", "rla"],

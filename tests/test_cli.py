@@ -114,6 +114,7 @@ def _script(name: str) -> str:
     return str(path)
 
 
+@pytest.mark.slow  # default tier <= ~4 min on 2 cores; CI runs the slow tier
 def test_console_scripts_run_and_return_exit_codes(tmp_path):
     res = subprocess.run([_script("uavdc"), "evaluate", "--episodes", "1", "--set", "num_gns=3"],
                          capture_output=True, text=True)

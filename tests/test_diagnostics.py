@@ -17,6 +17,7 @@ def _report_with(tmp_path, name: str, table: pd.DataFrame) -> str:
     return build(tmp_path / "results", tmp_path / "out", n_resamples=100).read_text()
 
 
+@pytest.mark.slow  # default tier <= ~4 min on 2 cores; CI runs the slow tier
 def test_codebook_diagnostic_orders_the_beams(tmp_path):
     from sweeps.diagnostics import CODEBOOK_VARIANTS
     from sweeps.diagnostics import main as diag_main

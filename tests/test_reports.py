@@ -461,6 +461,7 @@ def test_inner_loop_missing_algorithm_is_reported(tmp_path):
     assert "`fig_inner_loop.png` not built: results/fig_inner_loop.csv lacks one of rla" in text
 
 
+@pytest.mark.slow  # default tier <= ~4 min on 2 cores; CI runs the slow tier
 def test_findings_are_included_verbatim(tmp_path):
     write_results(tmp_path / "results")
     out = tmp_path / "out"
@@ -529,6 +530,7 @@ def test_tuning_studies_are_listed_from_their_summary_tables(tmp_path):
     assert "| 1 | rla | 489.3 |" in text and "| 4 | rla | 401.5 |" in text
 
 
+@pytest.mark.slow  # default tier <= ~4 min on 2 cores; CI runs the slow tier
 def test_report_says_which_configuration_each_table_was_computed_under(tmp_path):
     """The reading columns of the export: a table on today's defaults reads "yes"; a table on
     another reading, or one exported before the columns existed, reads "no" and the summary

@@ -567,6 +567,7 @@ def test_sigkill_mid_sweep_resumes_to_exactly_one_finished_run_per_job(tmp_path)
     kill_and_resume(tmp_path, argv, keys, kill_after=[2])
 
 
+@pytest.mark.slow  # default tier <= ~4 min on 2 cores; CI runs the slow tier
 def test_sigterm_stops_the_sweep_and_exports_what_finished(tmp_path):
     db = tmp_path / "db.sqlite"
     cmd = [sys.executable, "-m", "sweeps.run", "fig_antenna", "--preset", "smoke", "--algorithms", CHEAP,
