@@ -193,12 +193,11 @@ class StackedAgent:
         self.online = _StackedNet([a.online for a in agents], requires_grad=True)
         self.target = _StackedNet([a.target for a in agents], requires_grad=False)
         net = first.online
-        self._size_runs = net.size_runs
+        self._size_runs = net.size_runs       # (first head column, branches, size) per run
         self._n_head = int(net.centre.shape[0])
         self._branch_offset = net.branch_offset                                  # [nb]
         self.optimizer = torch.optim.Adam([self.online.flat], lr=cfg.lr, fused=True)
         self._grad = torch.zeros_like(self.online.flat)
-        self._runs = net.size_runs            # (first head column, branches, size) per run
         self._sigma_floors = []
         if cfg.noisy_sigma_floor > 0:
             for i, _, n_in, _ in self.online._layout:
@@ -214,7 +213,6 @@ class StackedAgent:
         self.steps = first.steps
         self.updates = first.updates
         self._fresh_noise = first._fresh_noise
-        self._training = True                       # the online net's mode (noise on)
         self.failures: dict[int, str] = {}
         """seed index -> why it failed; a failed seed keeps running but is no longer trained"""
 
@@ -383,7 +381,7 @@ class StackedAgent:
         if not self.dueling:
             return taken, taken[..., self._joint].sum(2)
         value = out[..., 0]                                                       # [S, B]
-        means = torch.cat([out[..., c:c + k * n].unflatten(-1, (k, n)).mean(-1) for c, k, n in self._runs],
+        means = torch.cat([out[..., c:c + k * n].unflatten(-1, (k, n)).mean(-1) for c, k, n in self._size_runs],
                           dim=-1)                                                 # [S, B, nb] mean_a A_b
         centred = taken - means                                                   # A_b(a_b) - mean_a A_b
         q = centred + value.unsqueeze(-1)                                         # Q_b = V + centred A_b
