@@ -139,20 +139,24 @@ def run_study(study: Study, *, only: Sequence[str] | None = None, seeds: tuple[i
     return failed
 
 
-REFERENCE = {"rla": "greedy", "fbs": "greedy", "alo": "greedy_codebook", "ddqn_alo": "greedy_codebook",
-             "alo_plus": "greedy_codebook", "alo_vdn": "greedy_codebook", "rla_sca": "greedy"}
-"""the heuristic each learner is held against: greedy's flight, and greedy_codebook's beams
-for the codebook learners (same layouts and fading at the same seed)"""
+def reference_for(learner: str) -> str:
+    """The heuristic a study holds ``learner`` against: the closest of the report's
+    (:func:`reports.objective.heuristics_for`): greedy_codebook for a codebook learner, else
+    greedy (same layouts and fading at the same seed)."""
+    from reports.objective import heuristics_for
+
+    return heuristics_for(learner)[-1]
 
 
 def summarise_study(study: Study, seeds: tuple[int, int] | None = None, root: Path = TUNING) -> pd.DataFrame:
     """One row per configuration and learner of ``study`` (its exported ``fig_training.csv``):
     mean SDC [Gbit] and discounted return (the learner's own objective, gamma as trained) over
-    the seeds, and against the heuristic of :data:`REFERENCE` on the same seeds the wins and the
+    the seeds, and against the heuristic of :func:`reference_for` on the same seeds the wins and the
     mean paired difference with its 95% BCa interval, the mean per-seed SDC ratio, and for the
     codebook learners the best-beam hit rate; written to
     ``results/tuning/<study>/summary[_sFIRST-LAST].csv``."""
-    from reports.stats import difference_interval
+    from reports.objective import paired_comparison
+    from uavdc.algorithms import get_algorithm
 
     first, stop = seeds or study.seeds
     suffix = "" if (first, stop) == study.seeds else f"_s{first}-{stop - 1}"
@@ -163,8 +167,10 @@ def summarise_study(study: Study, seeds: tuple[int, int] | None = None, root: Pa
             continue
         runs = pd.read_csv(table)
         runs = runs[(runs["seed"] >= first) & (runs["seed"] < stop)]
-        for learner, reference in REFERENCE.items():
-            if learner not in set(runs["algorithm"]) or reference not in set(runs["algorithm"]):
+        present = set(runs["algorithm"])
+        for learner in sorted(a for a in present if get_algorithm(a).learner is not None):
+            reference = reference_for(learner)
+            if reference not in present:
                 continue
             wide = runs[runs["algorithm"].isin([learner, reference])].pivot_table(
                 index="seed", columns="algorithm", values=["sdc", "discounted_return"]).dropna()
@@ -172,10 +178,10 @@ def summarise_study(study: Study, seeds: tuple[int, int] | None = None, root: Pa
                    "commit": runs["commit"].iloc[0][:10] if "commit" in runs else ""}
             for metric, scale in (("sdc", 1e-9), ("discounted_return", 1.0)):
                 a, b = wide[metric][learner].to_numpy() * scale, wide[metric][reference].to_numpy() * scale
-                estimate, low, high, _ = difference_interval(a, b, paired=True)
+                paired = paired_comparison(a, b)                       # BCa, seeds resampled together
                 row.update({f"{metric}": a.mean(), f"{metric}_reference": b.mean(),
-                            f"{metric}_wins": int((a > b).sum()), f"{metric}_diff": estimate,
-                            f"{metric}_low": low, f"{metric}_high": high})
+                            f"{metric}_wins": paired["wins"], f"{metric}_diff": paired["estimate"],
+                            f"{metric}_low": paired["ci_low"], f"{metric}_high": paired["ci_high"]})
             row["sdc_ratio"] = float(np.mean(wide["sdc"][learner] / wide["sdc"][reference]))   # paired, per seed
             if "beam_hit_best" in runs:
                 row["beam_hit_best"] = runs.loc[runs["algorithm"] == learner, "beam_hit_best"].mean()
