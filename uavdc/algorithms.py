@@ -144,18 +144,7 @@ def check_agent_config(name: str, agent) -> None:
     if algorithm.learner is None:
         return                                               # a heuristic trains nothing
     cfg = agent.replace(**dict(algorithm.agent_overrides)) if algorithm.agent_overrides else agent
-    needs = (("beam_head", "shared", None), ("beam_credit", "per_gn", None),
-             ("beam_input", "onehot", ("beam_head", "shared")),
-             ("beam_loss", "transmitting", ("beam_credit", "per_gn")))
-    for field, value, requires in needs:
-        if getattr(cfg, field) != value:
-            continue
-        if algorithm.beamformer != "codebook":
-            raise ValueError(f"{field}={value!r}: algorithm {name!r} has no beam branches "
-                             f"(beamformer {algorithm.beamformer!r}); it is for the codebook learners")
-        if requires and getattr(cfg, requires[0]) != requires[1]:
-            raise ValueError(f"{field}={value!r}: needs {requires[0]}={requires[1]!r} "
-                             f"(algorithm {name!r} has {getattr(cfg, requires[0])!r})")
+    cfg.check_variants(beam_branches=algorithm.beamformer == "codebook", what=f"algorithm {name!r}")
 
 
 def get_algorithm(name: str) -> Algorithm:

@@ -458,6 +458,23 @@ class AgentConfig:
             if getattr(self, name) not in valid:
                 _fail(name, getattr(self, name), f"must be one of {valid}")
 
+    def check_variants(self, *, beam_branches: bool, what: str = "this learner") -> None:
+        """The variants' preconditions, for a learner with or without codebook beam branches:
+        ``beam_head='shared'`` and ``beam_credit='per_gn'`` need beam branches,
+        ``beam_input='onehot'`` the shared head, ``beam_loss='transmitting'`` the per-GN credit.
+        Not checked at construction: an algorithm's overrides (``alo_plus``'s shared head, say)
+        apply on top of the run's configuration. ``ValueError`` naming the field."""
+        needs = (("beam_head", "shared", None), ("beam_credit", "per_gn", None),
+                 ("beam_input", "onehot", ("beam_head", "shared")),
+                 ("beam_loss", "transmitting", ("beam_credit", "per_gn")))
+        for name, value, requires in needs:
+            if getattr(self, name) != value:
+                continue
+            if not beam_branches:
+                _fail(name, value, f"needs beam branches (a codebook learner; {what} has none)")
+            if requires and getattr(self, requires[0]) != requires[1]:
+                _fail(name, value, f"needs {requires[0]}={requires[1]!r} ({what} has {getattr(self, requires[0])!r})")
+
     @property
     def variant(self) -> bool:
         """True when a learner variant that changes the network or the loss is on (then the

@@ -119,21 +119,13 @@ class BranchingAgent:
         if beam_branches >= len(sizes):
             raise ValueError(f"beam_branches={beam_branches}: must leave >= 1 of the "
                              f"{len(sizes)} branches to the joint reward")
-        for name, value in (("beam_head", "shared"), ("beam_credit", "per_gn")):
-            if getattr(config, name) == value and not beam_branches:
-                raise ValueError(f"{name}={value!r}: needs beam branches (a codebook learner)")
+        config.check_variants(beam_branches=beam_branches > 0)
         if config.beam_head == "shared" and gn_index is None:
             raise ValueError("beam_head='shared': needs gn_index (env.observation_layout.gn_index)")
         self.beam_branches = int(beam_branches)
         """the last ``beam_branches`` branches pick one codebook beam per GN (ALO: K)"""
         self.gn_index = None if gn_index is None else np.asarray(gn_index, dtype=np.int64)
         self.gn_names = None if gn_names is None else tuple(gn_names)
-        # (checked here, not in AgentConfig: an algorithm's overrides, alo_plus's
-        # beam_head='shared' say, apply on top of the run's configuration)
-        if config.beam_input == "onehot" and config.beam_head != "shared":
-            raise ValueError(f"beam_input='onehot': needs beam_head='shared' (got {config.beam_head!r})")
-        if config.beam_loss == "transmitting" and config.beam_credit != "per_gn":
-            raise ValueError(f"beam_loss='transmitting': needs beam_credit='per_gn' (got {config.beam_credit!r})")
         onehot_feature = None
         if config.beam_input == "onehot":
             if self.gn_names is None or "best_beam_sin" not in self.gn_names:
