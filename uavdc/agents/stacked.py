@@ -346,14 +346,17 @@ class StackedAgent:
             loss_values = losses.detach().double()
             scale = torch.where(norms > cfg.grad_clip, cfg.grad_clip / (norms + 1e-6),
                                 torch.ones_like(norms)).float()                   # [S]
+            pairs = torch.stack([loss_values, norms], dim=1).tolist()            # one transfer: [S][2]
             for s in live:
-                if not (math.isfinite(float(loss_values[s])) and math.isfinite(float(norms[s]))):
-                    self._fail(s, f"non-finite loss {float(loss_values[s])} (gradient norm "
-                                  f"{float(norms[s])}) at update {self.updates + 1} (environment "
-                                  f"step {self.steps}); check rewards, observations and the learning rate")
-            dead = torch.zeros(self.S, dtype=torch.bool)
-            dead[list(self.failures)] = True
-            if dead.any():
+                loss_s, norm_s = pairs[s]
+                if not (math.isfinite(loss_s) and math.isfinite(norm_s)):
+                    self._fail(s, f"non-finite loss {loss_s} (gradient norm {norm_s}) at update "
+                                  f"{self.updates + 1} (environment step {self.steps}); check rewards, "
+                                  f"observations and the learning rate")
+            dead = None
+            if self.failures:
+                dead = torch.zeros(self.S, dtype=torch.bool)
+                dead[list(self.failures)] = True
                 scale[dead] = 0.0
                 torch.nan_to_num(grad, nan=0.0, posinf=0.0, neginf=0.0, out=grad)
             self.online.flat.grad = grad.mul_(scale.unsqueeze(1))
@@ -365,13 +368,14 @@ class StackedAgent:
                 torch.copysign(sigma.abs().clamp_min_(floor), sigma, out=sigma)
             if self.prioritized:
                 td_abs = diff.detach().abs().mean(2).numpy()                      # [S, B]
-                if self.failures:
+                if dead is not None:
                     td_abs = np.where(dead.numpy()[:, None], 0.0, td_abs)
                 self.buffer.update_priorities(batch.indices, td_abs)
             if self.updates % cfg.target_update_interval == 0:
                 self.target.flat.lerp_(self.online.flat, cfg.target_tau)
         loss_values = loss_values.numpy().copy()
-        loss_values[dead.numpy()] = np.nan
+        if dead is not None:
+            loss_values[dead.numpy()] = np.nan
         return loss_values
 
     def _branch_values(self, out: torch.Tensor, actions: torch.Tensor):
