@@ -13,6 +13,14 @@
 # the stages never write the SQLite database concurrently; runs that several figures share
 # (the default point) are computed by the first stage and resumed by the others.
 #
+# A sweep stage's code deps are the code that decides its numbers and its tables: uavdc/ (the
+# model, the learners, the trainer), the figures' grids and the job expansion (figures.py,
+# jobs.py), the job function (worker.py) and the export (export.py). The rest of sweeps/
+# (scheduling, claiming jobs, MLflow bookkeeping, resume) decides which process runs a job and
+# when, never what it computes, so a change there does not re-run hours of training; the
+# behavioural fingerprints (sweeps/fingerprint.py) still refuse to resume runs whose numbers the
+# current code would not reproduce.
+#
 # params.yaml `seeds: 0` means the preset's own seed count (sweeps.run reads --seeds 0 so).
 stages:
   fig_training:
@@ -20,7 +28,10 @@ stages:
       --results-dir results/${preset}
     deps:
       - uavdc
-      - sweeps
+      - sweeps/figures.py
+      - sweeps/jobs.py
+      - sweeps/worker.py
+      - sweeps/export.py
     params:
       - preset
       - seeds
@@ -38,7 +49,10 @@ stages:
       --results-dir results/${preset}
     deps:
       - uavdc
-      - sweeps
+      - sweeps/figures.py
+      - sweeps/jobs.py
+      - sweeps/worker.py
+      - sweeps/export.py
     params:
       - preset
       - seeds
@@ -56,7 +70,10 @@ stages:
       --results-dir results/${preset}
     deps:
       - uavdc
-      - sweeps
+      - sweeps/figures.py
+      - sweeps/jobs.py
+      - sweeps/worker.py
+      - sweeps/export.py
     params:
       - preset
       - seeds
@@ -74,7 +91,10 @@ stages:
       --results-dir results/${preset}
     deps:
       - uavdc
-      - sweeps
+      - sweeps/figures.py
+      - sweeps/jobs.py
+      - sweeps/worker.py
+      - sweeps/export.py
     params:
       - preset
       - seeds
@@ -89,7 +109,10 @@ stages:
       --results-dir results/${preset}
     deps:
       - uavdc
-      - sweeps
+      - sweeps/figures.py
+      - sweeps/jobs.py
+      - sweeps/worker.py
+      - sweeps/export.py
     params:
       - preset
       - seeds
@@ -112,7 +135,10 @@ stages:
       --results-dir results/${preset}
     deps:
       - uavdc
-      - sweeps
+      - sweeps/figures.py
+      - sweeps/jobs.py
+      - sweeps/worker.py
+      - sweeps/export.py
     params:
       - preset
       - inner_loop
