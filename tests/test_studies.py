@@ -3,24 +3,212 @@
 from __future__ import annotations
 
 import argparse
+import re
+import shutil
+import subprocess
 
 import pandas as pd
 import pytest
 
 from sweeps import studies
-from sweeps.studies import STUDIES, Study, run_study, summarise_study
-from uavdc.provenance import git_commit
+from sweeps.jobs import expand_jobs
+from sweeps.studies import STUDIES, TUNING, Config, Study, history_commits, run_study, summarise_study
+from uavdc.overrides import parse_overrides
+from uavdc.provenance import git_commit, project_root
+
+OLD = ("agent.random_warmup=false", "agent.learning_starts=30")
+W = ("agent.random_warmup=true", "agent.learning_starts=300")
+TTM, COMPACT = "slot_timing=transmit_then_move", "agent.observation=compact"
+
+
+def _net(h: int, b: int) -> tuple[str, str]:
+    return (f"agent.hidden=[{h},{h}]", f"agent.batch_size={b}")
+
+
+# The removed scripts results/tuning/run_study{,2,3,4,5}.sh, transcribed independently of
+# sweeps/studies.py: study -> (MLflow experiment, {config: (export folder under results/tuning/,
+# algorithms, first seed, number of seeds, --set overrides)}). Round 5 exported to /tmp/study5/X;
+# its study exports to final/X.
+SCRIPTED = {
+    "r1_omega": ("uavdc-tuning", {
+        "omega1": ("omega1", "rla,alo,ddqn_alo,fbs,random,greedy", 100, 2, OLD),
+        "omega4": ("omega4", "rla,alo", 100, 2, (*OLD, "coverage_bonus=4")),
+        "omega16": ("omega16", "rla,alo", 100, 2, (*OLD, "coverage_bonus=16"))}),
+    "r2_warmup_scale": ("uavdc-tuning", {
+        "base": ("base", "rla", 100, 4, OLD),
+        "warmup": ("warmup", "rla", 100, 4, W),
+        "scale": ("scale", "rla", 100, 4, (*OLD, "agent.reward_scale=0.01")),
+        "warmup_scale": ("warmup_scale", "rla", 100, 4, (*W, "agent.reward_scale=0.01"))}),
+    "r3_alo_reward_scale": ("uavdc-tuning", {
+        "alo_default": ("alo_default", "alo", 100, 2, ()),
+        "alo_scale": ("alo_scale", "alo", 100, 2, ("agent.reward_scale=0.01",))}),
+    "netsize": ("uavdc-tuning-netsize", {
+        **{f"h{h}b{b}": (f"netsize/h{h}b{b}", "rla,alo", 100, 3, _net(h, b))
+           for h, b in ((256, 64), (128, 64), (64, 64), (128, 32), (64, 32), (256, 32))},
+        "h256b64te2": ("netsize/h256b64te2", "rla,alo", 100, 3, ("agent.train_every=2",)),
+        **{f"more_h{h}b{b}": (f"netsize/more_h{h}b{b}", "rla", 103, 3, _net(h, b))
+           for h, b in ((256, 64), (128, 32), (64, 32))}}),
+    "readings": ("uavdc-tuning-readings", {
+        "ttm_summary": ("readings/ttm_summary", "rla,alo,random,greedy,greedy_codebook", 100, 3, (TTM,)),
+        "ttm_compact": ("readings/ttm_compact", "rla,alo,greedy_codebook", 100, 3, (TTM, COMPACT)),
+        "mtt_compact": ("readings/mtt_compact", "rla,alo,greedy_codebook", 100, 3, (COMPACT,)),
+        "mtt_summary_refs": ("readings/mtt_summary_refs", "random,greedy,greedy_codebook", 100, 3, ()),
+        "ttm_full": ("readings/ttm_full", "rla,alo", 100, 3, (TTM, "agent.observation=full"))}),
+    "variants": ("uavdc-tuning-variants", {
+        "plus": ("variants/plus", "alo_plus", 100, 3, (TTM, COMPACT)),
+        "vdn": ("variants/vdn", "alo_vdn", 100, 3, (TTM, COMPACT)),
+        "shared": ("variants/shared", "alo", 100, 3, (TTM, COMPACT, "agent.beam_head=shared"))}),
+    "omega": ("uavdc-tuning-omega", {
+        f"omega{w}": (f"omega/omega{w}", "rla,alo", 100, 3, (f"coverage_bonus={w}",)) for w in (1, 4, 16, 64)}),
+    "final": ("uavdc-tuning-final", {
+        "h64b32_rla": ("final/h64b32_rla", "rla", 100, 6, (TTM, COMPACT, *_net(64, 32))),
+        "h64b32_alo": ("final/h64b32_alo", "alo,alo_plus,ddqn_alo,fbs", 100, 3, (TTM, COMPACT, *_net(64, 32))),
+        "h256b64_rla": ("final/h256b64_rla", "rla", 103, 3, (TTM, COMPACT, *_net(256, 64))),
+        "h256b64_bench": ("final/h256b64_bench", "ddqn_alo,fbs", 100, 3, (TTM, COMPACT, *_net(256, 64)))}),
+}
+OLD_STUDIES = [s for s in STUDIES.values() if s.ran_on is not None]
+SUFFIX = re.compile(r"_s\d+-\d+$")
+
+
+def _jobs(algorithms, first, n, overrides):
+    return [(j.run_key, j.preset) for j in expand_jobs(["fig_training"], "paper", seeds=n, first_seed=first,
+                                                      algorithms=list(algorithms),
+                                                      overrides=parse_overrides(list(overrides)))]
 
 
 def test_every_study_names_valid_overrides_and_tuning_seeds():
-    from sweeps.jobs import expand_jobs
-    from uavdc.overrides import parse_overrides
-
     for study in STUDIES.values():
-        assert study.seeds[0] >= 100
-        for overrides in study.configs.values():
-            expand_jobs([study.figure], study.preset, seeds=1, algorithms=list(study.algorithms),
-                        overrides=parse_overrides(list(overrides)))
+        for name in study.configs:
+            config = study.config(name)
+            assert config.seeds[0] >= 100, (study.name, name)
+            expand_jobs([study.figure], study.preset, seeds=1, algorithms=list(config.algorithms),
+                        overrides=parse_overrides(list(config.overrides)))
+        for override in study.defaults_then:
+            parse_overrides([override])
+
+
+def test_the_old_rounds_are_the_studies_their_scripts_ran():
+    """Each old study expands into the job list its script ran (the same run keys and preset
+    labels, so the same configurations, algorithms and seeds), exported into the script's
+    folder, recorded under the script's experiment."""
+    assert sorted(s.name for s in OLD_STUDIES) == sorted(SCRIPTED)
+    for name, (experiment, configs) in SCRIPTED.items():
+        study = STUDIES[name]
+        assert study.mlflow_experiment == experiment
+        assert list(study.configs) == list(configs), name
+        for cname, (folder, algorithms, first, n, overrides) in configs.items():
+            config = study.config(cname)
+            assert study.folder(cname) == folder and config.seeds == (first, first + n), (name, cname)
+            assert config.algorithms == tuple(algorithms.split(",")), (name, cname)
+            assert _jobs(config.algorithms, *config.seeds[:1], n, config.overrides) == \
+                _jobs(algorithms.split(","), first, n, overrides), (name, cname)
+
+
+def test_every_old_study_records_its_commit_and_list_shows_it(capsys):
+    assert studies.main(["list"]) == 0
+    out = capsys.readouterr().out
+    for study in OLD_STUDIES:
+        assert re.fullmatch(r"[0-9a-f]{40}", study.ran_on) and study.record
+        assert f"ran on {study.ran_on[:7]}" in out
+    assert out.count("a rerun runs on today's code and is exported with today's commit") == len(OLD_STUDIES)
+    assert "ran on 18324e0" in out  # netsize's h256b64te2, rerun after train_every was fixed
+    with pytest.raises(ValueError, match="40-hex"):
+        Study("x", "q", {"a": ()}, ran_on="8ec7c75")
+
+
+def test_the_recorded_commits_are_commits_of_this_repository():
+    root = project_root()
+    shallow = subprocess.run(["git", "-C", str(root), "rev-parse", "--is-shallow-repository"],
+                             capture_output=True, text=True)
+    if shallow.returncode != 0 or shallow.stdout.strip() != "false":
+        pytest.skip("needs the repository's full history")
+    commits = {s.ran_on for s in OLD_STUDIES} | {c.ran_on for s in OLD_STUDIES for c in s.configs.values() if c.ran_on}
+    for commit in commits:
+        assert subprocess.run(["git", "-C", str(root), "cat-file", "-e", f"{commit}^{{commit}}"]).returncode == 0
+
+
+def _table_folders():
+    return sorted({p.parent.relative_to(TUNING).as_posix() for p in TUNING.rglob("*.csv")})
+
+
+def test_every_folder_of_tables_belongs_to_a_study():
+    owned = {s.name for s in STUDIES.values()} | {s.folder(n) for s in STUDIES.values() for n in s.configs}
+    folders = _table_folders()
+    assert folders
+    assert [f for f in folders if SUFFIX.sub("", f) not in owned] == []
+
+
+def test_every_table_names_its_commit():
+    tables = sorted(TUNING.rglob("*.csv"))
+    assert tables
+    for table in tables:
+        frame = pd.read_csv(table, dtype={"commit": str})
+        assert "commit" in frame, table
+        width = 10 if table.name.startswith("summary") else 40
+        assert frame["commit"].str.fullmatch(rf"[0-9a-f]{{{width}}}(;[0-9a-f]{{{width}}})*").all(), table
+    # an old round's tables hold the commits recorded in STUDIES; each configuration's own rows its own
+    recorded = {s.ran_on for s in OLD_STUDIES} | {c.ran_on for s in OLD_STUDIES for c in s.configs.values() if c.ran_on}
+    for study in OLD_STUDIES:
+        for name in study.configs:
+            config = study.config(name)
+            table = TUNING / config.folder / "fig_training.csv"
+            if not table.exists():
+                continue
+            frame = pd.read_csv(table)
+            assert set(frame["commit"]) <= recorded, table
+            own = frame[frame["algorithm"].isin(config.algorithms)
+                        & frame["seed"].between(config.seeds[0], config.seeds[1] - 1)]
+            assert config.ran_on in set(own["commit"]), table
+        runs = TUNING / study.name / "runs.csv"
+        if runs.exists():
+            assert set(pd.read_csv(runs)["commit"]) == {study.config(n).ran_on for n in study.configs}
+
+
+def test_no_absolute_path_and_no_hand_step_in_results_tuning():
+    for path in TUNING.rglob("*"):
+        if path.is_file():
+            assert path.suffix not in (".sh", ".py"), path   # commands live in sweeps/studies.py
+            text = path.read_bytes()
+            for absolute in (b"/tmp/", b"/work/", b"/home/"):
+                assert absolute not in text, (path, absolute)
+    readme = (TUNING / "README.md").read_text()
+    assert "run_study" not in readme and "collect.py" not in readme
+    for name in STUDIES:
+        assert f"`{name}`" in readme, name
+
+
+def test_history_commits_follow_the_export_order():
+    runs = pd.DataFrame({"algorithm": ["alo", "alo", "greedy", "rla"], "seed": [100, 100, 100, 100],
+                         "commit": ["a" * 40, "b" * 40, "c" * 40, "d" * 40]})
+    history = pd.DataFrame({"algorithm": ["alo"] * 4 + ["rla"] * 2, "seed": [100] * 6,
+                            "episode": [1, 2, 1, 2, 1, 2]})
+    assert list(history_commits(history, runs)) == ["a" * 40] * 2 + ["b" * 40] * 2 + ["d" * 40] * 2
+    with pytest.raises(ValueError, match="history blocks"):
+        history_commits(history.iloc[2:], runs)   # one ALO block for two runs of different commits
+    with pytest.raises(ValueError, match="no run"):
+        history_commits(pd.DataFrame({"algorithm": ["fbs"], "seed": [100], "episode": [1]}), runs)
+
+
+def test_the_committed_histories_match_their_runs_tables():
+    for history in TUNING.rglob("fig_training_history.csv"):
+        frame = pd.read_csv(history)
+        expected = history_commits(frame.drop(columns="commit"), pd.read_csv(history.with_name("fig_training.csv")))
+        assert frame["commit"].equals(expected), history
+
+
+def test_a_config_fills_in_the_study_and_an_old_table_summarises(tmp_path):
+    study = STUDIES["r1_omega"]
+    omega1 = study.config("omega1")
+    assert omega1.overrides == OLD and omega1.ran_on == study.ran_on and study.folder("omega4") == "omega4"
+    assert study.folder("omega4", (110, 112)) == "omega4_s110-111"
+    assert STUDIES["r6_rla_optimiser"].folder("base") == "r6_rla_optimiser/base"
+    assert Study("t", "q", {"a": ("agent.lr=1e-3",)}).configs["a"] == Config(("agent.lr=1e-3",))
+    shutil.copytree(TUNING / "omega1", tmp_path / "omega1")
+    summary = summarise_study(study, root=tmp_path)   # a round-1 table: no discounted return yet
+    # against greedy (ALO and DDQN-ALO, held against greedy_codebook, which round 1 did not run: none)
+    assert set(summary["learner"]) == {"rla", "fbs"} and (summary["seeds"] == 2).all()
+    assert set(summary["commit"]) == {study.ran_on[:10]} and "discounted_return" not in summary
+    assert (tmp_path / "r1_omega" / "summary.csv").exists()
 
 
 def test_the_evaluation_seeds_are_refused():
@@ -38,6 +226,8 @@ def test_a_study_runs_exports_with_its_commit_and_summarises(tmp_path):
     table = pd.read_csv(tmp_path / "t_study" / "lr" / "fig_training.csv")
     assert set(table["seed"]) == {100, 101} and set(table["algorithm"]) == {"rla", "greedy"}
     assert set(table["commit"]) == {git_commit()}
+    history = pd.read_csv(tmp_path / "t_study" / "lr" / "fig_training_history.csv")
+    assert set(history["commit"]) == {git_commit()}
     summary = summarise_study(study, root=tmp_path)
     assert list(summary["config"]) == ["base", "lr"] and (summary["seeds"] == 2).all()
     assert (tmp_path / "t_study" / "summary.csv").exists()
