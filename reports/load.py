@@ -145,7 +145,8 @@ def load_results(results_dir: Path) -> Inputs:
 
 @dataclass(frozen=True)
 class TuningStudy:
-    """One tuning study (``<tuning>/<name>/summary.csv``, made by ``results/tuning/collect.py``)."""
+    """One tuning study (``<tuning>/<name>/summary.csv`` as committed; ``python -m sweeps.studies``
+    declares and reruns each)."""
     name: str
     about: str | None
     """its ``about.md`` (what was varied, on which commit), stripped; None if absent"""

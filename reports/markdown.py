@@ -815,7 +815,7 @@ def tuning_md(studies: Iterable[TuningStudy]) -> str:
              "SDC [Gbit], Jain index, training reward over the last 10% of episodes, the codebook "
              "beam hit rates against the slot's best and the geometric DFT beam (chance = 1/|W|) "
              "and the coverage part of the evaluation return; per-run rows in `runs.csv` beside "
-             "it. Commands: `results/tuning/run_study4.sh`."]
+             "it. Each study reruns with `python -m sweeps.studies run NAME` (`list` names them)."]
     for study in studies:
         lines += ["", f"### `{study.name}`", ""]
         if study.about is not None:

@@ -1,68 +1,50 @@
-"""What a sweep does between opening the store and the fan-out, and how it logs into its claims.
+"""What a sweep does between taking the experiment's lock and the fan-out, and how its runs are
+created while it runs.
 
-:class:`Resume` runs, in this order (each step is explained in its module):
+With the sweep lock held (:mod:`sweeps.lock`), :meth:`Resume.plan`
 
-1. read the RUNNING runs, then the FINISHED runs (that order makes the claim race-safe:
-   :mod:`sweeps.lease`);
-2. compute the current code's fingerprint of every algorithm of the sweep (cached by source
-   tree: :mod:`sweeps.fingerprint`) and split the jobs' FINISHED runs into current and stale;
-   stale ones stop the sweep (:class:`~sweeps.fingerprint.StaleRunsError`) unless the policy
-   is ``rerun`` (run them again) or ``accept`` (re-tag them, skip them);
-3. skip the jobs with a current FINISHED run (adding figure/preset membership tags);
-4. claim the rest (:func:`sweeps.lease.claim_jobs`), start the heartbeat thread, and register
-   on the caller's ``ExitStack`` the release of every claim that is never logged into.
+1. computes the current code's fingerprint of every algorithm of the sweep (cached by source
+   tree: :mod:`sweeps.fingerprint`), reads the FINISHED runs and splits the jobs' runs into
+   current and stale; stale ones stop the sweep before anything is written
+   (:class:`~sweeps.fingerprint.StaleRunsError`) unless the policy is ``rerun`` (run them again)
+   or ``accept`` (re-tag them, skip them);
+2. marks KILLED every RUNNING run of the experiment: no other sweep is writing, so they were
+   left by a sweep that died (their jobs run again);
+3. skips the jobs with a current FINISHED run (adding figure/preset membership tags).
+
+During the fan-out, :class:`RunStarts` creates each job's run when the job starts, and
+:meth:`Resume.log_outcome` logs the outcome into it.
 """
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Sequence
-from contextlib import ExitStack
+from pathlib import Path
 from typing import Any
 
 from .fingerprint import FINGERPRINT_TAG, SOURCE_TAG, StaleRunsError, classify, compute_fingerprints, stale_message
-from .lease import (
-    CLAIM_SETTLE_SECONDS,
-    CLOCK_SKEW_SECONDS,
-    DEFAULT_LEASE_TIMEOUT,
-    HEARTBEAT_TAG,
-    OWNER_TAG,
-    LeaseKeeper,
-    claim_jobs,
-)
 
-__all__ = ["STALE_POLICIES", "Resume"]
+__all__ = ["STALE_POLICIES", "Resume", "RunStarts"]
 
 STALE_POLICIES = ("refuse", "rerun", "accept")
 
 
 class Resume:
-    def __init__(self, tracker: Any, context: dict[str, str], *,
-                 lease_timeout: float = DEFAULT_LEASE_TIMEOUT):
-        if not lease_timeout > 0:
-            raise ValueError(f"--lease-timeout={lease_timeout!r}: must be > 0 seconds")
-        self.tracker, self.context, self.lease_timeout = tracker, context, lease_timeout
-        self.owner = context["sweeps.sweep_id"]
+    def __init__(self, tracker: Any, context: dict[str, str]):
+        self.tracker, self.context = tracker, context
         self.fingerprints: dict[str, str] = {}
         self.source_tree = ""
         self.skipped: dict[str, Any] = {}
         """run_key -> the FINISHED run that stands for the job"""
-        self.elsewhere: dict[str, Any] = {}
-        """run_key -> the live RUNNING run of another sweep (skipped here)"""
         self.stale: list = []
         """jobs whose FINISHED runs were stale (re-run or accepted, by the policy)"""
         self.accepted = 0
-        self.taken_over = 0
-        self.unclaimed: list[str] = []
-        """run_keys not claimed: the store never confirmed a claim in time (not run here)"""
-        self.claims: dict[str, str] = {}
-        """run_key -> this sweep's RUNNING run for the job"""
-        self.keeper: LeaseKeeper | None = None
-        self._running: list = []
-        self._since_ms = 0
-        self._seen_finished: set[str] = set()
+        self.killed = 0
+        """RUNNING runs left by dead sweeps, marked KILLED"""
+        self.starts: RunStarts | None = None
 
-    # -- 1-3 ---------------------------------------------------------------------------------
     def plan(self, jobs: Sequence[Any], *, force: bool, stale: str, runner: str,
              workers: int) -> list:
         """The jobs left to run after steps 1-3; raises ``StaleRunsError`` (a ``ValueError``)
@@ -72,20 +54,19 @@ class Resume:
         if stale not in STALE_POLICIES:
             raise ValueError(f"stale={stale!r}: valid: {', '.join(STALE_POLICIES)}")
         tracker = self.tracker
-        self._since_ms = int((time.time() - CLOCK_SKEW_SECONDS) * 1000)
-        self._running = tracker.running_runs()
-        finished = tracker.finished_runs()
-        self._seen_finished = {r.info.run_id for runs in finished.values() for r in runs}
         self.fingerprints, self.source_tree = compute_fingerprints(
             [j.algorithm for j in jobs], runner,
             lambda probes: run_jobs(probes, backend="loky", workers=max(1, min(workers, len(probes))),
                                     runner=runner))
-        if force:
-            return list(jobs)
+        finished = tracker.finished_runs()
         split = classify(jobs, finished, self.fingerprints)
         self.stale = split.stale_jobs(jobs)
-        if self.stale and stale == "refuse":
+        if self.stale and stale == "refuse" and not force:
             raise StaleRunsError(stale_message(jobs, split))
+        self.killed = tracker.kill([r.info.run_id for r in tracker.running_runs()],
+                                   f"left RUNNING by a dead sweep; found by {self.context['sweeps.sweep_id']}")
+        if force:
+            return list(jobs)
         pending = []
         for job in jobs:
             run = split.current.get(job.run_key)
@@ -100,66 +81,75 @@ class Resume:
                 self.skipped[job.run_key] = run
         return pending
 
-    # -- 4 -----------------------------------------------------------------------------------
-    def claim(self, pending: Sequence[Any], stack: ExitStack) -> list:
-        """Claim ``pending``; returns the jobs this sweep runs (in the given order)."""
-        from mlflow import MlflowClient
-
-        tracker = self.tracker
-
-        def create_claim(job: Any) -> str:
-            run_id = tracker.claim_run(job, tracker.job_tags(job, self.context, {
-                OWNER_TAG: self.owner, HEARTBEAT_TAG: f"{time.time():.3f}",
-                FINGERPRINT_TAG: self.fingerprints[job.algorithm], SOURCE_TAG: self.source_tree[:16]}))
-            # held from now on: the heartbeat keeps it live however long the claim phase takes,
-            # and it is released on the way out if anything below fails
-            self.keeper.hold([run_id])
-            return run_id
-
-        self.keeper = LeaseKeeper(lambda: MlflowClient(tracking_uri=tracker.uri),
-                                  interval=self.lease_timeout / 4)
-        # released on the way out, whatever happens after this line
-        stack.callback(lambda: tracker.release(self.keeper.held()))
-        stack.enter_context(self.keeper)
-        with tracker.claim_lock():
-            result = claim_jobs(tracker, pending, self._running, since_ms=self._since_ms,
-                                seen_finished=self._seen_finished, owner=self.owner,
-                                timeout=self.lease_timeout, create_claim=create_claim,
-                                exclusive=tracker.claims_are_exclusive)
-        won = set(result.won.values())
-        for run_id in self.keeper.held():  # every claim made above; the withdrawn ones are not
-            if run_id not in won:          # ours to beat (lost, slow, taken over)
-                self.keeper.release(run_id)
-        self.claims = result.won
-        self.elsewhere = result.elsewhere
-        self.taken_over = result.taken_over
-        self.unclaimed = result.unclaimed
-        jobs_by_key = {j.run_key: j for j in pending}
-        for key, run in result.finished_elsewhere.items():
-            tracker.add_membership(run, jobs_by_key[key])
-            self.skipped[key] = run
-        return [j for j in pending if j.run_key in self.claims]
+    def tags(self, job: Any) -> dict[str, str]:
+        return self.tracker.job_tags(job, self.context, {
+            FINGERPRINT_TAG: self.fingerprints[job.algorithm], SOURCE_TAG: self.source_tree[:16]})
 
     def log_outcome(self, job: Any, outcome: dict) -> tuple[str, str, str | None]:
-        """Log ``outcome`` into the job's claim and stop its heartbeat."""
-        run_id = self.claims[job.run_key]
-        try:
-            return self.tracker.log_outcome(job, outcome, self.context, run_id=run_id, owner=self.owner)
-        finally:
-            if self.keeper is not None:
-                self.keeper.release(run_id)
+        """Log ``outcome`` into the job's run (created now, at the job's start time, if its
+        start was not seen)."""
+        run_id = self.starts.logged(job) if self.starts is not None else None
+        if run_id is None:
+            run_id = self.tracker.create_run(job, self.tags(job), outcome["start_time"])
+        return self.tracker.log_outcome(job, outcome, self.context, run_id=run_id)
 
     def summary(self) -> str:
-        """The clauses the sweep's first line adds about leases and fingerprints."""
+        """The clauses the sweep's first line adds about dead sweeps and fingerprints."""
         parts = []
-        if self.elsewhere:
-            parts.append(f"{len(self.elsewhere)} running in another sweep (skipped)")
-        if self.unclaimed:
-            parts.append(f"{len(self.unclaimed)} not claimed (the store did not confirm a claim "
-                         f"within {CLAIM_SETTLE_SECONDS:g} s; run again)")
-        if self.taken_over:
-            parts.append(f"{self.taken_over} RUNNING run(s) of dead sweeps taken over (marked KILLED)")
+        if self.killed:
+            parts.append(f"{self.killed} RUNNING run(s) of dead sweeps marked KILLED")
         if self.stale:
             parts.append(f"{len(self.stale)} with stale runs "
                          + (f"accepted ({self.accepted} re-tagged)" if self.accepted else "re-run"))
         return "".join(f"; {p}" for p in parts)
+
+
+class RunStarts:
+    """Creates each job's run, RUNNING, when the job starts. A worker on this file system
+    creates the job's episode file in ``progress_dir`` as it starts the job
+    (:func:`sweeps.worker.episode_counter`); a thread looks for new files every ``interval``
+    seconds and creates their runs, so a run starts at most ``interval`` late. A job whose start
+    is not seen (a remote worker, a runner without ``progress``) gets its run when its outcome
+    returns, with the job's own start time. Runs created and never logged (the sweep was
+    interrupted) are marked KILLED by :meth:`close`."""
+
+    def __init__(self, resume: Resume, jobs: Sequence[Any], progress_dir: str | None,
+                 interval: float = 1.0) -> None:
+        self.resume, self.folder = resume, Path(progress_dir) if progress_dir else None
+        self.waiting = {j.run_key: j for j in jobs}
+        self.run_ids: dict[str, str] = {}
+        self.lock = threading.Lock()
+        self.stop = threading.Event()
+        self.thread = None
+        if self.folder is not None:
+            self.thread = threading.Thread(target=self._poll, args=(interval,), daemon=True)
+            self.thread.start()
+
+    def _poll(self, interval: float) -> None:
+        while not self.stop.wait(interval):
+            for key in [k for k in list(self.waiting) if (self.folder / k).exists()]:
+                try:
+                    self._create(key, time.time())
+                except Exception:  # noqa: BLE001 - the store hiccuped: created at the outcome
+                    pass
+
+    def _create(self, key: str, start: float) -> str | None:
+        with self.lock:
+            job = self.waiting.pop(key, None)
+            if job is not None:
+                self.run_ids[key] = self.resume.tracker.create_run(job, self.resume.tags(job), start)
+            return self.run_ids.get(key)
+
+    def logged(self, job: Any) -> str | None:
+        """The job's run, if its start was seen; from now on it is the caller's to log."""
+        with self.lock:
+            self.waiting.pop(job.run_key, None)
+            return self.run_ids.pop(job.run_key, None)
+
+    def close(self) -> None:
+        self.stop.set()
+        if self.thread is not None:
+            self.thread.join()
+        with self.lock:
+            self.resume.tracker.kill(list(self.run_ids.values()), "the sweep was interrupted")
+            self.run_ids.clear()

@@ -8,11 +8,14 @@ Order of work, so bad input or an unusable store fails before any job starts:
 2. check that the results folder (``results/<preset>/``, or ``--results-dir``) can be written;
    open the tracking store and the experiment in this process (:class:`sweeps.tracking.Tracker`;
    a server is probed first), connect the Dask scheduler if asked;
-3. skip jobs with a FINISHED run of the same ``run_key`` (unless ``--force``);
+3. take the experiment's sweep lock (:mod:`sweeps.lock`; another sweep holding it: exit 2, or
+   ``--wait``), then skip jobs with a FINISHED run of the same ``run_key`` (unless ``--force``;
+   :mod:`sweeps.resume`);
 4. fan out (:func:`sweeps.backends.run_jobs`) longest job first
    (:func:`sweeps.jobs.longest_first`), the seeds of one algorithm and grid point as one stack
    (``--stack-size``, default 10: the seed-stacked trainer, :func:`uavdc.training.train_stack`),
-   on at most as many workers as stacks, and log each run as its stack returns; the bar counts
+   on at most as many workers as stacks; each job's run is created when it starts and logged
+   when its stack returns; the bar counts
    training episodes across all workers, fed by the workers
    while they run (:class:`sweeps.worker.ProgressFiles`);
 5. export the figures' CSVs, print a table, exit 1 if any job failed or the export failed.
@@ -76,10 +79,6 @@ class SweepReport:
     jobs: list[Job]
     skipped: dict[str, Any] = field(default_factory=dict)
     """run_key -> the FINISHED run found before fan-out"""
-    elsewhere: dict[str, Any] = field(default_factory=dict)
-    """run_key -> the live RUNNING run of another sweep holding the job (skipped here)"""
-    unclaimed: list[str] = field(default_factory=list)
-    """run_keys this sweep could not claim (the store never confirmed a claim in time): not run"""
     finished: dict[str, dict] = field(default_factory=dict)
     """run_key -> {"run_id", "metrics", "compute_seconds"} for runs this sweep finished"""
     failed: dict[str, dict] = field(default_factory=dict)
@@ -105,8 +104,7 @@ class SweepReport:
 
     @property
     def ok(self) -> bool:
-        return (not self.failed and not self.unclaimed and not self.interrupted
-                and self.export_error is None)
+        return not self.failed and not self.interrupted and self.export_error is None
 
 
 class _EpisodeBar:
@@ -272,7 +270,7 @@ def sweep(figures: Sequence[str], *, preset: str = "paper", seeds: int | None = 
           scheduler: str | None = None, tracking_uri: str | None = None,
           experiment: str = DEFAULT_EXPERIMENT, results_dir: Path | None = None,
           force: bool = False, connect_timeout: float = 5.0, runner: str = DEFAULT_RUNNER,
-          stale: str = "refuse", lease_timeout: float | None = None,
+          stale: str = "refuse", wait: bool = False, break_lock: bool = False,
           progress: bool = True, out: TextIO | None = None, security: Any = None,
           stack_size: int = DEFAULT_STACK_SIZE) -> SweepReport:
     """Run a sweep (see the module docstring). ``security``: the Dask TLS settings
@@ -305,15 +303,16 @@ def sweep(figures: Sequence[str], *, preset: str = "paper", seeds: int | None = 
             client = stack.enter_context(dask_client(scheduler, capped_workers(workers, len(jobs)),
                                                      connect_timeout, security))
             check_tracking_for_cluster(uri, scheduler, worker_addresses(client))
-        from .resume import Resume  # fingerprints, stale runs, leases (sweeps/resume.py)
+        from .lock import sweep_lock
+        from .resume import Resume, RunStarts  # fingerprints, stale runs, run creation
 
         context = sweep_context(backend)
-        resume = Resume(tracker, context, **({} if lease_timeout is None else {"lease_timeout": lease_timeout}))
+        # the experiment is this sweep's from here to its last write (sweeps/lock.py)
+        stack.enter_context(sweep_lock(tracker, context["sweeps.sweep_id"], wait=wait,
+                                       break_lock=break_lock))
+        resume = Resume(tracker, context)
         pending = resume.plan(jobs, force=force, stale=stale, runner=runner, workers=workers)
         report.skipped = resume.skipped
-        pending = resume.claim(pending, stack)  # a job held by another live sweep is skipped
-        report.elsewhere = resume.elsewhere
-        report.unclaimed = resume.unclaimed
         pending = longest_first(pending)
         if resolve_stack_runner(runner) is None:
             stack_size = 1                          # a runner without a stacked form
@@ -332,11 +331,13 @@ def sweep(figures: Sequence[str], *, preset: str = "paper", seeds: int | None = 
         report.setup_seconds = time.perf_counter() - t0
 
         t1 = time.perf_counter()
-        # episode files: only where the workers share this file system (loky, local Dask)
+        # episode files (the bar, and the job starts that create the runs): only where the
+        # workers share this file system (loky, local Dask)
         progress_dir = (stack.enter_context(tempfile.TemporaryDirectory(prefix="uavdc-progress-"))
-                        if progress and pending and (scheduler is None
-                                                     or is_loopback(scheduler_host(scheduler)))
+                        if pending and (scheduler is None or is_loopback(scheduler_host(scheduler)))
                         else None)
+        resume.starts = RunStarts(resume, pending, progress_dir)
+        stack.callback(resume.starts.close)  # runs started and never logged end KILLED
         bar = _EpisodeBar(pending, progress_dir, enabled=progress)
         outcomes = run_jobs([j for unit in units for j in unit], backend=backend,
                             workers=report.workers or 1, runner=runner, progress_dir=progress_dir,
@@ -380,9 +381,7 @@ def sweep(figures: Sequence[str], *, preset: str = "paper", seeds: int | None = 
         print(f"FAILED {job.name} run_key={key[:12]} run_id={info['run_id']}: "
               f"{_failure_line(info)}", file=out)
     print(f"{len(report.finished)} finished, {len(report.failed)} failed, {len(report.skipped)} "
-          f"skipped" + (f", {len(report.elsewhere)} running in another sweep" if report.elsewhere else "")
-          + (f", {len(report.unclaimed)} not claimed" if report.unclaimed else "")
-          + f" in {report.setup_seconds + report.run_seconds:.1f} s"
+          f"skipped in {report.setup_seconds + report.run_seconds:.1f} s"
           + ("; interrupted" if report.interrupted else ""), file=out)
     for path, rows in report.exported.items():
         print(f"  {path} ({rows} rows)", file=out)
@@ -466,9 +465,12 @@ def build_parser() -> argparse.ArgumentParser:
                             "behavioural fingerprint (default: stop with exit 2 and list them)")
     stale.add_argument("--accept-stale", action="store_true",
                        help="keep such runs: re-tag them with the current fingerprint and skip them")
-    parser.add_argument("--lease-timeout", type=float, default=None, metavar="SECONDS",
-                        help="a RUNNING run whose heartbeat is older than this is taken over "
-                             "from its (dead) sweep (default: 120)")
+    parser.add_argument("--wait", action="store_true",
+                        help="when another sweep holds the experiment (store busy), wait for it "
+                             "to end, then resume (default: exit 2 and say who holds it)")
+    parser.add_argument("--break-lock", action="store_true",
+                        help="first remove the experiment's sweep lock on a server or database "
+                             "store, left by a sweep that died (check it is gone first)")
     parser.add_argument("--dry-run", action="store_true", help="print the job list (JSON lines), run nothing")
     parser.add_argument("--connect-timeout", type=float, default=5.0,
                         help="seconds to reach the tracking server or scheduler (default: %(default)s)")
@@ -526,7 +528,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                        experiment=args.experiment, results_dir=args.results_dir, force=args.force,
                        connect_timeout=args.connect_timeout, runner=args.runner,
                        stale="rerun" if args.rerun_stale else "accept" if args.accept_stale else "refuse",
-                       lease_timeout=args.lease_timeout,
+                       wait=args.wait, break_lock=args.break_lock,
                        progress=not args.no_progress, security=security, stack_size=args.stack_size)
     except (ValueError, TrackingError, BackendError) as exc:
         return fail(str(exc))

@@ -2,21 +2,22 @@
 
 Only the parent process of a sweep talks to MLflow; workers return outcome dicts
 (:func:`sweeps.worker.execute`). The parent creates the database and the experiment before
-any fan-out, then logs each outcome in full as it returns, through :class:`mlflow.MlflowClient`
-with explicit run ids:
+any fan-out, takes the experiment's sweep lock (:mod:`sweeps.lock`: no other sweep writes its
+runs meanwhile), and logs each job through :class:`mlflow.MlflowClient` with explicit run ids:
 
-1. before the fan-out, ``create_run`` (status RUNNING) with all tags: the job's *claim*, which
-   :mod:`sweeps.lease` keeps alive with a heartbeat so that no other sweep runs the job too;
+1. when the job starts, ``create_run`` (status RUNNING) with all tags (:mod:`sweeps.resume`
+   sees the start; a job whose start it cannot see gets its run when its outcome returns, with
+   the job's own start time), so RUNNING means running and a run's duration is its job's;
 2. when the outcome returns: the worker's tags, params, metrics (``log_batch`` in chunks within
-   MLflow's batch limits), artifacts; 3. ``set_terminated(FINISHED)`` last.
+   MLflow's batch limits), artifacts; 3. ``set_terminated(FINISHED)`` last, at the job's end time.
 
 A run is FINISHED only once everything is in it, so a SIGKILL at any moment leaves RUNNING runs
-only (claims and half-logged runs). Resume reads only FINISHED runs (by the ``run_key`` tag):
-a RUNNING run is ignored and its job repeated once its lease has run out (at once when its
-sweep, on this host, is gone; see :mod:`sweeps.lease`), and a FINISHED one is never touched
-except to add figure/preset membership tags and, with ``--accept-stale``, its fingerprint
-(:mod:`sweeps.fingerprint`). A job that raised is logged the same way and ends FAILED, with its
-error in the ``error`` tag and the traceback as ``traceback.txt``.
+only; the next sweep on the experiment, holding the lock, marks them KILLED and repeats their
+jobs. Resume reads only FINISHED runs (by the ``run_key`` tag, every page of them), and a
+FINISHED run is never touched except to add figure/preset membership tags and, with
+``--accept-stale``, its fingerprint (:mod:`sweeps.fingerprint`). A job that raised is logged the
+same way and ends FAILED, with its error in the ``error`` tag and the traceback as
+``traceback.txt``.
 
 Before MLflow touches a store, :func:`check_tracking_uri` refuses a URI without a known scheme
 (a bare word would become a file store in the working directory) and :class:`Tracker` refuses
@@ -26,7 +27,6 @@ created over, reset or migrated.
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
 import os
@@ -37,19 +37,18 @@ import urllib.error
 import urllib.parse
 import urllib.request
 import uuid
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
 from uavdc.provenance import git_commit, git_dirty, package_versions, project_root
 
 from .jobs import SCHEMA_VERSION
-from .lease import pid_alive
 
 __all__ = ["DEFAULT_EXPERIMENT", "TrackingError", "Tracker", "project_root",
            "default_tracking_uri", "is_server_uri", "check_tracking_uri", "check_sqlite_file",
            "sweep_context", "result_metrics", "flatten_params", "run_name", "describe_error",
-           "root_cause_line", "TRACKING_SCHEMES", "EXPERIMENT_KIND", "RUNS_VIEW_QUERY", "runs_view_url"]
+           "root_cause_line", "pid_alive", "TRACKING_SCHEMES", "EXPERIMENT_KIND", "RUNS_VIEW_QUERY", "runs_view_url"]
 
 DEFAULT_EXPERIMENT = "uavdc"
 SERVER_SCHEMES = ("http", "https", "databricks")
@@ -58,10 +57,9 @@ TRACKING_SCHEMES = ("sqlite", "file", *SERVER_SCHEMES, "postgresql", "mysql", "m
 ``postgresql+psycopg2://``)"""
 SQLITE_HEADER = b"SQLite format 3\x00"
 SEARCH_PAGE = 50_000
-"""runs per search page: MLflow's largest, so that a lease re-read is one consistent query
-(its page tokens are offsets, which runs changing status between pages would shift)"""
-CLAIM_LOCK_TIMEOUT = 600.0
-"""seconds a sweep waits for another sweep's claim phase on the same SQLite file"""
+"""runs per search page (MLflow's largest); :meth:`Tracker.search` reads every page. Page tokens
+are offsets, which is exact here: the sweep lock keeps every other sweep from writing runs of
+the experiment while one reads"""
 EXPERIMENT_KIND = ("mlflow.experimentKind", "custom_model_development")
 """the experiment tag with which the UIs of earlier MLflow 3 releases open the experiment on its
 runs table (the "Model training" view) instead of the GenAI view ("Send your first trace").
@@ -75,6 +73,17 @@ GBIT = 1e9
 _PARAMS_PER_BATCH = 100
 _METRICS_PER_BATCH = 1000
 _TAG_MAX = 8000
+
+
+def pid_alive(pid: int) -> bool:
+    """Whether a process ``pid`` exists on this host (one we may not signal counts as alive)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:
+        return True
+    return True
 
 
 class TrackingError(RuntimeError):
@@ -111,6 +120,11 @@ def check_tracking_uri(uri: str) -> None:
     if base not in TRACKING_SCHEMES:
         raise TrackingError(f"--tracking-uri={uri}: unknown scheme {scheme!r}; valid: "
                             f"{', '.join(TRACKING_SCHEMES)} ({example})")
+    if base == "file":
+        raise TrackingError(f"--tracking-uri={uri}: MLflow's file store is not supported: MLflow "
+                            f"3 keeps it in maintenance mode, and it has no atomic create to lock "
+                            f"a sweep with (sweeps/lock.py); use sqlite:///PATH/mlflow.db "
+                            f"(`mlflow migrate-filestore` converts an existing one)")
     if base == "sqlite" and not rest.startswith("///"):
         raise TrackingError(f"--tracking-uri={uri}: an SQLite URI is sqlite:///RELATIVE/PATH or "
                             f"sqlite:////ABSOLUTE/PATH (three or four slashes)")
@@ -394,51 +408,16 @@ class Tracker:
         return out
 
     def running_runs(self) -> list:
-        """Every RUNNING run of the experiment (claims of live or dead sweeps)."""
+        """Every RUNNING run of the experiment: jobs of this sweep in flight, or, read before
+        this sweep started any, jobs of a sweep that died (:mod:`sweeps.lock`)."""
         return self.search("attributes.status = 'RUNNING'")
 
-    # -- claiming ----------------------------------------------------------------------------
     @property
-    def claim_lock_path(self) -> Path | None:
-        """The claim lock of an SQLite store: ``<db>.claims.lock`` beside the database file
-        its URI names, symlinks resolved (every spelling of one file, one lock); None for other
-        stores."""
+    def sqlite_path(self) -> Path | None:
+        """The database file of an SQLite store, symlinks resolved (every spelling of one file
+        is one store, hence one lock); None for other stores."""
         db = _sqlite_path(self.uri)
-        if db is None:
-            return None
-        db = db.resolve()
-        return db.with_name(db.name + ".claims.lock")
-
-    @property
-    def claims_are_exclusive(self) -> bool:
-        """Whether :meth:`claim_lock` is a real lock shared by every sweep on this store (an
-        SQLite file); see :mod:`sweeps.lease` for the protocol used otherwise."""
-        return self.claim_lock_path is not None
-
-    @contextlib.contextmanager
-    def claim_lock(self, timeout: float = CLAIM_LOCK_TIMEOUT) -> Iterator[None]:
-        """Hold the store's claim lock (:attr:`claim_lock_path`; nothing for other stores) for
-        the duration of a sweep's claim phase."""
-        path = self.claim_lock_path
-        if path is None:
-            yield
-            return
-        from filelock import FileLock, Timeout
-
-        lock = FileLock(path, timeout=timeout, mode=0o666)  # the umask decides who may share it
-        try:
-            lock.acquire()
-        except Timeout:
-            raise TrackingError(f"--tracking-uri={self.uri}: another sweep has held the claim lock "
-                                f"{path} for {timeout:g} s; is a sweep on this store hung?") from None
-        except OSError as exc:
-            raise TrackingError(f"--tracking-uri={self.uri}: cannot open the claim lock {path}: "
-                                f"{exc.strerror or exc} (every sweep on this store needs to write "
-                                f"beside the database)") from None
-        try:
-            yield
-        finally:
-            lock.release()
+        return None if db is None else db.resolve()
 
     # -- maintenance -------------------------------------------------------------------------
     def add_membership(self, run: Any, job: Any) -> None:
@@ -463,18 +442,16 @@ class Tracker:
         self.client.set_tag(run.info.run_id, ACCEPTED_FROM_TAG, old)
         self.client.set_tag(run.info.run_id, FINGERPRINT_TAG, fingerprint)
 
-    def release(self, run_ids: Iterable[str]) -> int:
-        """Mark KILLED (tag ``sweeps.lease.released``) the claims this sweep will not log into
-        (interrupted before their outcome came back), so no sweep waits for their lease."""
-        from .lease import RELEASED_TAG
-
+    def kill(self, run_ids: Iterable[str], why: str) -> int:
+        """Mark KILLED (tag ``sweeps.killed``: ``why``) runs that will never get their outcome:
+        left RUNNING by a sweep that died, or in flight when this sweep was interrupted."""
         n = 0
         for run_id in run_ids:
             try:
-                self.client.set_tag(run_id, RELEASED_TAG, "true")
+                self.client.set_tag(run_id, "sweeps.killed", why)
                 self.client.set_terminated(run_id, "KILLED")
                 n += 1
-            except Exception:  # noqa: BLE001 - store gone: the lease runs out on its own
+            except Exception:  # noqa: BLE001 - store gone: the next sweep marks it
                 pass
         return n
 
@@ -497,7 +474,7 @@ class Tracker:
 
     def job_tags(self, job: Any, context: dict[str, str],
                  extra: dict[str, str] | None = None) -> dict[str, str]:
-        """The tags a run gets when it is claimed (``extra``: lease and fingerprint tags)."""
+        """The tags a run gets when it is created (``extra``: the fingerprint tags)."""
         tags = dict(context)
         tags.update({
             "run_key": job.run_key, "algorithm": job.algorithm, "seed": str(job.seed),
@@ -515,30 +492,21 @@ class Tracker:
         tags.update({f"version.{k}": v for k, v in (outcome.get("versions") or {}).items()})
         return tags
 
-    def claim_run(self, job: Any, tags: dict[str, str]) -> str:
-        """Create the job's run, status RUNNING (its claim; see :mod:`sweeps.lease`)."""
-        return self.client.create_run(self.experiment_id, start_time=int(time.time() * 1000),
+    def create_run(self, job: Any, tags: dict[str, str], start_time: float) -> str:
+        """Create the job's run, status RUNNING, started at ``start_time`` (epoch s)."""
+        return self.client.create_run(self.experiment_id, start_time=int(start_time * 1000),
                                       run_name=run_name(job), tags=tags).info.run_id
 
-    def _still_ours(self, run_id: str, owner: str | None) -> bool:
-        from .lease import OWNER_TAG
-
-        if owner is None:
-            return True
-        run = self.client.get_run(run_id)
-        return run.info.status == "RUNNING" and run.data.tags.get(OWNER_TAG) == owner
-
-    def log_outcome(self, job: Any, outcome: dict, context: dict[str, str], run_id: str | None = None,
-                    owner: str | None = None) -> tuple[str, str, str | None]:
-        """Record one outcome in the claimed run ``run_id`` (a new run when None); returns
-        ``(run_id, status, error)``. A result that cannot be logged (malformed, store error)
-        ends FAILED with that error; a claim taken over by another sweep meanwhile (``owner``
-        given and no longer on the RUNNING run) is left as it is and reported FAILED."""
+    def log_outcome(self, job: Any, outcome: dict, context: dict[str, str],
+                    run_id: str | None = None) -> tuple[str, str, str | None]:
+        """Record one outcome in the job's run ``run_id`` (None: a new run, started at the job's
+        start time); returns ``(run_id, status, error)``. A result that cannot be logged
+        (malformed, store error) ends FAILED with that error."""
         from mlflow.entities import Metric, Param, RunTag
 
         start_ms = int(outcome["start_time"] * 1000)
         if run_id is None:
-            run_id = self.claim_run(job, self.job_tags(job, context))
+            run_id = self.create_run(job, self.job_tags(job, context), outcome["start_time"])
         error, tb = outcome.get("error"), outcome.get("traceback")
         try:
             params = [Param(k, v) for k, v in flatten_params(job).items()]
@@ -554,10 +522,6 @@ class Tracker:
                 self._log_json(run_id, {"run.json": result, "trajectory.json": {
                     "trajectory": ev.get("trajectory", []), "gn_positions": ev.get("gn_positions", []),
                     "altitude": sc.altitude, "coverage_radius": sc.coverage_radius, "area": sc.area}})
-                if not self._still_ours(run_id, owner):
-                    return run_id, "FAILED", (f"lease lost: run {run_id} was taken over by another "
-                                              f"sweep while this one ran it (heartbeat late); not "
-                                              f"marked FINISHED")
                 self.client.set_terminated(run_id, "FINISHED", end_time=int(outcome["end_time"] * 1000))
                 return run_id, "FINISHED", None
         except Exception as exc:  # noqa: BLE001 - record why, keep sweeping

@@ -220,36 +220,3 @@ def test_runs_of_an_older_run_key_schema_are_run_again_and_never_exported(tmp_pa
                         "--results-dir", str(tmp_path / "again")]) == 0
     assert warning in capsys.readouterr().err
     assert pd.read_csv(tmp_path / "again" / "fig_jain.csv")["run_key"].tolist() == table["run_key"].tolist()
-
-
-def test_tuning_collect_reads_the_current_schema_only(tmp_path, capsys):
-    """results/tuning/collect.py takes every knob from the run's record (no table of former
-    defaults); a run of an older run-key schema, whose record left fields out, is skipped and
-    counted on stderr."""
-    import importlib.util
-
-    from mlflow import MlflowClient
-    from sweep_runners import fake_run
-
-    from sweeps.jobs import RUN_KEY_SCHEMA
-    from uavdc.config import get_preset
-
-    spec = importlib.util.spec_from_file_location("collect", ROOT / "results" / "tuning" / "collect.py")
-    collect = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(collect)
-    client = MlflowClient(db_uri(tmp_path))
-    exp = client.create_experiment("study")
-    p = get_preset("smoke")
-    ids = {}
-    for schema, seed in (("1", 0), (str(RUN_KEY_SCHEMA), 1), (str(RUN_KEY_SCHEMA), 2)):
-        record = fake_run("greedy", p.scenario, p.agent, seed)
-        if schema == "1":  # as schema 1 recorded it: the reading field left out
-            del record["scenario"]["slot_timing"]
-        run = client.create_run(exp, tags={"schema_version": schema})
-        client.log_dict(run.info.run_id, record, "run.json")
-        client.set_terminated(run.info.run_id, "FINISHED")
-        ids[run.info.run_id] = schema
-    frame = collect.collect(db_uri(tmp_path), "study")
-    assert sorted(frame["run_id"]) == sorted(k for k, v in ids.items() if v != "1")
-    assert "skipped 1 FINISHED run(s) of another run-key schema" in capsys.readouterr().err
-    assert set(frame["slot_timing"]) == {p.scenario.slot_timing} and set(frame["hidden"]) == {"64x64"}

@@ -1,5 +1,6 @@
-"""The tracking store's reliability: leases between live sweeps, behavioural fingerprints and
-stale runs, clear errors for unusable stores, and what the MLflow UI shows.
+"""The tracking store's reliability: one sweep at a time per experiment (the sweep lock), runs
+created when their jobs start, behavioural fingerprints and stale runs, clear errors for
+unusable stores, and what the MLflow UI shows.
 
 Sweeps record to SQLite files under ``tmp_path`` with the stand-in runners of
 ``tests/sweep_runners.py`` (microseconds a job); the fingerprint cache is a fresh directory per
@@ -10,18 +11,26 @@ processes on one store are in ``test_store_concurrency_slow.py``.
 from __future__ import annotations
 
 import collections
+import contextlib
+import os
+import signal
+import socket
 import sqlite3
+import subprocess
+import sys
+import threading
 import time
 from pathlib import Path
 
 import pandas as pd
 import pytest
-from test_sweeps import all_runs, cli, db_uri, finished_per_key
+from test_sweeps import ROOT, all_runs, cli, db_uri, finished_per_key, subprocess_env
 
+import sweeps.run as sweeps_run
 from sweeps import fingerprint as fp
-from sweeps import lease
+from sweeps import lock
 from sweeps.jobs import expand_jobs
-from sweeps.tracking import Tracker, TrackingError, describe_error
+from sweeps.tracking import Tracker, describe_error
 
 FAKE = ("--runner", "sweep_runners:fake_run")
 ONE_FIGURE = ("fig_jain", "--preset", "smoke", "--algorithms", "random,fbs", "--seeds", "1")
@@ -40,359 +49,179 @@ def jobs_of():
     return expand_jobs(["fig_jain"], "smoke", algorithms=["random", "fbs"], seeds=1)
 
 
-def foreign_running_run(uri: str, job, *, heartbeat: float, host: str = "another-host") -> str:
-    """A RUNNING run of ``job`` as a sweep on another machine leaves it: owner, heartbeat."""
+def dead_sweeps_running_run(uri: str, job) -> str:
+    """A RUNNING run of ``job`` as a sweep that was killed mid-job leaves it."""
     tracker = Tracker(uri)
-    return tracker.client.create_run(tracker.experiment_id, start_time=int(heartbeat * 1000), tags={
-        "run_key": job.run_key, "sweeps.parent_host": host, "sweeps.parent_pid": "1",
-        lease.OWNER_TAG: "other-sweep", lease.HEARTBEAT_TAG: f"{heartbeat:.3f}"}).info.run_id
+    return tracker.client.create_run(tracker.experiment_id, start_time=int(time.time() * 1000), tags={
+        "run_key": job.run_key, "sweeps.parent_host": "another-host", "sweeps.parent_pid": "1"}).info.run_id
 
 
-# -- 1. leases -------------------------------------------------------------------------------
+@contextlib.contextmanager
+def held_by_another_sweep(uri: str):
+    """The experiment's sweep lock, held by this test as another sweep would hold it."""
+    with lock.sweep_lock(Tracker(uri), "the-other-sweep"):
+        yield
 
-def test_job_with_a_live_lease_elsewhere_is_skipped_and_reported(tmp_path, capsys):
+
+# -- 1. one sweep at a time per experiment (sweeps/lock.py) -----------------------------------
+
+def test_a_second_sweep_on_a_held_experiment_exits_2_naming_the_holder(tmp_path, capsys):
     uri = db_uri(tmp_path)
-    held = jobs_of()[0]
-    other = foreign_running_run(uri, held, heartbeat=time.time())
-    assert cli(tmp_path, *ONE_FIGURE, *FAKE) == 0
-    out = capsys.readouterr().out
-    assert "1 running in another sweep" in out
-    runs = {r.info.run_id: r for r in all_runs(uri)}
-    assert runs[other].info.status == "RUNNING"  # left alone
-    assert finished_per_key(runs.values()) == collections.Counter(
-        j.run_key for j in jobs_of() if j.run_key != held.run_key)
+    with held_by_another_sweep(uri):
+        assert cli(tmp_path, *ONE_FIGURE, *FAKE) == 2
+    err = capsys.readouterr().err
+    assert "store busy: experiment 'uavdc' in " in err
+    assert f"held by sweep {os.getpid()} on {socket.gethostname()} since " in err
+    assert "that process is running" in err
+    assert all_runs(uri) == []                     # nothing was read, run or written
+    assert cli(tmp_path, *ONE_FIGURE, *FAKE) == 0  # free again once the holder ended
 
 
-def test_run_with_a_stale_heartbeat_is_taken_over(tmp_path, capsys):
-    uri = db_uri(tmp_path)
-    held = jobs_of()[0]
-    dead = foreign_running_run(uri, held, heartbeat=time.time() - 3600)
-    assert cli(tmp_path, *ONE_FIGURE, *FAKE, "--lease-timeout", "60") == 0
-    assert "taken over" in capsys.readouterr().out
-    runs = {r.info.run_id: r for r in all_runs(uri)}
-    assert runs[dead].info.status == "KILLED"
-    assert runs[dead].data.tags[lease.TAKEN_OVER_TAG]
-    assert finished_per_key(runs.values()) == collections.Counter(j.run_key for j in jobs_of())
-
-
-def test_every_run_carries_owner_and_heartbeat_and_the_keeper_refreshes_it(tmp_path):
+def test_wait_queues_behind_the_holder_then_resumes(tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(lock, "WAIT_POLL_SECONDS", 0.05)
     uri = db_uri(tmp_path)
     assert cli(tmp_path, *ONE_FIGURE, *FAKE) == 0
-    runs = all_runs(uri)
-    assert len({r.data.tags[lease.OWNER_TAG] for r in runs}) == 1
-    assert all(r.data.tags["sweeps.sweep_id"] == r.data.tags[lease.OWNER_TAG] for r in runs)
-    tracker = Tracker(uri)
-    run_id = tracker.claim_run(jobs_of()[0], {lease.HEARTBEAT_TAG: "0"})
-    keeper = lease.LeaseKeeper(lambda: tracker.client, interval=0.05)
-    keeper.hold([run_id])
-    with keeper:
-        deadline = time.monotonic() + 10
-        while float(tracker.client.get_run(run_id).data.tags[lease.HEARTBEAT_TAG]) == 0:
-            assert time.monotonic() < deadline, "no heartbeat within 10 s"
-            time.sleep(0.05)
-    assert float(tracker.client.get_run(run_id).data.tags[lease.HEARTBEAT_TAG]) > time.time() - 60
+    held, free = threading.Event(), threading.Event()
+
+    def holder():
+        with held_by_another_sweep(uri):
+            held.set()
+            free.wait(10)
+
+    thread = threading.Thread(target=holder)
+    thread.start()
+    held.wait(10)
+    threading.Timer(0.5, free.set).start()
+    assert cli(tmp_path, *ONE_FIGURE, *FAKE, "--wait") == 0
+    thread.join()
+    captured = capsys.readouterr()
+    assert "store busy: " in captured.err and "; waiting (--wait)" in captured.err
+    assert f"0 finished, 0 failed, {len(jobs_of())} skipped" in captured.out
+    assert finished_per_key(all_runs(uri)) == collections.Counter(j.run_key for j in jobs_of())
 
 
-def _claimer(tracker, owner):
-    """A ``create_claim`` that makes a plain claim of ``owner`` now."""
-    return lambda j: tracker.claim_run(j, {"run_key": j.run_key, lease.OWNER_TAG: owner,
-                                           lease.HEARTBEAT_TAG: f"{time.time():.3f}"})
-
-
-def _claim(tracker, jobs, owner, running=(), seen=frozenset()):
-    return lease.claim_jobs(tracker, jobs, list(running), since_ms=int((time.time() - 60) * 1000),
-                            seen_finished=set(seen), owner=owner, timeout=120,
-                            create_claim=_claimer(tracker, owner))
-
-
-def test_two_claimants_that_read_before_either_claimed_agree_on_the_oldest(tmp_path):
-    """Both sweeps saw no RUNNING run (they read the store at the same moment); A claims first,
-    then B: B's re-read finds A's older claim and B withdraws (KILLED and deleted)."""
+def test_the_os_frees_an_sqlite_lock_whose_sweep_was_killed(tmp_path):
     uri = db_uri(tmp_path)
-    jobs = jobs_of()
-    a, b = Tracker(uri), Tracker(uri)
-    won_a = _claim(a, jobs, "sweep-a").won
-    time.sleep(0.01)  # distinct start times in ms
-    result_b = _claim(b, jobs, "sweep-b")
-    assert set(won_a) == {j.run_key for j in jobs}
-    assert not result_b.won
-    assert {k: r.info.run_id for k, r in result_b.elsewhere.items()} == won_a
-    from mlflow.entities import ViewType
-
-    losers = [r for r in b.client.search_runs([b.experiment_id], run_view_type=ViewType.DELETED_ONLY)]
-    assert len(losers) == len(jobs)
-    assert {r.info.status for r in losers} == {"KILLED"}
-    assert {r.data.tags[lease.LOST_TO_TAG] for r in losers} == set(won_a.values())
-
-
-def test_a_run_finished_while_claiming_wins_over_the_claim(tmp_path):
-    uri = db_uri(tmp_path)
-    jobs = jobs_of()
-    a, b = Tracker(uri), Tracker(uri)
-    won_a = _claim(a, jobs, "sweep-a").won
-    for run_id in won_a.values():
-        a.client.set_terminated(run_id, "FINISHED")
-    result_b = _claim(b, jobs, "sweep-b")  # B's earlier reads saw neither the claims nor the runs
-    assert not result_b.won
-    assert {k: r.info.run_id for k, r in result_b.finished_elsewhere.items()} == won_a
-
-
-def _claim_with_start(tracker, owner, start_ms, pause=0.0):
-    """A ``create_claim`` whose run carries the given start time, as a claim whose start time
-    was taken before a rival's but whose insert committed after it; ``pause``: seconds it then
-    takes (a busy store)."""
-    def create(job):
-        run_id = tracker.client.create_run(tracker.experiment_id, start_time=start_ms, tags={
-            "run_key": job.run_key, lease.OWNER_TAG: owner, lease.HEARTBEAT_TAG: f"{time.time():.3f}"}).info.run_id
-        time.sleep(pause)
-        return run_id
-    return create
-
-
-def test_under_the_sqlite_lock_a_claim_committed_first_wins_whatever_its_start_time(tmp_path):
-    """The race CI once caught (two smoke sweeps, one job run twice): A read the store, found
-    itself alone and won; B's claim, whose start time had been taken earlier but whose insert
-    committed later, then looked older at B's re-read, and B won too. Under the claim lock the
-    claim committed first wins."""
-    uri = db_uri(tmp_path)
-    jobs = jobs_of()[:2]
-    a, b = Tracker(uri), Tracker(uri)
-    assert a.claims_are_exclusive
-    since = int((time.time() - 60) * 1000)
-    with a.claim_lock():
-        won_a = lease.claim_jobs(a, jobs, [], since_ms=since, seen_finished=set(), owner="sweep-a",
-                                 timeout=120, exclusive=True, create_claim=_claimer(a, "sweep-a")).won
-    older = min(r.info.start_time for r in a.running_runs()) - 1000
-    with b.claim_lock():
-        result_b = lease.claim_jobs(b, jobs, [], since_ms=since, seen_finished=set(), owner="sweep-b",
-                                    timeout=120, exclusive=True,
-                                    create_claim=_claim_with_start(b, "sweep-b", older))
-    assert set(won_a) == {j.run_key for j in jobs}
-    assert not result_b.won
-    assert {k: r.info.run_id for k, r in result_b.elsewhere.items()} == won_a
-    assert {r.info.run_id for r in a.running_runs()} == set(won_a.values())
-
-
-def test_the_claim_lock_excludes_a_second_sweep_and_says_which_file(tmp_path):
-    uri = db_uri(tmp_path)
-    a, b = Tracker(uri), Tracker(uri)
-    with a.claim_lock():
-        with pytest.raises(TrackingError, match=r"claims\.lock for 0.2 s"):
-            with b.claim_lock(timeout=0.2):
+    Tracker(uri)  # the store exists before the holder starts
+    holder = subprocess.Popen(
+        [sys.executable, "-c", "import sys, time\nfrom sweeps.lock import sweep_lock\n"
+         "from sweeps.tracking import Tracker\nwith sweep_lock(Tracker(sys.argv[1]), 'x'):\n"
+         "    print('held', flush=True); time.sleep(600)", uri],
+        cwd=ROOT, env=subprocess_env(), stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        with pytest.raises(lock.StoreBusy):
+            with lock.sweep_lock(Tracker(uri), "me"):
                 pass
-    with b.claim_lock(timeout=0.2):  # free again
+    finally:
+        holder.send_signal(signal.SIGKILL)
+        holder.wait(10)
+    with lock.sweep_lock(Tracker(uri), "me"):  # no timeout, no clean-up by hand
         pass
 
 
-def test_without_a_lock_a_slow_claim_is_made_again_and_the_oldest_confirmed_wins(tmp_path):
-    """Stores without a shared lock (an MLflow server): B's first claim carries a start time
-    older than A's but takes longer than the settle time, so B withdraws it (A may have read
-    the store before it appeared) and claims again, now younger than A's confirmed claim."""
+def store_lock_on(monkeypatch):
+    """Use the lock of server and database stores (a registered model) on the test's SQLite
+    file: MLflow's SQLite store has the model registry too, with the same unique constraint."""
+    monkeypatch.setattr(Tracker, "sqlite_path", property(lambda self: None))
+
+
+def test_the_store_lock_admits_one_sweep_and_is_deleted_when_it_ends(tmp_path, monkeypatch):
+    store_lock_on(monkeypatch)
     uri = db_uri(tmp_path)
-    jobs = jobs_of()[:2]
-    a, b = Tracker(uri), Tracker(uri)
-    settle = dict(settle=0.3, margin=0.05)
-    won_a = lease.claim_jobs(a, jobs, [], since_ms=int((time.time() - 60) * 1000), seen_finished=set(),
-                             owner="sweep-a", timeout=120, **settle, create_claim=_claimer(a, "sweep-a")).won
-    assert all(a.client.get_run(r).data.tags[lease.CONFIRMED_TAG] == "true" for r in won_a.values())
-    older = min(r.info.start_time for r in a.running_runs()) - 1000
-    calls = collections.Counter()
-    slow_then_fast = _claim_with_start(b, "sweep-b", older, pause=0.5)
-
-    def create(job):
-        calls[job.run_key] += 1
-        if calls[job.run_key] == 1:
-            return slow_then_fast(job)
-        return _claimer(b, "sweep-b")(job)
-
-    result_b = lease.claim_jobs(b, jobs, [], since_ms=int((time.time() - 60) * 1000), seen_finished=set(),
-                                owner="sweep-b", timeout=120, **settle, create_claim=create)
-    assert set(calls.values()) == {2}
-    assert not result_b.won and not result_b.unclaimed
-    assert {k: r.info.run_id for k, r in result_b.elsewhere.items()} == won_a
-    assert {r.info.run_id for r in a.running_runs()} == set(won_a.values())
-
-
-def test_without_a_lock_an_older_claim_confirmed_during_the_settle_wait_wins(tmp_path):
-    """A's claim started 50 ms before B's, and its insert and confirmation land 100 ms after
-    B's claim (within the settle time of A's start): B's re-read must wait long enough to
-    see it."""
-    import threading
-
-    uri = db_uri(tmp_path)
-    job = jobs_of()[0]
-    a, b = Tracker(uri), Tracker(uri)
-    rival = []
-
-    def late_older_claim(start_ms):
-        time.sleep(0.1)
-        run_id = _claim_with_start(a, "sweep-a", start_ms)(job)
-        a.client.set_tag(run_id, lease.CONFIRMED_TAG, "true")
-        rival.append(run_id)
-
-    def create(j):
-        start_ms = int(time.time() * 1000)
-        thread = threading.Thread(target=late_older_claim, args=(start_ms - 50,))
-        thread.start()
-        threads.append(thread)
-        return _claimer(b, "sweep-b")(j)
-
-    threads = []
-    result = lease.claim_jobs(b, [job], [], since_ms=int((time.time() - 60) * 1000), seen_finished=set(),
-                              owner="sweep-b", timeout=120, settle=0.3, margin=0.05, create_claim=create)
-    for thread in threads:
-        thread.join()
-    assert not result.won
-    assert result.elsewhere[job.run_key].info.run_id == rival[0]
-
-
-def test_without_a_lock_a_store_that_never_confirms_in_time_leaves_the_job_unclaimed(tmp_path):
-    uri = db_uri(tmp_path)
-    jobs = jobs_of()[:1]
-    b = Tracker(uri)
-    result = lease.claim_jobs(b, jobs, [], since_ms=int((time.time() - 60) * 1000), seen_finished=set(),
-                              owner="sweep-b", timeout=120, settle=0.05, margin=0.0, attempts=2,
-                              create_claim=_claim_with_start(b, "sweep-b", int(time.time() * 1000), pause=0.1))
-    assert result.unclaimed == [jobs[0].run_key] and not result.won
-    assert not b.running_runs()  # both attempts withdrawn
-
-
-def test_every_spelling_of_one_sqlite_file_shares_one_claim_lock(tmp_path):
-    db = tmp_path / "store" / "mlflow.db"
-    db.parent.mkdir()
-    Tracker(f"sqlite:///{db}")
-    link = tmp_path / "link.db"
-    link.symlink_to(db)
-    paths = {Tracker(uri).claim_lock_path for uri in (
-        f"sqlite:///{db}", f"sqlite+pysqlite:///{db}", f"sqlite:///{db}?timeout=20", f"sqlite:///{link}")}
-    assert paths == {db.resolve().with_name("mlflow.db.claims.lock")}
-
-
-def test_a_claim_lock_that_cannot_be_opened_is_a_clear_error(tmp_path, monkeypatch):
-    import filelock
-
-    def refuse(self, *args, **kwargs):
-        raise PermissionError(13, "Permission denied", str(self.lock_file))
-
-    tracker = Tracker(db_uri(tmp_path))
-    monkeypatch.setattr(filelock.FileLock, "acquire", refuse)
-    with pytest.raises(TrackingError, match=r"--tracking-uri=sqlite.*cannot open the claim lock .*"
-                                            r"db\.sqlite\.claims\.lock: Permission denied"):
-        with tracker.claim_lock():
-            pass
-
-
-def test_sweep_claims_under_the_lock_and_holds_each_claim_as_it_is_made(tmp_path, monkeypatch):
-    """The wiring in ``Resume.claim``: claim_jobs runs exclusive with the lock held, and every
-    claim is in the heartbeat keeper from the moment it exists (a claim phase longer than the
-    lease timeout must not let another sweep think the first claims dead)."""
-    from filelock import FileLock, Timeout
-
-    from sweeps import resume
-
-    seen = []
-    real = resume.claim_jobs
-
-    def spy(tracker, jobs, running, **kwargs):
-        with pytest.raises(Timeout):
-            FileLock(tracker.claim_lock_path, timeout=0).acquire()
-        create = kwargs["create_claim"]
-
-        def create_and_look(job):
-            run_id = create(job)
-            seen.append(run_id)
-            return run_id
-
-        result = real(tracker, jobs, running, **{**kwargs, "create_claim": create_and_look})
-        seen.append(("exclusive", kwargs["exclusive"]))
-        return result
-
-    held_during = []
-    original_hold = lease.LeaseKeeper.hold
-
-    def hold(self, run_ids):
-        original_hold(self, run_ids)
-        held_during.append(set(self.held()))
-
-    monkeypatch.setattr(resume, "claim_jobs", spy)
-    monkeypatch.setattr(lease.LeaseKeeper, "hold", hold)
+    tracker = Tracker(uri)
+    name = lock.MODEL_PREFIX + tracker.experiment_id
+    with lock.sweep_lock(tracker, "first"):
+        model = tracker.client.get_registered_model(name)
+        assert model.tags["sweep"] == "first" and model.tags["pid"] == str(os.getpid())
+        with pytest.raises(lock.StoreBusy, match="held by sweep .* if that sweep is dead, run again with --break-lock"):
+            with lock.sweep_lock(Tracker(uri), "second"):
+                pass
+    assert not tracker.client.search_registered_models(f"name = '{name}'")
     assert cli(tmp_path, *ONE_FIGURE, *FAKE) == 0
-    assert seen[-1] == ("exclusive", True)
-    claims = seen[:-1]
-    assert len(claims) == len(jobs_of())
-    assert [set(claims[:i + 1]) <= h for i, h in enumerate(held_during)] == [True] * len(claims)
 
 
-def test_a_run_that_looked_stale_in_an_old_snapshot_but_is_live_now_is_not_taken_over(tmp_path):
+def test_a_store_lock_left_by_a_dead_sweep_is_named_and_broken_only_when_asked(tmp_path, monkeypatch, capsys):
+    store_lock_on(monkeypatch)
     uri = db_uri(tmp_path)
-    job = jobs_of()[0]
-    other = foreign_running_run(uri, job, heartbeat=time.time() - 3600)
     tracker = Tracker(uri)
-    snapshot = tracker.running_runs()           # read before a long wait: looks stale
-    tracker.client.set_tag(other, lease.HEARTBEAT_TAG, f"{time.time():.3f}")   # its keeper beat
-    result = _claim(tracker, [job], "sweep-b", running=snapshot)
-    assert result.taken_over == 0 and not result.won
-    assert result.elsewhere[job.run_key].info.run_id == other
-    assert tracker.client.get_run(other).info.status == "RUNNING"
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True).stdout.strip()
+    tracker.client.create_registered_model(lock.MODEL_PREFIX + tracker.experiment_id, tags={
+        **lock.holder_record("killed-sweep"), "pid": dead})
+    assert cli(tmp_path, *ONE_FIGURE, *FAKE) == 2
+    err = capsys.readouterr().err
+    assert "that process no longer exists; if that sweep is dead, run again with --break-lock" in err
+    assert cli(tmp_path, *ONE_FIGURE, *FAKE, "--break-lock") == 0
+    assert finished_per_key(all_runs(uri)) == collections.Counter(j.run_key for j in jobs_of())
 
 
-def test_without_a_lock_rivals_being_withdrawn_and_our_own_old_attempts_do_not_count(tmp_path):
-    """An older confirmed claim that its sweep is withdrawing (``lost_to`` written first) and an
-    older claim never confirmed are no rivals, and an older attempt of this sweep whose
-    withdrawal failed is withdrawn again rather than yielded to (else both sweeps could yield
-    and nobody run the job)."""
+def test_a_file_store_is_refused_before_anything_runs(tmp_path, capsys):
+    argv = [*ONE_FIGURE, *FAKE, "--tracking-uri", (tmp_path / "mlruns").as_uri(),
+            "--results-dir", str(tmp_path / "results"), "--no-progress"]
+    assert sweeps_run.main(argv) == 2
+    assert "MLflow's file store is not supported" in capsys.readouterr().err
+    assert not (tmp_path / "mlruns").exists()
+
+
+def test_runs_a_dead_sweep_left_running_are_marked_killed_and_their_jobs_run(tmp_path, capsys):
     uri = db_uri(tmp_path)
-    jobs = jobs_of()[:3]
-    tracker = Tracker(uri)
-    old = int((time.time() - 5) * 1000)
-    withdrawing = _claim_with_start(tracker, "sweep-a", old)(jobs[0])
-    tracker.client.set_tag(withdrawing, lease.CONFIRMED_TAG, "true")
-    tracker.client.set_tag(withdrawing, lease.LOST_TO_TAG, "some-run")
-    zombie = _claim_with_start(tracker, "sweep-b", old)(jobs[1])
-    tracker.client.set_tag(zombie, lease.CONFIRMED_TAG, "true")
-    _claim_with_start(tracker, "sweep-a", old)(jobs[2])  # never confirmed: void, however old
-    result = lease.claim_jobs(tracker, jobs, [], since_ms=int((time.time() - 60) * 1000),
-                              seen_finished=set(), owner="sweep-b", timeout=120, settle=0.3, margin=0.05,
-                              create_claim=_claimer(tracker, "sweep-b"))
-    assert set(result.won) == {j.run_key for j in jobs}
-    assert tracker.client.get_run(zombie).info.lifecycle_stage == "deleted"
+    left = dead_sweeps_running_run(uri, jobs_of()[0])
+    assert cli(tmp_path, *ONE_FIGURE, *FAKE) == 0
+    assert "1 RUNNING run(s) of dead sweeps marked KILLED" in capsys.readouterr().out
+    runs = {r.info.run_id: r for r in all_runs(uri)}
+    assert runs[left].info.status == "KILLED" and "dead sweep" in runs[left].data.tags["sweeps.killed"]
+    assert finished_per_key(runs.values()) == collections.Counter(j.run_key for j in jobs_of())
 
 
-def test_unclaimed_jobs_are_counted_in_the_last_line_and_fail_the_sweep(tmp_path, monkeypatch, capsys):
-    from sweeps import resume
+def test_a_run_is_created_when_its_job_starts_and_lasts_as_long_as_it(tmp_path):
+    # one worker, two jobs of 30 "episodes" of 0.05 s one after the other: each run starts when
+    # its job starts (the first job's run ends before the second's begins) and its MLflow
+    # duration is the job's time. A run created when the sweep began would last both jobs.
+    argv = ["fig_jain", "--preset", "smoke", "--algorithms", "fbs", "--seeds", "2", "--workers", "1",
+            "--stack-size", "1", "--set", "agent.episodes=30", "--runner", "sweep_runners:episodic_run"]
+    assert sweeps_run.main([*argv, "--tracking-uri", db_uri(tmp_path), "--results-dir",
+                            str(tmp_path / "results"), "--no-progress"]) == 0
+    runs = sorted(all_runs(db_uri(tmp_path)), key=lambda r: r.info.start_time)
+    assert [r.info.status for r in runs] == ["FINISHED"] * len(runs) and len(runs) == 2 * 2
+    for run in runs:
+        duration = (run.info.end_time - run.info.start_time) / 1000
+        assert abs(duration - run.data.metrics["compute_seconds"]) < 1.5, duration
+    for first, second in zip(runs, runs[1:]):
+        assert second.info.start_time >= first.info.end_time - 1000
 
-    held = jobs_of()[0]
-    real = resume.claim_jobs
 
-    def none_for_the_first(tracker, jobs, running, **kwargs):
-        result = real(tracker, [j for j in jobs if j.run_key != held.run_key], running, **kwargs)
-        result.unclaimed = [held.run_key]
-        return result
-
-    monkeypatch.setattr(resume, "claim_jobs", none_for_the_first)
-    assert cli(tmp_path, *ONE_FIGURE, *FAKE) == 1
-    out = capsys.readouterr().out
-    assert "1 not claimed (the store did not confirm a claim within 1 s; run again)" in out
-    assert f"{len(jobs_of()) - 1} finished, 0 failed, 0 skipped, 1 not claimed in " in out
-
-
-def test_interrupted_sweep_releases_the_claims_it_never_used(tmp_path, monkeypatch):
-    import sweeps.run as sweeps_run
-
+def test_an_interrupted_sweep_leaves_no_run_running(tmp_path, monkeypatch):
     real = sweeps_run.run_jobs
 
     def interrupted(jobs, **kwargs):
         outcomes = real(jobs, **kwargs)
         yield next(outcomes)
+        time.sleep(1.5)  # the next job has started (its run exists) when the user presses Ctrl-C
         outcomes.close()
         raise KeyboardInterrupt
 
     monkeypatch.setattr(sweeps_run, "run_jobs", interrupted)
-    assert cli(tmp_path, "fig_jain", "--preset", "smoke", "--algorithms", "random,greedy", *FAKE) == 130
-    status = collections.Counter(r.info.status for r in all_runs(db_uri(tmp_path)))
-    assert status["RUNNING"] == 0 and status["FINISHED"] == 1 and status["KILLED"] == 7
-    released = [r for r in all_runs(db_uri(tmp_path)) if r.info.status == "KILLED"]
-    assert all(r.data.tags[lease.RELEASED_TAG] == "true" for r in released)
+    assert cli(tmp_path, "fig_jain", "--preset", "smoke", "--algorithms", "fbs", "--seeds", "3",
+               "--workers", "1", "--stack-size", "1", "--set", "agent.episodes=60",
+               "--runner", "sweep_runners:episodic_run") == 130
+    runs = all_runs(db_uri(tmp_path))
+    status = collections.Counter(r.info.status for r in runs)
+    assert status["RUNNING"] == 0 and status["FINISHED"] == 1 and status["KILLED"] >= 1, status
+    assert all(r.data.tags["sweeps.killed"] == "the sweep was interrupted"
+               for r in runs if r.info.status == "KILLED")
+
+
+def test_resume_reads_every_page_of_the_finished_runs(tmp_path, monkeypatch, capsys):
+    from sweeps import tracking
+
+    assert cli(tmp_path, "fig_jain", "--preset", "smoke", "--algorithms", "random,greedy,fbs", *FAKE) == 0
+    jobs = expand_jobs(["fig_jain"], "smoke", algorithms=["random", "greedy", "fbs"])
+    capsys.readouterr()
+    monkeypatch.setattr(tracking, "SEARCH_PAGE", 3)  # fewer runs a page than the store holds
+    assert len(jobs) > 2 * 3
+    assert cli(tmp_path, "fig_jain", "--preset", "smoke", "--algorithms", "random,greedy,fbs", *FAKE) == 0
+    assert f"0 finished, 0 failed, {len(jobs)} skipped" in capsys.readouterr().out
 
 
 # -- 2. fingerprints -------------------------------------------------------------------------
