@@ -1,27 +1,16 @@
 """One sweep at a time per experiment: the lock a sweep holds from its first read of the store
-to its last write.
+to its last write, so no two sweeps both find a job unfinished and both run it. A second sweep
+stops (exit 2) naming the holder, or waits with ``--wait`` and then resumes. Holding the lock, a
+sweep is the experiment's only writer: resume is one read of the FINISHED runs, and a RUNNING
+run it finds was left by a dead sweep. One create-if-absent decides, never a clock:
 
-Two sweeps on one experiment would otherwise both find a job unfinished and both run it. So a
-sweep takes the experiment's *sweep lock* before it reads which runs are finished, and keeps it
-until it has logged its last outcome. A second sweep meanwhile stops with exit status 2 and says
-who holds the lock (``store busy: ... held by sweep PID on HOST since T``), or, with ``--wait``,
-waits for it and then resumes (it finds the first sweep's runs FINISHED and skips them). While it
-holds the lock a sweep is the only writer of the experiment's runs: resuming is one read of the
-FINISHED runs, and a RUNNING run it finds was left by a sweep that died (it is marked KILLED).
+- SQLite file: an exclusive ``flock`` on ``<db>.<experiment id>.sweep-lock``; the OS drops it
+  when the holder's process ends, however it ends.
+- server or database URI: a registered model ``uavdc.sweep-lock.<experiment id>`` (the store's
+  unique constraint on model names admits one creation), deleted when the sweep ends; one left
+  by a killed sweep is named to the next, and ``--break-lock`` removes it.
 
-Whether the lock is free is decided by one create-if-absent in the store or the OS, never by a
-clock or a timeout:
-
-- a local SQLite store: an exclusive ``flock`` on ``<db>.<experiment id>.sweep-lock`` beside the
-  database. The OS drops it when the holder's process ends, however it ends (SIGKILL included).
-- any other store (an MLflow server, a database URI): a registered model named
-  ``uavdc.sweep-lock.<experiment id>``. The store's unique constraint on model names lets exactly
-  one creation succeed; the holder deletes it (a real delete, unlike experiments) when its sweep
-  ends. A sweep that died without deleting it (SIGKILL, a lost machine) leaves it behind: the
-  next sweep names the holder (and, on the holder's host, says whether that process still
-  exists), and ``--break-lock`` removes the lock once the user has checked the holder is gone.
-
-MLflow's file store (``file:``) has no atomic create; sweeps refuse it (``check_tracking_uri``).
+docs/tracking.md, "The sweep lock", has the details.
 """
 
 from __future__ import annotations
@@ -100,8 +89,8 @@ def _model_lock(client: Any, name: str, holder: dict[str, str], what: str) -> It
         client.create_registered_model(name, tags=holder,
                                        description="held by a running uavdc sweep; deleted when it ends")
     except MlflowException as exc:
-        if exc.error_code != "RESOURCE_ALREADY_EXISTS":
-            raise
+        if exc.error_code != "RESOURCE_ALREADY_EXISTS":  # (a store without a model registry)
+            raise TrackingError(f"{what}: cannot create the sweep lock {name!r}: {exc.message}") from None
         found = {}
         with contextlib.suppress(MlflowException):  # (released meanwhile: no details)
             found = dict(client.get_registered_model(name).tags)
