@@ -32,8 +32,7 @@ from .tracking import TrackingError, pid_alive
 __all__ = ["StoreBusy", "sweep_lock", "holder_record", "MODEL_PREFIX"]
 
 MODEL_PREFIX = "uavdc.sweep-lock."
-WAIT_POLL_SECONDS = 2.0
-"""with ``--wait``: how often a waiting sweep tries the lock again"""
+WAIT_POLL_SECONDS = 2.0  # with --wait: how often a waiting sweep tries the lock again
 
 
 class StoreBusy(TrackingError):
@@ -50,12 +49,10 @@ def holder_record(sweep_id: str) -> dict[str, str]:
 def _describe(holder: dict[str, str], what: str) -> str:
     if not holder:
         return f"store busy: {what} is held by another sweep"
-    text = (f"store busy: {what} is held by sweep {holder.get('pid', '?')} on "
-            f"{holder.get('host', '?')} since {holder.get('since', '?')} "
-            f"({holder.get('command', '')})")
+    text = (f"store busy: {what} is held by sweep {holder.get('pid', '?')} on {holder.get('host', '?')} "
+            f"since {holder.get('since', '?')} ({holder.get('command', '')})")
     if holder.get("host") == socket.gethostname() and holder.get("pid", "").isdigit():
-        alive = pid_alive(int(holder["pid"]))
-        text += "; that process is running" if alive else "; that process no longer exists"
+        text += f"; that process {'is running' if pid_alive(int(holder['pid'])) else 'no longer exists'}"
     return text
 
 
@@ -94,8 +91,7 @@ def _model_lock(client: Any, name: str, holder: dict[str, str], what: str) -> It
         found = {}
         with contextlib.suppress(MlflowException):  # (released meanwhile: no details)
             found = dict(client.get_registered_model(name).tags)
-        raise StoreBusy(_describe(found, what) + "; if that sweep is dead, run again with "
-                        "--break-lock") from None
+        raise StoreBusy(_describe(found, what) + "; if that sweep is dead, run again with --break-lock") from None
     try:
         yield
     finally:
