@@ -211,7 +211,7 @@ STUDIES: dict[str, Study] = {s.name: s for s in (
           record=f"{R4}; alo_plus as registered then (round 6 gave it the one-hot beam input "
                  "and the masked beam loss)",
           defaults_then=THEN[2:]),
-    Study("omega", "round 4: the coverage weight omega of eq. (15), RLA and ALO",
+    Study("omega", "round 4: the coverage weight omega of eq. (13), RLA and ALO",
           {f"omega{w}": (f"coverage_bonus={w}",) for w in (1, 4, 16, 64)},
           algorithms=("rla", "alo"), seeds=(100, 103), experiment="uavdc-tuning-omega",
           ran_on="f204aa4d1861928a4c1695a890919b61de1d4595", record=R4, defaults_then=THEN),
