@@ -666,6 +666,28 @@ def _by_pair(table: pd.DataFrame):
         yield (_point_label(grp.iloc[0]), lrn, h), grp
 
 
+def _where_lines(table: pd.DataFrame, pairs, metrics) -> list[str]:
+    """One bullet per learner x heuristic x metric: its grid points grouped by outcome."""
+    names = {OBJECTIVE: "discounted return", "sdc": "SDC"}
+    lines = []
+    for lrn, h in pairs:
+        for metric in metrics:
+            grp = table[(table["learner"] == lrn) & (table["heuristic"] == h)
+                        & (table["metric"] == metric) & (table["n_seeds"] > 0)]
+            if grp.empty:
+                continue
+            groups = {}
+            for row in grp.itertuples():
+                groups.setdefault(row.outcome if isinstance(row.outcome, str) else "no interval",
+                                  []).append(f"({_point_label(row)})")
+            parts = [f"{word} at {', '.join(groups[key])}" for key, word in
+                     ((stats.HOLDS, "above"), (stats.FAILS, "below"), (stats.UNRESOLVED, "level"),
+                      ("no interval", "no interval")) if key in groups]
+            lines.append(f"- {algorithm_label(lrn)} against {algorithm_label(h)}, "
+                         f"{names.get(metric, metric)}: {'; '.join(parts)}")
+    return lines
+
+
 def objective_md(result: ObjectiveResult | None, sources: dict[str, str] | None = None) -> str:
     """The section "learners against the heuristics" from
     :func:`reports.objective.objective_result` (empty for None); ``sources``: table name -> how
@@ -710,6 +732,8 @@ def objective_md(result: ObjectiveResult | None, sources: dict[str, str] | None 
     out += ["", "Per learner, over the grid points: seeds where the learner is higher (summed "
             "over the points) and how many points' intervals lie above, below or around 0:", "",
             md_table(header, rows)]
+    out += ["", "Where, per learner and metric (the points whose interval lies wholly above 0, "
+            "wholly below, or around it):", "", *_where_lines(table, pairs, metrics)]
     sdc = table[table["metric"] == "sdc"]
     scale, unit = si_scale(pd.concat([sdc["estimate"], sdc["ci_low"], sdc["ci_high"]]).dropna(), "bit")
     scales = {OBJECTIVE: 1.0, "sdc": scale}

@@ -111,6 +111,10 @@ def test_section_with_the_column():
     assert "| ALO | greedy-CB (ref.) | 2 | 8/8 seeds; points: 2 above" in text
     assert "| M=30, P_max=0.1, K=20 | RLA | greedy (ref.) | 3/4, +1.25 [" in text
     assert "0/4, -2.5 [" in text                                        # RLA's SDC in Gbit
+    # where, in words: each learner x heuristic x metric names its points by outcome
+    assert ("- RLA against greedy (ref.), SDC: below at (M=30, P_max=0.1, K=20), "
+            "(M=50, P_max=0.1, K=20)") in text
+    assert "- ALO against greedy-CB (ref.), discounted return: above at (M=30, P_max=0.1, K=20)" in text
     assert "SDC [Gbit]" in text
 
 
