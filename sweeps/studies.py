@@ -298,6 +298,17 @@ def history_commits(history: pd.DataFrame, runs: pd.DataFrame) -> pd.Series:
     return pd.Series(commits, index=history.index, name="commit")
 
 
+def _keep_seeds(tables: Iterable[Path], seeds: tuple[int, int]) -> None:
+    """Keep only the rows of seeds ``first <= seed < stop`` in the exported ``tables``: the
+    sweep's export takes every run of the configuration in the experiment, so a confirmation
+    run (seeds 110-119) would otherwise also carry the tuning seeds' runs into its folder."""
+    first, stop = seeds
+    for table in map(Path, tables):
+        frame = pd.read_csv(table)
+        if "seed" in frame:
+            frame[(frame["seed"] >= first) & (frame["seed"] < stop)].to_csv(table, index=False)
+
+
 def _with_commits(tables: Iterable[Path], tracking_uri: str | None) -> None:
     """Add the ``commit`` column (each run's ``mlflow.source.git.commit`` tag) to the exported
     ``tables``: the runs tables by ``run_id``, a training history from the runs table beside it
@@ -350,6 +361,7 @@ def run_study(study: Study, *, only: Sequence[str] | None = None, seeds: tuple[i
                        workers=workers, tracking_uri=tracking_uri, experiment=study.mlflow_experiment,
                        results_dir=root / study.folder(name, (first, stop)), progress=progress)
         failed += len(report.failed)
+        _keep_seeds(report.exported, (first, stop))
         _with_commits(report.exported, tracking_uri)
     return failed
 

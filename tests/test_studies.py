@@ -211,6 +211,13 @@ def test_a_config_fills_in_the_study_and_an_old_table_summarises(tmp_path):
     assert (tmp_path / "r1_omega" / "summary.csv").exists()
 
 
+def test_an_export_keeps_the_seeds_asked_for(tmp_path):
+    table = tmp_path / "fig_training.csv"
+    pd.DataFrame({"seed": [100, 109, 110, 119, 120], "sdc": range(5)}).to_csv(table, index=False)
+    studies._keep_seeds([table], (110, 120))
+    assert pd.read_csv(table)["seed"].tolist() == [110, 119]
+
+
 def test_the_evaluation_seeds_are_refused():
     with pytest.raises(argparse.ArgumentTypeError, match="seeds 0-9"):
         studies._seed_range("0-9")
@@ -231,3 +238,8 @@ def test_a_study_runs_exports_with_its_commit_and_summarises(tmp_path):
     summary = summarise_study(study, root=tmp_path)
     assert list(summary["config"]) == ["base", "lr"] and (summary["seeds"] == 2).all()
     assert (tmp_path / "t_study" / "summary.csv").exists()
+    # a confirmation in the same experiment exports its own seeds only
+    assert run_study(study, only=["lr"], seeds=(102, 103), workers=1, tracking_uri=uri,
+                     progress=False, root=tmp_path) == 0
+    for name in ("fig_training.csv", "fig_training_history.csv"):
+        assert set(pd.read_csv(tmp_path / "t_study" / "lr_s102-102" / name)["seed"]) == {102}
