@@ -249,8 +249,16 @@ STUDIES: dict[str, Study] = {s.name: s for s in (
           "beam as a head input, the beam loss masked to transmitting GNs (ours)",
           {"base": (),
            "onehot": ("agent.beam_input=onehot",),
-           "onehot_masked": ("agent.beam_input=onehot", "agent.beam_loss=transmitting")},
-          algorithms=("alo_plus", "greedy_codebook")),
+           "onehot_masked": ("agent.beam_input=onehot", "agent.beam_loss=transmitting"),
+           # the beam head's exploration: today's alo_plus (its registry overrides, which a
+           # --set cannot change) with the noise-scale floor at 0 instead of 0.5, spelled as
+           # ALO with every alo_plus override (bit for bit alo_plus at floor 0.5)
+           "sigma_floor_0": Config(("agent.beam_head=shared", "agent.beam_credit=per_gn",
+                                    "agent.beam_input=onehot", "agent.beam_loss=transmitting",
+                                    "agent.noisy_sigma_floor=0"),
+                                   algorithms=("alo", "greedy_codebook"))},
+          algorithms=("alo_plus", "greedy_codebook"),
+          extra={"sigma_floor_0": "ours: alo_plus without the noise-scale floor"}),
 )}
 
 
