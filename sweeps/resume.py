@@ -91,7 +91,7 @@ class Resume:
         run_id = self.starts.logged(job) if self.starts is not None else None
         if run_id is None:
             run_id = self.tracker.create_run(job, self.tags(job), outcome["start_time"])
-        return self.tracker.log_outcome(job, outcome, self.context, run_id=run_id)
+        return self.tracker.log_outcome(job, outcome, run_id)
 
     def summary(self) -> str:
         """The clauses the sweep's first line adds about dead sweeps and fingerprints."""

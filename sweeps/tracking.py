@@ -497,16 +497,13 @@ class Tracker:
         return self.client.create_run(self.experiment_id, start_time=int(start_time * 1000),
                                       run_name=run_name(job), tags=tags).info.run_id
 
-    def log_outcome(self, job: Any, outcome: dict, context: dict[str, str],
-                    run_id: str | None = None) -> tuple[str, str, str | None]:
-        """Record one outcome in the job's run ``run_id`` (None: a new run, started at the job's
-        start time); returns ``(run_id, status, error)``. A result that cannot be logged
-        (malformed, store error) ends FAILED with that error."""
+    def log_outcome(self, job: Any, outcome: dict, run_id: str) -> tuple[str, str, str | None]:
+        """Record one outcome in the job's run ``run_id`` (:meth:`create_run`); returns
+        ``(run_id, status, error)``. A result that cannot be logged (malformed, store error)
+        ends FAILED with that error."""
         from mlflow.entities import Metric, Param, RunTag
 
         start_ms = int(outcome["start_time"] * 1000)
-        if run_id is None:
-            run_id = self.create_run(job, self.job_tags(job, context), outcome["start_time"])
         error, tb = outcome.get("error"), outcome.get("traceback")
         try:
             params = [Param(k, v) for k, v in flatten_params(job).items()]
