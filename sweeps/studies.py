@@ -259,6 +259,16 @@ STUDIES: dict[str, Study] = {s.name: s for s in (
                                    algorithms=("alo", "greedy_codebook"))},
           algorithms=("alo_plus", "greedy_codebook"),
           extra={"sigma_floor_0": "ours: alo_plus without the noise-scale floor"}),
+    Study("r7_rla_exploration",
+          "RLA's exploration and replay within what the paper leaves open: the noisy layers' "
+          "initial scale, uniform instead of prioritised replay, and the VDN joint-Q "
+          "decomposition (the RLA-below-greedy gap of issue 21, after r6_rla_optimiser)",
+          {"base": (),
+           "sigma0_0.25": ("agent.noisy_sigma0=0.25",),
+           "sigma0_0.1": ("agent.noisy_sigma0=0.1",),
+           "per_uniform": ("agent.per_alpha=0",),
+           "vdn": ("agent.q_decomposition=vdn",)},
+          extra={"vdn": "ours: a variant (docs/agents.md)"}),
 )}
 
 

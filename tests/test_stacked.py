@@ -40,6 +40,22 @@ def test_a_seed_alone_equals_the_same_seed_in_a_stack_of_ten(stacks, algorithm):
         assert torch.equal(p, q)
 
 
+@pytest.mark.parametrize("algorithm", [a for a in LEARNERS if a != "alo_plus"])
+def test_the_stacked_trainer_trains_what_the_single_seed_trainer_trained(stacks, algorithm):
+    """Against the trainer it replaced (the single-seed agent's hand-written update on the
+    Gymnasium env, same streams: ``benchmarks.trainer_drift``): over the smoke budget's ~35
+    updates every episode's SDC agrees to float rounding (on the paper budget the two part ways
+    once rounding flips one argmax, after tens of episodes)."""
+    from benchmarks.trainer_drift import first_divergence, reference_train
+
+    index = 0
+    ref_sdc, ref_agent = reference_train(algorithm, SMOKE.scenario, SMOKE.agent, SEEDS[index])
+    stacked_sdc = stacks[algorithm][index].history["sdc"]
+    assert ref_agent.updates > 20                                               # it did learn
+    assert first_divergence(ref_sdc, stacked_sdc) is None, (ref_sdc, stacked_sdc)
+    assert first_divergence(ref_sdc, [*stacked_sdc[:-1], stacked_sdc[-1] * 1.001]) == len(ref_sdc)
+
+
 def test_seeds_of_a_stack_differ(stacks):
     """The stack is not one seed copied ten times."""
     sdc = [r.to_dict()["eval"]["sdc"] for r in stacks["rla"]]

@@ -1,0 +1,192 @@
+"""The seed-stacked trainer against the single-seed trainer it replaced: where the two part ways,
+and how far apart their results end up.
+
+    python -m benchmarks.trainer_drift                          # RLA, seeds 110-119, paper preset
+    python -m benchmarks.trainer_drift --algorithm fbs --seeds 110-114 --episodes 100
+    python -m benchmarks.trainer_drift --out drift.csv          # the per-seed table as CSV (with the commit)
+
+:func:`reference_train` is Algorithm 1 one seed at a time, the way runs trained before the
+seed-stacked trainer: the Gymnasium env (:class:`uavdc.env.DataCollectionEnv`), the single-seed
+agent's own ``update`` (its hand-written backward and fused Adam, tested against autograd in
+``tests/test_agents.py``), and the same random streams as :func:`uavdc.training.train_stack`
+(``_run_seeds``: training fading, evaluation fading, agent, warm-up). Both trainers compute
+the same algorithm; they differ in float rounding only (autograd and batched matmuls against the
+hand-written backward). For each seed this prints:
+
+- ``first_divergent_episode``: the first training episode whose SDC differs between the two by
+  more than ``1e-6`` relative. Before it the two agree to float rounding; from it on one greedy
+  argmax has flipped somewhere and the runs follow different trajectories;
+- each trainer's evaluation SDC [Gbit] and discounted return (``agent.eval_episodes`` episodes on
+  the evaluation fading, noise off), and the paired difference stacked - reference, with the mean
+  over seeds and its 95% BCa interval (``reports.stats``).
+
+A difference whose interval straddles 0 is the learner's run-to-run spread, the same that two
+runs of one configuration differing in one rounding would show; one that excludes 0 on many
+seeds would point to a difference in the algorithm. ``tests/test_stacked.py`` checks the first
+episodes agree on a small budget. The stacked trainer trains the seeds as one stack of S (a seed's
+numbers do not depend on S: ``tests/test_stacked.py``), so the comparison costs one stack and S
+single runs.
+
+Variants that only the stacked trainer trains (``beam_loss='transmitting'``, so ``alo_plus``) and
+the greedy warm-up are refused before anything runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from uavdc import metrics
+from uavdc.algorithms import get_algorithm
+from uavdc.config import AgentConfig, Scenario, get_preset
+from uavdc.env import DataCollectionEnv
+from uavdc.evaluation import evaluate
+from uavdc.training import _run_seeds, greedy_policy, make_agent, train_stack
+
+DIVERGENCE_RTOL = 1e-6
+"""two episodes' SDC closer than this (relative) count as the same to float rounding"""
+
+
+def _check(algorithm: str, cfg: AgentConfig) -> AgentConfig:
+    algo = get_algorithm(algorithm)
+    if algo.learner is None:
+        raise ValueError(f"--algorithm={algorithm!r}: a heuristic reference has no trainer to compare")
+    if algo.agent_overrides:
+        cfg = cfg.replace(**dict(algo.agent_overrides))
+    if cfg.beam_loss != "all":
+        raise ValueError(f"--algorithm={algorithm!r}: beam_loss={cfg.beam_loss!r} trains in the stacked "
+                         "trainer only, so there is no single-seed reference")
+    if cfg.random_warmup and cfg.warmup_policy != "uniform":
+        raise ValueError(f"agent.warmup_policy={cfg.warmup_policy!r}: the reference loop has the uniform "
+                         "warm-up only")
+    return cfg
+
+
+def reference_train(algorithm: str, scenario: Scenario, agent_config: AgentConfig, seed: int
+                    ) -> tuple[list[float], Any]:
+    """Train one seed with the single-seed agent on the Gymnasium env (same streams as
+    ``train_stack``); returns the per-episode training SDC [bit] and the trained agent."""
+    algo = get_algorithm(algorithm)
+    cfg = _check(algorithm, agent_config)
+    N = scenario.num_slots
+    train_seed, _, agent_seed, warmup_ss = _run_seeds(seed)
+    env = DataCollectionEnv(scenario, algo.beamformer, cfg.observation, layout_seed=seed)
+    nvec = env.action_space.nvec
+    learning_starts = cfg.learning_starts or max(N, cfg.episodes * N // 50)
+    agent = make_agent(algo.learner, env.observation_space.shape[0], nvec.tolist(), cfg,
+                       total_steps=cfg.episodes * N, seed=agent_seed, learning_starts=learning_starts,
+                       beam_branches=scenario.num_gns if algo.beamformer == "codebook" else 0,
+                       gn_index=env.observation_layout.gn_index, gn_names=env.observation_layout.gn_names)
+    warmup = np.random.default_rng(warmup_ss)
+    per_gn_scale = cfg.reward_scale / scenario.reference_volume
+    sdc = []
+    for episode in range(1, cfg.episodes + 1):
+        obs, _ = env.reset(seed=train_seed) if episode == 1 else env.reset()
+        data = np.zeros((N, scenario.num_gns))                                  # [N, K] bit
+        for n in range(N):
+            if cfg.random_warmup and agent.steps < learning_starts:
+                action = warmup.integers(0, nvec)
+            else:
+                action = agent.act(obs, explore=True)
+            next_obs, reward, terminated, _, info = env.step(action)
+            agent.store(obs, action, cfg.reward_scale * reward, next_obs, terminated,
+                        per_gn_scale * info["data"] if agent.per_gn_credit else None)
+            if agent.steps % cfg.train_every == 0:
+                agent.update()
+            data[n] = info["data"]
+            obs = next_obs
+        sdc.append(metrics.sdc(data))
+    return sdc, agent
+
+
+def _evaluation(agent, algorithm: str, scenario: Scenario, cfg: AgentConfig, seed: int) -> tuple[float, float]:
+    _, eval_seed, _, _ = _run_seeds(seed)
+    env = DataCollectionEnv(scenario, get_algorithm(algorithm).beamformer, cfg.observation, layout_seed=seed)
+    episodes = evaluate(greedy_policy(agent), env, cfg.eval_episodes, seed=eval_seed, gamma=cfg.gamma,
+                        reward_scale=cfg.reward_scale)
+    return (float(np.mean([e.sdc for e in episodes])),
+            float(np.mean([e.discounted_return for e in episodes])))
+
+
+def first_divergence(a: Sequence[float], b: Sequence[float], rtol: float = DIVERGENCE_RTOL) -> int | None:
+    """The first 1-based episode where ``a`` and ``b`` differ by more than ``rtol`` relative."""
+    for i, (x, y) in enumerate(zip(a, b), start=1):
+        if abs(x - y) > rtol * max(abs(x), abs(y), 1.0):
+            return i
+    return None
+
+
+def compare(algorithm: str, scenario: Scenario, agent_config: AgentConfig, seeds: Sequence[int]) -> pd.DataFrame:
+    """One row per seed: where the two trainers part ways and their evaluations."""
+    cfg = _check(algorithm, agent_config)
+    stacked = train_stack(algorithm, scenario, agent_config, list(seeds))
+    rows = []
+    for seed, result in zip(seeds, stacked):
+        if isinstance(result, Exception):
+            raise result
+        ref_sdc, ref_agent = reference_train(algorithm, scenario, agent_config, seed)
+        ref_eval = _evaluation(ref_agent, algorithm, scenario, cfg, seed)
+        rows.append({"algorithm": algorithm, "seed": seed,
+                     "first_divergent_episode": first_divergence(ref_sdc, result.history["sdc"]),
+                     "episodes": cfg.episodes,
+                     "reference_sdc_Gbit": ref_eval[0] / 1e9,
+                     "stacked_sdc_Gbit": float(np.mean([e.sdc for e in result.evaluation])) / 1e9,
+                     "reference_discounted_return": ref_eval[1],
+                     "stacked_discounted_return": float(np.mean([e.discounted_return for e in result.evaluation]))})
+    return pd.DataFrame(rows)
+
+
+def _seed_range(text: str) -> list[int]:
+    lo, _, hi = text.partition("-")
+    try:
+        first, last = int(lo), int(hi or lo)
+    except ValueError:
+        raise SystemExit(f"--seeds={text!r}: give FIRST-LAST, e.g. 110-119") from None
+    if first < 0 or last < first:
+        raise SystemExit(f"--seeds={text!r}: need 0 <= FIRST <= LAST")
+    return list(range(first, last + 1))
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    from reports.stats import difference_interval
+
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.trainer_drift",
+                                     description=__doc__.split("\n\n")[0])
+    parser.add_argument("--algorithm", default="rla")
+    parser.add_argument("--seeds", default="110-119", help="FIRST-LAST (default 110-119, the confirmation seeds)")
+    parser.add_argument("--preset", default="paper")
+    parser.add_argument("--episodes", type=int, default=None, help="E_max (default: the preset's)")
+    parser.add_argument("--out", default=None, help="write the per-seed table here as CSV")
+    args = parser.parse_args(argv)
+    preset = get_preset(args.preset)
+    agent = preset.agent if args.episodes is None else preset.agent.replace(episodes=args.episodes)
+    seeds = _seed_range(args.seeds)
+    try:
+        _check(args.algorithm, agent)
+    except (ValueError, KeyError) as err:
+        raise SystemExit(str(err)) from None
+    table = compare(args.algorithm, preset.scenario, agent, seeds)
+    print(table.to_string(index=False, float_format=lambda v: f"{v:.4g}"))
+    for metric in ("sdc_Gbit", "discounted_return"):
+        a, b = table[f"stacked_{metric}"], table[f"reference_{metric}"]
+        mean, low, high, _ = difference_interval(a, b, paired=True)
+        diff = a - b
+        print(f"{metric}: stacked - reference {mean:+.1f} [{low:+.1f}, {high:+.1f}] (95% BCa over "
+              f"{len(diff)} seeds; stacked higher on {(diff > 0).sum()}/{len(diff)}; mean |difference| "
+              f"{diff.abs().mean():.1f})")
+    if args.out:
+        from uavdc.provenance import git_commit, git_dirty
+
+        commit = git_commit()
+        table.assign(commit=f"{commit}{'-dirty' if git_dirty() else ''}" if commit else "unknown"
+                     ).to_csv(args.out, index=False)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
