@@ -324,7 +324,10 @@ def _keep_seeds(tables: Iterable[Path], seeds: tuple[int, int]) -> None:
     for table in map(Path, tables):
         frame = pd.read_csv(table)
         if "seed" in frame:
-            frame[(frame["seed"] >= first) & (frame["seed"] < stop)].to_csv(table, index=False)
+            kept = frame[(frame["seed"] >= first) & (frame["seed"] < stop)]
+            kept.to_csv(table, index=False)
+            if len(kept) < len(frame):       # the sweep's export line counted every seed
+                print(f"  {table}: kept the {len(kept)} rows of seeds {first}-{stop - 1}")
 
 
 def _with_commits(tables: Iterable[Path], tracking_uri: str | None) -> None:
