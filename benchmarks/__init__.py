@@ -33,4 +33,7 @@ What the suite does not run has a command of its own (``--help`` for the options
   overhead per job;
 - ``python -m benchmarks.schedule_tail``: a sweep's idle tail per job order (from a results
   table, ``--real``, ``--tracking``).
+- ``python -m benchmarks.trainer_drift``: the seed-stacked trainer against the single-seed
+  trainer it replaced, per seed (where they part ways, both evaluations, the paired difference;
+  ``results/trainer_drift/``). Not a timing: a check of numbers.
 """
