@@ -97,7 +97,10 @@ def test_quick_and_smoke_sweeps_leave_the_paper_tables_and_report_byte_identical
 def test_committed_layout_gitignore_and_dvc_paths():
     tracked = subprocess.run(["git", "-C", str(ROOT), "ls-files", "results"], capture_output=True,
                              text=True, check=True).stdout.split()
-    tables = [p for p in tracked if p.endswith(".csv") and not p.startswith("results/tuning/")]
+    # committed: the paper preset, the tuning studies and the trainer-drift check; every other
+    # preset's tables are one command's output and ignored
+    tables = [p for p in tracked if p.endswith(".csv")
+              and not p.startswith(("results/tuning/", "results/trainer_drift/"))]
     assert tables and all(p.startswith("results/paper/") for p in tables), tables
     ignored = subprocess.run(["git", "-C", str(ROOT), "check-ignore", "results/quick/fig_antenna.csv",
                               "results/smoke/fig_jain.csv", "results/quick-1a2b3c4d/fig_jain.csv"],
