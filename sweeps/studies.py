@@ -261,13 +261,16 @@ STUDIES: dict[str, Study] = {s.name: s for s in (
           extra={"sigma_floor_0": "ours: alo_plus without the noise-scale floor"}),
     Study("r7_rla_exploration",
           "RLA's exploration and replay within what the paper leaves open: the noisy layers' "
-          "initial scale, uniform instead of prioritised replay, and the VDN joint-Q "
-          "decomposition (the RLA-below-greedy gap of issue 21, after r6_rla_optimiser)",
+          "initial scale, uniform instead of prioritised replay, half the updates per step, and "
+          "the VDN joint-Q decomposition (the RLA-below-greedy gap of issue 21, after "
+          "r6_rla_optimiser)",
           {"base": (),
            "sigma0_0.25": ("agent.noisy_sigma0=0.25",),
            "sigma0_0.1": ("agent.noisy_sigma0=0.1",),
            "per_uniform": ("agent.per_alpha=0",),
-           "vdn": ("agent.q_decomposition=vdn",)},
+           "vdn": ("agent.q_decomposition=vdn",),
+           # updates per environment step: half (the other direction needs a field of its own)
+           "train_every_2": ("agent.train_every=2",)},
           extra={"vdn": "ours: a variant (docs/agents.md)"}),
 )}
 
