@@ -97,7 +97,8 @@ def reference_train(algorithm: str, scenario: Scenario, agent_config: AgentConfi
             agent.store(obs, action, cfg.reward_scale * reward, next_obs, terminated,
                         per_gn_scale * info["data"] if agent.per_gn_credit else None)
             if agent.steps % cfg.train_every == 0:
-                agent.update()
+                for _ in range(cfg.updates_per_step):
+                    agent.update()
             data[n] = info["data"]
             obs = next_obs
         sdc.append(metrics.sdc(data))

@@ -261,7 +261,8 @@ STUDIES: dict[str, Study] = {s.name: s for s in (
           extra={"sigma_floor_0": "ours: alo_plus without the noise-scale floor"}),
     Study("r7_rla_exploration",
           "RLA's exploration and replay within what the paper leaves open: the noisy layers' "
-          "initial scale, uniform instead of prioritised replay, half the updates per step, and "
+          "initial scale, uniform instead of prioritised replay, half and twice the updates per step, "
+          "and "
           "the VDN joint-Q decomposition (the RLA-below-greedy gap of issue 21, after "
           "r6_rla_optimiser)",
           {"base": (),
@@ -269,9 +270,11 @@ STUDIES: dict[str, Study] = {s.name: s for s in (
            "sigma0_0.1": ("agent.noisy_sigma0=0.1",),
            "per_uniform": ("agent.per_alpha=0",),
            "vdn": ("agent.q_decomposition=vdn",),
-           # updates per environment step: half (the other direction needs a field of its own)
-           "train_every_2": ("agent.train_every=2",)},
-          extra={"vdn": "ours: a variant (docs/agents.md)"}),
+           # updates per environment step: half, and twice (a replay ratio of 2, ours)
+           "train_every_2": ("agent.train_every=2",),
+           "updates_2": ("agent.updates_per_step=2",)},
+          extra={"vdn": "ours: a variant (docs/agents.md)",
+                 "updates_2": "ours: two updates per step (a replay ratio of 2)"}),
 )}
 
 

@@ -212,3 +212,16 @@ def test_train_every_sets_how_many_updates_a_run_makes():
     every_other = train("rla", preset.scenario, agent.replace(train_every=2), 0).agent.updates
     assert every_step > 10
     assert every_other == pytest.approx(every_step / 2, abs=1)
+
+
+def test_updates_per_step_repeats_each_update():
+    """`updates_per_step=k` makes k gradient updates whenever one is due (a replay ratio of k),
+    each on its own minibatch; at 1 (the default) the run is the one-update run bit for bit."""
+    preset = get_preset("smoke")
+    agent = preset.agent.replace(episodes=4)
+    once = train("rla", preset.scenario, agent, 0)
+    twice = train("rla", preset.scenario, agent.replace(updates_per_step=2), 0)
+    assert once.agent.updates > 10 and twice.agent.updates == 2 * once.agent.updates
+    assert twice.history["sdc"] != once.history["sdc"]
+    again = train("rla", preset.scenario, agent.replace(updates_per_step=1), 0)
+    assert again.history == once.history

@@ -316,6 +316,7 @@ AGENT_RANGES: dict[str, Range] = {
     "learning_starts": Range(0, 1_000_000_000),
     "reward_scale": Range(1e-6, 1e6),
     "train_every": Range(1, 10_000),
+    "updates_per_step": Range(1, 64),
     "target_update_interval": Range(1, 1_000_000),
     "target_tau": Range(0.0, 1.0, lo_open=True),
     "noisy_sigma0": Range(0.0, 10.0),
@@ -376,6 +377,10 @@ class AgentConfig:
     train_every: int = 1
     """environment steps between updates [steps], range [1, 10000]; 1: one update per step
     (paper: Algorithm 1)"""
+    updates_per_step: int = 1
+    """gradient updates each time an update is due (every ``train_every`` steps), range [1, 64];
+    1: Algorithm 1's one update per step; above 1 a replay ratio above one, as data-efficient
+    Rainbow (van Hasselt et al. 2019) uses (ours: a variant; docs/agents.md)"""
     target_update_interval: int = 10
     """updates between soft target updates [updates], range [1, 1e+06] (paper)"""
     target_tau: float = 0.05

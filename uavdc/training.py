@@ -185,9 +185,10 @@ def train_stack(algorithm: str, scenario: Scenario, agent_config: AgentConfig, s
                                   per_gn_scale * step.data if stacked.per_gn_credit else None,
                                   gn_mask=step.powers > 0)
                     if stacked.steps % cfg.train_every == 0:
-                        loss = stacked.update()
-                        if loss is not None:
-                            losses.append(loss)
+                        for _ in range(cfg.updates_per_step):
+                            loss = stacked.update()
+                            if loss is not None:
+                                losses.append(loss)
                     data[n], powers[n] = step.data, step.powers
                     returns += step.reward
                     obs = step.obs
