@@ -36,13 +36,16 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
+import torch
+from threadpoolctl import threadpool_limits
 
 from uavdc import metrics
-from uavdc.algorithms import get_algorithm
+from uavdc.algorithms import check_agent_config, get_algorithm
 from uavdc.config import AgentConfig, Scenario, get_preset
 from uavdc.env import DataCollectionEnv
 from uavdc.evaluation import evaluate
@@ -84,6 +87,14 @@ def reference_train(algorithm: str, scenario: Scenario, agent_config: AgentConfi
                        gn_index=env.observation_layout.gn_index, gn_names=env.observation_layout.gn_names)
     warmup = np.random.default_rng(warmup_ss)
     per_gn_scale = cfg.reward_scale / scenario.reference_volume
+    torch.set_num_threads(cfg.torch_threads)                   # as train_stack: one thread each
+    with threadpool_limits(limits=1):
+        return _reference_loop(env, agent, cfg, scenario, train_seed, warmup, per_gn_scale, learning_starts)
+
+
+def _reference_loop(env, agent, cfg: AgentConfig, scenario: Scenario, train_seed: int, warmup,
+                    per_gn_scale: float, learning_starts: int) -> tuple[list[float], Any]:
+    N, nvec = scenario.num_slots, env.action_space.nvec
     sdc = []
     for episode in range(1, cfg.episodes + 1):
         obs, _ = env.reset(seed=train_seed) if episode == 1 else env.reset()
@@ -108,8 +119,9 @@ def reference_train(algorithm: str, scenario: Scenario, agent_config: AgentConfi
 def _evaluation(agent, algorithm: str, scenario: Scenario, cfg: AgentConfig, seed: int) -> tuple[float, float]:
     _, eval_seed, _, _ = _run_seeds(seed)
     env = DataCollectionEnv(scenario, get_algorithm(algorithm).beamformer, cfg.observation, layout_seed=seed)
-    episodes = evaluate(greedy_policy(agent), env, cfg.eval_episodes, seed=eval_seed, gamma=cfg.gamma,
-                        reward_scale=cfg.reward_scale)
+    with threadpool_limits(limits=1):
+        episodes = evaluate(greedy_policy(agent), env, cfg.eval_episodes, seed=eval_seed, gamma=cfg.gamma,
+                            reward_scale=cfg.reward_scale)
     return (float(np.mean([e.sdc for e in episodes])),
             float(np.mean([e.discounted_return for e in episodes])))
 
@@ -143,35 +155,52 @@ def compare(algorithm: str, scenario: Scenario, agent_config: AgentConfig, seeds
 
 
 def _seed_range(text: str) -> list[int]:
-    lo, _, hi = text.partition("-")
+    lo, sep, hi = text.partition("-")
     try:
-        first, last = int(lo), int(hi or lo)
+        first, last = int(lo), int(hi if sep else lo)
     except ValueError:
-        raise SystemExit(f"--seeds={text!r}: give FIRST-LAST, e.g. 110-119") from None
-    if first < 0 or last < first:
-        raise SystemExit(f"--seeds={text!r}: need 0 <= FIRST <= LAST")
+        raise argparse.ArgumentTypeError(f"--seeds={text!r}: expected FIRST-LAST, e.g. 110-119") from None
+    if first < 0 or last < first + 1:
+        raise argparse.ArgumentTypeError(f"--seeds={text!r}: need 0 <= FIRST < LAST (two seeds at "
+                                         "least, for a paired interval)")
     return list(range(first, last + 1))
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     from reports.stats import difference_interval
+    from uavdc.algorithms import ALGORITHMS
+    from uavdc.config import PRESETS
 
-    parser = argparse.ArgumentParser(prog="python -m benchmarks.trainer_drift",
-                                     description=__doc__.split("\n\n")[0])
-    parser.add_argument("--algorithm", default="rla")
-    parser.add_argument("--seeds", default="110-119", help="FIRST-LAST (default 110-119, the confirmation seeds)")
-    parser.add_argument("--preset", default="paper")
+    parser = argparse.ArgumentParser(
+        prog="python -m benchmarks.trainer_drift", description=__doc__.split("\n\n")[0],
+        epilog="Cost: one stack of the seeds plus one single-seed run per seed (RLA, seeds 110-119, "
+               "paper preset: about 15 min on one core).")
+    learners = sorted(n for n, a in ALGORITHMS.items() if a.learner is not None)
+    parser.add_argument("--algorithm", default="rla", choices=learners,
+                        help="a learner (default rla); alo_plus trains in the stacked trainer only")
+    parser.add_argument("--seeds", type=_seed_range, default=_seed_range("110-119"), metavar="FIRST-LAST",
+                        help="default 110-119, the confirmation seeds")
+    parser.add_argument("--preset", default="paper", choices=sorted(PRESETS), help="budget (default paper)")
     parser.add_argument("--episodes", type=int, default=None, help="E_max (default: the preset's)")
-    parser.add_argument("--out", default=None, help="write the per-seed table here as CSV")
+    parser.add_argument("--out", type=Path, default=None,
+                        help="write the per-seed table here as CSV (with the commit); checked before any run")
     args = parser.parse_args(argv)
     preset = get_preset(args.preset)
-    agent = preset.agent if args.episodes is None else preset.agent.replace(episodes=args.episodes)
-    seeds = _seed_range(args.seeds)
     try:
+        agent = preset.agent if args.episodes is None else preset.agent.replace(episodes=args.episodes)
         _check(args.algorithm, agent)
-    except (ValueError, KeyError) as err:
-        raise SystemExit(str(err)) from None
-    table = compare(args.algorithm, preset.scenario, agent, seeds)
+        check_agent_config(args.algorithm, agent)
+    except ValueError as err:
+        parser.error(str(err))
+    if args.out is not None and not args.out.parent.is_dir():
+        parser.error(f"--out={str(args.out)!r}: folder {str(args.out.parent)!r} does not exist")
+    table = compare(args.algorithm, preset.scenario, agent, args.seeds)
+    if args.out:
+        from uavdc.provenance import git_commit, git_dirty
+
+        commit = git_commit()
+        table.assign(commit=f"{commit}{'-dirty' if git_dirty() else ''}" if commit else "unknown"
+                     ).to_csv(args.out, index=False)
     print(table.to_string(index=False, float_format=lambda v: f"{v:.4g}"))
     for metric in ("sdc_Gbit", "discounted_return"):
         a, b = table[f"stacked_{metric}"], table[f"reference_{metric}"]
@@ -179,13 +208,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         diff = a - b
         print(f"{metric}: stacked - reference {mean:+.1f} [{low:+.1f}, {high:+.1f}] (95% BCa over "
               f"{len(diff)} seeds; stacked higher on {(diff > 0).sum()}/{len(diff)}; mean |difference| "
-              f"{diff.abs().mean():.1f})")
-    if args.out:
-        from uavdc.provenance import git_commit, git_dirty
-
-        commit = git_commit()
-        table.assign(commit=f"{commit}{'-dirty' if git_dirty() else ''}" if commit else "unknown"
-                     ).to_csv(args.out, index=False)
+              f"{diff.abs().mean():.1f}, SD {diff.std():.1f})")
     return 0
 
 
