@@ -261,7 +261,8 @@ STUDIES: dict[str, Study] = {s.name: s for s in (
           extra={"sigma_floor_0": "ours: alo_plus without the noise-scale floor"}),
     Study("r7_rla_exploration",
           "RLA's exploration and replay within what the paper leaves open: the noisy layers' "
-          "initial scale, uniform instead of prioritised replay, half and twice the updates per step, "
+          "initial scale, uniform instead of prioritised replay, half, twice and four times the "
+          "updates per step, "
           "and "
           "the VDN joint-Q decomposition (the RLA-below-greedy gap of issue 21, after "
           "r6_rla_optimiser)",
@@ -272,9 +273,11 @@ STUDIES: dict[str, Study] = {s.name: s for s in (
            "vdn": ("agent.q_decomposition=vdn",),
            # updates per environment step: half, and twice (a replay ratio of 2, ours)
            "train_every_2": ("agent.train_every=2",),
-           "updates_2": ("agent.updates_per_step=2",)},
+           "updates_2": ("agent.updates_per_step=2",),
+           "updates_4": ("agent.updates_per_step=4",)},
           extra={"vdn": "ours: a variant (docs/agents.md)",
-                 "updates_2": "ours: two updates per step (a replay ratio of 2)"}),
+                 "updates_2": "ours: two updates per step (a replay ratio of 2)",
+                 "updates_4": "ours: four updates per step (a replay ratio of 4)"}),
 )}
 
 
