@@ -156,11 +156,15 @@ class TuningStudy:
 
 def load_tuning(tuning_dir: Path) -> list[TuningStudy]:
     """Every folder of ``tuning_dir`` holding a ``summary.csv``, sorted by name (none if the
-    folder is missing)."""
+    folder is missing), each followed by its confirmations (``summary_sFIRST-LAST.csv``, the
+    same table on other seeds: ``<study>, seeds FIRST-LAST``), so a tuning-set result is never
+    shown without the held-out seeds' answer."""
     studies = []
     for study in sorted(p.parent for p in Path(tuning_dir).glob("*/summary.csv")):
         about = study / "about.md"
-        studies.append(TuningStudy(study.name,
-                                   about.read_text(encoding="utf-8").strip() if about.is_file() else None,
-                                   pd.read_csv(study / "summary.csv")))
+        about_text = about.read_text(encoding="utf-8").strip() if about.is_file() else None
+        studies.append(TuningStudy(study.name, about_text, pd.read_csv(study / "summary.csv")))
+        for other in sorted(study.glob("summary_s*.csv")):
+            seeds = other.stem.removeprefix("summary_s")
+            studies.append(TuningStudy(f"{study.name}, seeds {seeds}", None, pd.read_csv(other)))
     return studies

@@ -528,6 +528,12 @@ def test_tuning_studies_are_listed_from_their_summary_tables(tmp_path):
     text = tuning_md(load_tuning(tmp_path))
     assert "### `omega`" in text and "omega in {1, 4}, seeds 100-102." in text
     assert "| 1 | rla | 489.3 |" in text and "| 4 | rla | 401.5 |" in text
+    # a confirmation on other seeds follows its study, named by its seeds
+    pd.DataFrame({"omega": [4.0], "algorithm": ["rla"], "sdc_mean": [350.25]}).to_csv(
+        study / "summary_s110-119.csv", index=False)
+    studies = load_tuning(tmp_path)
+    assert [s.name for s in studies] == ["omega", "omega, seeds 110-119"]
+    assert "### `omega, seeds 110-119`" in tuning_md(studies) and "| 4 | rla | 350.2 |" in tuning_md(studies)
 
 
 @pytest.mark.slow  # default tier <= ~4 min on 2 cores; CI runs the slow tier
