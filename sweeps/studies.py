@@ -229,7 +229,7 @@ STUDIES: dict[str, Study] = {s.name: s for s in (
     # -- round 6 on: tables with the commit of each run from its MLflow tags --------------------
     Study("r6_rla_optimiser",
           "RLA's optimiser within what the paper leaves open: learning rate, target update, "
-          "warm-up, batch and replay size (the RLA-below-greedy gap of issue 21)",
+          "warm-up, batch and replay size (RLA below the greedy flyer on its own objective)",
           {"base": (),
            "lr_1e-3": ("agent.lr=1e-3",),
            "lr_2.5e-4": ("agent.lr=2.5e-4",),
@@ -264,7 +264,7 @@ STUDIES: dict[str, Study] = {s.name: s for s in (
           "initial scale, uniform instead of prioritised replay, half, twice and four times the "
           "updates per step, "
           "and "
-          "the VDN joint-Q decomposition (the RLA-below-greedy gap of issue 21, after "
+          "the VDN joint-Q decomposition (RLA below the greedy flyer on its own objective, after "
           "r6_rla_optimiser)",
           {"base": (),
            "sigma0_0.25": ("agent.noisy_sigma0=0.25",),
