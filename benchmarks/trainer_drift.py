@@ -48,8 +48,8 @@ from uavdc import metrics
 from uavdc.algorithms import check_agent_config, get_algorithm
 from uavdc.config import AgentConfig, Scenario, get_preset
 from uavdc.env import DataCollectionEnv
-from uavdc.evaluation import evaluate
-from uavdc.training import _run_seeds, greedy_policy, make_agent, train_stack
+from uavdc.evaluation import evaluate, summarise
+from uavdc.training import _run_seeds, greedy_policy, make_run_agent, train_stack
 
 DIVERGENCE_RTOL = 1e-6
 """two episodes' SDC closer than this (relative) count as the same to float rounding"""
@@ -76,31 +76,24 @@ def reference_train(algorithm: str, scenario: Scenario, agent_config: AgentConfi
     ``train_stack``); returns the per-episode training SDC [bit] and the trained agent."""
     algo = get_algorithm(algorithm)
     cfg = _check(algorithm, agent_config)
-    N = scenario.num_slots
     train_seed, _, agent_seed, warmup_ss = _run_seeds(seed)
     env = DataCollectionEnv(scenario, algo.beamformer, cfg.observation, layout_seed=seed)
-    nvec = env.action_space.nvec
-    learning_starts = cfg.learning_starts or max(N, cfg.episodes * N // 50)
-    agent = make_agent(algo.learner, env.observation_space.shape[0], nvec.tolist(), cfg,
-                       total_steps=cfg.episodes * N, seed=agent_seed, learning_starts=learning_starts,
-                       beam_branches=scenario.num_gns if algo.beamformer == "codebook" else 0,
-                       gn_index=env.observation_layout.gn_index, gn_names=env.observation_layout.gn_names)
-    warmup = np.random.default_rng(warmup_ss)
-    per_gn_scale = cfg.reward_scale / scenario.reference_volume
+    agent = make_run_agent(algo.learner, scenario, cfg, algo.beamformer, env, agent_seed)
     torch.set_num_threads(cfg.torch_threads)                   # as train_stack: one thread each
     with threadpool_limits(limits=1):
-        return _reference_loop(env, agent, cfg, scenario, train_seed, warmup, per_gn_scale, learning_starts)
+        return _reference_loop(env, agent, cfg, scenario, train_seed, np.random.default_rng(warmup_ss))
 
 
-def _reference_loop(env, agent, cfg: AgentConfig, scenario: Scenario, train_seed: int, warmup,
-                    per_gn_scale: float, learning_starts: int) -> tuple[list[float], Any]:
+def _reference_loop(env, agent, cfg: AgentConfig, scenario: Scenario, train_seed: int, warmup
+                    ) -> tuple[list[float], Any]:
     N, nvec = scenario.num_slots, env.action_space.nvec
+    per_gn_scale = cfg.reward_scale / scenario.reference_volume                 # per-GN credit
     sdc = []
     for episode in range(1, cfg.episodes + 1):
         obs, _ = env.reset(seed=train_seed) if episode == 1 else env.reset()
         data = np.zeros((N, scenario.num_gns))                                  # [N, K] bit
         for n in range(N):
-            if cfg.random_warmup and agent.steps < learning_starts:
+            if cfg.random_warmup and agent.steps < agent.learning_starts:
                 action = warmup.integers(0, nvec)
             else:
                 action = agent.act(obs, explore=True)
@@ -116,14 +109,12 @@ def _reference_loop(env, agent, cfg: AgentConfig, scenario: Scenario, train_seed
     return sdc, agent
 
 
-def _evaluation(agent, algorithm: str, scenario: Scenario, cfg: AgentConfig, seed: int) -> tuple[float, float]:
+def _evaluation(agent, algorithm: str, scenario: Scenario, cfg: AgentConfig, seed: int) -> list:
     _, eval_seed, _, _ = _run_seeds(seed)
     env = DataCollectionEnv(scenario, get_algorithm(algorithm).beamformer, cfg.observation, layout_seed=seed)
     with threadpool_limits(limits=1):
-        episodes = evaluate(greedy_policy(agent), env, cfg.eval_episodes, seed=eval_seed, gamma=cfg.gamma,
-                            reward_scale=cfg.reward_scale)
-    return (float(np.mean([e.sdc for e in episodes])),
-            float(np.mean([e.discounted_return for e in episodes])))
+        return evaluate(greedy_policy(agent), env, cfg.eval_episodes, seed=eval_seed, gamma=cfg.gamma,
+                        reward_scale=cfg.reward_scale)
 
 
 def first_divergence(a: Sequence[float], b: Sequence[float], rtol: float = DIVERGENCE_RTOL) -> int | None:
@@ -143,14 +134,14 @@ def compare(algorithm: str, scenario: Scenario, agent_config: AgentConfig, seeds
         if isinstance(result, Exception):
             raise result
         ref_sdc, ref_agent = reference_train(algorithm, scenario, agent_config, seed)
-        ref_eval = _evaluation(ref_agent, algorithm, scenario, cfg, seed)
+        ref = summarise(_evaluation(ref_agent, algorithm, scenario, cfg, seed))
+        stack = summarise(result.evaluation)
         rows.append({"algorithm": algorithm, "seed": seed,
                      "first_divergent_episode": first_divergence(ref_sdc, result.history["sdc"]),
                      "episodes": cfg.episodes,
-                     "reference_sdc_Gbit": ref_eval[0] / 1e9,
-                     "stacked_sdc_Gbit": float(np.mean([e.sdc for e in result.evaluation])) / 1e9,
-                     "reference_discounted_return": ref_eval[1],
-                     "stacked_discounted_return": float(np.mean([e.discounted_return for e in result.evaluation]))})
+                     "reference_sdc_Gbit": ref["sdc"] / 1e9, "stacked_sdc_Gbit": stack["sdc"] / 1e9,
+                     "reference_discounted_return": ref["discounted_return"],
+                     "stacked_discounted_return": stack["discounted_return"]})
     return pd.DataFrame(rows)
 
 

@@ -77,6 +77,19 @@ def make_agent(learner: str, obs_dim: int, branch_sizes, config: AgentConfig, to
                gn_names=gn_names)
 
 
+def make_run_agent(learner: str, scenario: Scenario, config: AgentConfig, beamformer: str, env, seed: int):
+    """The learner of one run of Algorithm 1, sized by ``env`` (a ``DataCollectionEnv`` or
+    ``VecDataCollectionEnv``: its observation and action spaces and observation layout):
+    E_max N training steps, learning from ``config.learning_starts`` transitions (0: 2% of the
+    training steps, at least one episode), beam branches with the codebook beamformer."""
+    N = scenario.num_slots
+    return make_agent(learner, env.observation_space.shape[0], env.action_space.nvec.tolist(), config,
+                      total_steps=config.episodes * N, seed=seed,
+                      learning_starts=config.learning_starts or max(N, config.episodes * N // 50),
+                      beam_branches=scenario.num_gns if beamformer == "codebook" else 0,
+                      gn_index=env.observation_layout.gn_index, gn_names=env.observation_layout.gn_names)
+
+
 def greedy_policy(agent) -> Callable[[np.ndarray, dict], np.ndarray]:
     """The learned policy with exploration off (noise-free means / epsilon 0)."""
     return lambda obs, info: agent.act(obs, explore=False)
@@ -148,12 +161,7 @@ def train_stack(algorithm: str, scenario: Scenario, agent_config: AgentConfig, s
         else:
             venv = VecDataCollectionEnv(scenario, seeds, inner, observation)
             nvec = venv.action_space.nvec
-            agents = [make_agent(algo.learner, venv.observation_space.shape[0], nvec.tolist(), cfg,
-                                 total_steps=cfg.episodes * N, seed=agent_seed,
-                                 learning_starts=cfg.learning_starts or max(N, cfg.episodes * N // 50),
-                                 beam_branches=scenario.num_gns if inner == "codebook" else 0,
-                                 gn_index=venv.observation_layout.gn_index,
-                                 gn_names=venv.observation_layout.gn_names)
+            agents = [make_run_agent(algo.learner, scenario, cfg, inner, venv, agent_seed)
                       for _, _, agent_seed, _ in streams]
             stacked = StackedAgent(agents)
             per_gn_scale = cfg.reward_scale / scenario.reference_volume   # per-GN credit: D_k[n] / D_ref
