@@ -278,6 +278,21 @@ STUDIES: dict[str, Study] = {s.name: s for s in (
           extra={"vdn": "ours: a variant (docs/agents.md)",
                  "updates_2": "ours: two updates per step (a replay ratio of 2)",
                  "updates_4": "ours: four updates per step (a replay ratio of 4)"}),
+    Study("r8_model_selection",
+          "Model selection on held-out episodes (ours): evaluate the network that scored best on "
+          "5 validation episodes of its own fading stream, every 25 training episodes, instead of "
+          "the last one (training unchanged, so each pair with and without it shares its "
+          "training); for RLA, with one and two updates per step, and for ALO+",
+          {"base": (),
+           "val_25": ("agent.validation_every=25",),
+           "updates_2": ("agent.updates_per_step=2",),
+           "updates_2_val_25": ("agent.updates_per_step=2", "agent.validation_every=25"),
+           "alo_plus": Config((), algorithms=("alo_plus", "greedy_codebook")),
+           "alo_plus_val_25": Config(("agent.validation_every=25",), algorithms=("alo_plus", "greedy_codebook"))},
+          extra={"val_25": "ours: model selection on validation episodes",
+                 "updates_2": "ours: two updates per step (a replay ratio of 2)",
+                 "updates_2_val_25": "ours: two updates per step and model selection",
+                 "alo_plus_val_25": "ours: alo_plus with model selection"}),
 )}
 
 

@@ -207,3 +207,53 @@ def test_a_sweep_refuses_a_variant_its_algorithm_cannot_train_before_any_job():
     jobs = expand_jobs(["fig_training"], "smoke", algorithms=["alo_plus", "greedy_codebook"],
                        overrides=parse_overrides(["agent.beam_input=onehot", "agent.beam_loss=transmitting"]))
     assert {j.algorithm for j in jobs} == {"alo_plus", "greedy_codebook"}
+
+
+@pytest.mark.parametrize("algorithm", ["rla", "ddqn_alo"])
+def test_validation_selects_the_best_round_and_leaves_training_alone(stacks, algorithm):
+    """``validation_every``: the training history is the plain run's bit for bit (the rounds
+    draw from no training stream), the selected episode is the round with the highest
+    validation return, its network is what evaluation scores, and a seed alone selects what it
+    selects inside the stack."""
+    from uavdc.env import DataCollectionEnv
+    from uavdc.evaluation import evaluate
+    from uavdc.training import _run_seeds, greedy_policy
+
+    cfg = SMOKE.agent.replace(validation_every=2, validation_episodes=2)
+    index = 3
+    results = train_stack(algorithm, SMOKE.scenario, cfg, SEEDS)
+    plain = stacks[algorithm]
+    for r, p in zip(results, plain):
+        history = dict(r.history)
+        scores = history.pop("validation")
+        assert history == p.history
+        ran = [(e, v) for e, v in enumerate(scores, start=1) if v is not None]
+        # a round after the updates start, every 2 episodes and after the last one
+        assert [e for e, _ in ran] == [e for e in range(1, cfg.episodes + 1)
+                                      if p.history["loss"][e - 1] is not None and (e % 2 == 0 or e == cfg.episodes)]
+        best = max(ran, key=lambda ev: ev[1])
+        assert r.timing["selected_episode"] == best[0]
+        if best[0] == cfg.episodes:                   # the last round won: the plain run's network
+            assert r.to_dict()["eval"] == p.to_dict()["eval"]
+    assert {r.timing["selected_episode"] for r in results} != {cfg.episodes}  # selection did choose
+    changed = next(i for i, r in enumerate(results) if r.timing["selected_episode"] != cfg.episodes)
+    online = results[changed].agent.online.state_dict()                    # an earlier network ...
+    assert any(not torch.equal(online[k], v) for k, v in plain[changed].agent.online.state_dict().items())
+    # the evaluation is the selected network's: replaying it on the eval stream gives the record
+    r = results[changed]
+    env = DataCollectionEnv(SMOKE.scenario, ALGORITHMS[algorithm].beamformer, cfg.observation,
+                            layout_seed=SEEDS[changed])
+    again = evaluate(greedy_policy(r.agent), env, cfg.eval_episodes, seed=_run_seeds(SEEDS[changed])[1])
+    assert [e.sdc for e in again] == [e.sdc for e in r.evaluation]
+    alone = train(algorithm, SMOKE.scenario, cfg, SEEDS[index])
+    assert _same(alone, results[index])
+    assert alone.timing["selected_episode"] == results[index].timing["selected_episode"]
+
+
+def test_validation_options_are_checked():
+    from uavdc.config import AgentConfig
+
+    with pytest.raises(ValueError, match="validation_every"):
+        AgentConfig(validation_every=-1)
+    with pytest.raises(ValueError, match="validation_episodes"):
+        AgentConfig(validation_episodes=0)

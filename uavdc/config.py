@@ -331,6 +331,8 @@ AGENT_RANGES: dict[str, Range] = {
     "torch_threads": Range(1, 256),
     "beam_head_hidden": Range(1, 8192),
     "noisy_sigma_floor": Range(0.0, 1.0),
+    "validation_every": Range(0, 1_000_000),
+    "validation_episodes": Range(1, 100_000),
 }
 """the documented range of every numeric AgentConfig field (``hidden``: two widths in [1, MAX_HIDDEN])"""
 MAX_HIDDEN = 8192
@@ -443,6 +445,19 @@ class AgentConfig:
     noisy_sigma_floor: float = 0.0
     """after every update each noise scale keeps |sigma| >= floor * sigma0 / sqrt(fan_in)
     (this fraction of its initial value), range [0, 1]; 0 = off (ours: a variant; docs/agents.md)"""
+    validation_every: int = 0
+    """training episodes between validation rounds [episodes], range [0, 1e+06]; 0 = off: the
+    weights at the end of training are evaluated (paper: Algorithm 1 returns the last
+    network). Above 0, once learning has started, every that many episodes and after the last
+    one, each seed's greedy policy (noise off) plays ``validation_episodes`` episodes on its
+    own layout with a validation fading stream of its own (the same episodes every round, apart
+    from the training and evaluation streams) and is scored by the discounted return it is
+    trained on (gamma, reward_scale); evaluation and the checkpoint take the best-scoring
+    online network. Training itself is unchanged: the rounds draw nothing from its streams
+    (ours: a variant, model selection on held-out episodes; docs/agents.md)"""
+    validation_episodes: int = 5
+    """episodes per validation round [episodes], range [1, 100000]; read only with
+    ``validation_every`` > 0 (ours: a variant; docs/agents.md)"""
 
     def __post_init__(self) -> None:
         _check_ranges(self, AGENT_RANGES)

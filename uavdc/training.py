@@ -103,6 +103,31 @@ def _run_seeds(seed: int) -> tuple[int, int, int, np.random.SeedSequence]:
             int(agent_ss.generate_state(1)[0]), warmup_ss)
 
 
+def _validation_seed(seed: int) -> int:
+    """The validation fading stream of a run (``AgentConfig.validation_every``): the fifth child
+    of ``SeedSequence(seed)``, so the four streams of :func:`_run_seeds` stay what they are."""
+    return int(np.random.SeedSequence(seed).spawn(5)[4].generate_state(1)[0])
+
+
+def _validation_returns(stacked, venv, fading_seeds: list[int], episodes: int, gamma: float,
+                        reward_scale: float) -> np.ndarray:
+    """Per seed ``[S]``: the mean over ``episodes`` validation episodes of the discounted return
+    sum_n gamma^(n-1) reward_scale r[n] of the stack's greedy policy (noise off). The fading
+    streams restart from ``fading_seeds`` every round, so every round plays the same episodes;
+    nothing is drawn from the training streams (``StackedAgent.greedy`` leaves the noise and
+    its freshness flag as they were)."""
+    total = np.zeros(venv.num_envs)
+    N = venv.scenario.num_slots
+    discounts = gamma ** np.arange(N)                                               # [N]
+    for e in range(episodes):
+        obs = venv.reset(fading_seeds if e == 0 else None)
+        for n in range(N):
+            step = venv.step(stacked.greedy(obs, training=False))
+            total += discounts[n] * step.reward
+            obs = step.obs
+    return reward_scale * total / episodes
+
+
 def _check_seed(seed: Any) -> int:
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed={seed!r}: must be a non-negative integer")
@@ -168,6 +193,15 @@ def train_stack(algorithm: str, scenario: Scenario, agent_config: AgentConfig, s
             warmup_rngs = [np.random.default_rng(w) for *_, w in streams]
             if cfg.warmup_policy == "greedy":                 # demonstrations (ours: DQfD-style)
                 demonstrators = [make_policy("greedy", venv.single(s)) for s in range(S)]
+            validating = cfg.validation_every > 0
+            if validating:   # model selection on held-out episodes (ours; AgentConfig.validation_every)
+                val_env = VecDataCollectionEnv(scenario, seeds, inner, observation)
+                val_seeds = [_validation_seed(s) for s in seeds]
+                best_score = np.full(S, -np.inf)
+                best_episode = np.zeros(S, dtype=np.int64)
+                best_online = stacked.online.flat.detach().clone()                 # [S, P]
+                for h in history:
+                    h["validation"] = []
             data = np.zeros((N, S, scenario.num_gns))
             powers = np.zeros((N, S, scenario.num_gns))
             # Algorithm 1: for each episode, for each slot: observe, act (outer loop), solve the
@@ -213,8 +247,23 @@ def train_stack(algorithm: str, scenario: Scenario, agent_config: AgentConfig, s
                     for key, value in row.items():
                         history[s][key].append(value)
                     rows.append(row)
+                if validating:
+                    due = stacked.updates > 0 and (episode % cfg.validation_every == 0 or episode == cfg.episodes)
+                    scores = (_validation_returns(stacked, val_env, val_seeds, cfg.validation_episodes, cfg.gamma,
+                                                  cfg.reward_scale) if due else None)
+                    for s in range(S):
+                        if due and scores[s] > best_score[s] and s not in stacked.failures:
+                            best_score[s], best_episode[s] = scores[s], episode
+                            best_online[s] = stacked.online.flat.detach()[s]
+                        history[s]["validation"].append(None if scores is None else float(scores[s]))
+                        rows[s]["validation"] = history[s]["validation"][-1]
                 if progress is not None:
                     progress(episode, rows)
+            if validating:   # evaluate (and checkpoint) each seed's best-scoring online network
+                with torch.no_grad():
+                    for s in range(S):
+                        if best_episode[s] > 0:
+                            stacked.online.flat[s] = best_online[s]
         t1 = time.perf_counter()
         results: list[TrainResult | Exception] = []
         for s, (seed, (_, eval_seed, agent_seed, _)) in enumerate(zip(seeds, streams)):
@@ -233,6 +282,8 @@ def train_stack(algorithm: str, scenario: Scenario, agent_config: AgentConfig, s
             timing = {"train_seconds": (t1 - t0) / S, "eval_seconds": time.perf_counter() - te,
                       "stack_size": S,
                       "env_steps": (cfg.episodes * N if agent is not None else 0) + cfg.eval_episodes * N}
+            if agent is not None and cfg.validation_every > 0:
+                timing["selected_episode"] = int(best_episode[s])   # 0: no round ran, the last weights
             results.append(TrainResult(algo.name, seed, scenario, cfg, history[s], evaluation,
                                        env.gn_positions.copy(), timing, agent))
     return results
