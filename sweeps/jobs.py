@@ -30,14 +30,14 @@ __all__ = ["RUN_KEY_SCHEMA", "SCHEMA_VERSION", "Job", "run_key", "canonical_conf
            "valid_algorithms", "parse_value", "parse_overrides", "parse_grid",
            "training_episodes", "estimated_cost", "longest_first"]
 
-RUN_KEY_SCHEMA = 5
+RUN_KEY_SCHEMA = 6
 """the version of what a run key hashes (:func:`canonical_config`), hashed with it and recorded
 on every run as the tag ``schema_version``. Bump it whenever a Scenario or AgentConfig field is
 added, removed or renamed or changes its meaning or unit (tests/test_sweeps.py pins the field
 list to it): runs of another schema match no job and are not exported. 1: reading and variant
 fields left out at their former values; 2: every field at every value; 3: ``beam_input``,
 ``beam_loss``, ``warmup_policy``; 4: ``updates_per_step``; 5: ``validation_every``,
-``validation_episodes``."""
+``validation_episodes``; 6: ``demo_loss_weight``, ``demo_margin``."""
 SCHEMA_VERSION = RUN_KEY_SCHEMA
 """the same number under its older name (the ``schema_version`` tag)"""
 

@@ -293,6 +293,20 @@ STUDIES: dict[str, Study] = {s.name: s for s in (
                  "updates_2": "ours: two updates per step (a replay ratio of 2)",
                  "updates_2_val_25": "ours: two updates per step and model selection",
                  "alo_plus_val_25": "ours: alo_plus with model selection"}),
+    Study("r9_rla_demonstrations",
+          "DQfD's large-margin loss on the greedy flyer's warm-up transitions (ours, Hester et al. "
+          "2018): does imitating the heuristic first lift RLA to it, and TD learning above it? "
+          "Margins 0.8 (DQfD's) and 8 (RLA's Q values are ~40x DQfD's clipped-reward scale), "
+          "10 and 50 episodes of demonstrations",
+          {"greedy_warmup": ("agent.warmup_policy=greedy",),
+           "demo": ("agent.warmup_policy=greedy", "agent.demo_loss_weight=1"),
+           "demo_m8": ("agent.warmup_policy=greedy", "agent.demo_loss_weight=1", "agent.demo_margin=8"),
+           "demo_m8_50ep": ("agent.warmup_policy=greedy", "agent.demo_loss_weight=1", "agent.demo_margin=8",
+                            "agent.learning_starts=1500")},
+          extra={"greedy_warmup": "ours: demonstrations in the replay, no margin loss (round 6)",
+                 "demo": "ours: DQfD margin loss, margin 0.8",
+                 "demo_m8": "ours: DQfD margin loss, margin 8",
+                 "demo_m8_50ep": "ours: DQfD margin loss, margin 8, 50 demonstration episodes"}),
 )}
 
 

@@ -257,3 +257,35 @@ def test_validation_options_are_checked():
         AgentConfig(validation_every=-1)
     with pytest.raises(ValueError, match="validation_episodes"):
         AgentConfig(validation_episodes=0)
+
+
+def test_the_demonstration_margin_term_is_dqfds():
+    """max_a [Q_b(a) + l (a != a_E)] - Q_b(a_E), averaged over branches: 0 where the demonstrated
+    action leads every other by at least the margin, else the shortfall (two runs of branches,
+    sizes 3 and 2; dueling's V column 0 is not read)."""
+    from types import SimpleNamespace
+
+    from uavdc.agents.stacked import StackedAgent
+
+    me = SimpleNamespace(config=SimpleNamespace(demo_margin=1.0), _size_runs=((1, 2, 3), (7, 1, 2)))
+    out = torch.tensor([[[9.0, 5.0, 1.0, 0.0, 0.0, 0.5, 2.0, 3.0, 3.5]]])       # [S=1, B=1, 9]
+    actions = torch.tensor([[[0, 2, 1]]])                # branch 0 takes 5.0, branch 1 2.0, branch 2 3.5
+    terms = StackedAgent._margin_terms(me, out, actions)
+    # branch 0: max(5, 1+1, 0+1) - 5 = 0; branch 1: max(0+1, 0.5+1, 2) - 2 = 0;
+    # branch 2: max(3+1, 3.5) - 3.5 = 0.5
+    assert torch.allclose(terms, torch.tensor([[0.5 / 3]]))
+    actions = torch.tensor([[[1, 0, 0]]])                # 1.0 (max 5+1 -> 5), 0.0 (2+1 -> 3), 3.0 (3.5+1 -> 1.5)
+    assert torch.allclose(StackedAgent._margin_terms(me, out, actions), torch.tensor([[(5 + 3 + 1.5) / 3]]))
+
+
+def test_demonstration_loss_keeps_a_seed_its_own_and_needs_demonstrations():
+    cfg = SMOKE.agent.replace(warmup_policy="greedy", demo_loss_weight=1.0, demo_margin=2.0)
+    stack = train_stack("rla", SMOKE.scenario, cfg, SEEDS[:3])
+    alone = train("rla", SMOKE.scenario, cfg, SEEDS[1])
+    assert _same(alone, stack[1])
+    plain = train("rla", SMOKE.scenario, cfg.replace(demo_loss_weight=0.0), SEEDS[1])
+    assert alone.history["loss"] != plain.history["loss"]                      # the term is in the loss
+    with pytest.raises(ValueError, match="demo_loss_weight"):
+        SMOKE.agent.replace(demo_loss_weight=1.0)                              # uniform warm-up: no demos
+    with pytest.raises(ValueError, match="buffer_capacity"):
+        train("rla", SMOKE.scenario, cfg.replace(buffer_capacity=20), 0)

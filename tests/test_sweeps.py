@@ -175,7 +175,7 @@ def test_run_key_hashes_every_field_at_every_value_under_the_schema():
 
     sc, ag = Scenario(slot_timing="move_then_transmit", fixed_beams="geometric"), AgentConfig()
     cfg = canonical_config("rla", sc, ag, 3)
-    assert cfg["schema"] == RUN_KEY_SCHEMA == SCHEMA_VERSION == 5
+    assert cfg["schema"] == RUN_KEY_SCHEMA == SCHEMA_VERSION == 6
     assert set(cfg["scenario"]) == {f.name for f in dataclasses.fields(Scenario)}
     assert set(cfg["agent"]) == {f.name for f in dataclasses.fields(AgentConfig)}
     assert cfg["scenario"]["slot_timing"] == "move_then_transmit" and cfg["agent"]["beam_head"] == "per_branch"
@@ -185,7 +185,8 @@ def test_run_key_hashes_every_field_at_every_value_under_the_schema():
 
 
 # the fields run-key schema 3 hashes; a change to them changes what a key means
-SCHEMA_FIELDS = {2: "e169b78057392500", 3: "29ceb369d2216b53", 4: "ef6bc7eea9b5219b", 5: "49252a06af981880"}
+SCHEMA_FIELDS = {2: "e169b78057392500", 3: "29ceb369d2216b53", 4: "ef6bc7eea9b5219b", 5: "49252a06af981880",
+                 6: "98685cc4c0af5ac2"}
 
 
 def test_run_key_schema_is_bumped_with_the_configuration_fields():

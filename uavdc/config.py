@@ -333,6 +333,8 @@ AGENT_RANGES: dict[str, Range] = {
     "noisy_sigma_floor": Range(0.0, 1.0),
     "validation_every": Range(0, 1_000_000),
     "validation_episodes": Range(1, 100_000),
+    "demo_loss_weight": Range(0.0, 1e6),
+    "demo_margin": Range(0.0, 1e6, lo_open=True),
 }
 """the documented range of every numeric AgentConfig field (``hidden``: two widths in [1, MAX_HIDDEN])"""
 MAX_HIDDEN = 8192
@@ -458,6 +460,18 @@ class AgentConfig:
     validation_episodes: int = 5
     """episodes per validation round [episodes], range [1, 100000]; read only with
     ``validation_every`` > 0 (ours: a variant; docs/agents.md)"""
+    demo_loss_weight: float = 0.0
+    """lambda_E, weight of DQfD's large-margin supervised loss (Hester et al. 2018) on the
+    greedy flyer's warm-up transitions, range [0, 1e+06]; 0 = off. Above 0 each update adds
+    lambda_E * mean over the batch of [demonstration] * mean_b (max_a [Q_b(s, a) + l (a !=
+    a_E,b)] - Q_b(s, a_E,b)): every branch's value of the demonstrated action is pushed at least
+    ``demo_margin`` above the others on the states the greedy flyer visited, beside the TD loss.
+    Needs ``warmup_policy='greedy'`` (the first ``learning_starts`` transitions of the replay
+    are the demonstrations, never overwritten) (ours: a variant; docs/agents.md)"""
+    demo_margin: float = 0.8
+    """l, the margin of the demonstration loss in the units of the stored Q values (reward_scale
+    * r summed with gamma), range (0, 1e+06]; read only with ``demo_loss_weight`` > 0 (ours:
+    DQfD's 0.8)"""
 
     def __post_init__(self) -> None:
         _check_ranges(self, AGENT_RANGES)
@@ -477,6 +491,10 @@ class AgentConfig:
                             ("beam_loss", BEAM_LOSSES), ("warmup_policy", WARMUP_POLICIES)):
             if getattr(self, name) not in valid:
                 _fail(name, getattr(self, name), f"must be one of {valid}")
+        if self.demo_loss_weight > 0 and (self.warmup_policy != "greedy" or not self.random_warmup):
+            _fail("demo_loss_weight", self.demo_loss_weight,
+                  f"needs demonstrations: warmup_policy='greedy' and random_warmup=true (got "
+                  f"warmup_policy={self.warmup_policy!r}, random_warmup={self.random_warmup})")
 
     def check_variants(self, *, beam_branches: bool, what: str = "this learner") -> None:
         """The variants' preconditions, for a learner with or without codebook beam branches:

@@ -233,6 +233,9 @@ class BranchingAgent:
         if cfg.beam_loss != "all":
             raise NotImplementedError("beam_loss='transmitting' trains in the seed-stacked trainer "
                                       "(uavdc.agents.stacked.StackedAgent), which stores the transmit masks")
+        if cfg.demo_loss_weight > 0:
+            raise NotImplementedError("demo_loss_weight > 0 trains in the seed-stacked trainer "
+                                      "(uavdc.agents.stacked.StackedAgent)")
         batch_size = cfg.batch_size
         if len(self.buffer) < max(self.learning_starts, batch_size):
             return None

@@ -203,6 +203,10 @@ class StackedAgent:
             for i, _, n_in, _ in self.online._layout:
                 floor = cfg.noisy_sigma_floor * cfg.noisy_sigma0 / math.sqrt(n_in)
                 self._sigma_floors += [(self.online.params[i + 1], floor), (self.online.params[i + 3], floor)]
+        if cfg.demo_loss_weight > 0 and cfg.buffer_capacity < self.total_steps:
+            raise ValueError(f"demo_loss_weight={cfg.demo_loss_weight}: needs buffer_capacity >= the "
+                             f"{self.total_steps} training steps (got {cfg.buffer_capacity}), so the "
+                             "demonstrations at the head of the replay are never overwritten")
         # one [S, C, ...] store for the stack, each seed sampling with its own replay stream; C
         # is capped at the transitions the run stores (a buffer that never wraps behaves alike)
         self.buffer = StackedReplay(min(cfg.buffer_capacity, self.total_steps), first.obs_dim, self.n_branches,
@@ -315,7 +319,8 @@ class StackedAgent:
                 out_next.reshape(-1, self._n_head).numpy(), self._size_runs)).view(self.S, B, -1)
             target_out = self.target.head_output(next_obs, self.target.weights("factorised"))
             q_next, joint_next = self._branch_values(target_out, next_actions)
-        q, joint = self._branch_values(self.online.head_output(obs, online_w), actions)
+        out = self.online.head_output(obs, online_w)                            # [S, B, n_head]
+        q, joint = self._branch_values(out, actions)
         not_done = 1.0 - dones
         if cfg.q_decomposition == "vdn":
             y = rewards + cfg.gamma * not_done * joint_next                       # [S, B]
@@ -331,6 +336,9 @@ class StackedAgent:
         diff = torch.cat(terms, dim=2) if len(terms) > 1 else terms[0]           # [S, B, terms]
         elementwise = F.smooth_l1_loss(diff, torch.zeros_like(diff), reduction="none")
         losses = (elementwise.mean(2) * is_weights).mean(1)                       # [S]
+        if cfg.demo_loss_weight > 0:                 # DQfD's margin loss on the demonstrations
+            demo = torch.from_numpy(batch.indices < self.learning_starts).to(out.dtype)   # [S, B]
+            losses = losses + cfg.demo_loss_weight * (self._margin_terms(out, actions) * demo).mean(1)
         # gradients of the parameter views, gathered into one [S, P] buffer (differentiating
         # the flat leaf instead would make every view's backward write a zero-filled [S, P])
         grads = torch.autograd.grad(losses.sum(), self.online.params, allow_unused=True)
@@ -377,6 +385,21 @@ class StackedAgent:
         if dead is not None:
             loss_values[dead.numpy()] = np.nan
         return loss_values
+
+    def _margin_terms(self, out: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """DQfD's large-margin term per transition ``[S, B]``, the branch mean of
+        max_a [Q_b(a) + l (a != a_b)] - Q_b(a_b) for the stored actions a_b ``[S, B, nb]``.
+        Q_b's state-only parts (V and the mean advantage under dueling) cancel in the
+        difference, so it is computed on the head columns of each branch."""
+        margin = self.config.demo_margin
+        terms, first = [], 0
+        for c, k, n in self._size_runs:                                          # k branches of n actions
+            values = out[..., c:c + k * n].unflatten(-1, (k, n))                 # [S, B, k, n]
+            taken = actions[..., first:first + k].unsqueeze(-1)                  # [S, B, k, 1]
+            shifted = values + margin * (torch.arange(n) != taken).to(values.dtype)
+            terms.append(shifted.amax(-1) - values.gather(-1, taken).squeeze(-1))  # [S, B, k]
+            first += k
+        return torch.cat(terms, dim=-1).mean(-1)
 
     def _branch_values(self, out: torch.Tensor, actions: torch.Tensor):
         """:meth:`BranchingAgent.branch_values` with the seed axis: Q of the taken branch
