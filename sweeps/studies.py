@@ -307,6 +307,17 @@ STUDIES: dict[str, Study] = {s.name: s for s in (
                  "demo": "ours: DQfD margin loss, margin 0.8",
                  "demo_m8": "ours: DQfD margin loss, margin 8",
                  "demo_m8_50ep": "ours: DQfD margin loss, margin 8, 50 demonstration episodes"}),
+    Study("r10_alo_plus_demonstrations",
+          "ALO+ from the greedy_codebook reference's demonstrations (ours): in the replay, with "
+          "DQfD's margin loss, and with model selection on validation episodes",
+          {"gc_warmup": ("agent.warmup_policy=greedy_codebook",),
+           "gc_demo_m8": ("agent.warmup_policy=greedy_codebook", "agent.demo_loss_weight=1", "agent.demo_margin=8"),
+           "gc_demo_m8_val_25": ("agent.warmup_policy=greedy_codebook", "agent.demo_loss_weight=1",
+                                 "agent.demo_margin=8", "agent.validation_every=25")},
+          algorithms=("alo_plus", "greedy_codebook"),
+          extra={"gc_warmup": "ours: greedy_codebook demonstrations in the replay",
+                 "gc_demo_m8": "ours: and DQfD's margin loss, margin 8",
+                 "gc_demo_m8_val_25": "ours: and model selection on validation episodes"}),
 )}
 
 

@@ -198,6 +198,23 @@ def test_greedy_warmup_fills_the_replay_with_the_greedy_flight():
     assert alone.history["sdc"][0] == pytest.approx(first.sdc, rel=1e-9)
 
 
+def test_greedy_codebook_warmup_demonstrates_the_observed_strongest_beams():
+    """warmup_policy='greedy_codebook' (codebook learners): the warm-up episodes are the
+    greedy_codebook reference's on the training fading; other learners are refused before any
+    work, naming the field."""
+    from uavdc.evaluation import run_episode
+    from uavdc.policies import make_policy
+    from uavdc.training import _run_seeds
+
+    cfg = SMOKE.agent.replace(warmup_policy="greedy_codebook", learning_starts=10 * SMOKE.scenario.num_slots)
+    alone = train("alo_plus", SMOKE.scenario, cfg, 5)
+    env = VecDataCollectionEnv(SMOKE.scenario, [5], "codebook").single(0)
+    first = run_episode(env, make_policy("greedy_codebook", env), seed=_run_seeds(5)[0])
+    assert alone.history["sdc"][0] == pytest.approx(first.sdc, rel=1e-9)
+    with pytest.raises(ValueError, match="warmup_policy='greedy_codebook'.*codebook"):
+        train("rla", SMOKE.scenario, cfg, 5)
+
+
 def test_a_sweep_refuses_a_variant_its_algorithm_cannot_train_before_any_job():
     from sweeps.jobs import expand_jobs
     from uavdc.overrides import parse_overrides

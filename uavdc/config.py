@@ -24,7 +24,7 @@ Q_DECOMPOSITIONS = ("branch_mean", "vdn")
 BEAM_HEADS = ("per_branch", "shared")
 BEAM_CREDITS = ("joint", "per_gn")
 BEAM_INPUTS = ("features", "onehot")
-WARMUP_POLICIES = ("uniform", "greedy")
+WARMUP_POLICIES = ("uniform", "greedy", "greedy_codebook")
 BEAM_LOSSES = ("all", "transmitting")
 """the environment's observation vectors (``uavdc.env.DataCollectionEnv``, docs/readings.md)"""
 SLOT_TIMINGS = ("move_then_transmit", "transmit_then_move")
@@ -372,7 +372,9 @@ class AgentConfig:
     """one of WARMUP_POLICIES: who acts during the warm-up (with ``random_warmup``):
     'uniform' (every branch uniformly at random) or 'greedy' (the greedy flyer of
     ``uavdc.policies``, full power, so the replay starts with demonstrations, as in DQfD,
-    Hester et al. 2018, without its supervised loss) (ours: a variant; docs/agents.md)"""
+    Hester et al. 2018, without its supervised loss), or 'greedy_codebook' (codebook learners
+    with the compact observation: the greedy flight with each GN's observed strongest DFT beam,
+    the ``greedy_codebook`` reference) (ours: a variant; docs/agents.md)"""
     reward_scale: float = 1.0
     """the learner stores ``reward_scale * r``: the same optimal policy, Q-values on another
     scale (what the Huber loss's unit threshold and Adam see); histories report r itself;
@@ -491,9 +493,9 @@ class AgentConfig:
                             ("beam_loss", BEAM_LOSSES), ("warmup_policy", WARMUP_POLICIES)):
             if getattr(self, name) not in valid:
                 _fail(name, getattr(self, name), f"must be one of {valid}")
-        if self.demo_loss_weight > 0 and (self.warmup_policy != "greedy" or not self.random_warmup):
+        if self.demo_loss_weight > 0 and (self.warmup_policy == "uniform" or not self.random_warmup):
             _fail("demo_loss_weight", self.demo_loss_weight,
-                  f"needs demonstrations: warmup_policy='greedy' and random_warmup=true (got "
+                  f"needs demonstrations: warmup_policy 'greedy' or 'greedy_codebook' and random_warmup=true (got "
                   f"warmup_policy={self.warmup_policy!r}, random_warmup={self.random_warmup})")
 
     def check_variants(self, *, beam_branches: bool, what: str = "this learner") -> None:
@@ -512,6 +514,9 @@ class AgentConfig:
                 _fail(name, value, f"needs beam branches (a codebook learner; {what} has none)")
             if requires and getattr(self, requires[0]) != requires[1]:
                 _fail(name, value, f"needs {requires[0]}={requires[1]!r} ({what} has {getattr(self, requires[0])!r})")
+        if self.warmup_policy == "greedy_codebook" and (not beam_branches or self.observation != "compact"):
+            _fail("warmup_policy", self.warmup_policy, f"needs a codebook learner with observation='compact' "
+                  f"({what}: {'codebook' if beam_branches else 'no codebook'}, observation={self.observation!r})")
 
     @property
     def variant(self) -> bool:

@@ -191,8 +191,9 @@ def train_stack(algorithm: str, scenario: Scenario, agent_config: AgentConfig, s
             stacked = StackedAgent(agents)
             per_gn_scale = cfg.reward_scale / scenario.reference_volume   # per-GN credit: D_k[n] / D_ref
             warmup_rngs = [np.random.default_rng(w) for *_, w in streams]
-            if cfg.warmup_policy == "greedy":                 # demonstrations (ours: DQfD-style)
-                demonstrators = [make_policy("greedy", venv.single(s)) for s in range(S)]
+            demonstrating = cfg.warmup_policy != "uniform"   # demonstrations (ours: DQfD-style)
+            if demonstrating:
+                demonstrators = [make_policy(cfg.warmup_policy, venv.single(s)) for s in range(S)]
             validating = cfg.validation_every > 0
             if validating:   # model selection on held-out episodes (ours; AgentConfig.validation_every)
                 val_env = VecDataCollectionEnv(scenario, seeds, inner, observation)
@@ -208,14 +209,14 @@ def train_stack(algorithm: str, scenario: Scenario, agent_config: AgentConfig, s
             # beamforming (inner loop, inside the env's step), reward, store, sample, update.
             for episode in range(1, cfg.episodes + 1):
                 obs = venv.reset([t for t, *_ in streams] if episode == 1 else None)
-                if cfg.warmup_policy == "greedy":
+                if demonstrating:
                     for s, d in enumerate(demonstrators):
                         d.reset(venv.info(s))
                 returns = np.zeros(S)
                 losses: list[np.ndarray] = []
                 for n in range(N):
                     if cfg.random_warmup and stacked.steps < stacked.learning_starts:
-                        if cfg.warmup_policy == "greedy":
+                        if demonstrating:
                             actions = np.stack([d(obs[s], {**venv.info(s), **({"data": data[n - 1, s]} if n else {})})
                                                 for s, d in enumerate(demonstrators)])
                         else:
