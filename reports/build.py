@@ -31,6 +31,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402  (after the backend is chosen)
 import seaborn as sns  # noqa: E402
 
+from uavdc.algorithms import EXTRA_ALGORITHMS  # noqa: E402
 from uavdc.provenance import build_date, format_versions, git_commit, git_dirty, package_versions  # noqa: E402
 
 from .claims import evaluate_claims  # noqa: E402
@@ -43,6 +44,11 @@ from .specs import FIGURE_SPECS, FIGURES  # noqa: E402
 
 __all__ = ["ROOT", "FIGURES", "INPUTS", "load_results", "training_window", "build",
            "draw_figures", "figure_style", "provenance", "main"]
+
+VARIANTS_DIR = "variants"
+"""``<results>/variants/``: the sweeps of our labelled variants on the evaluation seeds (stage
+``variants`` of ``dvc.yaml``), which the report compares with the heuristics in a section of
+their own"""
 
 REPORT_PACKAGES = ("uavdc", "numpy", "scipy", "pandas", "matplotlib", "seaborn", "torch",
                    "mlflow", "dvc")
@@ -105,12 +111,21 @@ def build(results_dir: Path = ROOT / "results", out_dir: Path = ROOT / "reports"
         if s.png is None:
             (figures_dir / f"{s.name}.png").unlink(missing_ok=True)
     claims = evaluate_claims(inputs.tables, **bootstrap)
+    variants = None
+    variants_dir = results_dir / VARIANTS_DIR
+    if variants_dir.is_dir():           # our labelled variants on the evaluation seeds
+        v_inputs = load_results(variants_dir)
+        learners = tuple(a for a in EXTRA_ALGORITHMS if any(
+            t is not None and a in set(t["algorithm"]) for t in v_inputs.tables.values()))
+        variants = (objective_result(v_inputs.tables, learners, **bootstrap) if learners else None,
+                    {name: v_inputs.path(name) for name in v_inputs.tables})
     report = out_dir / "REPORT.md"
     findings_path = out_dir / FINDINGS
     findings = findings_path.read_text(encoding="utf-8") if findings_path.is_file() else ""
     report.write_text(render_report(sections, claims, inputs, provenance(ROOT), findings,
                                     load_tuning(tuning_dir),
                                     objective=objective_result(inputs.tables, **bootstrap),
+                                    variants=variants,
                                     diagnostics=diagnostics_data(inputs, **bootstrap), **bootstrap),
                       encoding="utf-8")
     return report

@@ -21,7 +21,7 @@ from collections.abc import Iterable, Sequence
 import numpy as np
 import pandas as pd
 
-from uavdc.algorithms import PAPER_ALGORITHMS, PROPOSALS, algorithm_label, order_algorithms
+from uavdc.algorithms import PAPER_ALGORITHMS, PROPOSALS, algorithm_label, get_algorithm, order_algorithms
 
 from . import stats
 from .aggregate import METRICS, si_scale
@@ -33,7 +33,7 @@ from .sections import Section
 __all__ = ["num", "md_table", "cell", "summary_table", "metrics_table", "frame_table",
            "band_note", "preset_note", "section_md", "diagnostics_md", "claim_statement",
            "claim_rule", "claim_explanation", "claim_table", "verdict_text", "claims_md",
-           "objective_md", "OBJECTIVE_TITLE", "tuning_md", "configuration_md",
+           "objective_md", "OBJECTIVE_TITLE", "VARIANTS_TITLE", "tuning_md", "configuration_md",
            "table_configurations", "render_report", "FINDINGS", "READING_LABELS", "NOT_RECORDED"]
 
 FINDINGS = "findings.md"
@@ -688,31 +688,55 @@ def _where_lines(table: pd.DataFrame, pairs, metrics) -> list[str]:
     return lines
 
 
-def objective_md(result: ObjectiveResult | None, sources: dict[str, str] | None = None) -> str:
+VARIANTS_TITLE = "Our labelled variants against the heuristics (evaluation seeds)"
+
+
+def _variants_intro(result: ObjectiveResult, cited: str) -> list[str]:
+    """The variants section's heading and first paragraph: what each variant is."""
+    names = [a for a in dict.fromkeys(result.table["learner"])]
+    described = "; ".join(
+        f"{algorithm_label(n)} (`{n}`: "
+        + (", ".join(f"`{k}={v}`" for k, v in get_algorithm(n).agent_overrides) or "no overrides") + ")"
+        for n in names)
+    return [f"## {VARIANTS_TITLE}", "",
+            "Ours, not the paper's algorithms and not part of its claims: learner variants chosen "
+            "on the tuning seeds 100-109 and confirmed once on 110-119 (`results/tuning/`), run "
+            "on the evaluation seeds at every grid point of the three sweeps beside the heuristic "
+            f"references, to say how they stand where the paper's learners are judged: {described}. "
+            "Same method as the section above (pairs by seed at one grid point, the learner's own "
+            f"discounted return and SDC, the {stats.METHOD_NOTE}). Source: {cited}."]
+
+
+def objective_md(result: ObjectiveResult | None, sources: dict[str, str] | None = None, *,
+                 variants: bool = False) -> str:
     """The section "learners against the heuristics" from
     :func:`reports.objective.objective_result` (empty for None); ``sources``: table name -> how
-    the report cites it."""
+    the report cites it. ``variants``: the same comparison for the labelled variants of
+    ``<results>/variants/``, under its own heading."""
     if result is None:
         return ""
     sources = sources or {}
     usable, metrics, table = result.availability["usable"], result.metrics, result.table
     availability = _AVAILABILITY[result.availability["state"]].format(**result.availability)
     cited = ", ".join(f"`{sources.get(n, n + '.csv')}`" for n in result.used)
-    out = [f"## {OBJECTIVE_TITLE}", "",
-           "Ours, not a paper claim: does each learner do better than the heuristic references "
-           "on the objective it is trained to maximise? That objective is the discounted return "
-           "from the first slot, sum_n gamma^(n-1) reward_scale r[n] with r[n] of eq. (13) and "
-           f"gamma, reward_scale as trained (column `{OBJECTIVE}`, the mean over the evaluation "
-           "episodes); the references are evaluated with the same agent configuration, so with "
-           "the same gamma and reward scale. Every learner is held against `greedy`, the "
-           "codebook learners (ALO, DDQN-ALO, ALO+) also against `greedy_codebook`. Pairs are "
-           "by seed at one grid point (M, P_max, K): a seed fixes the GN layout and the "
-           "evaluation fading stream, and every slot draws the whole channel whatever the "
-           "actions, so both see the same layouts and fading. Per pair: seeds where the learner "
-           "is higher, out of the seeds both ran, and the mean paired difference learner - "
-           f"heuristic with its {stats.METHOD_NOTE}; a point is `above` when the interval lies wholly "
-           "above 0, `below` when wholly below, else `unresolved`. No correction for the number "
-           f"of comparisons. Source: {cited}, runs that several tables share counted once."]
+    if variants:
+        out = _variants_intro(result, cited)
+    else:
+        out = [f"## {OBJECTIVE_TITLE}", "",
+               "Ours, not a paper claim: does each learner do better than the heuristic references "
+               "on the objective it is trained to maximise? That objective is the discounted return "
+               "from the first slot, sum_n gamma^(n-1) reward_scale r[n] with r[n] of eq. (13) and "
+               f"gamma, reward_scale as trained (column `{OBJECTIVE}`, the mean over the evaluation "
+               "episodes); the references are evaluated with the same agent configuration, so with "
+               "the same gamma and reward scale. Every learner is held against `greedy`, the "
+               "codebook learners (ALO, DDQN-ALO, ALO+) also against `greedy_codebook`. Pairs are "
+               "by seed at one grid point (M, P_max, K): a seed fixes the GN layout and the "
+               "evaluation fading stream, and every slot draws the whole channel whatever the "
+               "actions, so both see the same layouts and fading. Per pair: seeds where the learner "
+               "is higher, out of the seeds both ran, and the mean paired difference learner - "
+               f"heuristic with its {stats.METHOD_NOTE}; a point is `above` when the interval lies wholly "
+               "above 0, `below` when wholly below, else `unresolved`. No correction for the number "
+               f"of comparisons. Source: {cited}, runs that several tables share counted once."]
     if availability:
         out += ["", availability]
     if result.loose_pairs:
@@ -853,11 +877,13 @@ def tuning_md(studies: Iterable[TuningStudy]) -> str:
 def render_report(sections: list[Section], claims: list[ClaimResult], inputs: Inputs,
                   prov: dict[str, str], findings: str = "",
                   tuning: Iterable[TuningStudy] = (), *, objective: ObjectiveResult | None = None,
+                  variants: tuple[ObjectiveResult | None, dict[str, str]] | None = None,
                   diagnostics: dict | None = None, **bootstrap) -> str:
     """The REPORT.md text: pure function of the sections, claims, inputs, provenance, the
     hand-written ``findings`` (markdown, may be empty), the tuning studies, the objective
-    section's result and the diagnostics' (None: section left out); ``bootstrap`` as given to
-    the intervals (named in the provenance)."""
+    section's result, the variants section's (its result and cited table paths) and the
+    diagnostics' (None: section left out); ``bootstrap`` as given to the intervals (named in
+    the provenance)."""
     counts = {v: sum(c.outcome == v for c in claims)
               for v in (stats.HOLDS, stats.FAILS, stats.UNRESOLVED, None)}
     unresolved = sorted({verdict_text(c) for c in claims if c.outcome == stats.UNRESOLVED})
@@ -895,6 +921,10 @@ def render_report(sections: list[Section], claims: list[ClaimResult], inputs: In
     section = objective_md(objective, {name: inputs.path(name) for name in inputs.tables})
     if section:
         lines += ["", section]
+    if variants is not None:
+        section = objective_md(variants[0], variants[1], variants=True)
+        if section:
+            lines += ["", section]
     studies = tuning_md(tuning)
     if studies:
         lines += ["", studies]

@@ -85,11 +85,12 @@ def _paired_values(runs: pd.DataFrame, learner: str, heuristic: str,
 
 
 def objective_table(runs: pd.DataFrame, metrics: tuple[str, ...] = (OBJECTIVE, "sdc"),
-                    **bootstrap) -> pd.DataFrame:
-    """Every grid point (``M, P_max, K``) x learner x its heuristics x metric of ``runs`` (one
-    preset, runs shared by several tables counted once): :func:`paired_comparison`'s numbers,
-    columns :data:`TABLE_COLUMNS`. A metric missing from ``runs`` gives no rows; a pair without
-    a seed in common at a point gives a row with ``n_seeds`` 0."""
+                    learners: tuple[str, ...] = LEARNERS, **bootstrap) -> pd.DataFrame:
+    """Every grid point (``M, P_max, K``) x learner (of ``learners``) x its heuristics x metric
+    of ``runs`` (one preset, runs shared by several tables counted once):
+    :func:`paired_comparison`'s numbers, columns :data:`TABLE_COLUMNS`. A metric missing from
+    ``runs`` gives no rows; a pair without a seed in common at a point gives a row with
+    ``n_seeds`` 0."""
     rows = []
     if runs is None or runs.empty:
         return pd.DataFrame(rows, columns=TABLE_COLUMNS)
@@ -98,7 +99,7 @@ def objective_table(runs: pd.DataFrame, metrics: tuple[str, ...] = (OBJECTIVE, "
     present = set(runs["algorithm"])
     for key, point in runs.groupby(grid, sort=True) if grid else [((), runs)]:
         key = dict(zip(grid, key if isinstance(key, tuple) else (key,)))
-        for learner in LEARNERS:
+        for learner in learners:
             if learner not in present:
                 continue
             for heuristic in heuristics_for(learner):
@@ -155,7 +156,7 @@ class ObjectiveResult:
     """:func:`objective_summary`"""
 
 
-def objective_availability(runs: pd.DataFrame) -> dict:
+def objective_availability(runs: pd.DataFrame, learners: tuple[str, ...] = LEARNERS) -> dict:
     """Whether the objective column can be compared: ``state`` is ``no_column`` (the tables
     lack it), ``empty`` (no learner or heuristic run has a value), ``partial`` (``lacking`` of
     the ``compared`` learner and heuristic runs have none) or ``ok``; ``usable`` is False for
@@ -163,7 +164,7 @@ def objective_availability(runs: pd.DataFrame) -> dict:
     if OBJECTIVE not in runs.columns:
         return {"usable": False, "state": "no_column", "lacking": 0, "compared": 0}
     values = pd.to_numeric(runs[OBJECTIVE], errors="coerce")
-    compared = runs["algorithm"].isin([*LEARNERS, "greedy", "greedy_codebook"])
+    compared = runs["algorithm"].isin([*learners, "greedy", "greedy_codebook"])
     lacking = int((values.isna() & compared).sum())
     if values[compared].notna().sum() == 0:
         return {"usable": False, "state": "empty", "lacking": lacking,
@@ -182,19 +183,21 @@ def loose_pairing_runs(runs: pd.DataFrame) -> int:
                 & (runs["observation"] == "summary")).sum())
 
 
-def objective_result(tables: Mapping[str, pd.DataFrame | None],
+def objective_result(tables: Mapping[str, pd.DataFrame | None], learners: tuple[str, ...] = LEARNERS,
                      **bootstrap) -> ObjectiveResult | None:
     """The section's numbers from ``tables`` (name -> runs table, one preset each, as
-    :class:`reports.load.Inputs` holds them; the :data:`SOURCES` are read). None when no
-    source table holds a learner and a heuristic."""
+    :class:`reports.load.Inputs` holds them; the :data:`SOURCES` are read) for ``learners``
+    (default: the figures' learners; the report's variants section passes the labelled
+    variants of ``<results>/variants/``). None when no source table holds one of them and a
+    heuristic."""
     used = {name: tables.get(name) for name in SOURCES
             if tables.get(name) is not None and not tables.get(name).empty}
     runs = combine_runs(used)
-    if runs.empty or not (set(runs["algorithm"]) & set(LEARNERS)) \
+    if runs.empty or not (set(runs["algorithm"]) & set(learners)) \
             or not (set(runs["algorithm"]) & {"greedy", "greedy_codebook"}):
         return None
-    availability = objective_availability(runs)
+    availability = objective_availability(runs, learners)
     metrics = (OBJECTIVE, "sdc") if availability["usable"] else ("sdc",)
-    table = objective_table(runs, metrics, **bootstrap)
+    table = objective_table(runs, metrics, learners, **bootstrap)
     return ObjectiveResult(tuple(used), runs, availability, loose_pairing_runs(runs), metrics,
                            table, objective_summary(table))

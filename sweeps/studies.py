@@ -315,12 +315,15 @@ STUDIES: dict[str, Study] = {s.name: s for s in (
            "gc_demo_m8_val_25": ("agent.warmup_policy=greedy_codebook", "agent.demo_loss_weight=1",
                                  "agent.demo_margin=8", "agent.validation_every=25"),
            # RLA's best of round 8 (two updates per step, model selection), for ALO+
-           "updates_2_val_25": ("agent.updates_per_step=2", "agent.validation_every=25")},
+           "updates_2_val_25": ("agent.updates_per_step=2", "agent.validation_every=25"),
+           "gc_warmup_updates_2_val_25": ("agent.warmup_policy=greedy_codebook", "agent.updates_per_step=2",
+                                          "agent.validation_every=25")},
           algorithms=("alo_plus", "greedy_codebook"),
           extra={"gc_warmup": "ours: greedy_codebook demonstrations in the replay",
                  "gc_demo_m8": "ours: and DQfD's margin loss, margin 8",
                  "gc_demo_m8_val_25": "ours: and model selection on validation episodes",
-                 "updates_2_val_25": "ours: two updates per step and model selection"}),
+                 "updates_2_val_25": "ours: two updates per step and model selection",
+                 "gc_warmup_updates_2_val_25": "ours: demonstrations, two updates per step, model selection"}),
 )}
 
 

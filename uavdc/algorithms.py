@@ -17,6 +17,7 @@ the tuple that builds :data:`ALGORITHMS` (``docs/extending.md``).
 | greedy_codebook | reference | greedy's flight, full power | strongest DFT beam of the observed channel |
 | alo_vdn   | extra     | FDQN, joint (VDN) TD error           | DFT codebook index per GN         |
 | alo_plus  | extra, figure line | FDQN, shared beam head, per-GN beam credit, sigma floor | DFT codebook index per GN |
+| rla_plus  | extra     | FDQN, 2 updates per step, model selection (validation) | inner loop, MMSE |
 
 Roles: ``proposal`` (the paper's own algorithms), ``benchmark`` (what the paper compares them
 with), ``reference`` (heuristics that do not train, not in the paper; drawn grey and dashed),
@@ -104,6 +105,11 @@ ALGORITHMS: dict[str, Algorithm] = {a.name: a for a in (
     Algorithm("alo_plus", "codebook", "fdqn", label="ALO+ (ours)", figure_line=True,
               agent_overrides=(("beam_head", "shared"), ("beam_credit", "per_gn"), ("noisy_sigma_floor", 0.5),
                                ("beam_input", "onehot"), ("beam_loss", "transmitting"))),
+    # RLA with two updates per environment step and model selection on validation episodes
+    # (round 8: chosen on seeds 100-109, confirmed on 110-119: SDC +90.1 [+56.3, +121.7] Gbit
+    # over greedy, 10/10 seeds; discounted return -9.8 [-30.0, +12.1], 4/10)
+    Algorithm("rla_plus", "mmse", "fdqn", label="RLA+ (ours)",
+              agent_overrides=(("updates_per_step", 2), ("validation_every", 25))),
 )}
 
 
