@@ -104,6 +104,40 @@ stages:
           cache: false
           persist: true
 
+  # Our labelled variants (uavdc.algorithms, role extra; params.yaml `variants`), each chosen
+  # on the tuning seeds and confirmed once on 110-119, on the evaluation seeds at every grid
+  # point of the three sweeps beside the heuristic references. Their own MLflow experiment, so
+  # that neither this export nor the figures' picks up the other's runs; the report compares
+  # them with the heuristics in a section of their own.
+  variants:
+    cmd: python -m sweeps.run fig_antenna fig_power fig_jain --preset ${preset} --workers ${workers}
+      --seeds ${seeds} --algorithms ${variants.algorithms} --experiment uavdc-variants
+      --results-dir results/${preset}/variants
+    deps:
+      - uavdc
+      - sweeps/figures.py
+      - sweeps/jobs.py
+      - sweeps/worker.py
+      - sweeps/export.py
+    params:
+      - preset
+      - seeds
+      - workers
+      - variants
+    outs:
+      - results/${preset}/variants/fig_antenna.csv:
+          cache: false
+          persist: true
+      - results/${preset}/variants/fig_power.csv:
+          cache: false
+          persist: true
+      - results/${preset}/variants/fig_energy.csv:
+          cache: false
+          persist: true
+      - results/${preset}/variants/fig_jain.csv:
+          cache: false
+          persist: true
+
   fig_trajectory:
     cmd: python -m sweeps.run fig_trajectory --preset ${preset} --workers ${workers} --seeds ${seeds}
       --results-dir results/${preset}
@@ -196,6 +230,9 @@ stages:
       - results/${preset}/diag_codebook.csv
       - results/${preset}/diag_inner_loop.csv
       - results/${preset}/diag_alo_beams.csv
+      - results/${preset}/variants/fig_antenna.csv
+      - results/${preset}/variants/fig_power.csv
+      - results/${preset}/variants/fig_jain.csv
       - reports/findings.md
       - reports/__init__.py
       - reports/aggregate.py

@@ -28,3 +28,8 @@ inner_loop:
 alo_beams:
   preset: paper
   seeds: 3
+
+# Our labelled variants run on the evaluation seeds beside the references (stage variants):
+# the algorithms of that sweep, the variants and the references they are held against.
+variants:
+  algorithms: rla_plus,greedy
