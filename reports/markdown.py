@@ -21,7 +21,14 @@ from collections.abc import Iterable, Sequence
 import numpy as np
 import pandas as pd
 
-from uavdc.algorithms import PAPER_ALGORITHMS, PROPOSALS, algorithm_label, get_algorithm, order_algorithms
+from uavdc.algorithms import (
+    ALGORITHM_ORDER,
+    PAPER_ALGORITHMS,
+    PROPOSALS,
+    algorithm_label,
+    get_algorithm,
+    order_algorithms,
+)
 
 from . import stats
 from .aggregate import METRICS, si_scale
@@ -658,8 +665,8 @@ def _by_pair(table: pd.DataFrame):
     """``((point label, learner, heuristic), rows)`` in grid, learner and heuristic order."""
     keys = list(dict.fromkeys(zip(table["M"], table["P_max"], table["K"], table["learner"],
                                   table["heuristic"])))
-    order = {a: i for i, a in enumerate(LEARNERS)}
-    keys.sort(key=lambda k: (k[0], k[1], k[2], order[k[3]], k[4]))
+    order = {a: i for i, a in enumerate(dict.fromkeys((*LEARNERS, *ALGORITHM_ORDER)))}   # figures' learners first
+    keys.sort(key=lambda k: (k[0], k[1], k[2], order.get(k[3], len(order)), k[3], k[4]))
     for m, p, k, lrn, h in keys:
         grp = table[(table["M"] == m) & (table["P_max"] == p) & (table["K"] == k)
                     & (table["learner"] == lrn) & (table["heuristic"] == h)]

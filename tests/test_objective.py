@@ -171,3 +171,31 @@ def test_built_report_has_the_section(tmp_path, objective):
     text = build(folder, tmp_path / "out", tmp_path / "no-tuning", **BOOT).read_text()
     assert f"## {OBJECTIVE_TITLE}" in text
     assert ("The runs tables have no `discounted_return` column" in text) is (not objective)
+
+
+def test_built_report_has_a_variants_section_from_the_variants_folder(tmp_path):
+    """``<results>/variants/``: our labelled variants (here rla_plus, its rows those of the
+    synthetic RLA) against the heuristics in a section of their own, the paper learners'
+    section unchanged; without the folder there is no such section."""
+    from reports.markdown import VARIANTS_TITLE
+
+    folder = tmp_path / "results"
+    (folder / "variants").mkdir(parents=True)
+    runs = _runs()
+    runs.to_csv(folder / "fig_antenna.csv", index=False)
+    variant = runs[runs["algorithm"].isin(["rla", "greedy"])].replace({"algorithm": {"rla": "rla_plus"}})
+    variant.to_csv(folder / "variants" / "fig_antenna.csv", index=False)
+    text = build(folder, tmp_path / "out", tmp_path / "no-tuning", **BOOT).read_text()
+    head, _, section = text.partition(f"## {VARIANTS_TITLE}")
+    assert section and f"## {OBJECTIVE_TITLE}" in head
+    section = section.split("\n## ")[0]
+    assert "RLA+ (ours)" in section and "`updates_per_step=2`" in section
+    assert "variants/fig_antenna.csv" in section
+    # the same pairs as RLA's in the main section: 3 of 4 seeds higher on the return at both points
+    result = ob.objective_result({"fig_antenna": variant}, ("rla_plus",), **BOOT)
+    same = ob.objective_result({"fig_antenna": runs}, **BOOT).table
+    assert result.table.drop(columns="learner").equals(
+        same[same["learner"] == "rla"].drop(columns="learner").reset_index(drop=True))
+    (folder / "variants" / "fig_antenna.csv").unlink()
+    (folder / "variants").rmdir()
+    assert VARIANTS_TITLE not in build(folder, tmp_path / "out", tmp_path / "no-tuning", **BOOT).read_text()
