@@ -2,7 +2,8 @@
 steps per second per seed, the paper preset in hours from stacked runs, and the peak memory
 of a stack.
 
-``stacked_train_cost``: ``uavdc.training.train_stack`` on the paper preset's scenario and
+``stacked_train_cost`` (RLA) and ``stacked_train_cost_alo`` (ALO, S = 1 and 10):
+``uavdc.training.train_stack`` on the paper preset's scenario and
 agent, for S seeds at once, timed per training episode with its ``progress`` callback over
 the learning episodes only (after the warm-up episodes, so set-up and the uniform warm-up do
 not count). Each S is run in ``repeats`` rounds, the S values interleaved within a round so
@@ -69,18 +70,18 @@ def _stack_episode_seconds(algorithm: str, S: int, episodes: int, first_seed: in
             "eval_episode_s": float(np.mean(evals)), "warm_episodes": warm}
 
 
-def stacked_train_cost(budget: str, algorithm: str = "rla") -> dict[str, Any]:
+def stacked_train_cost(budget: str, algorithm: str = "rla", sizes: tuple[int, ...] = STACK_SIZES) -> dict[str, Any]:
     episodes, repeats = pick(budget, (3, 1), (14, 3), (30, 3))
     N = get_preset("paper").scenario.num_slots
     _stack_episode_seconds(algorithm, 1, 3)                          # imports, first-call costs
-    per_step: dict[int, list[float]] = {S: [] for S in STACK_SIZES}
+    per_step: dict[int, list[float]] = {S: [] for S in sizes}
     for _ in range(repeats):
-        for S in STACK_SIZES:
+        for S in sizes:
             m = _stack_episode_seconds(algorithm, S, episodes)
             per_step[S].append(m["learning_episode_s"] / (S * N))
     base = statistics.median(per_step[1])
     out = {}
-    for S in STACK_SIZES:
+    for S in sizes:
         value = statistics.median(per_step[S])
         out[f"S={S}"] = measurement(value * 1e3, "ms per seed-step", baseline="S=1", baseline_value=base * 1e3,
                                     note=f"{algorithm}, paper preset, learning episodes, median of {repeats}"
@@ -197,7 +198,10 @@ def stack_peak_rss(budget: str) -> dict[str, Any]:
 
 
 def run(budget: str) -> dict[str, Any]:
-    results = {"stacked_train_cost": stacked_train_cost(budget), "vec_env_cost": vec_env_cost(budget)}
+    results = {"stacked_train_cost": stacked_train_cost(budget),
+               # the codebook learner: a head of K x M more outputs, more arithmetic per update
+               "stacked_train_cost_alo": stacked_train_cost(budget, "alo", (1, 10)),
+               "vec_env_cost": vec_env_cost(budget)}
     results.update(paper_preset_hours_stacked(budget))
     results.update(stack_peak_rss(budget))
     return results
