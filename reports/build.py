@@ -36,7 +36,7 @@ from uavdc.provenance import build_date, format_versions, git_commit, git_dirty,
 
 from .claims import evaluate_claims  # noqa: E402
 from .diagnostics import diagnostics_data  # noqa: E402
-from .load import INPUTS, ROOT, load_results, load_tuning  # noqa: E402
+from .load import INPUTS, ROOT, find_results_dir, load_results, load_tuning  # noqa: E402
 from .markdown import FINDINGS, render_report  # noqa: E402
 from .objective import objective_result  # noqa: E402
 from .sections import build_section, training_window  # noqa: E402
@@ -112,7 +112,7 @@ def build(results_dir: Path = ROOT / "results", out_dir: Path = ROOT / "reports"
             (figures_dir / f"{s.name}.png").unlink(missing_ok=True)
     claims = evaluate_claims(inputs.tables, **bootstrap)
     variants = None
-    variants_dir = results_dir / VARIANTS_DIR
+    variants_dir = find_results_dir(results_dir) / VARIANTS_DIR   # beside the tables read
     if variants_dir.is_dir():           # our labelled variants on the evaluation seeds
         v_inputs = load_results(variants_dir)
         learners = tuple(a for a in EXTRA_ALGORITHMS if any(

@@ -706,8 +706,9 @@ def _variants_intro(result: ObjectiveResult, cited: str) -> list[str]:
         + (", ".join(f"`{k}={v}`" for k, v in get_algorithm(n).agent_overrides) or "no overrides") + ")"
         for n in names)
     return [f"## {VARIANTS_TITLE}", "",
-            "Ours, not the paper's algorithms and not part of its claims: learner variants chosen "
-            "on the tuning seeds 100-109 and confirmed once on 110-119 (`results/tuning/`), run "
+            "Ours, not the paper's algorithms and not part of its claims: learner variants "
+            "(`uavdc.algorithms`, role extra; how each was chosen on the tuning seeds and "
+            "confirmed on 110-119 is in `results/tuning/README.md`), run "
             "on the evaluation seeds at every grid point of the three sweeps beside the heuristic "
             f"references, to say how they stand where the paper's learners are judged: {described}. "
             "Same method as the section above (pairs by seed at one grid point, the learner's own "

@@ -372,7 +372,7 @@ class AgentConfig:
     """one of WARMUP_POLICIES: who acts during the warm-up (with ``random_warmup``):
     'uniform' (every branch uniformly at random) or 'greedy' (the greedy flyer of
     ``uavdc.policies``, full power, so the replay starts with demonstrations, as in DQfD,
-    Hester et al. 2018, without its supervised loss), or 'greedy_codebook' (codebook learners
+    Hester et al. 2018; its supervised loss is ``demo_loss_weight``), or 'greedy_codebook' (codebook learners
     with the compact observation: the greedy flight with each GN's observed strongest DFT beam,
     the ``greedy_codebook`` reference) (ours: a variant; docs/agents.md)"""
     reward_scale: float = 1.0
@@ -457,19 +457,21 @@ class AgentConfig:
     own layout with a validation fading stream of its own (the same episodes every round, apart
     from the training and evaluation streams) and is scored by the discounted return it is
     trained on (gamma, reward_scale); evaluation and the checkpoint take the best-scoring
-    online network. Training itself is unchanged: the rounds draw nothing from its streams
+    online network (the target network and optimiser state are the end of training's).
+    Training itself is unchanged: the rounds draw nothing from its streams
     (ours: a variant, model selection on held-out episodes; docs/agents.md)"""
     validation_episodes: int = 5
     """episodes per validation round [episodes], range [1, 100000]; read only with
     ``validation_every`` > 0 (ours: a variant; docs/agents.md)"""
     demo_loss_weight: float = 0.0
     """lambda_E, weight of DQfD's large-margin supervised loss (Hester et al. 2018) on the
-    greedy flyer's warm-up transitions, range [0, 1e+06]; 0 = off. Above 0 each update adds
+    warm-up's demonstrations, range [0, 1e+06]; 0 = off. Above 0 each update adds
     lambda_E * mean over the batch of [demonstration] * mean_b (max_a [Q_b(s, a) + l (a !=
     a_E,b)] - Q_b(s, a_E,b)): every branch's value of the demonstrated action is pushed at least
-    ``demo_margin`` above the others on the states the greedy flyer visited, beside the TD loss.
-    Needs ``warmup_policy='greedy'`` (the first ``learning_starts`` transitions of the replay
-    are the demonstrations, never overwritten) (ours: a variant; docs/agents.md)"""
+    ``demo_margin`` above the others on the states the demonstrator visited, beside the TD loss.
+    Needs demonstrations: ``warmup_policy`` 'greedy' or 'greedy_codebook' with ``random_warmup``
+    (the first ``learning_starts`` transitions of the replay are the demonstrator's, never
+    overwritten: ``buffer_capacity`` must hold every training step) (ours: a variant; docs/agents.md)"""
     demo_margin: float = 0.8
     """l, the margin of the demonstration loss in the units of the stored Q values (reward_scale
     * r summed with gamma), range (0, 1e+06]; read only with ``demo_loss_weight`` > 0 (ours:
