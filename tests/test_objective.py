@@ -196,6 +196,12 @@ def test_built_report_has_a_variants_section_from_the_variants_folder(tmp_path):
     same = ob.objective_result({"fig_antenna": runs}, **BOOT).table
     assert result.table.drop(columns="learner").equals(
         same[same["learner"] == "rla"].drop(columns="learner").reset_index(drop=True))
+    # given the folder above the preset's (as build's default, results/, is): found beside the tables
+    root = tmp_path / "root"
+    (root / "paper" / "variants").mkdir(parents=True)
+    runs.to_csv(root / "paper" / "fig_antenna.csv", index=False)
+    variant.to_csv(root / "paper" / "variants" / "fig_antenna.csv", index=False)
+    assert VARIANTS_TITLE in build(root, tmp_path / "out2", tmp_path / "no-tuning", **BOOT).read_text()
     (folder / "variants" / "fig_antenna.csv").unlink()
     (folder / "variants").rmdir()
     assert VARIANTS_TITLE not in build(folder, tmp_path / "out", tmp_path / "no-tuning", **BOOT).read_text()
