@@ -520,6 +520,15 @@ class AgentConfig:
             _fail("warmup_policy", self.warmup_policy, f"needs a codebook learner with observation='compact' "
                   f"({what}: {'codebook' if beam_branches else 'no codebook'}, observation={self.observation!r})")
 
+    def check_demo_replay(self, training_steps: int) -> None:
+        """With ``demo_loss_weight`` > 0 the demonstrations are the first ``learning_starts``
+        replay slots, so the replay must never wrap over the run's ``training_steps``
+        (E_max N): ``ValueError`` naming ``buffer_capacity`` otherwise."""
+        if self.demo_loss_weight > 0 and self.buffer_capacity < training_steps:
+            _fail("buffer_capacity", self.buffer_capacity,
+                  f"demo_loss_weight={self.demo_loss_weight} needs it >= the {training_steps} training steps, "
+                  "so the demonstrations at the head of the replay are never overwritten")
+
     @property
     def variant(self) -> bool:
         """True when a learner variant that changes the network or the loss is on (then the

@@ -165,11 +165,8 @@ def train_stack(algorithm: str, scenario: Scenario, agent_config: AgentConfig, s
     if len(set(seeds)) != len(seeds):
         raise ValueError(f"seeds={seeds}: repeated seed")
     cfg = agent_config
-    steps = cfg.episodes * scenario.num_slots
-    if cfg.demo_loss_weight > 0 and algo.learner is not None and cfg.buffer_capacity < steps:
-        raise ValueError(f"demo_loss_weight={cfg.demo_loss_weight}: needs buffer_capacity >= the "
-                         f"{steps} training steps (got {cfg.buffer_capacity}), "
-                         "so the demonstrations at the head of the replay are never overwritten")
+    if algo.learner is not None:
+        cfg.check_demo_replay(cfg.episodes * scenario.num_slots)       # before any work
     torch.set_num_threads(cfg.torch_threads)
     streams = [_run_seeds(s) for s in seeds]
     # a heuristic that reads a particular observation (greedy_codebook: the compact channel

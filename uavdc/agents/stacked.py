@@ -203,10 +203,7 @@ class StackedAgent:
             for i, _, n_in, _ in self.online._layout:
                 floor = cfg.noisy_sigma_floor * cfg.noisy_sigma0 / math.sqrt(n_in)
                 self._sigma_floors += [(self.online.params[i + 1], floor), (self.online.params[i + 3], floor)]
-        if cfg.demo_loss_weight > 0 and cfg.buffer_capacity < self.total_steps:
-            raise ValueError(f"demo_loss_weight={cfg.demo_loss_weight}: needs buffer_capacity >= the "
-                             f"{self.total_steps} training steps (got {cfg.buffer_capacity}), so the "
-                             "demonstrations at the head of the replay are never overwritten")
+        cfg.check_demo_replay(self.total_steps)     # the demonstrations' replay slots never wrap
         # one [S, C, ...] store for the stack, each seed sampling with its own replay stream; C
         # is capped at the transitions the run stores (a buffer that never wraps behaves alike)
         self.buffer = StackedReplay(min(cfg.buffer_capacity, self.total_steps), first.obs_dim, self.n_branches,
