@@ -114,10 +114,8 @@ def build(results_dir: Path = ROOT / "results", out_dir: Path = ROOT / "reports"
     variants = None
     variants_dir = find_results_dir(results_dir) / VARIANTS_DIR   # beside the tables read
     if variants_dir.is_dir():           # our labelled variants on the evaluation seeds
-        v_inputs = load_results(variants_dir)
-        learners = tuple(a for a in EXTRA_ALGORITHMS if any(
-            t is not None and a in set(t["algorithm"]) for t in v_inputs.tables.values()))
-        variants = (objective_result(v_inputs.tables, learners, **bootstrap) if learners else None,
+        v_inputs = load_results(variants_dir)    # None when it holds no variant and heuristic
+        variants = (objective_result(v_inputs.tables, EXTRA_ALGORITHMS, **bootstrap),
                     {name: v_inputs.path(name) for name in v_inputs.tables})
     report = out_dir / "REPORT.md"
     findings_path = out_dir / FINDINGS

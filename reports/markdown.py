@@ -700,7 +700,7 @@ VARIANTS_TITLE = "Our labelled variants against the heuristics (evaluation seeds
 
 def _variants_intro(result: ObjectiveResult, cited: str) -> list[str]:
     """The variants section's heading and first paragraph: what each variant is."""
-    names = [a for a in dict.fromkeys(result.table["learner"])]
+    names = list(dict.fromkeys(result.table["learner"]))
     described = "; ".join(
         f"{algorithm_label(n)} (`{n}`: "
         + (", ".join(f"`{k}={v}`" for k, v in get_algorithm(n).agent_overrides) or "no overrides") + ")"

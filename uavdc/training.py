@@ -22,7 +22,7 @@ from . import metrics
 from .algorithms import check_agent_config, get_algorithm
 from .config import AgentConfig, Scenario
 from .env import DataCollectionEnv
-from .evaluation import EpisodeResult, evaluate, summarise
+from .evaluation import EpisodeResult, discounted_return, evaluate, summarise
 from .policies import POLICIES, make_policy
 from .provenance import package_versions
 
@@ -112,20 +112,20 @@ def _validation_seed(seed: int) -> int:
 def _validation_returns(stacked, venv, fading_seeds: list[int], episodes: int, gamma: float,
                         reward_scale: float) -> np.ndarray:
     """Per seed ``[S]``: the mean over ``episodes`` validation episodes of the discounted return
-    sum_n gamma^(n-1) reward_scale r[n] of the stack's greedy policy (noise off). The fading
-    streams restart from ``fading_seeds`` every round, so every round plays the same episodes;
-    nothing is drawn from the training streams (``StackedAgent.greedy`` leaves the noise and
-    its freshness flag as they were)."""
-    total = np.zeros(venv.num_envs)
-    N = venv.scenario.num_slots
-    discounts = gamma ** np.arange(N)                                               # [N]
+    (:func:`uavdc.evaluation.discounted_return`, the evaluation's) of the stack's greedy policy
+    (noise off). The fading streams restart from ``fading_seeds`` every round, so every round
+    plays the same episodes; nothing is drawn from the training streams
+    (``StackedAgent.greedy`` leaves the noise and its freshness flag as they were)."""
+    S, N = venv.num_envs, venv.scenario.num_slots
+    returns = np.zeros((episodes, S))
     for e in range(episodes):
         obs = venv.reset(fading_seeds if e == 0 else None)
+        rewards = np.zeros((N, S))                                                # r[n] per seed
         for n in range(N):
             step = venv.step(stacked.greedy(obs, training=False))
-            total += discounts[n] * step.reward
-            obs = step.obs
-    return reward_scale * total / episodes
+            rewards[n], obs = step.reward, step.obs
+        returns[e] = [discounted_return(rewards[:, s], gamma, reward_scale) for s in range(S)]
+    return returns.mean(axis=0)
 
 
 def _check_seed(seed: Any) -> int:
