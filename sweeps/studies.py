@@ -324,6 +324,18 @@ STUDIES: dict[str, Study] = {s.name: s for s in (
                  "gc_demo_m8_val_25": "ours: and model selection on validation episodes",
                  "updates_2_val_25": "ours: two updates per step and model selection",
                  "gc_warmup_updates_2_val_25": "ours: demonstrations, two updates per step, model selection"}),
+    Study("r11_rla_plus_objective",
+          "RLA+ (two updates per step, model selection) towards the greedy flyer's discounted "
+          "return: a less noisy selection (10 validation episodes, rounds every 10 episodes), "
+          "the greedy flyer's warm-up, and four updates per step",
+          {"u2_v25_ve10": ("agent.updates_per_step=2", "agent.validation_every=25", "agent.validation_episodes=10"),
+           "u2_v10_ve10": ("agent.updates_per_step=2", "agent.validation_every=10", "agent.validation_episodes=10"),
+           "u2_v25_greedy": ("agent.updates_per_step=2", "agent.validation_every=25", "agent.warmup_policy=greedy"),
+           "u4_v25": ("agent.updates_per_step=4", "agent.validation_every=25")},
+          extra={"u2_v25_ve10": "ours: RLA+ selecting on 10 validation episodes",
+                 "u2_v10_ve10": "ours: RLA+ selecting every 10 episodes on 10 validation episodes",
+                 "u2_v25_greedy": "ours: RLA+ with the greedy flyer's warm-up",
+                 "u4_v25": "ours: RLA+ with four updates per step"}),
 )}
 
 
