@@ -16,7 +16,7 @@ the tuple that builds :data:`ALGORITHMS` (``docs/extending.md``).
 | random    | reference | uniform random actions               | MMSE                              |
 | greedy_codebook | reference | greedy's flight, full power | strongest DFT beam of the observed channel |
 | alo_vdn   | extra     | FDQN, joint (VDN) TD error           | DFT codebook index per GN         |
-| alo_plus  | extra, figure line | FDQN, shared beam head, per-GN beam credit, sigma floor | DFT codebook index per GN |
+| alo_plus  | extra, figure line | FDQN, shared beam head, per-GN beam credit, sigma floor, greedy_codebook warm-up | DFT codebook index per GN |
 | rla_plus  | extra     | FDQN, 2 updates per step, model selection (validation) | inner loop, MMSE |
 
 Roles: ``proposal`` (the paper's own algorithms), ``benchmark`` (what the paper compares them
@@ -101,10 +101,13 @@ ALGORITHMS: dict[str, Algorithm] = {a.name: a for a in (
     # ALO with beam branches that learn, drawn beside the paper's lines in every comparison
     # figure: a shared beam head with per-GN credit (round 4) that reads the observed strongest
     # beam as a one-hot and learns only from GNs that transmitted (round 6, confirmed on seeds
-    # 110-119: best-beam hits 0.21 -> 0.79, SDC 95 -> 180 Gbit against greedy_codebook's 233)
+    # 110-119: best-beam hits 0.21 -> 0.79, SDC 95 -> 180 Gbit against greedy_codebook's 233),
+    # warmed up on the greedy_codebook reference's flights instead of uniform actions (round 10,
+    # confirmed on seeds 110-119: hits 0.9996, SDC 0.985 x greedy_codebook's)
     Algorithm("alo_plus", "codebook", "fdqn", label="ALO+ (ours)", figure_line=True,
               agent_overrides=(("beam_head", "shared"), ("beam_credit", "per_gn"), ("noisy_sigma_floor", 0.5),
-                               ("beam_input", "onehot"), ("beam_loss", "transmitting"))),
+                               ("beam_input", "onehot"), ("beam_loss", "transmitting"),
+                               ("warmup_policy", "greedy_codebook"))),
     # RLA with two updates per environment step and model selection on validation episodes
     # (round 8: chosen on seeds 100-109, confirmed on 110-119: SDC +90.1 [+56.3, +121.7] Gbit
     # over greedy, 10/10 seeds; discounted return -9.8 [-30.0, +12.1], 4/10)

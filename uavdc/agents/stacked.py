@@ -142,9 +142,11 @@ class _StackedNet:
                 out.append((w_mu, w_sigma, bias, eps_in.unsqueeze(1), eps_out.unsqueeze(1)))
         return out
 
-    def head_output(self, obs: torch.Tensor, weights) -> torch.Tensor:
+    def head_output(self, obs: torch.Tensor, weights, gn_features=None) -> torch.Tensor:
         """``[S, B, obs_dim]`` -> the flat head output ``[S, B, n_head]`` (V, the advantages,
-        then for the shared beam head the K beam blocks), as the single network's."""
+        then for the shared beam head the K beam blocks), as the single network's.
+        ``gn_features``: the shared beam head's ``template.gn_features(obs)``, when the caller
+        has them already (the online and target passes over the same next states)."""
         def linear(x, layer):
             if len(layer) == 2:
                 w_t, b = layer
@@ -157,9 +159,9 @@ class _StackedNet:
         if not self.shared_beams:
             return main
         S, B = obs.shape[:2]
-        gn_index = self.template.gn_index                                         # [K, F]
-        K = gn_index.shape[0]
-        g = self.template.gn_features(obs).reshape(S, B * K, -1).contiguous()     # [S, B*K, F']
+        K = self.template.gn_index.shape[0]
+        g = self.template.gn_features(obs) if gn_features is None else gn_features   # [S, B, K, F']
+        g = g.reshape(S, B * K, -1).contiguous()                                  # [S, B*K, F']
         beams = linear(F.relu(linear(g, weights[3])), weights[4])                 # [S, B*K, n_beams]
         return torch.cat([main, beams.reshape(S, B, -1)], dim=2)
 
@@ -311,10 +313,11 @@ class StackedAgent:
 
         online_w = self.online.weights("composed")                                # with autograd
         with torch.no_grad():
-            out_next = self.online.head_output(next_obs, online_w)               # [S, B, n_head]
+            gn_next = self.online.template.gn_features(next_obs) if self.online.shared_beams else None
+            out_next = self.online.head_output(next_obs, online_w, gn_next)      # [S, B, n_head]
             next_actions = torch.from_numpy(greedy_runs(
                 out_next.reshape(-1, self._n_head).numpy(), self._size_runs)).view(self.S, B, -1)
-            target_out = self.target.head_output(next_obs, self.target.weights("factorised"))
+            target_out = self.target.head_output(next_obs, self.target.weights("factorised"), gn_next)
             q_next, joint_next = self._branch_values(target_out, next_actions)
         out = self.online.head_output(obs, online_w)                            # [S, B, n_head]
         q, joint = self._branch_values(out, actions)
