@@ -16,7 +16,7 @@ the tuple that builds :data:`ALGORITHMS` (``docs/extending.md``).
 | random    | reference | uniform random actions               | MMSE                              |
 | greedy_codebook | reference | greedy's flight, full power | strongest DFT beam of the observed channel |
 | alo_vdn   | extra     | FDQN, joint (VDN) TD error           | DFT codebook index per GN         |
-| alo_plus  | extra, figure line | FDQN, shared beam head, per-GN credit, sigma floor, greedy-CB warm-up | codebook index per GN |
+| alo_plus  | extra, figure line | FDQN, shared beam head, per-GN credit, greedy-CB warm-up | codebook index per GN |
 | rla_plus  | extra     | FDQN, 2 updates per step, model selection (validation) | inner loop, MMSE |
 
 Roles: ``proposal`` (the paper's own algorithms), ``benchmark`` (what the paper compares them
