@@ -26,7 +26,8 @@ from uavdc.overrides import coerce_value, parse_overrides, parse_value
 
 from .figures import FIGURES, GRID_COLUMNS, resolve_figures
 
-__all__ = ["RUN_KEY_SCHEMA", "SCHEMA_VERSION", "Job", "run_key", "canonical_config", "expand_jobs",
+__all__ = ["RUN_KEY_SCHEMA", "SCHEMA_VERSION", "SCHEMA_ADDITIONS", "ADOPTABLE_SCHEMAS", "Job", "run_key",
+           "canonical_config", "legacy_run_keys", "expand_jobs",
            "valid_algorithms", "parse_value", "parse_overrides", "parse_grid",
            "training_episodes", "estimated_cost", "longest_first"]
 
@@ -41,20 +42,65 @@ fields left out at their former values; 2: every field at every value; 3: ``beam
 SCHEMA_VERSION = RUN_KEY_SCHEMA
 """the same number under its older name (the ``schema_version`` tag)"""
 
+SCHEMA_ADDITIONS: dict[int, dict[str, dict[str, Any]]] = {
+    4: {"agent": {"updates_per_step": 1}},
+    5: {"agent": {"validation_every": 0, "validation_episodes": 5}},
+    6: {"agent": {"demo_loss_weight": 0.0, "demo_margin": 0.8}},
+}
+"""the bumps that only added fields: schema -> section -> field -> the value the code before
+the bump computed with (the added field's default, which reproduces the old loop). A job whose
+added fields all hold those values is the computation an older schema's run with the rest of
+its configuration was; :func:`legacy_run_keys` gives that run's key, so a sweep can adopt it
+(:mod:`sweeps.resume`) instead of training it again."""
+ADOPTABLE_SCHEMAS = tuple(range(min(SCHEMA_ADDITIONS) - 1, RUN_KEY_SCHEMA))
+"""the older schemas whose runs a sweep may adopt: every bump after them is in
+:data:`SCHEMA_ADDITIONS` (schema 3 changed what earlier keys hashed, so nothing before it)"""
 
-def canonical_config(algorithm: str, scenario: Scenario, agent: AgentConfig, seed: int) -> dict:
+
+def canonical_config(algorithm: str, scenario: Scenario, agent: AgentConfig, seed: int,
+                     schema: int = RUN_KEY_SCHEMA) -> dict:
     """What a run's result depends on, as plain JSON data: the schema, the algorithm, the seed
-    and every Scenario and AgentConfig field (``to_dict`` writes each one at every value)."""
-    return {"schema": RUN_KEY_SCHEMA, "algorithm": algorithm, "seed": seed,
-            "scenario": scenario.to_dict(), "agent": agent.to_dict()}
+    and every Scenario and AgentConfig field (``to_dict`` writes each one at every value).
+    ``schema``: an older one of :data:`ADOPTABLE_SCHEMAS`, for which the fields added after it
+    are left out, as that schema's code wrote the configuration."""
+    config = {"schema": schema, "algorithm": algorithm, "seed": seed,
+              "scenario": scenario.to_dict(), "agent": agent.to_dict()}
+    if schema != RUN_KEY_SCHEMA:
+        if schema not in ADOPTABLE_SCHEMAS:
+            raise ValueError(f"schema={schema}: keys can be rebuilt for {list(ADOPTABLE_SCHEMAS)} "
+                             f"and the current {RUN_KEY_SCHEMA}")
+        for later in range(schema + 1, RUN_KEY_SCHEMA + 1):
+            for section, fields in SCHEMA_ADDITIONS[later].items():
+                for name in fields:
+                    del config[section][name]
+    return config
+
+
+def _digest(config: dict) -> str:
+    text = json.dumps(config, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(text.encode()).hexdigest()
 
 
 def run_key(algorithm: str, scenario: Scenario, agent: AgentConfig, seed: int) -> str:
     """sha256 (hex) of the canonical JSON (sorted keys, no whitespace) of
     :func:`canonical_config`."""
-    text = json.dumps(canonical_config(algorithm, scenario, agent, seed), sort_keys=True,
-                      separators=(",", ":"), allow_nan=False)
-    return hashlib.sha256(text.encode()).hexdigest()
+    return _digest(canonical_config(algorithm, scenario, agent, seed))
+
+
+def legacy_run_keys(algorithm: str, scenario: Scenario, agent: AgentConfig, seed: int) -> dict[int, str]:
+    """Older schema -> the key this job's run had under it, for each schema of
+    :data:`ADOPTABLE_SCHEMAS` whose later bumps' fields the job holds at their earlier values
+    (:data:`SCHEMA_ADDITIONS`); a job that sets any of them (two updates per step, say) has no
+    run under that schema."""
+    sections = {"scenario": scenario.to_dict(), "agent": agent.to_dict()}
+    keys: dict[int, str] = {}
+    for schema in sorted(ADOPTABLE_SCHEMAS, reverse=True):
+        added = SCHEMA_ADDITIONS[schema + 1]
+        if any(sections[section][name] != value for section, fields in added.items()
+               for name, value in fields.items()):
+            break                                                      # and every older schema
+        keys[schema] = _digest(canonical_config(algorithm, scenario, agent, seed, schema))
+    return keys
 
 
 @dataclass(frozen=True)
@@ -71,6 +117,11 @@ class Job:
     @cached_property
     def run_key(self) -> str:
         return run_key(self.algorithm, self.scenario, self.agent, self.seed)
+
+    @cached_property
+    def legacy_run_keys(self) -> dict[int, str]:
+        """:func:`legacy_run_keys` of this job: older schema -> its key there."""
+        return legacy_run_keys(self.algorithm, self.scenario, self.agent, self.seed)
 
     @property
     def grid_point(self) -> dict[str, Any]:

@@ -10,7 +10,13 @@ With the sweep lock held (:mod:`sweeps.lock`), :meth:`Resume.plan`
    or ``accept`` (re-tag them, skip them);
 2. marks KILLED every RUNNING run of the experiment: no other sweep is writing, so they were
    left by a sweep that died (their jobs run again);
-3. skips the jobs with a current FINISHED run (adding figure/preset membership tags).
+3. skips the jobs with a current FINISHED run (adding figure/preset membership tags), and
+   adopts for a job without one a FINISHED run recorded under an older run-key schema whose
+   bumps since only added fields the job holds at their old values
+   (:func:`sweeps.jobs.legacy_run_keys`), when that run's fingerprint is the current one: the
+   same configuration computed by code that behaves the same, re-tagged under the current key
+   (:meth:`~sweeps.tracking.Tracker.adopt`) instead of trained again. An older run with
+   another fingerprint is left alone and the job runs.
 
 During the fan-out, :class:`RunStarts` creates each job's run when the job starts, and
 :meth:`Resume.log_outcome` logs the outcome into it.
@@ -41,6 +47,8 @@ class Resume:
         self.stale: list = []
         """jobs whose FINISHED runs were stale (re-run or accepted, by the policy)"""
         self.accepted = 0
+        self.adopted: dict[int, int] = {}
+        """older run-key schema -> runs adopted from it"""
         self.killed = 0
         """RUNNING runs left by dead sweeps, marked KILLED"""
         self.starts: RunStarts | None = None
@@ -74,12 +82,28 @@ class Resume:
                 run = max(split.stale[job.run_key], key=lambda r: r.info.end_time or 0)
                 tracker.accept_fingerprint(run, self.fingerprints[job.algorithm])
                 self.accepted += 1
+            if run is None and job.run_key not in split.stale:
+                run = self._adoptable(job, finished)
             if run is None:
                 pending.append(job)
             else:
                 tracker.add_membership(run, job)
                 self.skipped[job.run_key] = run
         return pending
+
+    def _adoptable(self, job: Any, finished: dict[str, list]) -> Any | None:
+        """The newest FINISHED run of an older schema that stands for ``job`` (its key there,
+        its schema tag, the current fingerprint), adopted; None if there is none."""
+        for schema, key in job.legacy_run_keys.items():                    # newest schema first
+            runs = [r for r in finished.get(key, ())
+                    if r.data.tags.get("schema_version") == str(schema)
+                    and r.data.tags.get(FINGERPRINT_TAG) == self.fingerprints[job.algorithm]]
+            if runs:
+                run = max(runs, key=lambda r: r.info.end_time or 0)
+                self.tracker.adopt(run, job, schema)
+                self.adopted[schema] = self.adopted.get(schema, 0) + 1
+                return run
+        return None
 
     def tags(self, job: Any) -> dict[str, str]:
         return self.tracker.job_tags(job, self.context, {
@@ -98,6 +122,9 @@ class Resume:
         parts = []
         if self.killed:
             parts.append(f"{self.killed} RUNNING run(s) of dead sweeps marked KILLED")
+        if self.adopted:
+            parts.append(", ".join(f"{n} run(s) of run-key schema {s}" for s, n in sorted(self.adopted.items()))
+                         + " adopted (same configuration, same fingerprint)")
         if self.stale:
             parts.append(f"{len(self.stale)} with stale runs "
                          + (f"accepted ({self.accepted} re-tagged)" if self.accepted else "re-run"))

@@ -442,6 +442,23 @@ class Tracker:
         self.client.set_tag(run.info.run_id, ACCEPTED_FROM_TAG, old)
         self.client.set_tag(run.info.run_id, FINGERPRINT_TAG, fingerprint)
 
+    def adopt(self, run: Any, job: Any, schema: int) -> None:
+        """Make a FINISHED run of the older run-key ``schema`` the job's current run: it was
+        recorded under the key ``job.legacy_run_keys[schema]`` by code that computes what the
+        current code computes (the caller checked its fingerprint). Its tags take the current
+        key and schema, the old ones stay on record (``run_key.adopted_from``,
+        ``schema_version.adopted_from``), and the params it lacks (the fields added since) are
+        logged at the job's values; its metrics and artifacts stay as they were recorded."""
+        from mlflow.entities import Param, RunTag
+
+        run_id, tags = run.info.run_id, run.data.tags
+        new_tags = {"run_key.adopted_from": tags.get("run_key", ""),
+                    "schema_version.adopted_from": tags.get("schema_version", str(schema)),
+                    "run_key": job.run_key, "schema_version": str(SCHEMA_VERSION)}
+        missing = {k: v for k, v in flatten_params(job).items() if k not in run.data.params}
+        self.client.log_batch(run_id, params=[Param(k, v) for k, v in missing.items()],
+                              tags=[RunTag(k, v) for k, v in new_tags.items()])
+
     def kill(self, run_ids: Iterable[str], why: str) -> int:
         """Mark KILLED (tag ``sweeps.killed``: ``why``) runs that will never get their outcome:
         left RUNNING by a sweep that died, or in flight when this sweep was interrupted."""

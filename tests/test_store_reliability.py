@@ -345,6 +345,54 @@ def test_runs_recorded_before_fingerprints_are_stale_until_accepted(tmp_path, ca
     assert cli(tmp_path, *ONE_FIGURE, *FAKE) == 0 and len(all_runs(uri)) == 4
 
 
+def as_an_older_schema_recorded_them(uri: str, schema: int = 3) -> dict[str, str]:
+    """Re-tag the store's runs as run-key schema ``schema`` recorded them (its key, its tag);
+    returns run id -> that key."""
+    tracker = Tracker(uri)
+    jobs = {j.run_key: j for j in jobs_of()}
+    old = {}
+    for run in all_runs(uri):
+        key = jobs[run.data.tags["run_key"]].legacy_run_keys[schema]
+        tracker.client.set_tag(run.info.run_id, "run_key", key)
+        tracker.client.set_tag(run.info.run_id, "schema_version", str(schema))
+        old[run.info.run_id] = key
+    return old
+
+
+def test_runs_of_an_older_schema_are_adopted_when_their_behaviour_is_the_current(tmp_path, capsys):
+    """A run recorded under an older run-key schema, whose bumps since only added fields the job
+    holds at their old values, is the job's run once its fingerprint is the current one: it is
+    re-tagged under today's key (the old key kept), nothing trains, and the export takes it."""
+    uri = db_uri(tmp_path)
+    assert cli(tmp_path, *ONE_FIGURE, *FAKE) == 0
+    old = as_an_older_schema_recorded_them(uri)
+    (tmp_path / "results" / "fig_jain.csv").unlink()          # the export has to find them again
+    capsys.readouterr()
+    assert cli(tmp_path, *ONE_FIGURE, *FAKE) == 0
+    out = capsys.readouterr().out
+    assert "4 already finished, 0 to run" in out and "4 run(s) of run-key schema 3 adopted" in out
+    runs = all_runs(uri)
+    assert {r.info.run_id for r in runs} == set(old)
+    assert {r.info.run_id: r.data.tags["run_key.adopted_from"] for r in runs} == old
+    assert finished_per_key(runs) == {j.run_key: 1 for j in jobs_of()}
+    assert {r.data.tags["schema_version"] for r in runs} == {"6"}
+    assert all(r.data.params["agent.updates_per_step"] == "1" for r in runs)
+    assert set(pd.read_csv(tmp_path / "results" / "fig_jain.csv").run_id) == set(old)
+    assert cli(tmp_path, *ONE_FIGURE, *FAKE) == 0 and len(all_runs(uri)) == 4     # current now
+
+
+def test_runs_of_an_older_schema_made_by_other_behaviour_are_not_adopted(tmp_path, capsys):
+    uri = db_uri(tmp_path)
+    assert cli(tmp_path, *ONE_FIGURE, *FAKE) == 0
+    old = as_an_older_schema_recorded_them(uri)
+    capsys.readouterr()
+    assert cli(tmp_path, *ONE_FIGURE, "--runner", "sweep_runners:fake_run_changed") == 0
+    assert "0 already finished, 4 to run" in capsys.readouterr().out
+    runs = all_runs(uri)
+    assert len(runs) == 8 and {r.info.run_id: r.data.tags["run_key"] for r in runs if r.info.run_id in old} == old
+    assert not any("run_key.adopted_from" in r.data.tags for r in runs)
+
+
 def test_rerun_and_accept_are_exclusive(tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
         cli(tmp_path, *ONE_FIGURE, "--rerun-stale", "--accept-stale")

@@ -28,7 +28,7 @@ from sweeps.backends import check_tracking_for_cluster
 from sweeps.export import RESULT_COLUMNS
 from sweeps.export import main as export_main
 from sweeps.figures import FIGURES
-from sweeps.jobs import expand_jobs, run_key
+from sweeps.jobs import expand_jobs, legacy_run_keys, run_key
 from sweeps.tracking import default_tracking_uri, project_root
 from uavdc.config import get_preset
 
@@ -205,6 +205,28 @@ def test_run_key_schema_is_bumped_with_the_configuration_fields():
     assert SCHEMA_FIELDS.get(RUN_KEY_SCHEMA) == digest, (
         f"the configuration's fields changed (digest {digest}): bump RUN_KEY_SCHEMA in "
         "sweeps/jobs.py and add its digest to SCHEMA_FIELDS in tests/test_sweeps.py")
+
+
+def test_the_committed_tables_schema_3_keys_are_the_legacy_keys_of_todays_jobs():
+    """legacy_run_keys rebuilds the key an older schema hashed: the committed paper tables were
+    recorded under schema 3, and every one of their run keys is its job's schema-3 key today
+    (schemas 4-6 only added fields, at values the paper preset still holds)."""
+    from sweeps.jobs import ADOPTABLE_SCHEMAS, SCHEMA_ADDITIONS
+
+    table = pd.read_csv(ROOT / "results" / "paper" / "fig_antenna.csv")
+    jobs = {(j.algorithm, j.seed, j.scenario.num_antennas): j for j in expand_jobs(["fig_antenna"], "paper", seeds=10)}
+    rebuilt = [jobs[(r.algorithm, r.seed, r.M)].legacy_run_keys[3] for r in table.itertuples()]
+    assert len(table) == 400 and rebuilt == list(table.run_key)
+    job = next(iter(jobs.values()))
+    assert set(job.legacy_run_keys) == set(ADOPTABLE_SCHEMAS) == {3, 4, 5}
+    assert job.run_key not in job.legacy_run_keys.values()
+    assert len(set(job.legacy_run_keys.values())) == 3
+    # a job that sets a field added since has no run under the schemas before that field
+    two = job.agent.replace(updates_per_step=2)
+    assert set(legacy_run_keys(job.algorithm, job.scenario, two, job.seed)) == {4, 5}
+    demo = job.agent.replace(demo_margin=2.0)
+    assert legacy_run_keys(job.algorithm, job.scenario, demo, job.seed) == {}
+    assert sorted(SCHEMA_ADDITIONS) == [4, 5, 6]
 
 
 # -- bad input -------------------------------------------------------------------------------
