@@ -35,7 +35,9 @@ RUN_KEY_SCHEMA = 6
 """the version of what a run key hashes (:func:`canonical_config`), hashed with it and recorded
 on every run as the tag ``schema_version``. Bump it whenever a Scenario or AgentConfig field is
 added, removed or renamed or changes its meaning or unit (tests/test_sweeps.py pins the field
-list to it): runs of another schema match no job and are not exported. 1: reading and variant
+list to it, and :data:`SCHEMA_ADDITIONS` records a bump that only adds fields): runs of another
+schema match no job and are not exported, unless a sweep adopts them (:func:`legacy_run_keys`,
+:mod:`sweeps.resume`). 1: reading and variant
 fields left out at their former values; 2: every field at every value; 3: ``beam_input``,
 ``beam_loss``, ``warmup_policy``; 4: ``updates_per_step``; 5: ``validation_every``,
 ``validation_episodes``; 6: ``demo_loss_weight``, ``demo_margin``."""
@@ -52,9 +54,17 @@ the bump computed with (the added field's default, which reproduces the old loop
 added fields all hold those values is the computation an older schema's run with the rest of
 its configuration was; :func:`legacy_run_keys` gives that run's key, so a sweep can adopt it
 (:mod:`sweeps.resume`) instead of training it again."""
-ADOPTABLE_SCHEMAS = tuple(range(min(SCHEMA_ADDITIONS) - 1, RUN_KEY_SCHEMA))
-"""the older schemas whose runs a sweep may adopt: every bump after them is in
-:data:`SCHEMA_ADDITIONS` (schema 3 changed what earlier keys hashed, so nothing before it)"""
+def _adoptable_schemas() -> tuple[int, ...]:
+    first = RUN_KEY_SCHEMA
+    while first in SCHEMA_ADDITIONS:                 # the unbroken run of additive bumps up to now
+        first -= 1
+    return tuple(range(first, RUN_KEY_SCHEMA))
+
+
+ADOPTABLE_SCHEMAS = _adoptable_schemas()
+"""the older schemas whose runs a sweep may adopt: every bump after them, up to the current
+one, is in :data:`SCHEMA_ADDITIONS` (empty once a bump that is not additive lands; schema 3
+changed what earlier keys hashed, so nothing before it)"""
 
 
 def canonical_config(algorithm: str, scenario: Scenario, agent: AgentConfig, seed: int,

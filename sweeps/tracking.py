@@ -14,8 +14,10 @@ runs meanwhile), and logs each job through :class:`mlflow.MlflowClient` with exp
 A run is FINISHED only once everything is in it, so a SIGKILL at any moment leaves RUNNING runs
 only; the next sweep on the experiment, holding the lock, marks them KILLED and repeats their
 jobs. Resume reads only FINISHED runs (by the ``run_key`` tag, every page of them), and a
-FINISHED run is never touched except to add figure/preset membership tags and, with
-``--accept-stale``, its fingerprint (:mod:`sweeps.fingerprint`). A job that raised is logged the
+FINISHED run is never touched except to add figure/preset membership tags, with
+``--accept-stale`` its fingerprint (:mod:`sweeps.fingerprint`), and, for a run of an older
+run-key schema adopted by a job (:meth:`Tracker.adopt`), its key and schema tags and the params
+of the fields added since. A job that raised is logged the
 same way and ends FAILED, with its error in the ``error`` tag and the traceback as
 ``traceback.txt``.
 

@@ -345,17 +345,35 @@ def test_runs_recorded_before_fingerprints_are_stale_until_accepted(tmp_path, ca
     assert cli(tmp_path, *ONE_FIGURE, *FAKE) == 0 and len(all_runs(uri)) == 4
 
 
+def active_runs(uri: str) -> list:
+    return [r for r in all_runs(uri) if r.info.lifecycle_stage == "active"]
+
+
+ADDED_SINCE_3 = ("agent.updates_per_step", "agent.validation_every", "agent.validation_episodes",
+                 "agent.demo_loss_weight", "agent.demo_margin")
+
+
 def as_an_older_schema_recorded_them(uri: str, schema: int = 3) -> dict[str, str]:
-    """Re-tag the store's runs as run-key schema ``schema`` recorded them (its key, its tag);
-    returns run id -> that key."""
+    """Replace each of the store's runs by a copy as run-key schema ``schema`` recorded it (its
+    key and tag, without the params of the fields added since; metrics and other tags
+    copied, the original deleted); returns the copy's run id -> its key."""
+    from mlflow.entities import Metric, Param, RunTag
+
     tracker = Tracker(uri)
+    client = tracker.client
     jobs = {j.run_key: j for j in jobs_of()}
     old = {}
     for run in all_runs(uri):
         key = jobs[run.data.tags["run_key"]].legacy_run_keys[schema]
-        tracker.client.set_tag(run.info.run_id, "run_key", key)
-        tracker.client.set_tag(run.info.run_id, "schema_version", str(schema))
-        old[run.info.run_id] = key
+        tags = {k: v for k, v in run.data.tags.items() if not k.startswith("mlflow.")}
+        tags.update(run_key=key, schema_version=str(schema))
+        copy = client.create_run(tracker.experiment_id, start_time=run.info.start_time).info.run_id
+        client.log_batch(copy, metrics=[Metric(k, v, 0, 0) for k, v in run.data.metrics.items()],
+                         params=[Param(k, v) for k, v in run.data.params.items() if k not in ADDED_SINCE_3],
+                         tags=[RunTag(k, v) for k, v in tags.items()])
+        client.set_terminated(copy, "FINISHED", end_time=run.info.end_time)
+        client.delete_run(run.info.run_id)
+        old[copy] = key
     return old
 
 
@@ -371,14 +389,15 @@ def test_runs_of_an_older_schema_are_adopted_when_their_behaviour_is_the_current
     assert cli(tmp_path, *ONE_FIGURE, *FAKE) == 0
     out = capsys.readouterr().out
     assert "4 already finished, 0 to run" in out and "4 run(s) of run-key schema 3 adopted" in out
-    runs = all_runs(uri)
+    runs = active_runs(uri)
     assert {r.info.run_id for r in runs} == set(old)
     assert {r.info.run_id: r.data.tags["run_key.adopted_from"] for r in runs} == old
     assert finished_per_key(runs) == {j.run_key: 1 for j in jobs_of()}
     assert {r.data.tags["schema_version"] for r in runs} == {"6"}
-    assert all(r.data.params["agent.updates_per_step"] == "1" for r in runs)
+    assert {r.data.tags["schema_version.adopted_from"] for r in runs} == {"3"}
+    assert all({r.data.params[p] for p in ADDED_SINCE_3} == {"1", "0", "5", "0.0", "0.8"} for r in runs)
     assert set(pd.read_csv(tmp_path / "results" / "fig_jain.csv").run_id) == set(old)
-    assert cli(tmp_path, *ONE_FIGURE, *FAKE) == 0 and len(all_runs(uri)) == 4     # current now
+    assert cli(tmp_path, *ONE_FIGURE, *FAKE) == 0 and len(active_runs(uri)) == 4     # current now
 
 
 def test_runs_of_an_older_schema_made_by_other_behaviour_are_not_adopted(tmp_path, capsys):
@@ -388,7 +407,7 @@ def test_runs_of_an_older_schema_made_by_other_behaviour_are_not_adopted(tmp_pat
     capsys.readouterr()
     assert cli(tmp_path, *ONE_FIGURE, "--runner", "sweep_runners:fake_run_changed") == 0
     assert "0 already finished, 4 to run" in capsys.readouterr().out
-    runs = all_runs(uri)
+    runs = active_runs(uri)
     assert len(runs) == 8 and {r.info.run_id: r.data.tags["run_key"] for r in runs if r.info.run_id in old} == old
     assert not any("run_key.adopted_from" in r.data.tags for r in runs)
 

@@ -227,6 +227,10 @@ def test_the_committed_tables_schema_3_keys_are_the_legacy_keys_of_todays_jobs()
     demo = job.agent.replace(demo_margin=2.0)
     assert legacy_run_keys(job.algorithm, job.scenario, demo, job.seed) == {}
     assert sorted(SCHEMA_ADDITIONS) == [4, 5, 6]
+    # the keys schemas 4 and 5 hashed, computed by their own code (commits b3e445d, 5e7aab6)
+    smoke = expand_jobs(["fig_training"], "smoke", algorithms=["rla"], seeds=1)[0]
+    assert smoke.legacy_run_keys[4] == "e3a1edc122e5a1097b1c83def73a5026c8ac7f2c158f207c23e166d68b673f4d"
+    assert smoke.legacy_run_keys[5] == "6e65dd77d29b9e29c8a7507e579a3803e330a31f5b6086290a857e2b62457a7a"
 
 
 # -- bad input -------------------------------------------------------------------------------
