@@ -207,13 +207,14 @@ def test_run_key_schema_is_bumped_with_the_configuration_fields():
         "sweeps/jobs.py and add its digest to SCHEMA_FIELDS in tests/test_sweeps.py")
 
 
-def test_the_committed_tables_schema_3_keys_are_the_legacy_keys_of_todays_jobs():
-    """legacy_run_keys rebuilds the key an older schema hashed: the committed paper tables were
-    recorded under schema 3, and every one of their run keys is its job's schema-3 key today
-    (schemas 4-6 only added fields, at values the paper preset still holds)."""
+def test_recorded_schema_3_keys_are_the_legacy_keys_of_todays_jobs():
+    """legacy_run_keys rebuilds the key an older schema hashed: ``tests/data/`` keeps the run
+    keys of the paper preset's fig_antenna as schema-3 code recorded them (the export of the
+    rerun before the schema bumps, every algorithm and seed), and each is its job's schema-3
+    key today (schemas 4-6 only added fields, at values the paper preset still holds)."""
     from sweeps.jobs import ADOPTABLE_SCHEMAS, SCHEMA_ADDITIONS
 
-    table = pd.read_csv(ROOT / "results" / "paper" / "fig_antenna.csv")
+    table = pd.read_csv(ROOT / "tests" / "data" / "schema3_run_keys_fig_antenna.csv")
     jobs = {(j.algorithm, j.seed, j.scenario.num_antennas): j for j in expand_jobs(["fig_antenna"], "paper", seeds=10)}
     rebuilt = [jobs[(r.algorithm, r.seed, r.M)].legacy_run_keys[3] for r in table.itertuples()]
     assert len(table) == 400 and rebuilt == list(table.run_key)
