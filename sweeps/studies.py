@@ -331,11 +331,14 @@ STUDIES: dict[str, Study] = {s.name: s for s in (
           {"u2_v25_ve10": ("agent.updates_per_step=2", "agent.validation_every=25", "agent.validation_episodes=10"),
            "u2_v10_ve10": ("agent.updates_per_step=2", "agent.validation_every=10", "agent.validation_episodes=10"),
            "u2_v25_greedy": ("agent.updates_per_step=2", "agent.validation_every=25", "agent.warmup_policy=greedy"),
-           "u4_v25": ("agent.updates_per_step=4", "agent.validation_every=25")},
+           "u4_v25": ("agent.updates_per_step=4", "agent.validation_every=25"),
+           # the two best of the four together, added after them
+           "u4_v10_ve10": ("agent.updates_per_step=4", "agent.validation_every=10", "agent.validation_episodes=10")},
           extra={"u2_v25_ve10": "ours: RLA+ selecting on 10 validation episodes",
                  "u2_v10_ve10": "ours: RLA+ selecting every 10 episodes on 10 validation episodes",
                  "u2_v25_greedy": "ours: RLA+ with the greedy flyer's warm-up",
-                 "u4_v25": "ours: RLA+ with four updates per step"}),
+                 "u4_v25": "ours: RLA+ with four updates per step",
+                 "u4_v10_ve10": "ours: four updates per step, selecting every 10 episodes on 10 validation episodes"}),
 )}
 
 
