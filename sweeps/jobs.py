@@ -54,6 +54,8 @@ the bump computed with (the added field's default, which reproduces the old loop
 added fields all hold those values is the computation an older schema's run with the rest of
 its configuration was; :func:`legacy_run_keys` gives that run's key, so a sweep can adopt it
 (:mod:`sweeps.resume`) instead of training it again."""
+
+
 def _adoptable_schemas() -> tuple[int, ...]:
     first = RUN_KEY_SCHEMA
     while first in SCHEMA_ADDITIONS:                 # the unbroken run of additive bumps up to now
@@ -67,23 +69,11 @@ one, is in :data:`SCHEMA_ADDITIONS` (empty once a bump that is not additive land
 changed what earlier keys hashed, so nothing before it)"""
 
 
-def canonical_config(algorithm: str, scenario: Scenario, agent: AgentConfig, seed: int,
-                     schema: int = RUN_KEY_SCHEMA) -> dict:
+def canonical_config(algorithm: str, scenario: Scenario, agent: AgentConfig, seed: int) -> dict:
     """What a run's result depends on, as plain JSON data: the schema, the algorithm, the seed
-    and every Scenario and AgentConfig field (``to_dict`` writes each one at every value).
-    ``schema``: an older one of :data:`ADOPTABLE_SCHEMAS`, for which the fields added after it
-    are left out, as that schema's code wrote the configuration."""
-    config = {"schema": schema, "algorithm": algorithm, "seed": seed,
-              "scenario": scenario.to_dict(), "agent": agent.to_dict()}
-    if schema != RUN_KEY_SCHEMA:
-        if schema not in ADOPTABLE_SCHEMAS:
-            raise ValueError(f"schema={schema}: keys can be rebuilt for {list(ADOPTABLE_SCHEMAS)} "
-                             f"and the current {RUN_KEY_SCHEMA}")
-        for later in range(schema + 1, RUN_KEY_SCHEMA + 1):
-            for section, fields in SCHEMA_ADDITIONS[later].items():
-                for name in fields:
-                    del config[section][name]
-    return config
+    and every Scenario and AgentConfig field (``to_dict`` writes each one at every value)."""
+    return {"schema": RUN_KEY_SCHEMA, "algorithm": algorithm, "seed": seed,
+            "scenario": scenario.to_dict(), "agent": agent.to_dict()}
 
 
 def _digest(config: dict) -> str:
@@ -101,15 +91,17 @@ def legacy_run_keys(algorithm: str, scenario: Scenario, agent: AgentConfig, seed
     """Older schema -> the key this job's run had under it, for each schema of
     :data:`ADOPTABLE_SCHEMAS` whose later bumps' fields the job holds at their earlier values
     (:data:`SCHEMA_ADDITIONS`); a job that sets any of them (two updates per step, say) has no
-    run under that schema."""
-    sections = {"scenario": scenario.to_dict(), "agent": agent.to_dict()}
+    run under that schema. Walking back from the current schema, each step drops the fields
+    its bump added from the canonical configuration, as the older code wrote it."""
+    config = canonical_config(algorithm, scenario, agent, seed)
     keys: dict[int, str] = {}
     for schema in sorted(ADOPTABLE_SCHEMAS, reverse=True):
-        added = SCHEMA_ADDITIONS[schema + 1]
-        if any(sections[section][name] != value for section, fields in added.items()
-               for name, value in fields.items()):
-            break                                                      # and every older schema
-        keys[schema] = _digest(canonical_config(algorithm, scenario, agent, seed, schema))
+        for section, fields in SCHEMA_ADDITIONS[schema + 1].items():
+            for name, value in fields.items():
+                if config[section].pop(name) != value:
+                    return keys                                        # nor any older schema
+        config["schema"] = schema
+        keys[schema] = _digest(config)
     return keys
 
 
