@@ -324,7 +324,8 @@ def _create_sqlite_store(db: Path, experiment: str, artifact_location: str) -> N
     tmp.unlink(missing_ok=True)
     tmp_uri = f"sqlite:///{tmp}"
     try:
-        MlflowClient(tracking_uri=tmp_uri).create_experiment(experiment, artifact_location=artifact_location)
+        MlflowClient(tracking_uri=tmp_uri).create_experiment(experiment, artifact_location=artifact_location,
+                                                             tags=dict([EXPERIMENT_KIND]))
         try:  # close the private file's connection pool (MLflow caches one engine per URI)
             from mlflow.store.tracking.sqlalchemy_store import SqlAlchemyStore
             engine = SqlAlchemyStore._engine_map.pop(tmp_uri, None)
@@ -377,7 +378,13 @@ class Tracker:
                     pass  # created concurrently by another sweep: read it back below
                 exp = self.client.get_experiment_by_name(experiment)
             if exp is not None and exp.tags.get(EXPERIMENT_KIND[0]) is None:
-                self.client.set_experiment_tag(exp.experiment_id, *EXPERIMENT_KIND)
+                try:
+                    self.client.set_experiment_tag(exp.experiment_id, *EXPERIMENT_KIND)
+                except MlflowException:  # tagged concurrently by another sweep (a UNIQUE
+                    # constraint on SQLite): fine if the tag is there now
+                    exp = self.client.get_experiment_by_name(experiment)
+                    if exp is None or exp.tags.get(EXPERIMENT_KIND[0]) is None:
+                        raise
         except MlflowException as exc:
             raise TrackingError(f"--tracking-uri={uri}: {describe_error(exc)}") from None
         if exp is None:

@@ -17,7 +17,7 @@ the tuple that builds :data:`ALGORITHMS` (``docs/extending.md``).
 | greedy_codebook | reference | greedy's flight, full power | strongest DFT beam of the observed channel |
 | alo_vdn   | extra     | FDQN, joint (VDN) TD error           | DFT codebook index per GN         |
 | alo_plus  | extra, figure line | FDQN, shared beam head, per-GN credit, greedy-CB warm-up | codebook index per GN |
-| rla_plus  | extra     | FDQN, 2 updates per step, model selection (validation) | inner loop, MMSE |
+| rla_plus  | extra     | FDQN, 4 updates per step, model selection (validation) | inner loop, MMSE |
 
 Roles: ``proposal`` (the paper's own algorithms), ``benchmark`` (what the paper compares them
 with), ``reference`` (heuristics that do not train, not in the paper; drawn grey and dashed),
@@ -108,11 +108,14 @@ ALGORITHMS: dict[str, Algorithm] = {a.name: a for a in (
               agent_overrides=(("beam_head", "shared"), ("beam_credit", "per_gn"), ("noisy_sigma_floor", 0.5),
                                ("beam_input", "onehot"), ("beam_loss", "transmitting"),
                                ("warmup_policy", "greedy_codebook"))),
-    # RLA with two updates per environment step and model selection on validation episodes
-    # (round 8: chosen on seeds 100-109, confirmed on 110-119: SDC +90.1 [+56.3, +121.7] Gbit
-    # over greedy, 10/10 seeds; discounted return -9.8 [-30.0, +12.1], 4/10)
+    # RLA with four updates per environment step and model selection every 10 episodes on 10
+    # validation episodes (round 11's u4_v10_ve10, chosen on seeds 100-109, confirmed on
+    # 110-119: SDC +138.8 [+108.9, +197.3] Gbit over greedy, 10/10 seeds; discounted return
+    # +14.6 [-5.4, +44.2], 5/10). Round 8's two updates, selection every 25 on 5 episodes
+    # before it: +90.1 [+56.3, +121.7] Gbit, 10/10; discounted return -9.8 [-30.0, +12.1], 4/10
     Algorithm("rla_plus", "mmse", "fdqn", label="RLA+ (ours)",
-              agent_overrides=(("updates_per_step", 2), ("validation_every", 25))),
+              agent_overrides=(("updates_per_step", 4), ("validation_every", 10),
+                               ("validation_episodes", 10))),
 )}
 
 
