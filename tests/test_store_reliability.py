@@ -541,3 +541,33 @@ def test_existing_experiment_gets_the_training_kind(tmp_path):
     client.delete_experiment_tag(exp.experiment_id, "mlflow.experimentKind")
     Tracker(uri)
     assert client.get_experiment_by_name("uavdc").tags["mlflow.experimentKind"] == "custom_model_development"
+
+
+def test_an_experiment_tagged_by_a_concurrent_sweep_is_accepted(tmp_path, monkeypatch):
+    """Two sweeps on a fresh SQLite store both read the experiment untagged; the slower one's
+    tag write hits the UNIQUE constraint (MlflowException) and must read the tag back, not fail."""
+    from mlflow import MlflowClient
+    from mlflow.exceptions import MlflowException
+
+    uri = db_uri(tmp_path)
+    Tracker(uri)
+    client = MlflowClient(uri)
+    exp_id = client.get_experiment_by_name("uavdc").experiment_id
+    client.delete_experiment_tag(exp_id, "mlflow.experimentKind")
+    set_tag = MlflowClient.set_experiment_tag
+
+    def tagged_by_the_other_sweep(self, experiment_id, key, value):
+        set_tag(client, experiment_id, key, value)  # the other sweep won the race
+        raise MlflowException("UNIQUE constraint failed: experiment_tags.key, experiment_tags.experiment_id")
+
+    monkeypatch.setattr(MlflowClient, "set_experiment_tag", tagged_by_the_other_sweep)
+    Tracker(uri)  # no TrackingError
+    assert client.get_experiment_by_name("uavdc").tags["mlflow.experimentKind"] == "custom_model_development"
+
+    def fails_for_another_reason(self, experiment_id, key, value):
+        raise MlflowException("database is locked")
+
+    client.delete_experiment_tag(exp_id, "mlflow.experimentKind")
+    monkeypatch.setattr(MlflowClient, "set_experiment_tag", fails_for_another_reason)
+    with pytest.raises(Exception, match="database is locked"):
+        Tracker(uri)
