@@ -83,6 +83,17 @@ class VecDataCollectionEnv:
         self._obs_high = self.observation_space.high
 
         self.mover = Mover(sc)
+        # The border fallback picks the admissible candidate velocity closest to the requested
+        # one. Requested velocities come from a table (distance level x heading level), so
+        # every candidate's squared distance to each is computed once, with the same einsum as
+        # the brute-force argmin, and the candidates are ranked by it (stable: ties keep the
+        # lower index, as argmin does); a step then takes the first admissible one in rank order.
+        cand = self.mover._candidates                                                # [Q, 2] m/s
+        v_table = (self.mover.distances / sc.tau)[:, None, None] * self.mover.headings[None]  # [D, H, 2]
+        diff = cand[None] - v_table.reshape(-1, 1, 2)                               # [D*H, Q, 2]
+        self._cand_rank = np.argsort(np.einsum("nqi,nqi->nq", diff, diff), axis=1,
+                                     kind="stable").astype(np.int32)                 # [D*H, Q]
+        self._cand_step = np.ascontiguousarray((cand * sc.tau).T)                    # [2, Q] m per slot
         self.gn_positions = np.stack([                                               # [S, K, 2] [m]
             gn_layout(sc, np.random.default_rng([s, 0x6E])) for s in seeds])
         self._static_obs = (self.gn_positions / sc.area).reshape(S, 2 * K)           # [S, 2K]
@@ -258,21 +269,32 @@ class VecDataCollectionEnv:
                 prev = self._velocity[idx]
                 ok &= np.hypot(v_box[:, 0] - prev[:, 0], v_box[:, 1] - prev[:, 1]) <= sc.a_max * tau + _SLACK
             v[idx] = v_box
-            if not ok.all():
-                bad = idx[~ok]
-                cand = mover._candidates                                             # [Q, 2]
-                nxt = self._position[bad, None, :] + cand[None] * tau                # [n, Q, 2]
-                feasible = np.all((nxt >= -_SLACK) & (nxt <= area + _SLACK), axis=2)  # [n, Q]
-                if self._has_velocity:
-                    dv = cand[None] - self._velocity[bad, None, :]
-                    feasible &= np.einsum("nqi,nqi->nq", dv, dv) <= (sc.a_max * tau + _SLACK) ** 2
-                if not feasible.any(axis=1).all():   # unreachable under Scenario validation
-                    raise RuntimeError(f"no admissible velocity from positions {self._position[bad]}")
-                diff = cand[None] - v_req[bad, None, :]
-                dist = np.where(feasible, np.einsum("nqi,nqi->nq", diff, diff), np.inf)
-                v[bad] = cand[np.argmin(dist, axis=1)]
+            for b in idx[~ok]:
+                v[b] = self._closest_admissible(b, a[b])
             new_pos[idx] = np.clip(self._position[idx] + v[idx] * tau, 0.0, area)
         return new_pos, v, out
+
+    def _closest_admissible(self, b: int, action: np.ndarray) -> np.ndarray:
+        """The admissible candidate velocity [2] closest to copy ``b``'s requested one (the
+        argmin of ``Mover._closest_admissible``): the first in the requested velocity's rank
+        order whose next position stays in the area (with slack) and, from the second move on,
+        within the acceleration bound of the previous velocity. Every check is the brute-force
+        argmin's, elementwise, so the pick is the same bit for bit (tested)."""
+        sc = self.scenario
+        position = self._position[b]
+        nx = position[0] + self._cand_step[0]                                       # [Q] m
+        ny = position[1] + self._cand_step[1]
+        lo, hi = -_SLACK, sc.area + _SLACK
+        feasible = (nx >= lo) & (nx <= hi) & (ny >= lo) & (ny <= hi)                 # [Q]
+        if self._has_velocity:
+            dv = (self.mover._candidates - self._velocity[b])[None]                  # [1, Q, 2]
+            feasible &= np.einsum("nqi,nqi->nq", dv, dv)[0] <= (sc.a_max * sc.tau + _SLACK) ** 2
+        ranked = feasible[self._cand_rank[action[0] * sc.heading_levels + action[1]]]
+        first = int(np.argmax(ranked))
+        if not ranked[first]:   # unreachable under Scenario validation
+            raise RuntimeError(f"no admissible velocity from position {position} with "
+                               f"v[n-1]={self._velocity[b] if self._has_velocity else None}")
+        return self.mover._candidates[self._cand_rank[action[0] * sc.heading_levels + action[1], first]]
 
     def _transmit(self, H, chi, sin_aoa, scheduled, requested, a, observed_sin):
         """Eqs. (5)-(7) for every copy: data and powers [S, K] of the scheduled GNs with
