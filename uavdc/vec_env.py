@@ -140,8 +140,7 @@ class VecDataCollectionEnv:
         to draw (the Gymnasium env's ``fading(..., subset)``), the other columns 0; None: all."""
         S, K, C = self.num_envs, self.scenario.num_gns, self._C
         offsets = np.zeros((S, K, C))                                                # [S, K, C] rad
-        re = np.zeros((S, K, C))
-        im = np.zeros((S, K, C))
+        normal = np.zeros((2, S, K, C))                                              # real, imaginary parts
         for s, rng in enumerate(self._rngs):           # the draws, per seed, in the env's order
             idx = slice(None) if subsets is None else subsets[s]
             n = K if subsets is None else len(subsets[s])
@@ -149,9 +148,10 @@ class VecDataCollectionEnv:
                 continue
             if C > 1:
                 offsets[s, idx, 1:] = rng.uniform(-self._spread, self._spread, size=(n, C - 1))
-            re[s, idx] = rng.standard_normal((n, C))
-            im[s, idx] = rng.standard_normal((n, C))
-        xi = (re + 1j * im) * np.sqrt(0.5)                                           # [S, K, C] CN(0, 1)
+            # the env's two draws of n x C normals (real parts, then imaginary) as one call of
+            # 2 x n x C: a Generator's normals do not depend on how a stream is cut into calls
+            normal[:, s, idx] = rng.standard_normal((2, n, C))
+        xi = (normal[0] + 1j * normal[1]) * np.sqrt(0.5)                             # [S, K, C] CN(0, 1)
         sin_rho = np.sin(np.arcsin(sin_aoa)[..., None] + offsets)                   # [S, K, C]
         # steering entries e^{j pi m sin rho} = z^m with z = e^{j pi sin rho}: one complex
         # exponential per path and a running product over the M antennas (about M ulp of
@@ -370,7 +370,7 @@ class VecDataCollectionEnv:
             inst_db = 10.0 * np.log10(energy * sc.p_max / self._noise)               # [S, K]
             power = np.abs(np.matmul(self._codebook_h, H)) ** 2                      # [S, |W|, K]
             best = np.argmax(power, axis=1)                                          # [S, K]
-            best_power = np.take_along_axis(power, best[:, None, :], axis=1)[:, 0]   # [S, K]
+            best_power = power.max(axis=1)                                           # [S, K] power at best
             parts += [(inst_db - _GAIN_DB_LO) / (_GAIN_DB_HI - _GAIN_DB_LO),
                       self._beam_sin[best], best_power / energy]
         obs = np.concatenate(parts, axis=1).astype(np.float32)
