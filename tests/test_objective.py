@@ -189,7 +189,12 @@ def test_built_report_has_a_variants_section_from_the_variants_folder(tmp_path):
     head, _, section = text.partition(f"## {VARIANTS_TITLE}")
     assert section and f"## {OBJECTIVE_TITLE}" in head
     section = section.split("\n## ")[0]
-    assert "RLA+ (ours)" in section and "`updates_per_step=2`" in section
+    from uavdc.algorithms import ALGORITHMS
+
+    overrides = ALGORITHMS["rla_plus"].agent_overrides
+    assert "RLA+ (ours)" in section and overrides
+    for name, value in overrides:          # the section says what the variant changes
+        assert f"`{name}={value}`" in section
     assert "variants/fig_antenna.csv" in section
     # the same pairs as RLA's in the main section: 3 of 4 seeds higher on the return at both points
     result = ob.objective_result({"fig_antenna": variant}, ("rla_plus",), **BOOT)
