@@ -306,3 +306,20 @@ def test_demonstration_loss_keeps_a_seed_its_own_and_needs_demonstrations():
         SMOKE.agent.replace(demo_loss_weight=1.0)                              # uniform warm-up: no demos
     with pytest.raises(ValueError, match="buffer_capacity"):
         train("rla", SMOKE.scenario, cfg.replace(buffer_capacity=20), 0)
+
+
+def test_a_seeds_mean_over_episodes_or_updates_does_not_depend_on_its_stack():
+    """The per-episode loss and the validation score average n rows of [S]; a seed's column
+    alone (S = 1) gives the bits it gives inside a stack of 10, from n = 8 rows on too, where
+    ``np.mean(axis=0)`` sums one column pairwise and a stack row by row."""
+    from uavdc.training import _mean_over_rows
+
+    rng = np.random.default_rng(0)
+    pairwise_differs = False
+    for n in (1, 7, 8, 9, 10, 33, 120):
+        rows = rng.standard_normal((n, 10)) * 1e3
+        for s in (0, 3, 9):
+            alone = _mean_over_rows(list(rows[:, s:s + 1]))
+            assert alone.shape == (1,) and alone[0] == _mean_over_rows(rows)[s]
+            pairwise_differs |= np.mean(rows[:, s:s + 1], axis=0)[0] != np.mean(rows, axis=0)[s]
+    assert pairwise_differs      # what the helper is for: numpy's own mean does differ here

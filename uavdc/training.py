@@ -109,6 +109,18 @@ def _validation_seed(seed: int) -> int:
     return int(np.random.SeedSequence(seed).spawn(5)[4].generate_state(1)[0])
 
 
+def _mean_over_rows(rows) -> np.ndarray:
+    """The mean over the first axis of ``rows`` ``[n, S]`` (a list of ``[S]`` arrays or one
+    array), each seed's column summed row by row. ``np.mean(axis=0)`` sums row by row when S >= 2
+    but pairwise when S = 1 (one contiguous column), so from n = 8 rows on the last bit of a
+    seed's mean would depend on the size of its stack; this is the S >= 2 order for every S."""
+    rows = np.asarray(rows, dtype=float)
+    total = rows[0].copy()
+    for row in rows[1:]:
+        total += row
+    return total / len(rows)
+
+
 def _validation_returns(stacked, venv, fading_seeds: list[int], episodes: int, gamma: float,
                         reward_scale: float) -> np.ndarray:
     """Per seed ``[S]``: the mean over ``episodes`` validation episodes of the discounted return
@@ -125,7 +137,7 @@ def _validation_returns(stacked, venv, fading_seeds: list[int], episodes: int, g
             step = venv.step(stacked.greedy(obs, training=False))
             rewards[n], obs = step.reward, step.obs
         returns[e] = [discounted_return(rewards[:, s], gamma, reward_scale) for s in range(S)]
-    return returns.mean(axis=0)
+    return _mean_over_rows(returns)
 
 
 def _check_seed(seed: Any) -> int:
@@ -238,7 +250,7 @@ def train_stack(algorithm: str, scenario: Scenario, agent_config: AgentConfig, s
                     returns += step.reward
                     obs = step.obs
                 exploration = stacked.exploration
-                mean_loss = np.mean(losses, axis=0) if losses else None
+                mean_loss = _mean_over_rows(losses) if losses else None
                 rows = []
                 for s in range(S):
                     per_gn = data[:, s].sum(axis=0)
