@@ -289,12 +289,12 @@ class VecDataCollectionEnv:
         if self._has_velocity:
             dv = (self.mover._candidates - self._velocity[b])[None]                  # [1, Q, 2]
             feasible &= np.einsum("nqi,nqi->nq", dv, dv)[0] <= (sc.a_max * sc.tau + _SLACK) ** 2
-        ranked = feasible[self._cand_rank[action[0] * sc.heading_levels + action[1]]]
-        first = int(np.argmax(ranked))
-        if not ranked[first]:   # unreachable under Scenario validation
+        rank = self._cand_rank[action[0] * sc.heading_levels + action[1]]            # [Q]
+        first = int(np.argmax(feasible[rank]))           # the first admissible in rank order
+        if not feasible[rank[first]]:   # unreachable under Scenario validation
             raise RuntimeError(f"no admissible velocity from position {position} with "
                                f"v[n-1]={self._velocity[b] if self._has_velocity else None}")
-        return self.mover._candidates[self._cand_rank[action[0] * sc.heading_levels + action[1], first]]
+        return self.mover._candidates[rank[first]]
 
     def _transmit(self, H, chi, sin_aoa, scheduled, requested, a, observed_sin):
         """Eqs. (5)-(7) for every copy: data and powers [S, K] of the scheduled GNs with
