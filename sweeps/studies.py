@@ -339,6 +339,13 @@ STUDIES: dict[str, Study] = {s.name: s for s in (
                  "u2_v25_greedy": "ours: RLA+ with the greedy flyer's warm-up",
                  "u4_v25": "ours: RLA+ with four updates per step",
                  "u4_v10_ve10": "ours: four updates per step, selecting every 10 episodes on 10 validation episodes"}),
+    Study("r12_rla_plus_updates",
+          "RLA+ (round 11: four updates per step, selecting every 10 episodes on 10 validation "
+          "episodes) with eight updates per step, towards the greedy flyer's discounted return "
+          "on 8 of 10 seeds; its rule, fixed before the run: above greedy's return on >= 8 tuning "
+          "seeds and a mean above u4_v10_ve10's 406.3, then read once on 110-119",
+          {"u8_v10_ve10": ("agent.updates_per_step=8", "agent.validation_every=10", "agent.validation_episodes=10")},
+          extra={"u8_v10_ve10": "ours: RLA+ with eight updates per step"}),
 )}
 
 
