@@ -77,29 +77,15 @@ def test_bad_input_is_named():
         venv.step(np.zeros((1, venv.action_space.nvec.size), dtype=np.int64))
 
 
-def _brute_force_closest(venv, position, prev, v_req):
-    """The border fallback as a brute-force argmin over all Q candidates (the computation the
-    ranked search replaced): the admissible candidate closest to ``v_req``, lower index on ties."""
-    sc, cand = venv.scenario, venv.mover._candidates
-    nxt = position[None, None, :] + cand[None] * sc.tau                              # [1, Q, 2]
-    feasible = np.all((nxt >= -1e-9) & (nxt <= sc.area + 1e-9), axis=2)
-    if prev is not None:
-        dv = cand[None] - prev[None, None, :]
-        feasible &= np.einsum("nqi,nqi->nq", dv, dv) <= (sc.a_max * sc.tau + 1e-9) ** 2
-    diff = cand[None] - v_req[None, None, :]
-    dist = np.where(feasible, np.einsum("nqi,nqi->nq", diff, diff), np.inf)
-    return cand[np.argmin(dist, axis=1)[0]]
-
-
 @pytest.mark.parametrize("scenario", [Scenario(), Scenario(heading_levels=12, distance_levels=3, area=600.0)])
 def test_border_fallback_picks_the_brute_force_argmin_bit_for_bit(scenario):
     """Near the border, from rest and from every kind of previous velocity, the ranked search
-    returns exactly the candidate of the brute-force argmin over all candidates."""
+    returns exactly the candidate of the brute-force argmin over all candidates
+    (``Mover._closest_admissible``, the Gymnasium env's)."""
     rng = np.random.default_rng(7)
     venv = VecDataCollectionEnv(scenario, [0])
     venv.reset([0])
     mover, tau, area = venv.mover, scenario.tau, scenario.area
-    checked = 0
     for _ in range(400):
         margin = rng.uniform(0.0, scenario.v_max * tau)
         position = rng.choice([rng.uniform(0, margin), rng.uniform(area - margin, area)], size=2)
@@ -112,6 +98,4 @@ def test_border_fallback_picks_the_brute_force_argmin_bit_for_bit(scenario):
         venv._has_velocity = prev is not None
         venv._velocity = (prev if prev is not None else np.zeros(2))[None].copy()
         np.testing.assert_array_equal(venv._closest_admissible(0, action),
-                                      _brute_force_closest(venv, position, prev, v_req))
-        checked += 1
-    assert checked == 400
+                                      mover._closest_admissible(position, prev, v_req))
