@@ -552,6 +552,22 @@ class AgentConfig:
         return out
 
 
+NEUTRAL_VALUES: dict[str, dict[str, Any]] = {
+    "scenario": {},
+    "agent": {"warmup_policy": "uniform", "updates_per_step": 1, "q_decomposition": "branch_mean",
+              "beam_head": "per_branch", "beam_head_hidden": 64, "beam_credit": "joint",
+              "beam_input": "features", "beam_loss": "all", "noisy_sigma_floor": 0.0,
+              "validation_every": 0, "validation_episodes": 5, "demo_loss_weight": 0.0,
+              "demo_margin": 0.8},
+}
+"""section -> field -> its neutral value: the value under which the code computes exactly what it
+computes without the field (the variant switched off). Declared once and never changed: a run key
+leaves out every field at its neutral value (``sweeps.jobs.canonical_config``), so a new field
+listed here with its neutral value as default changes no key, and a record without such a field
+holds it at this value (``uavdc.training.config_from_dict``). Fields not listed are hashed at
+every value (docs/tracking.md, "Run keys")."""
+
+
 @dataclass(frozen=True)
 class Preset:
     """A named scenario + agent budget + default seed count."""
