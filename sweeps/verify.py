@@ -310,12 +310,17 @@ def _plan(path: Path, n_rows: int, runs: Sequence[RowRun], how: str) -> str:
         differ = [r.index for r in runs if r.run_key is not None and r.run_key != r.today_key]
         lines.append("  configuration: every row's rebuilt configuration has the run key the row records" if not differ
                      else f"  configuration: {len(differ)} row(s) rebuild to another run key than recorded "
-                          f"(rows {', '.join(map(str, differ))}): their configuration today is not the one recorded, "
+                          f"(rows {_indices(differ)}): their configuration today is not the one recorded, "
                           "or what a run key hashes changed")
     commit = git_commit()
     if commit:
         lines.append(f"  code: commit {commit[:12]}{' with uncommitted changes' if git_dirty() else ''}")
     return "\n".join(lines)
+
+
+def _indices(indices: Sequence[int], most: int = 12) -> str:
+    shown = ", ".join(map(str, indices[:most]))
+    return shown + (f", ... ({len(indices)} in all)" if len(indices) > most else "")
 
 
 def _difference(recorded: float | None, value: float | None) -> str:
@@ -335,8 +340,8 @@ def _report(run: RowRun) -> str:
     lines = [f"{run.label}: {verdict}{extra}"]
     if run.run_key is not None:
         today = run.today_key
-        lines.append(f"  run key {run.run_key[:12]}: " + ("the rebuilt configuration's" if today == run.run_key
-                                                           else f"the rebuilt configuration's is {today[:12]}"))
+        lines.append(f"  run key: recorded {run.run_key[:12]}, rebuilt configuration {today[:12]} "
+                     + ("(the same)" if today == run.run_key else "(differs)"))
     if run.error:
         lines.append(f"  rerun failed: {run.error}")
         return "\n".join(lines)
@@ -403,9 +408,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         runs = rebuild_rows(header, rows, chosen, overrides)
     except ValueError as exc:
         parser.exit(2, f"{parser.prog}: error: {exc}\n")
-    how = (f"sample of {len(runs)}, seed {args.sample_seed}: rows {', '.join(str(r.index) for r in runs)}"
-           if args.sample is not None else
-           f"rows {', '.join(str(r.index) for r in runs)}" if args.rows is not None else "every row")
+    indices = _indices([r.index for r in runs])
+    how = (f"sample of {len(runs)}, seed {args.sample_seed}: rows {indices}" if args.sample is not None else
+           f"rows {indices}" if args.rows is not None else "every row")
     print(_plan(args.table, len(rows), runs, how), flush=True)
     if args.dry_run:
         return 0

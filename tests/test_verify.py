@@ -95,6 +95,14 @@ def test_a_row_whose_sdc_was_edited_is_reported_changed_by_name(smoke_table, tmp
     assert "verdict: NOT REPRODUCED: 1 of 2 row(s) changed, 0 failed: row 1 (sdc)" in out
 
 
+def test_a_recorded_commit_or_fingerprint_is_printed_beside_the_verdict(smoke_table, tmp_path, capsys):
+    rows = [{**r, "commit": "0123456789ab", "fingerprint": f"fp{i}"} for i, r in enumerate(read(smoke_table))]
+    path = write(tmp_path / "t.csv", rows)
+    assert verify_main([str(path), "--rows", "2"]) == 0
+    assert "row 2 (line 4): greedy, seed 0, M=30, P_max=0.1, K=10, preset smoke: identical, fingerprint fp2, " \
+           "commit 0123456789ab" in capsys.readouterr().out
+
+
 def test_a_rerun_that_fails_is_a_row_that_did_not_reproduce(smoke_table, monkeypatch, capsys):
     monkeypatch.setattr(verify, "run_stack", lambda *a, **k: [FloatingPointError("seed 0: loss nan")])
     assert verify_main([str(smoke_table), "--rows", "0"]) == 1
