@@ -1,18 +1,33 @@
-"""The tuning studies: one declarative list, one runner, tables that name their commit."""
+"""The tuning studies: declarations as data (``results/tuning/<study>/study.toml``), one runner
+that runs each configuration through the sweep's CLI, tables that name their commit."""
 
 from __future__ import annotations
 
 import argparse
+import json
 import re
 import shutil
 import subprocess
+from pathlib import Path
 
 import pandas as pd
 import pytest
 
 from sweeps import studies
 from sweeps.jobs import expand_jobs
-from sweeps.studies import STUDIES, TUNING, Config, Study, history_commits, run_study, summarise_study
+from sweeps.studies import (
+    STUDIES,
+    TUNING,
+    Config,
+    Rule,
+    Study,
+    history_commits,
+    load_studies,
+    load_study,
+    run_study,
+    summarise_study,
+    sweep_argv,
+)
 from uavdc.overrides import parse_overrides
 from uavdc.provenance import git_commit, project_root
 
@@ -26,7 +41,7 @@ def _net(h: int, b: int) -> tuple[str, str]:
 
 
 # The removed scripts results/tuning/run_study{,2,3,4,5}.sh, transcribed independently of
-# sweeps/studies.py: study -> (MLflow experiment, {config: (export folder under results/tuning/,
+# the study declarations: study -> (MLflow experiment, {config: (export folder under results/tuning/,
 # algorithms, first seed, number of seeds, --set overrides)}). Round 5 exported to /tmp/study5/X;
 # its study exports to final/X.
 SCRIPTED = {
@@ -108,12 +123,14 @@ def test_every_old_study_records_its_commit_and_list_shows_it(capsys):
     assert studies.main(["list"]) == 0
     out = capsys.readouterr().out
     for study in OLD_STUDIES:
-        assert re.fullmatch(r"[0-9a-f]{40}", study.ran_on) and study.record
+        assert re.fullmatch(r"[0-9a-f]{40}", study.ran_on) and study.commit_source
         assert f"ran on {study.ran_on[:7]}" in out
     assert out.count("a rerun runs on today's code and is exported with today's commit") == len(OLD_STUDIES)
     assert "ran on 18324e0" in out  # netsize's h256b64te2, rerun after train_every was fixed
     with pytest.raises(ValueError, match="40-hex"):
         Study("x", "q", {"a": ()}, ran_on="8ec7c75")
+    with pytest.raises(ValueError, match="40-hex"):
+        Study("x", "q", {"a": Config(ran_on="18324e0")})
 
 
 def test_the_recorded_commits_are_commits_of_this_repository():
@@ -167,7 +184,7 @@ def test_every_table_names_its_commit():
 def test_no_absolute_path_and_no_hand_step_in_results_tuning():
     for path in TUNING.rglob("*"):
         if path.is_file():
-            assert path.suffix not in (".sh", ".py"), path   # commands live in sweeps/studies.py
+            assert path.suffix not in (".sh", ".py"), path   # the runner is sweeps/studies.py
             text = path.read_bytes()
             for absolute in (b"/tmp/", b"/work/", b"/home/"):
                 assert absolute not in text, (path, absolute)
@@ -222,6 +239,149 @@ def test_the_evaluation_seeds_are_refused():
     with pytest.raises(argparse.ArgumentTypeError, match="seeds 0-9"):
         studies._seed_range("0-9")
     assert studies._seed_range("110-119") == (110, 120)
+
+
+DECLARED = json.loads((Path(__file__).parent / "data" / "studies_declared.json").read_text())
+"""every study's configurations as the Python declaration that the study.toml files replaced
+expanded them (overrides, parsed overrides, algorithms, seeds, folder, commit, experiment)"""
+
+
+def _plain(value):
+    return list(value) if isinstance(value, tuple) else value
+
+
+def test_the_declarations_expand_to_the_configurations_declared_before():
+    assert sorted(STUDIES) == sorted(DECLARED)
+    rounds = [s.round for s in STUDIES.values()]
+    assert rounds == sorted(rounds) and rounds[0] == 1     # listed in the order they ran
+    for name, expected in DECLARED.items():
+        study = STUDIES[name]
+        assert (study.figure, study.preset, study.mlflow_experiment) == \
+            (expected["figure"], expected["preset"], expected["experiment"]), name
+        assert [list(study.seeds), list(study.algorithms), list(study.defaults_then)] == \
+            [expected["seeds"], expected["algorithms"], expected["defaults_then"]], name
+        assert list(study.configs) == list(expected["configs"]), name
+        for cname, want in expected["configs"].items():
+            config = study.config(cname)
+            got = {"overrides": list(config.overrides),
+                   "parsed": {k: _plain(v) for k, v in parse_overrides(list(config.overrides)).items()},
+                   "algorithms": list(config.algorithms), "seeds": list(config.seeds), "folder": config.folder,
+                   "ran_on": config.ran_on}
+            assert got == want, (name, cname)
+
+
+def test_every_configuration_runs_through_the_sweep_cli_with_its_job_list(capsys):
+    """The runner's argv, given to ``sweeps.run.main`` with ``--dry-run``, lists exactly the jobs
+    that the configuration's overrides, algorithms and seeds expand to."""
+    from sweeps import run
+
+    for study in STUDIES.values():
+        for name in study.configs:
+            config = study.config(name)
+            first, stop = config.seeds
+            assert run.main(sweep_argv(study, name, dry_run=True)) == 0
+            listed = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+            expected = expand_jobs([study.figure], study.preset, seeds=stop - first, first_seed=first,
+                                   algorithms=list(config.algorithms),
+                                   overrides=parse_overrides(list(config.overrides)))
+            assert [(j["algorithm"], j["seed"], j["preset"], j["run_key"]) for j in listed] == \
+                [(j.algorithm, j.seed, j.preset, j.run_key) for j in expected], (study.name, name)
+
+
+def test_run_hands_each_configuration_to_the_sweep_cli_then_keeps_its_seeds(tmp_path, monkeypatch):
+    calls = []
+
+    def fake_main(argv):   # stands in for sweeps.run.main: exports every seed of the experiment
+        calls.append(list(argv))
+        out = Path(argv[argv.index("--results-dir") + 1])
+        out.mkdir(parents=True, exist_ok=True)
+        pd.DataFrame({"algorithm": ["rla"] * 3, "seed": [100, 110, 111], "sdc": [1.0, 2.0, 3.0]}).to_csv(
+            out / "fig_training.csv", index=False)
+        return 0
+
+    monkeypatch.setitem(__import__("sys").modules, "sweeps.run", type("M", (), {"main": staticmethod(fake_main)}))
+    study = Study("t", "q", {"a": ("agent.lr=1e-3",), "b": Config(algorithms=("alo",))}, overrides=("num_slots=20",))
+    assert run_study(study, only=["a"], seeds=(110, 112), workers=1, progress=False, root=tmp_path) == 0
+    assert calls == [["fig_training", "--preset", "paper", "--seeds", "2", "--first-seed", "110",
+                      "--algorithms", "rla,greedy", "--experiment", "t",
+                      "--results-dir", str(tmp_path / "t/a_s110-111"),
+                      "--workers", "1", "--set", "num_slots=20", "--set", "agent.lr=1e-3", "--no-progress"]]
+    assert pd.read_csv(tmp_path / "t" / "a_s110-111" / "fig_training.csv")["seed"].tolist() == [110, 111]
+    assert sweep_argv(study, "b", tracking_uri="sqlite:///x.db", dry_run=True)[-3:] == \
+        ["--tracking-uri", "sqlite:///x.db", "--dry-run"]
+    with pytest.raises(ValueError, match="unknown configuration"):
+        run_study(study, only=["c"], root=tmp_path)
+
+
+STUDY_TOML = """\
+round = 3
+question = "a test"
+algorithms = ["rla", "greedy"]
+seeds = "100-103"
+set = ["num_slots=20"]
+
+[record]
+verdict = "nothing adopted"
+
+[configs.base]
+set = []
+
+[configs.lr]
+set = ["agent.lr=1e-3"]
+seeds = "110-119"
+[configs.lr.rule]
+text = "a mean above 400 on 8 seeds"
+metric = "discounted_return"
+wins_at_least = 8
+mean_above = 400.0
+"""
+
+
+def test_a_declaration_reads_as_the_study_it_says(tmp_path):
+    for name, text in (("t_one", STUDY_TOML), ("t_zero", STUDY_TOML.replace("round = 3", "round = 1"))):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "study.toml").write_text(text)
+    studies = load_studies(tmp_path)
+    assert list(studies) == ["t_zero", "t_one"]                       # by round
+    study = studies["t_one"]
+    assert study.mlflow_experiment == "t_one" and study.verdict == "nothing adopted"
+    assert study.config("base") == Config(("num_slots=20",), ("rla", "greedy"), (100, 104), "t_one/base")
+    lr = study.config("lr")
+    assert lr.overrides == ("num_slots=20", "agent.lr=1e-3") and lr.seeds == (110, 120)
+    assert lr.rule == Rule("a mean above 400 on 8 seeds", "discounted_return", 8, 400.0)
+
+
+@pytest.mark.parametrize("edit, message", [
+    (("seeds = \"100-103\"", "seeds = \"0-9\""), r"t/study.toml seeds: .*seeds 0-9 are kept"),
+    (("round = 3", "rounds = 3"), r"t/study.toml: unknown key\(s\) \['rounds'\]"),
+    (("[configs.base]\nset = []", "[configs.base]\nsets = []"), r"\[configs.base\]: unknown key\(s\) \['sets'\]"),
+    (("set = [\"agent.lr=1e-3\"]", "set = \"agent.lr=1e-3\""), r"\[configs.lr\] set='agent.lr=1e-3': expected a list"),
+    (("metric = \"discounted_return\"", "metric = \"reward\""), r"\[configs.lr\].rule: rule metric='reward'"),
+    (("wins_at_least = 8\n", ""), r"\[configs.lr\].rule: .*wins_at_least"),
+    (("verdict = \"nothing adopted\"", "ran_on = \"8ec7c75\""), r"ran_on='8ec7c75': give the full 40-hex"),
+    (("question = \"a test\"", "question = "), r"t/study.toml: "),
+])
+def test_a_bad_declaration_is_refused_naming_its_file_and_key(tmp_path, edit, message):
+    (tmp_path / "t").mkdir()
+    (tmp_path / "t" / "study.toml").write_text(STUDY_TOML.replace(*edit))
+    with pytest.raises(ValueError, match=message):
+        load_study(tmp_path / "t" / "study.toml")
+
+
+def test_a_rule_fixed_before_the_run_is_decided_on_the_tuning_seeds(tmp_path):
+    rule = Rule("x", "discounted_return", 8, 406.3)
+    assert rule.met({"discounted_return_wins": 8, "discounted_return": 406.4})
+    assert not rule.met({"discounted_return_wins": 8, "discounted_return": 406.3})
+    assert not rule.met({"discounted_return_wins": 7, "discounted_return": 500.0})
+    assert Rule("x", "sdc", 5).met({"sdc_wins": 5, "sdc": 0.0})
+    study = STUDIES["r12_rla_plus_updates"]
+    assert study.config("u8_v10_ve10").rule.mean_above == 406.3
+    shutil.copytree(TUNING / study.name, tmp_path / study.name)
+    tuning = summarise_study(study, root=tmp_path)
+    assert tuning["rule"].tolist() == ["met"]   # 409.3 on 8 of 10 seeds, as its record says
+    assert round(tuning["discounted_return"].iloc[0], 1) == 409.3 and tuning["discounted_return_wins"].iloc[0] == 8
+    confirmation = summarise_study(study, seeds=(110, 120), root=tmp_path)
+    assert "rule" not in confirmation   # a rule decides a candidate on the tuning seeds only
 
 
 @pytest.mark.slow
