@@ -123,21 +123,24 @@ def read_table(path: Path) -> tuple[list[str], list[dict[str, str]]]:
     path = Path(path)
     if not path.is_file():
         raise VerifyError(f"table={path}: " + ("is not a file" if path.exists() else "no such file"))
-    with path.open(newline="") as f:
-        reader = csv.reader(f)
-        header = next(reader, None)
-        if not header:
-            raise VerifyError(f"table={path}: empty (no header line)")
-        rows = []
-        for i, cells in enumerate(reader):
-            if len(cells) != len(header):
-                raise VerifyError(f"table={path}: row {i} (line {i + 2}) has {len(cells)} fields, the header "
-                                  f"{len(header)} (a partly written or garbled line)")
-            rows.append(dict(zip(header, cells)))
-    missing = [c for c in (*CONFIG_COLUMNS, "sdc") if c not in header]
-    if missing:
-        raise VerifyError(f"table={path}: no column(s) {', '.join(missing)}: uavdc-verify reruns per-run "
-                          f"tables (<figure>.csv, columns {', '.join(CONFIG_COLUMNS)}, sdc, ...)")
+    try:
+        with path.open(newline="") as f:
+            reader = csv.reader(f)
+            header = next(reader, None)
+            if not header:
+                raise VerifyError(f"table={path}: empty (no header line)")
+            missing = [c for c in (*CONFIG_COLUMNS, "sdc") if c not in header]
+            if missing:
+                raise VerifyError(f"table={path}: no column(s) {', '.join(missing)}: uavdc-verify reruns per-run "
+                                  f"tables (<figure>.csv, columns {', '.join(CONFIG_COLUMNS)}, sdc, ...)")
+            rows = []
+            for i, cells in enumerate(reader):
+                if len(cells) != len(header):
+                    raise VerifyError(f"table={path}: row {i} (line {i + 2}) has {len(cells)} fields, the header "
+                                      f"{len(header)} (a partly written or garbled line)")
+                rows.append(dict(zip(header, cells)))
+    except (UnicodeDecodeError, csv.Error) as exc:
+        raise VerifyError(f"table={path}: not a CSV table ({type(exc).__name__}: {exc})") from None
     if not rows:
         raise VerifyError(f"table={path}: no rows")
     return header, rows
@@ -407,7 +410,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         overrides = parse_overrides(args.overrides)
         runs = rebuild_rows(header, rows, chosen, overrides)
     except ValueError as exc:
-        parser.exit(2, f"{parser.prog}: error: {exc}\n")
+        message = str(exc) if str(exc).startswith(("table=", "--")) else f"table={args.table}: {exc}"
+        parser.exit(2, f"{parser.prog}: error: {message}\n")
     indices = _indices([r.index for r in runs])
     how = (f"sample of {len(runs)}, seed {args.sample_seed}: rows {indices}" if args.sample is not None else
            f"rows {indices}" if args.rows is not None else "every row")
@@ -415,7 +419,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.dry_run:
         return 0
     t0 = time.perf_counter()
-    rerun(runs)
+    try:
+        rerun(runs)
+    except KeyboardInterrupt:
+        print(f"\n{parser.prog}: interrupted after {_duration(time.perf_counter() - t0)}; no verdict", file=sys.stderr)
+        return 130
     print()
     for run in runs:
         print(_report(run) + "\n")

@@ -130,6 +130,10 @@ def _variant(kind: str, smoke_table: Path, tmp_path: Path) -> Path:
         path = tmp_path / "cut.csv"
         path.write_text(text[:text.index("\n", text.index("\n") + 1) + 40])
         return path
+    if kind in ("binary", "empty"):
+        path = tmp_path / f"{kind}.csv"
+        path.write_bytes(b"\xff\xfe\x00garbage\n" if kind == "binary" else b"")
+        return path
     if kind == "garbled_seed":
         rows[2]["seed"] = "abc"
     if kind == "modified_preset":
@@ -141,6 +145,9 @@ def _variant(kind: str, smoke_table: Path, tmp_path: Path) -> Path:
 
 @pytest.mark.parametrize(("kind", "args", "message"), [
     ("missing", [], "table=MISSING: no such file"),
+    ("directory", [], "is not a file"),
+    ("empty", [], "empty (no header line)"),
+    ("binary", [], "not a CSV table (UnicodeDecodeError"),
     ("no_columns", [], "no column(s) preset, M, P_max, K"),
     ("truncated", [], "row 1 (line 3) has"),
     ("table", ["--rows", "4"], "--rows 4: out of range; the table has 4 rows (0..3)"),
@@ -149,7 +156,7 @@ def _variant(kind: str, smoke_table: Path, tmp_path: Path) -> Path:
     ("table", ["--sample", "5"], "--sample='5': must be an integer in 1..4"),
     ("table", ["--sample", "abc"], "--sample='abc': must be an integer in 1..4"),
     ("table", ["--rows", "0", "--sample", "1"], "not allowed with argument"),
-    ("garbled_seed", ["--rows", "2"], "row 2 (line 4): seed='abc' is not int"),
+    ("garbled_seed", ["--rows", "2"], "t.csv: row 2 (line 4): seed='abc' is not int"),
     ("modified_preset", ["--rows", "0"], "row 0 (line 2): preset='smoke-1a2b3c4d' was made with --set"),
     ("unknown_algorithm", ["--rows", "3"], "row 3 (line 5): algorithm='rla_turbo': unknown"),
     ("table", ["--set", "agent.episodes=5"], "preset='smoke' was made without --set"),
@@ -157,7 +164,8 @@ def _variant(kind: str, smoke_table: Path, tmp_path: Path) -> Path:
 ])
 def test_bad_input_is_one_line_exit_2_before_any_work(kind, args, message, smoke_table, tmp_path, monkeypatch, capsys):
     monkeypatch.setattr(verify, "run_stack", lambda *a, **k: pytest.fail("trained despite bad input"))
-    path = {"missing": tmp_path / "MISSING", "table": smoke_table}.get(kind) or _variant(kind, smoke_table, tmp_path)
+    path = ({"missing": tmp_path / "MISSING", "directory": tmp_path, "table": smoke_table}.get(kind)
+            or _variant(kind, smoke_table, tmp_path))
     with pytest.raises(SystemExit) as exit_info:
         verify_main([str(path), *args])
     assert exit_info.value.code == 2
