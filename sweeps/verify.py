@@ -291,7 +291,7 @@ def rerun(runs: Sequence[RowRun], out=sys.stdout) -> None:
 
 def _duration(seconds: float) -> str:
     if seconds < 60:
-        return f"{seconds:.0f} s" if seconds >= 1 else f"{seconds:.2f} s"
+        return f"{seconds:.0f} s" if seconds >= 1 else "under 1 s"
     minutes, s = divmod(round(seconds), 60)
     return f"{minutes // 60} h {minutes % 60} min" if minutes >= 60 else f"{minutes} min {s} s"
 
@@ -304,9 +304,10 @@ def _plan(path: Path, n_rows: int, runs: Sequence[RowRun], how: str) -> str:
              f"{len(runs) - learners} heuristic (evaluation only)"]
     recorded = [r.seconds for r in runs if r.seconds is not None]
     if len(recorded) == len(runs):
-        lines.append(f"  expected time: about {_duration(sum(recorded))} (the rows' recorded compute seconds on "
-                     f"the machine that made the table; a seed rerun in a smaller stack than the sweep's takes "
-                     f"longer than its share of that stack)")
+        expected = _duration(sum(recorded))
+        lines.append(f"  expected time: {'' if expected.startswith('under') else 'about '}{expected} (the rows' "
+                     "recorded compute seconds on the machine that made the table; a seed rerun in a smaller "
+                     "stack than the sweep's takes longer than its share of that stack)")
     else:
         lines.append("  expected time: unknown (the table records no compute seconds for some rows)")
     if any(r.run_key is not None for r in runs):
@@ -360,13 +361,21 @@ def _report(run: RowRun) -> str:
     return "\n".join(lines)
 
 
+def _largest(run: RowRun) -> str:
+    """``"; largest relative difference 4.9e-16"`` over the changed metrics with a nonzero
+    recorded value on both sides (how far from rounding the change is), else ``""``."""
+    rel = [abs(run.recomputed[m] - run.recorded[m]) / abs(run.recorded[m]) for m in run.changed()
+           if run.recorded[m] and run.recomputed.get(m) is not None]
+    return f"; largest relative difference {max(rel):.2g}" if rel else ""
+
+
 def _verdict(runs: Sequence[RowRun]) -> tuple[str, int]:
     changed = [r for r in runs if not r.error and r.changed()]
     failed = [r for r in runs if r.error]
     if not changed and not failed:
         return (f"verdict: REPRODUCED: all {len(runs)} row(s) identical (every metric the float64 "
                 f"the table records)"), 0
-    parts = [f"row {r.index} ({', '.join(r.changed())})" for r in changed]
+    parts = [f"row {r.index} ({', '.join(r.changed())}{_largest(r)})" for r in changed]
     parts += [f"row {r.index} (rerun failed)" for r in failed]
     return (f"verdict: NOT REPRODUCED: {len(changed)} of {len(runs)} row(s) changed, {len(failed)} failed: "
             + "; ".join(parts)), 1

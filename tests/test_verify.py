@@ -92,7 +92,7 @@ def test_a_row_whose_sdc_was_edited_is_reported_changed_by_name(smoke_table, tmp
     changed = out[out.index("row 1 (line 3)"):]
     sdc_line = next(line for line in changed.splitlines() if line.strip().startswith("sdc "))
     assert rows[1]["sdc"] in sdc_line and repr(sdc) in sdc_line and "rel.)" in sdc_line
-    assert "verdict: NOT REPRODUCED: 1 of 2 row(s) changed, 0 failed: row 1 (sdc)" in out
+    assert "verdict: NOT REPRODUCED: 1 of 2 row(s) changed, 0 failed: row 1 (sdc; largest relative difference " in out
 
 
 def test_a_recorded_commit_or_fingerprint_is_printed_beside_the_verdict(smoke_table, tmp_path, capsys):
