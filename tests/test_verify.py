@@ -62,7 +62,7 @@ def test_every_row_of_a_fresh_smoke_table_reproduces_identically(smoke_table, ca
     assert verify_main([str(smoke_table)]) == 0
     out = capsys.readouterr().out
     assert "verify " in out and "4 of 4 rows (every row)" in out and "2 trained, 2 heuristic" in out
-    assert "expected time: about" in out                       # from train_seconds + eval_seconds
+    assert "expected time: " in out and "unknown" not in out   # from train_seconds + eval_seconds
     assert out.count(": identical") == 4 and "CHANGED" not in out
     assert "verdict: REPRODUCED: all 4 row(s) identical" in out
     alo = out[out.index("row 0 (line 2): alo"):out.index("row 2 (line 4)")]
