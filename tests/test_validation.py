@@ -1,6 +1,7 @@
 """Configuration validation: every numeric field has a documented range that the dataclass
-enforces, the values the project and a researcher use pass, and the combinations that used to
-overflow (or silently give SDC 0) are refused by name before any work starts."""
+enforces, the values the project and a researcher use pass, and the combinations that would
+overflow (or silently give SDC 0) are refused by name before any work starts; and the code tells
+no tuning history, and marks its slow tests one way."""
 
 import ast
 import inspect
@@ -15,7 +16,7 @@ import pytest
 
 from sweeps.figures import FIGURES
 from uavdc import config
-from uavdc.beamforming.core import _mmse, _sinr
+from uavdc.beamforming import mmse, sinr
 from uavdc.config import AGENT_RANGES, MAX_PEAK_SNR_DB, PRESETS, SCENARIO_RANGES, AgentConfig, Scenario
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -141,7 +142,7 @@ def test_peak_snr_bound_is_where_the_mmse_receiver_is_still_exact():
     def relative_error(array_snr_db):
         P = np.array([10 ** (array_snr_db / 10) * sigma2 / M])  # E||h||^2 = M
         exact = P[0] * np.vdot(h, h).real / sigma2
-        return abs(_sinr(h, P, _mmse(h, P, sigma2), sigma2)[0] - exact) / exact
+        return abs(sinr(h, P, mmse(h, P, sigma2), sigma2)[0] - exact) / exact
 
     assert relative_error(MAX_PEAK_SNR_DB) < 1e-4
     assert relative_error(MAX_PEAK_SNR_DB + 30) > 1e-2
@@ -159,11 +160,60 @@ def test_derived_quantities_are_finite_for_every_preset():
 @pytest.mark.parametrize("item", ["p_max=1e200", "beta0_db=4000", "noise_psd_dbm_hz=-1e6",
                                   "pathloss_exponent=1000"])
 def test_cli_refuses_overflowing_values_before_work(item):
-    """These used to give SDC 0 with exit 0 (p_max) or an OverflowError/ZeroDivisionError
-    traceback; now exit 2 naming the field, before the environment is built."""
+    """Unbounded, these give SDC 0 with exit 0 (p_max) or an OverflowError/ZeroDivisionError
+    traceback; the CLI exits 2 naming the field, before the environment is built."""
     res = subprocess.run([sys.executable, "-m", "uavdc", "evaluate", "--episodes", "1", "--set", item],
                          capture_output=True, text=True)
     field = item.split("=")[0]
     assert res.returncode == 2, res.stderr
     assert res.stderr.startswith(f"error: {field}=") and "Traceback" not in res.stderr, res.stderr
     assert "SDC" not in res.stdout
+
+
+CODE_HISTORY = re.compile(
+    r"tuning round|\brounds? \d|default until|(until|since) (tuning )?round|\bcommit [0-9a-f]{7}|"
+    r"\b20\d\d-\d\d-\d\d\b|\bpreviously\b|\bformerly\b|\bused to (be|give|have)\b|"
+    r"\b(?=[0-9a-f]*[a-f])(?=[0-9a-f]*\d)([0-9a-f]{7,10}|[0-9a-f]{40})\b", re.IGNORECASE)
+"""a tuning diary in code: rounds, "the default until", commit hashes, dates, "used to"; it
+belongs in CHANGELOG.md and results/tuning/ (the studies' declarations and records)"""
+HISTORY_PENDING = {"sweeps/jobs.py", "benchmarks/bench_env.py"}
+"""files of other areas still to be cleaned (their phrases are listed for their owners)"""
+
+
+def test_the_code_tells_what_it_does_not_its_tuning_history():
+    found = []
+    for package in ("uavdc", "sweeps", "reports", "benchmarks"):
+        for path in sorted((ROOT / package).rglob("*.py")):
+            name = path.relative_to(ROOT).as_posix()
+            if name in HISTORY_PENDING:
+                continue
+            for number, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
+                if match := CODE_HISTORY.search(line):
+                    found.append(f"{name}:{number}: {match.group(0)!r} in {line.strip()!r}")
+    assert found == []
+    assert CODE_HISTORY.search("the default until tuning round 5") and CODE_HISTORY.search("(commit 5e7aab6)")
+    assert not CODE_HISTORY.search("round(x, 1) over 0123456789abcdef")
+
+
+@pytest.mark.parametrize("files, refused", [
+    ({"test_a_slow.py": "def test_a():\n    pass\n"}, "test_a_slow.py: named *_slow.py, without"),
+    ({"test_b.py": "import pytest\npytestmark = pytest.mark.slow\ndef test_b():\n    pass\n"},
+     "test_b.py: named without _slow.py, with"),
+    ({"test_c_slow.py": "import pytest\npytestmark = [pytest.mark.slow]\ndef test_c():\n    pass\n",
+      "test_d.py": "import pytest\n@pytest.mark.slow\ndef test_d():\n    pass\ndef test_e():\n    pass\n"}, None),
+])
+def test_the_slow_tier_is_marked_one_way(tmp_path, files, refused):
+    """tests/conftest.py fails the collection where a file's name and its mark disagree, before
+    ``-m`` deselects anything; a slow test in a file of mixed speeds carries the marker alone."""
+    (tmp_path / "conftest.py").write_text((ROOT / "tests" / "conftest.py").read_text())
+    for name, text in files.items():
+        (tmp_path / name).write_text(text)
+    res = subprocess.run([sys.executable, "-m", "pytest", "--collect-only", "-q", "-p", "no:cacheprovider",
+                          "-o", "markers=slow", "-m", "not slow", "--rootdir", str(tmp_path), str(tmp_path)],
+                         capture_output=True, text=True, cwd=tmp_path)
+    if refused:
+        assert res.returncode != 0 and refused in res.stdout + res.stderr, res.stdout + res.stderr
+    else:
+        assert res.returncode == 0, res.stdout + res.stderr
+        assert "test_d.py::test_e" in res.stdout and "test_d.py::test_d" not in res.stdout
+        assert "test_c_slow.py::" not in res.stdout

@@ -114,7 +114,7 @@ MAX_PEAK_SNR_DB = 130.0
 """upper bound on :attr:`Scenario.peak_snr` [dB]. The MMSE receiver solves with
 R = sigma^2 I + sum_j P_j h_j h_j^H, whose condition number is about 1 + the array SNR; in
 float64 the SINR it reaches is exact to 1e-13 at 80 dB per antenna, 1e-5 at 120 dB, and off by
-4 % at 140 dB (10 dB more and it is garbage: p_max=1e200 used to give SDC 0)"""
+4 % at 140 dB (10 dB more and it is garbage: without this bound p_max=1e200 gives SDC 0)"""
 MIN_REFERENCE_SNR_DB = -90.0
 """lower bound on :attr:`Scenario.reference_snr` [dB]: D_ref, the reward's unit, is
 tau B log2(1 + that SNR); below -90 dB 1 + SNR keeps fewer than 7 significant digits of SNR in
