@@ -263,9 +263,11 @@ def _evaluation(result: dict[str, Any], metrics: Sequence[str]) -> dict[str, flo
     return out
 
 
-def rerun(runs: Sequence[RowRun], out=sys.stdout) -> None:
+def rerun(runs: Sequence[RowRun], out=None) -> None:
     """Train and evaluate every run again, one stack per configuration, and fill in
-    ``recomputed`` (or ``error``: the seed's failure, or the stack's when it raised)."""
+    ``recomputed`` (or ``error``: the seed's failure, or the stack's when it raised); a line per
+    stack on ``out`` (default stdout)."""
+    out = out or sys.stdout
     stacks = _stacks(runs)
     for n, stack in enumerate(stacks, start=1):
         first = stack[0]
