@@ -68,12 +68,11 @@ def test_extending_names_every_place_a_learner_is_registered():
         assert place in section, place
     # ... and those places exist under the names the page gives
     from uavdc import config, training
-    from uavdc.agents.base import BranchingAgent
-    from uavdc.agents.stacked import StackedAgent
+    from uavdc.agents.stacked import LEARNER_KINDS, StackedAgent
 
     assert callable(training.make_agent) and isinstance(reg.LEARNERS, tuple) and config.AGENT_RANGES
-    assert all(hasattr(BranchingAgent, flag) or flag in BranchingAgent.__annotations__
-               for flag in ("dueling", "noisy", "prioritized"))
+    assert set(LEARNER_KINDS) == set(reg.LEARNERS)
+    assert all(hasattr(kind, flag) for kind in LEARNER_KINDS.values() for flag in ("dueling", "noisy", "prioritized"))
     assert all(callable(getattr(StackedAgent, name)) for name in ("act", "update", "export"))
 
 

@@ -4,7 +4,6 @@ import numpy as np
 import pytest
 import torch
 
-from uavdc.agents.replay import PrioritizedReplay, StackedReplay, UniformReplay
 from uavdc.algorithms import ALGORITHMS
 from uavdc.config import get_preset
 from uavdc.training import train, train_stack
@@ -36,24 +35,8 @@ def test_a_seed_alone_equals_the_same_seed_in_a_stack_of_ten(stacks, algorithm):
     in_stack = stacks[algorithm][index]
     assert _same(alone, in_stack)
     assert all(h is not None for h in alone.history["loss"][-1:])            # it did learn
-    for p, q in zip(alone.agent.online.state_dict().values(), in_stack.agent.online.state_dict().values()):
-        assert torch.equal(p, q)
-
-
-@pytest.mark.parametrize("algorithm", [a for a in LEARNERS if a != "alo_plus"])
-def test_the_stacked_trainer_trains_what_the_single_seed_trainer_trained(stacks, algorithm):
-    """Against the trainer it replaced (the single-seed agent's hand-written update on the
-    Gymnasium env, same streams: ``benchmarks.trainer_drift``): over the smoke budget's ~35
-    updates every episode's SDC agrees to float rounding (on the paper budget the two part ways
-    once rounding flips one argmax, after tens of episodes)."""
-    from benchmarks.trainer_drift import first_divergence, reference_train
-
-    index = 0
-    ref_sdc, ref_agent = reference_train(algorithm, SMOKE.scenario, SMOKE.agent, SEEDS[index])
-    stacked_sdc = stacks[algorithm][index].history["sdc"]
-    assert ref_agent.updates > 20                                               # it did learn
-    assert first_divergence(ref_sdc, stacked_sdc) is None, (ref_sdc, stacked_sdc)
-    assert first_divergence(ref_sdc, [*stacked_sdc[:-1], stacked_sdc[-1] * 1.001]) == len(ref_sdc)
+    assert torch.equal(alone.agent.online.flat, in_stack.agent.online.flat)
+    assert torch.equal(alone.agent.target.flat, in_stack.agent.target.flat)
 
 
 def test_seeds_of_a_stack_differ(stacks):
@@ -85,34 +68,19 @@ def test_a_failing_seed_leaves_its_stack_mates_unchanged(monkeypatch, stacks):
 
 
 def test_exported_agent_acts_as_the_stack_and_checkpoints(stacks, tmp_path):
+    """A run's agent is its seed's stack of one; its checkpoint loads into a stack of one that
+    acts as it does, greedy and exploring (the RNG states travel)."""
+    from uavdc.agents import StackedAgent
+
     result = stacks["alo_plus"][0]
     agent = result.agent
+    assert agent.S == 1 and agent.updates > 0 and len(agent.buffer) == agent.steps
     path = tmp_path / "agent.pt"
     result.save_checkpoint(path)
-    loaded = type(agent).load(path)
-    obs = np.random.default_rng(0).random(agent.obs_dim).astype(np.float32)
+    loaded = StackedAgent.load(path)
+    obs = np.random.default_rng(0).random((1, agent.obs_dim)).astype(np.float32)
     assert np.array_equal(agent.act(obs, explore=False), loaded.act(obs, explore=False))
-
-
-@pytest.mark.parametrize("prioritized", [True, False])
-def test_one_row_of_the_stacked_replay_draws_what_the_single_buffer_draws(prioritized):
-    single = (PrioritizedReplay(5000, 7, 3, 0.6, rng=np.random.default_rng(3)) if prioritized
-              else UniformReplay(5000, 7, 3, rng=np.random.default_rng(3)))
-    stacked = StackedReplay(5000, 7, 3, [np.random.default_rng(9), np.random.default_rng(3)],
-                            prioritized=prioritized)
-    g = np.random.default_rng(0)
-    for t in range(1500):
-        o, n = g.random(7).astype(np.float32), g.random(7).astype(np.float32)
-        a, r = g.integers(0, 3, 3), g.random()
-        single.add(o, a, r, n, False)
-        stacked.add(np.stack([n, o]), np.stack([a, a]), np.array([0.5, r]), np.stack([o, n]), False)
-        if t > 50:
-            b1, b2 = single.sample(32, 0.5), stacked.sample(32, 0.5)
-            assert np.array_equal(b1.indices, b2.indices[1]) and np.array_equal(b1.weights, b2.weights[1])
-            assert np.array_equal(b1.obs, b2.obs[1]) and np.array_equal(b1.rewards, b2.rewards[1])
-            td = g.random((2, 32)) * 3
-            single.update_priorities(b1.indices, td[1])
-            stacked.update_priorities(b2.indices, td)
+    assert np.array_equal(agent.act(obs), loaded.act(obs))
 
 
 def test_bad_stacks_are_refused():
@@ -140,7 +108,7 @@ def test_alo_plus_beam_variants_keep_a_seed_its_own(extra):
     stack = train_stack("alo_plus", SMOKE.scenario, cfg, [5, 6, 7])
     alone = train("alo_plus", SMOKE.scenario, cfg, 6)
     assert _same(stack[1], alone)
-    assert alone.agent.online.beam_head.fc.in_features == len(alone.agent.gn_names) + SMOKE.scenario.num_codebook_beams
+    assert alone.agent.online.layers[3][0] == len(alone.agent.gn_names) + SMOKE.scenario.num_codebook_beams
 
 
 def test_beam_variants_name_what_they_need():
@@ -155,16 +123,14 @@ def test_beam_variants_name_what_they_need():
 def test_masked_beam_loss_ignores_silent_gns():
     """With beam_loss='transmitting' a transition in which no GN transmitted moves no beam-head
     weight: its per-GN targets are masked out."""
-    from uavdc.agents.stacked import StackedAgent
     from uavdc.training import make_agent
 
     cfg = SMOKE.agent.replace(beam_head="shared", beam_credit="per_gn", beam_input="onehot",
                               beam_loss="transmitting", batch_size=4, learning_starts=4)
     venv = VecDataCollectionEnv(SMOKE.scenario, [0], "codebook", "compact")
     layout = venv.observation_layout
-    agent = make_agent("fdqn", venv.observation_space.shape[0], venv.action_space.nvec.tolist(), cfg, 100, 0, 4,
-                       beam_branches=SMOKE.scenario.num_gns, gn_index=layout.gn_index, gn_names=layout.gn_names)
-    stacked = StackedAgent([agent])
+    stacked = make_agent("fdqn", venv.observation_space.shape[0], venv.action_space.nvec.tolist(), cfg, 100, [0], 4,
+                         beam_branches=SMOKE.scenario.num_gns, gn_index=layout.gn_index, gn_names=layout.gn_names)
     obs = venv.reset([0])
     K = SMOKE.scenario.num_gns
     for _ in range(4):
@@ -254,8 +220,7 @@ def test_validation_selects_the_best_round_and_leaves_training_alone(stacks, alg
             assert r.to_dict()["eval"] == p.to_dict()["eval"]
     assert {r.timing["selected_episode"] for r in results} != {cfg.episodes}  # selection did choose
     changed = next(i for i, r in enumerate(results) if r.timing["selected_episode"] != cfg.episodes)
-    online = results[changed].agent.online.state_dict()                    # an earlier network ...
-    assert any(not torch.equal(online[k], v) for k, v in plain[changed].agent.online.state_dict().items())
+    assert not torch.equal(results[changed].agent.online.flat, plain[changed].agent.online.flat)  # an earlier network
     # the evaluation is the selected network's: replaying it on the eval stream gives the record
     r = results[changed]
     env = DataCollectionEnv(SMOKE.scenario, ALGORITHMS[algorithm].beamformer, cfg.observation,
@@ -284,7 +249,8 @@ def test_the_demonstration_margin_term_is_dqfds():
 
     from uavdc.agents.stacked import StackedAgent
 
-    me = SimpleNamespace(config=SimpleNamespace(demo_margin=1.0), _size_runs=((1, 2, 3), (7, 1, 2)))
+    me = SimpleNamespace(config=SimpleNamespace(demo_margin=1.0),
+                         online=SimpleNamespace(size_runs=((1, 2, 3), (7, 1, 2))))
     out = torch.tensor([[[9.0, 5.0, 1.0, 0.0, 0.0, 0.5, 2.0, 3.0, 3.5]]])       # [S=1, B=1, 9]
     actions = torch.tensor([[[0, 2, 1]]])                # branch 0 takes 5.0, branch 1 2.0, branch 2 3.5
     terms = StackedAgent._margin_terms(me, out, actions)

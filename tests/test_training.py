@@ -128,16 +128,18 @@ def test_out_of_range_penalty_is_refused_before_training():
 
 
 def test_checkpoint_round_trip(tmp_path):
-    from uavdc.agents import FDQNAgent
+    from uavdc.agents import StackedAgent
+    from uavdc.training import greedy_policy
 
     preset = get_preset("smoke")
     res = train("rla", preset.scenario, preset.agent, 0)
     path = tmp_path / "agent.pt"
     res.save_checkpoint(path)
-    loaded = FDQNAgent.load(path)
+    loaded = StackedAgent.load(path)
     env = DataCollectionEnv(preset.scenario, layout_seed=0)
     obs, _ = env.reset(seed=1)
-    assert np.array_equal(loaded.act(obs, explore=False), res.agent.act(obs, explore=False))
+    assert np.array_equal(greedy_policy(loaded)(obs, {}), greedy_policy(res.agent)(obs, {}))
+    assert greedy_policy(loaded)(obs, {}).shape == env.action_space.shape
 
 
 def test_config_round_trip():
@@ -174,7 +176,7 @@ def test_reward_scale_scales_what_the_learner_stores_not_the_history():
     scenario, agent = _smoke(reward_scale=0.25, episodes=1)
     result = train("rla", scenario, agent, seed=3)
     n = scenario.num_slots
-    stored = result.agent.buffer.rewards[:n].astype(np.float64)
+    stored = result.agent.buffer.rewards[0, :n].astype(np.float64)
     assert len(result.agent.buffer) == n
     # the history keeps the environment's reward; the replay holds 0.25 of it
     assert stored.sum() == pytest.approx(0.25 * result.history["reward"][0], rel=1e-5)
@@ -185,7 +187,7 @@ def test_random_warmup_acts_uniformly_then_hands_over_to_the_network():
     a = train("rla", scenario, agent, seed=5)
     b = train("rla", scenario, agent, seed=5)
     off = train("rla", scenario, agent.replace(random_warmup=False), seed=5)
-    acts = lambda r: r.agent.buffer.actions[:len(r.agent.buffer)].copy()  # noqa: E731
+    acts = lambda r: r.agent.buffer.actions[0, :len(r.agent.buffer)].copy()  # noqa: E731
     assert np.array_equal(acts(a), acts(b))  # one seed drives the warm-up draws too
     warm, net = acts(a)[:12], acts(off)[:12]
     assert not np.array_equal(warm, net)
@@ -205,7 +207,7 @@ def test_agent_options_checked():
 
 def test_train_every_sets_how_many_updates_a_run_makes():
     """`train_every=k` updates once every k environment steps after the warm-up; 1 (the default)
-    updates every step. (The field used to be declared and ignored: every value trained alike.)"""
+    updates every step."""
     preset = get_preset("smoke")
     agent = preset.agent.replace(episodes=4)
     every_step = train("rla", preset.scenario, agent, 0).agent.updates

@@ -66,33 +66,37 @@ class TrainResult:
 
 
 def make_agent(learner: str, obs_dim: int, branch_sizes, config: AgentConfig, total_steps: int,
-               seed: int, learning_starts: int, *, beam_branches: int = 0, gn_index=None, gn_names=None):
-    """``beam_branches``/``gn_index``: the codebook branches and the observation layout, used
-    by the variants (``beam_head``, ``beam_credit``; docs/agents.md)."""
-    from .agents import DDQNAgent, FDQNAgent
+               seeds: Sequence[int], learning_starts: int, *, beam_branches: int = 0, gn_index=None,
+               gn_names=None):
+    """The :class:`~uavdc.agents.stacked.StackedAgent` of ``learner`` for the agent seeds
+    ``seeds``. ``beam_branches``/``gn_index``/``gn_names``: the codebook branches and the
+    observation layout, used by the variants (``beam_head``, ``beam_credit``; docs/agents.md)."""
+    from .agents import StackedAgent
 
-    cls = {"fdqn": FDQNAgent, "ddqn": DDQNAgent}[learner]
-    return cls(obs_dim, branch_sizes, config, total_steps=total_steps, seed=seed,
-               learning_starts=learning_starts, beam_branches=beam_branches, gn_index=gn_index,
-               gn_names=gn_names)
+    return StackedAgent(learner, obs_dim, branch_sizes, config, total_steps, seeds,
+                        learning_starts=learning_starts, beam_branches=beam_branches, gn_index=gn_index,
+                        gn_names=gn_names)
 
 
-def make_run_agent(learner: str, scenario: Scenario, config: AgentConfig, beamformer: str, env, seed: int):
-    """The learner of one run of Algorithm 1, sized by ``env`` (a ``DataCollectionEnv`` or
-    ``VecDataCollectionEnv``: its observation and action spaces and observation layout):
-    E_max N training steps, learning from ``config.learning_starts`` transitions (0: 2% of the
-    training steps, at least one episode), beam branches with the codebook beamformer."""
+def make_run_agent(learner: str, scenario: Scenario, config: AgentConfig, beamformer: str, env,
+                   seeds: Sequence[int]):
+    """The learner of the runs of Algorithm 1 whose agent seeds are ``seeds``, sized by ``env``
+    (a ``DataCollectionEnv`` or ``VecDataCollectionEnv``: its observation and action spaces
+    and observation layout): E_max N training steps, learning from ``config.learning_starts``
+    transitions (0: 2% of the training steps, at least one episode), beam branches with the
+    codebook beamformer."""
     N = scenario.num_slots
     return make_agent(learner, env.observation_space.shape[0], env.action_space.nvec.tolist(), config,
-                      total_steps=config.episodes * N, seed=seed,
+                      total_steps=config.episodes * N, seeds=seeds,
                       learning_starts=config.learning_starts or max(N, config.episodes * N // 50),
                       beam_branches=scenario.num_gns if beamformer == "codebook" else 0,
                       gn_index=env.observation_layout.gn_index, gn_names=env.observation_layout.gn_names)
 
 
 def greedy_policy(agent) -> Callable[[np.ndarray, dict], np.ndarray]:
-    """The learned policy with exploration off (noise-free means / epsilon 0)."""
-    return lambda obs, info: agent.act(obs, explore=False)
+    """The learned policy of a stack of one (``StackedAgent.export``) with exploration off
+    (noise-free means, no epsilon), for one observation ``[obs_dim]`` -> ``[nb]``."""
+    return lambda obs, info: agent.greedy(np.asarray(obs)[None], training=False)[0]
 
 
 def _run_seeds(seed: int) -> tuple[int, int, int, np.random.SeedSequence]:
@@ -164,7 +168,6 @@ def train_stack(algorithm: str, scenario: Scenario, agent_config: AgentConfig, s
     ``progress(episode, rows)`` is called after every training episode with one history row
     per seed.
     """
-    from .agents.stacked import StackedAgent
     from .vec_env import VecDataCollectionEnv
 
     algo = get_algorithm(algorithm)
@@ -196,13 +199,11 @@ def train_stack(algorithm: str, scenario: Scenario, agent_config: AgentConfig, s
     with threadpool_limits(limits=1):
         if algo.learner is None:  # heuristic reference: nothing to learn
             stacked = None
-            agents = [None] * S
         else:
             venv = VecDataCollectionEnv(scenario, seeds, inner, observation)
             nvec = venv.action_space.nvec
-            agents = [make_run_agent(algo.learner, scenario, cfg, inner, venv, agent_seed)
-                      for _, _, agent_seed, _ in streams]
-            stacked = StackedAgent(agents)
+            stacked = make_run_agent(algo.learner, scenario, cfg, inner, venv,
+                                     [agent_seed for _, _, agent_seed, _ in streams])
             per_gn_scale = cfg.reward_scale / scenario.reference_volume   # per-GN credit: D_k[n] / D_ref
             warmup_rngs = [np.random.default_rng(w) for *_, w in streams]
             demonstrating = cfg.warmup_policy != "uniform"   # demonstrations (ours: DQfD-style)

@@ -1,13 +1,8 @@
-"""Outer-loop learners: networks, replay buffers and the FDQN / DDQN agents."""
+"""The outer-loop learner: the stacked Q-network, replay and the FDQN / DDQN agent over S seeds."""
 
-from .base import BranchingAgent
-from .ddqn import DDQNAgent
-from .fdqn import FDQNAgent
-from .networks import BranchingQNetwork, NoisyLinear
-from .optim import FusedAdam
-from .replay import PrioritizedReplay, ReplaySamples, SumTree, UniformReplay
+from .networks import StackedQNetwork
+from .replay import ReplaySamples, StackedReplay, StackedSumTree
+from .stacked import LEARNER_KINDS, Learner, StackedAgent
 
-__all__ = [
-    "BranchingAgent", "FDQNAgent", "DDQNAgent", "BranchingQNetwork", "NoisyLinear", "FusedAdam",
-    "SumTree", "ReplaySamples", "PrioritizedReplay", "UniformReplay",
-]
+__all__ = ["StackedAgent", "Learner", "LEARNER_KINDS", "StackedQNetwork", "StackedReplay", "StackedSumTree",
+           "ReplaySamples"]

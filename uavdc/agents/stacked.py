@@ -1,31 +1,60 @@
-"""S branching agents of one configuration trained in lockstep, their parameters stacked on a
-leading seed axis (the seed-stacked trainer's learner).
+"""The outer-loop learner: S seeds of one configuration trained in lockstep, their parameters
+stacked on a leading seed axis. One seed is a stack of one.
 
-Why: at the default sizes (64 x 64 trunk, batch 32) one update is a few MFLOP, and a training
-step costs milliseconds of per-operation overhead, not arithmetic. Stacking S seeds turns S
-small matrix products into one batched one (``torch.baddbmm`` over ``[S, B, in] x [S, in,
-out]``) and S optimiser steps into one, so the overhead is paid once per stack.
+Learners (docs/model.md, section 6): ``fdqn``, the paper's FDQN (dueling heads, factorised
+noisy layers that do the exploring, proportional prioritised replay with beta annealed to 1);
+``ddqn``, the DDQN benchmark (no dueling, no noise, epsilon-greedy drawn independently per
+branch, uniform replay). Both share the target, the loss and the soft target update.
 
-What stays per seed (so a seed's numbers never depend on its stack-mates):
+Target (BDQ, Tavakoli et al. 2018, with the double-DQN argmax of van Hasselt et al. 2016):
 
-- construction: each seed's :class:`~uavdc.agents.base.BranchingAgent` is built as it would
-  be alone (initial weights from its own ``torch.Generator``, its own replay buffer and numpy
-  streams), then its parameters are stacked; nothing is re-drawn;
-- every random draw: noise from seed s's generator (online then target, as the single agent
-  draws them), replay sampling and epsilon from seed s's numpy generators, seed by seed;
+    a*_b = argmax_a Q_b(s', a; theta)                     online net picks, per branch
+    y    = r + gamma * (1 - done) * mean_b Q'_b(s', a*_b; theta')   target net evaluates
+    L    = mean_batch w_i * mean_b Huber(y_i - Q_b(s_i, a_ib; theta))
+
+One target y is shared by every branch because the environment returns one reward for the
+joint action: each branch's Q_b estimates the value of the whole joint action, not a share of
+it. Averaging the branches' next-state values (rather than summing them, or giving each branch
+its own max) keeps the target on the scale of one return whatever the number of branches
+(2 + K, or 2 + 2K for ALO: up to 62), and BDQ found the mean operator the most stable of the
+variants it tried. The loss averages over branches for the same reason; the prioritised-replay
+priority of a transition is the mean over its TD terms of |y - Q_b| (+ eps). Our variants
+(docs/agents.md) change the TD terms: ``q_decomposition='vdn'`` one joint term y - Q_joint,
+``beam_credit='per_gn'`` one more term r_k - Q_k per beam branch (no bootstrap), masked to the
+GNs that transmitted with ``beam_loss='transmitting'``, and ``demo_loss_weight`` adds DQfD's
+margin loss on the demonstrations.
+
+Huber loss (smooth L1, delta = 1) weighted by the importance weights: the reward (cumulative
+SDC so far plus a coverage bonus) makes early TD errors large; the linear tail keeps one bad
+transition from dominating a minibatch, and Adam rescales the gradient anyway. Each update
+clips seed s's gradient to global norm ``grad_clip`` (``clip_grad_norm_`` semantics, with
+seed s's own norm), then takes one ``torch.optim.Adam(fused=True)`` step over the stacked
+parameters; the soft target update theta' <- tau theta + (1 - tau) theta' runs every
+``target_update_interval`` updates. Gradients come from autograd on the sum of the per-seed
+losses, so seed s's gradient is that of its own loss.
+
+Why stacked: at the default sizes one update is a few MFLOP, and a training step costs
+milliseconds of per-operation overhead, not arithmetic. Stacking S seeds turns S small matrix
+products into one batched one and S optimiser steps into one, so the overhead is paid once
+per stack, and a seed's numbers stay its own:
+
+- randomness: seed s owns one ``torch.Generator`` seeded with its agent seed (initial weights,
+  then all noise: :class:`~uavdc.agents.networks.StackedQNetwork` draws the online network,
+  then the target network, which starts as a copy of the online one) and, via
+  ``numpy.random.SeedSequence(seed).spawn(2)``, two numpy generators (replay sampling,
+  exploration), drawn seed by seed; no global RNG is read;
 - every number: a batched matmul computes each slice as the plain matmul of that slice
-  (checked bit for bit by ``tests/test_stacked.py``), the loss is a sum of per-seed losses (so
-  seed s's gradient is that of its own loss), gradient clipping uses seed s's own norm, and
-  Adam is elementwise;
+  (``tests/test_stacked.py`` checks a seed alone against the same seed in a stack, bit for
+  bit), clipping uses seed s's norm, and Adam is elementwise;
 - failure: a seed whose reward, loss or gradient turns non-finite is marked failed (its error
   kept in ``failures``), its gradient is zeroed and its replay no longer updated, and the other
   seeds go on unchanged.
 
-The update is the one of :mod:`uavdc.agents.base` (BDQ target with the double-DQN argmax,
-Huber loss weighted by the importance weights, the variants' TD terms) written with a leading
-seed axis and differentiated by autograd; the optimiser is ``torch.optim.Adam(fused=True)``
-over the stacked tensors. ``export(s)`` writes seed s's trained state back into its
-single-seed agent, which is what evaluation, checkpoints and diagnostics use.
+Schedules run on environment steps (calls to ``store``): PER beta goes linearly from
+``per_beta0`` to 1 over ``total_steps``; epsilon from ``eps_start`` to ``eps_end`` over
+``eps_decay_fraction * total_steps``. ``update`` does nothing until the buffers hold
+``max(learning_starts, batch_size)`` transitions; how often it is called (``train_every``,
+``updates_per_step``) is the trainer's business.
 
 Shapes: S seeds, B batch, nb branches, n_head head outputs, K GNs.
 """
@@ -33,238 +62,197 @@ Shapes: S seeds, B batch, nb branches, n_head head outputs, K GNs.
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import torch
 import torch.nn.functional as F
 
-from .base import BranchingAgent
-from .networks import NoisyLinear, SharedBeamQNetwork, greedy_runs
+from ..config import AgentConfig
+from .networks import StackedQNetwork, greedy_runs
 from .replay import StackedReplay
 
-__all__ = ["StackedAgent"]
+__all__ = ["Learner", "LEARNER_KINDS", "StackedAgent"]
 
 
-_ALIGN = 16
-"""floats per seed block are padded to a multiple of this (64 bytes: one AVX-512 vector)"""
+@dataclass(frozen=True)
+class Learner:
+    """What distinguishes one outer-loop learner from another; exploration is the noise when
+    ``noisy``, epsilon-greedy per branch otherwise."""
+
+    dueling: bool
+    noisy: bool
+    prioritized: bool
 
 
-def _padded(n: int) -> int:
-    return -(-n // _ALIGN) * _ALIGN
+LEARNER_KINDS = {
+    "fdqn": Learner(dueling=True, noisy=True, prioritized=True),
+    "ddqn": Learner(dueling=False, noisy=False, prioritized=False),
+}
+"""learner name (``uavdc.algorithms.LEARNERS``) -> its ingredients"""
 
 
-class _StackedNet:
-    """The stacked parameters and noise of S copies of one network architecture.
-
-    All parameters of seed s live in row s of one buffer ``flat`` ``[S, P]``, P padded to a
-    multiple of 16 floats; ``params`` are views ``[S, *shape]`` into it, in the single
-    network's ``parameters()`` order. Why one padded buffer: an elementwise kernel over a
-    contiguous ``[S, n]`` tensor runs as one loop over S n elements, so with n not a multiple
-    of the SIMD width a seed's elements would fall on different vector lanes, or in the scalar
-    tail, depending on S, and a fused multiply-add there rounds differently from the scalar
-    path (measured: Adam on a [S, 10] bias gave seed 1 other bits at S = 3 than alone). With
-    every seed's block starting on a 64-byte boundary, element j of every seed sits on the
-    same lane whatever S is. The optimiser and the soft target update work on ``flat``, one
-    tensor. Weight matrices are stored transposed, ``[S, in, out]`` (the single layer's
-    ``[out, in]``), so that ``x @ W^T`` is one ``baddbmm`` on contiguous operands and autograd
-    returns their gradients contiguous. ``noise`` ``[S, sum(in + out)]``: the single network's
-    layout (each layer's eps_in, then eps_out), a view into a padded buffer likewise."""
-
-    def __init__(self, nets: Sequence[torch.nn.Module], requires_grad: bool) -> None:
-        net = nets[0]
-        S = len(nets)
-        self.template = net
-        self.layers = net.layers
-        self.noisy = net.noisy
-        self.shared_beams = isinstance(net, SharedBeamQNetwork)
-        assert [p for m in net.layers for p in m.parameters()] == list(net.parameters())
-        def stored(p: torch.Tensor) -> torch.Tensor:                             # weights as [in, out]
-            return p.detach().t() if p.dim() == 2 else p.detach()
-
-        shapes = [stored(p).shape for p in net.parameters()]
-        offsets = np.concatenate([[0], np.cumsum([p.numel() for p in net.parameters()])]).tolist()
-        self.flat = torch.zeros(S, _padded(offsets[-1]))                          # [S, P]
-        with torch.no_grad():
-            for s, n in enumerate(nets):
-                torch.cat([stored(p).reshape(-1) for p in n.parameters()], out=self.flat[s, :offsets[-1]])
-        self.flat.requires_grad_(requires_grad)
-        self.spans = list(zip(offsets, offsets[1:], shapes))
-        """(start, end, stored shape) of each parameter in a row of ``flat``"""
-        self.params = [self.flat[:, a:b].view(S, *shape) for a, b, shape in self.spans]
-        self.noise = None
-        if self.noisy:
-            n_noise = net.noise.numel()
-            self._noise_buffer = torch.zeros(S, _padded(n_noise))
-            self.noise = self._noise_buffer[:, :n_noise]                          # [S, n_noise]
-            self.noise.copy_(torch.stack([n.noise for n in nets]))
-        # per layer: (first parameter index, noise start, in, out)
-        self._layout = []
-        i = start = 0
-        for m in self.layers:
-            self._layout.append((i, start, m.in_features, m.out_features))
-            i += 4 if isinstance(m, NoisyLinear) else 2
-            start += m.in_features + m.out_features
-
-    def reset_noise(self, generators: Sequence[torch.Generator]) -> None:
-        """Each seed's resample from its own generator (as ``BranchingQNetwork.reset_noise``)."""
-        n = self.noise.shape[1]
-        for s, g in enumerate(generators):
-            torch.randn(n, generator=g, out=self.noise[s])
-        x = self._noise_buffer                                                   # padding stays 0
-        torch.copysign(x.abs().sqrt_(), x, out=x)
-
-    def weights(self, mode: str) -> list[tuple[torch.Tensor, ...]]:
-        """Per layer, what :meth:`head_output` multiplies by, in one of three modes:
-
-        - ``"mean"``: (W^T ``[S, in, out]``, b ``[S, out]``): the plain layer, or a noisy
-          layer's means (eval mode);
-        - ``"composed"``: noisy layers as (mu + sigma * eps)^T and b, built once, differentiable
-          in mu and sigma (the update's online net);
-        - ``"factorised"``: noisy layers as (mu^T, sigma^T, b, eps_in, eps_out), for
-          x W^T = x mu^T + eps_out * ((x * eps_in) sigma^T) without building W (acting and the
-          target net: no gradient, and two products are cheaper than building W).
-        Without noise every mode is ``"mean"``."""
-        out = []
-        for i, start, n_in, n_out in self._layout:
-            if not self.noisy or mode == "mean":
-                k = 2 if self.noisy else 1
-                out.append((self.params[i], self.params[i + k]))
-                continue
-            w_mu, w_sigma, b_mu, b_sigma = self.params[i:i + 4]
-            eps_in = self.noise[:, start:start + n_in]                            # [S, in]
-            eps_out = self.noise[:, start + n_in:start + n_in + n_out]            # [S, out]
-            bias = torch.addcmul(b_mu, b_sigma, eps_out)                          # [S, out]
-            if mode == "composed":
-                eps_w = eps_in.unsqueeze(2) * eps_out.unsqueeze(1)                # [S, in, out]
-                out.append((torch.addcmul(w_mu, w_sigma, eps_w), bias))
-            else:
-                out.append((w_mu, w_sigma, bias, eps_in.unsqueeze(1), eps_out.unsqueeze(1)))
-        return out
-
-    def head_output(self, obs: torch.Tensor, weights, gn_features=None) -> torch.Tensor:
-        """``[S, B, obs_dim]`` -> the flat head output ``[S, B, n_head]`` (V, the advantages,
-        then for the shared beam head the K beam blocks), as the single network's.
-        ``gn_features``: the shared beam head's ``template.gn_features(obs)``, when the caller
-        has them already (the online and target passes over the same next states)."""
-        def linear(x, layer):
-            if len(layer) == 2:
-                w_t, b = layer
-                return torch.baddbmm(b.unsqueeze(1), x, w_t)                      # [S, B, out]
-            mu_t, sigma_t, b, eps_in, eps_out = layer
-            return torch.baddbmm(b.unsqueeze(1), x, mu_t).addcmul_(torch.bmm(x * eps_in, sigma_t), eps_out)
-
-        h = F.relu(linear(F.relu(linear(obs, weights[0])), weights[1]))          # [S, B, H2]
-        main = linear(h, weights[2])
-        if not self.shared_beams:
-            return main
-        S, B = obs.shape[:2]
-        K = self.template.gn_index.shape[0]
-        g = self.template.gn_features(obs) if gn_features is None else gn_features   # [S, B, K, F']
-        g = g.reshape(S, B * K, -1).contiguous()                                  # [S, B*K, F']
-        beams = linear(F.relu(linear(g, weights[3])), weights[4])                 # [S, B*K, n_beams]
-        return torch.cat([main, beams.reshape(S, B, -1)], dim=2)
+def _check_count(name: str, value: Any, minimum: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+        raise ValueError(f"{name}={value!r}: must be an integer >= {minimum}")
 
 
 class StackedAgent:
-    """Lockstep training of the single-seed agents ``agents`` (one configuration, one
-    environment shape, different seeds): ``act``, ``store`` and ``update`` take and return
-    arrays with a leading seed axis; ``export(s)`` hands seed s's state back to ``agents[s]``.
+    """S seeds of one learner on one environment shape: ``act``, ``greedy``, ``store`` and
+    ``update`` take and return arrays with a leading seed axis (``[S, obs_dim]`` observations,
+    ``[S, nb]`` actions); ``export(s)`` is seed s alone, a stack of one.
+
+    ``seeds``: one agent seed per stacked seed (its generators). ``learning_starts`` overrides
+    ``config.learning_starts`` (whose 0 means "the caller decides"). ``beam_branches``: the last
+    branches pick one codebook beam per GN (ALO: K), for the variants; ``gn_index`` and
+    ``gn_names`` (``env.observation_layout``) place each GN's features in the observation, for
+    the shared beam head and its one-hot input. ``save`` / ``load`` cover the networks, the
+    optimiser, the counters and every RNG state, not the replay buffer.
     """
 
-    def __init__(self, agents: Sequence[BranchingAgent]) -> None:
-        if not agents:
-            raise ValueError("StackedAgent: need at least one agent")
-        first = agents[0]
-        for a in agents[1:]:
-            if (type(a) is not type(first) or a.config != first.config or a.obs_dim != first.obs_dim
-                    or a.branch_sizes != first.branch_sizes or a.total_steps != first.total_steps
-                    or a.learning_starts != first.learning_starts or a.beam_branches != first.beam_branches):
-                raise ValueError("StackedAgent: every agent must share the class, configuration and sizes")
-        self.agents = list(agents)
-        self.S = len(agents)
-        self.config = cfg = first.config
-        self.dueling, self.noisy, self.prioritized = first.dueling, first.noisy, first.prioritized
-        self.learning_starts = first.learning_starts
-        self.total_steps = first.total_steps
-        self.per_gn_credit = first.per_gn_credit
-        self._joint = first._joint
-        self._sizes = first._sizes
-        self.n_branches = first.n_branches
-        self.generators = [a.generator for a in agents]
-        self.online = _StackedNet([a.online for a in agents], requires_grad=True)
-        self.target = _StackedNet([a.target for a in agents], requires_grad=False)
-        net = first.online
-        self._size_runs = net.size_runs       # (first head column, branches, size) per run
-        self._n_head = int(net.centre.shape[0])
-        self._branch_offset = net.branch_offset                                  # [nb]
+    def __init__(self, learner: str, obs_dim: int, branch_sizes: Sequence[int], config: AgentConfig,
+                 total_steps: int, seeds: Sequence[int], *, learning_starts: int | None = None,
+                 beam_branches: int = 0, gn_index: np.ndarray | None = None,
+                 gn_names: Sequence[str] | None = None) -> None:
+        if learner not in LEARNER_KINDS:
+            raise ValueError(f"learner={learner!r}: valid: {', '.join(LEARNER_KINDS)}")
+        _check_count("obs_dim", obs_dim, 1)
+        sizes = [int(n) for n in branch_sizes]
+        if not sizes or min(sizes) < 1:
+            raise ValueError(f"branch_sizes={list(branch_sizes)!r}: need >= 1 branch, each of size >= 1")
+        _check_count("total_steps", total_steps, 1)
+        seeds = list(seeds)
+        if not seeds:
+            raise ValueError("seeds: need at least one")
+        for seed in seeds:
+            _check_count("seed", seed, 0)
+        if learning_starts is not None:
+            _check_count("learning_starts", learning_starts, 0)
+        _check_count("beam_branches", beam_branches, 0)
+        if beam_branches >= len(sizes):
+            raise ValueError(f"beam_branches={beam_branches}: must leave >= 1 of the "
+                             f"{len(sizes)} branches to the joint reward")
+        config.check_variants(beam_branches=beam_branches > 0)
+        if config.beam_head == "shared" and gn_index is None:
+            raise ValueError("beam_head='shared': needs gn_index (env.observation_layout.gn_index)")
+        onehot_feature = None
+        if config.beam_input == "onehot":
+            if gn_names is None or "best_beam_sin" not in gn_names:
+                raise ValueError("beam_input='onehot': needs gn_names with 'best_beam_sin' "
+                                 "(env.observation_layout.gn_names of the compact observation)")
+            onehot_feature = list(gn_names).index("best_beam_sin")
+        config.check_demo_replay(total_steps)        # the demonstrations' replay slots never wrap
+
+        self.learner = learner
+        kind = LEARNER_KINDS[learner]
+        self.dueling, self.noisy, self.prioritized = kind.dueling, kind.noisy, kind.prioritized
+        self.obs_dim, self.branch_sizes, self.n_branches = int(obs_dim), tuple(sizes), len(sizes)
+        self._sizes = np.asarray(sizes, dtype=np.int64)                          # [nb]
+        self.config = cfg = config
+        self.total_steps = int(total_steps)
+        self.seeds = [int(s) for s in seeds]
+        self.S = len(seeds)
+        self.learning_starts = int(config.learning_starts if learning_starts is None else learning_starts)
+        self.beam_branches = int(beam_branches)
+        self.gn_index = None if gn_index is None else np.asarray(gn_index, dtype=np.int64)
+        self.gn_names = None if gn_names is None else tuple(gn_names)
+        self.per_gn_credit = cfg.beam_credit == "per_gn"
+        self._joint = slice(0, len(sizes) - (self.beam_branches if self.per_gn_credit else 0))
+        """the branches of the joint reward (all but the beam branches under per-GN credit)"""
+
+        # -- randomness, networks, optimiser ----------------------------------------------------
+        self.generators = [torch.Generator().manual_seed(s) for s in self.seeds]
+        streams = [np.random.SeedSequence(s).spawn(2) for s in self.seeds]     # replay, exploration
+        self.rngs = [np.random.default_rng(explore) for _, explore in streams]
+
+        def network(requires_grad: bool) -> StackedQNetwork:
+            return StackedQNetwork(self.obs_dim, sizes, self.generators, hidden=cfg.hidden, dueling=self.dueling,
+                                   noisy=self.noisy, sigma0=cfg.noisy_sigma0,
+                                   gn_index=self.gn_index if cfg.beam_head == "shared" else None,
+                                   beam_hidden=cfg.beam_head_hidden, onehot_feature=onehot_feature,
+                                   requires_grad=requires_grad)
+
+        self.online = network(True)
+        self.target = network(False)
+        self.target.load_(self.online.flat.detach(), self.online.noise)
         self.optimizer = torch.optim.Adam([self.online.flat], lr=cfg.lr, fused=True)
         self._grad = torch.zeros_like(self.online.flat)
-        self._sigma_floors = []
-        if cfg.noisy_sigma_floor > 0:
-            for i, _, n_in, _ in self.online._layout:
-                floor = cfg.noisy_sigma_floor * cfg.noisy_sigma0 / math.sqrt(n_in)
-                self._sigma_floors += [(self.online.params[i + 1], floor), (self.online.params[i + 3], floor)]
-        cfg.check_demo_replay(self.total_steps)     # the demonstrations' replay slots never wrap
-        # one [S, C, ...] store for the stack, each seed sampling with its own replay stream; C
-        # is capped at the transitions the run stores (a buffer that never wraps behaves alike)
-        self.buffer = StackedReplay(min(cfg.buffer_capacity, self.total_steps), first.obs_dim, self.n_branches,
-                                    [a.buffer.rng for a in agents], prioritized=self.prioritized,
-                                    alpha=cfg.per_alpha, eps=cfg.per_eps,
-                                    gn_rewards=first.beam_branches if self.per_gn_credit else 0,
+
+        # -- replay: C capped at the transitions the run stores (a buffer that never wraps
+        # behaves alike) -------------------------------------------------------------------------
+        self.buffer = StackedReplay(min(cfg.buffer_capacity, self.total_steps), self.obs_dim, self.n_branches,
+                                    [np.random.default_rng(replay) for replay, _ in streams],
+                                    prioritized=self.prioritized, alpha=cfg.per_alpha, eps=cfg.per_eps,
+                                    gn_rewards=self.beam_branches if self.per_gn_credit else 0,
                                     gn_masks=cfg.beam_loss == "transmitting")
-        self.steps = first.steps
-        self.updates = first.updates
-        self._fresh_noise = first._fresh_noise
+        self.steps = 0
+        """transitions stored (environment steps); drives the beta and epsilon schedules"""
+        self.updates = 0
+        """gradient updates done"""
+        self._fresh_noise = False
+        """the online net's noise sample is unused by any action (set by ``update``)"""
         self.failures: dict[int, str] = {}
         """seed index -> why it failed; a failed seed keeps running but is no longer trained"""
 
     # -- acting -----------------------------------------------------------------------------------
     @property
-    def exploration(self) -> np.ndarray:
-        """Per seed ``[S]``: FDQN's mean |sigma| of the online net, DDQN's epsilon."""
-        if self.noisy:
-            with torch.no_grad():
-                sigmas = [self.online.params[i + k] for i, _, _, _ in self.online._layout for k in (1, 3)]
-                total = sum(p.abs().reshape(self.S, -1).sum(1, dtype=torch.float64) for p in sigmas)
-                return (total / sum(p[0].numel() for p in sigmas)).numpy()
-        return np.full(self.S, self._epsilon())
-
-    def _epsilon(self) -> float:
+    def epsilon(self) -> float:
+        """The epsilon-greedy schedule: linear from ``eps_start`` to ``eps_end`` over the first
+        ``eps_decay_fraction * total_steps`` stored transitions."""
         cfg = self.config
         decay_steps = cfg.eps_decay_fraction * self.total_steps
         frac = 1.0 if decay_steps <= 0 else min(1.0, self.steps / decay_steps)
         return cfg.eps_start + (cfg.eps_end - cfg.eps_start) * frac
 
+    @property
+    def exploration(self) -> np.ndarray:
+        """Per seed ``[S]``: with noise, the mean |sigma| over every noise scale of the online
+        net (it starts near sigma0 / sqrt(fan-in) and shows how much noise is left); otherwise
+        epsilon."""
+        if self.noisy:
+            return self.online.mean_abs_sigma()
+        return np.full(self.S, self.epsilon)
+
     @torch.no_grad()
-    def greedy(self, obs: np.ndarray, training: bool) -> np.ndarray:
-        """argmax_a Q_b per seed and branch ``[S, nb]`` int64 for obs ``[S, obs_dim]``."""
-        x = torch.as_tensor(obs, dtype=torch.float32).unsqueeze(1)              # [S, 1, obs_dim]
+    def greedy(self, obs: np.ndarray, training: bool = False) -> np.ndarray:
+        """argmax_a Q_b per seed and branch ``[S, nb]`` int64 for obs ``[S, obs_dim]``: on the
+        current noise sample when ``training``, on the noise-free means otherwise. Draws
+        nothing and leaves the noise as it is."""
+        x = torch.as_tensor(obs, dtype=torch.float32).reshape(self.S, 1, self.obs_dim)   # [S, 1, obs_dim]
         out = self.online.head_output(x, self.online.weights("factorised" if training else "mean"))
-        return greedy_runs(out.reshape(self.S, -1).numpy(), self._size_runs)    # [S, nb]
+        return greedy_runs(out.reshape(self.S, -1).numpy(), self.online.size_runs)    # [S, nb]
 
     def act(self, obs: np.ndarray, explore: bool = True) -> np.ndarray:
-        """One action per seed and branch, int64 ``[S, nb]`` (FDQN: greedy on a noise sample no
-        earlier action used; DDQN: epsilon-greedy per branch from each seed's stream)."""
-        if not self.noisy:
-            greedy = self.greedy(obs, training=False)
-            if not explore:
-                return greedy
-            eps = self._epsilon()
-            actions = np.empty_like(greedy)
-            for s, agent in enumerate(self.agents):
-                mask = agent.rng.random(self.n_branches) < eps                    # [nb] bool
-                random_actions = agent.rng.integers(0, self._sizes)               # [nb]
-                actions[s] = np.where(mask, random_actions, greedy[s])
-            return actions
-        if explore and not self._fresh_noise:
-            self.online.reset_noise(self.generators)
-        self._fresh_noise = False
-        return self.greedy(obs, training=explore)
+        """One action per seed and branch, int64 ``[S, nb]``, for obs ``[S, obs_dim]``.
+
+        Exploring with noise: greedy on a noise sample no earlier action used (the one the last
+        ``update`` drew and trained with, or a fresh draw when no update ran since the last
+        action). Exploring without noise: epsilon-greedy, each branch independently a uniform
+        random action with probability epsilon, from seed s's exploration stream. Not exploring:
+        :meth:`greedy` on the means."""
+        if not explore:
+            return self.greedy(obs, training=False)
+        if self.noisy:
+            if not self._fresh_noise:
+                self.online.reset_noise(self.generators)
+            self._fresh_noise = False
+            return self.greedy(obs, training=True)
+        greedy = self.greedy(obs, training=False)
+        eps = self.epsilon
+        actions = np.empty_like(greedy)
+        for s, rng in enumerate(self.rngs):
+            mask = rng.random(self.n_branches) < eps                             # [nb] bool
+            random_actions = rng.integers(0, self._sizes)                        # [nb]
+            actions[s] = np.where(mask, random_actions, greedy[s])
+        return actions
 
     # -- learning ---------------------------------------------------------------------------------
     @property
     def beta(self) -> float:
+        """PER importance exponent, linear from ``per_beta0`` to 1 over ``total_steps``."""
         frac = min(1.0, self.steps / self.total_steps)
         return self.config.per_beta0 + (1.0 - self.config.per_beta0) * frac
 
@@ -274,11 +262,19 @@ class StackedAgent:
     def store(self, obs: np.ndarray, actions: np.ndarray, rewards: np.ndarray, next_obs: np.ndarray,
               terminated: bool, gn_rewards: np.ndarray | None = None, gn_mask: np.ndarray | None = None) -> None:
         """One transition per seed: obs/next_obs ``[S, obs_dim]``, actions ``[S, nb]``, rewards
-        ``[S]``, ``gn_rewards`` ``[S, K]`` (per-GN credit), ``gn_mask`` ``[S, K]`` bool (GN k
-        transmitted; kept with ``beam_loss='transmitting'``). A non-finite reward fails its seed."""
-        rewards = np.asarray(rewards, dtype=np.float64)
+        ``[S]``, ``gn_rewards`` ``[S, K]`` (per-GN credit; ignored otherwise), ``gn_mask``
+        ``[S, K]`` bool (GN k transmitted; kept with ``beam_loss='transmitting'``).
+        ``terminated`` (not truncated) cuts the bootstrap. A non-finite reward fails its seed."""
+        actions = np.asarray(actions)
+        if actions.shape != (self.S, self.n_branches) or (actions < 0).any() or (actions >= self._sizes).any():
+            raise ValueError(f"actions={actions!r}: need [S={self.S}, {self.n_branches}] indices, 0 <= a_b < "
+                             f"branch_sizes[b]={list(self.branch_sizes)}")
+        rewards = np.asarray(rewards, dtype=np.float64).reshape(self.S)
         finite = np.isfinite(rewards)
-        if gn_rewards is not None and self.per_gn_credit:
+        if self.per_gn_credit:
+            if gn_rewards is None or np.shape(gn_rewards) != (self.S, self.beam_branches):
+                raise ValueError(f"gn_rewards={gn_rewards!r}: beam_credit='per_gn' needs one reward per "
+                                 f"seed and beam branch [{self.S}, {self.beam_branches}]")
             finite &= np.all(np.isfinite(gn_rewards), axis=1)
         else:
             gn_rewards = None
@@ -306,21 +302,21 @@ class StackedAgent:
         actions, rewards = torch.from_numpy(batch.actions), torch.from_numpy(batch.rewards)
         dones, is_weights = torch.from_numpy(batch.dones), torch.from_numpy(batch.weights)
         gn_rewards = torch.from_numpy(batch.gn_rewards) if self.per_gn_credit else None   # [S, B, K]
-        if self.noisy:
+        if self.noisy:                        # a new noise sample, online then target
             self.online.reset_noise(self.generators)
             self.target.reset_noise(self.generators)
             self._fresh_noise = True
 
         online_w = self.online.weights("composed")                                # with autograd
         with torch.no_grad():
-            gn_next = self.online.template.gn_features(next_obs) if self.online.shared_beams else None
+            gn_next = self.online.gn_features(next_obs) if self.online.gn_index is not None else None
             out_next = self.online.head_output(next_obs, online_w, gn_next)      # [S, B, n_head]
             next_actions = torch.from_numpy(greedy_runs(
-                out_next.reshape(-1, self._n_head).numpy(), self._size_runs)).view(self.S, B, -1)
+                out_next.reshape(-1, self.online.n_head).numpy(), self.online.size_runs)).view(self.S, B, -1)
             target_out = self.target.head_output(next_obs, self.target.weights("factorised"), gn_next)
-            q_next, joint_next = self._branch_values(target_out, next_actions)
+            q_next, joint_next = self.branch_values(target_out, next_actions)
         out = self.online.head_output(obs, online_w)                            # [S, B, n_head]
-        q, joint = self._branch_values(out, actions)
+        q, joint = self.branch_values(out, actions)
         not_done = 1.0 - dones
         if cfg.q_decomposition == "vdn":
             y = rewards + cfg.gamma * not_done * joint_next                       # [S, B]
@@ -372,8 +368,8 @@ class StackedAgent:
         self.optimizer.zero_grad(set_to_none=True)
         self.updates += 1
         with torch.no_grad():
-            for sigma, floor in self._sigma_floors:
-                torch.copysign(sigma.abs().clamp_min_(floor), sigma, out=sigma)
+            if cfg.noisy_sigma_floor > 0:
+                self.online.floor_sigmas(cfg.noisy_sigma_floor)
             if self.prioritized:
                 td_abs = diff.detach().abs().mean(2).numpy()                      # [S, B]
                 if dead is not None:
@@ -393,7 +389,7 @@ class StackedAgent:
         difference, so it is computed on the head columns of each branch."""
         margin = self.config.demo_margin
         terms, first = [], 0
-        for c, k, n in self._size_runs:                                          # k branches of n actions
+        for c, k, n in self.online.size_runs:                                    # k branches of n actions
             values = out[..., c:c + k * n].unflatten(-1, (k, n))                 # [S, B, k, n]
             taken = actions[..., first:first + k].unsqueeze(-1)                  # [S, B, k, 1]
             shifted = values + margin * (torch.arange(n) != taken).to(values.dtype)
@@ -401,65 +397,101 @@ class StackedAgent:
             first += k
         return torch.cat(terms, dim=-1).mean(-1)
 
-    def _branch_values(self, out: torch.Tensor, actions: torch.Tensor):
-        """:meth:`BranchingAgent.branch_values` with the seed axis: Q of the taken branch
-        actions ``[S, B, nb]`` and the joint Q ``[S, B]``, from ``out`` ``[S, B, n_head]``."""
-        taken = out.gather(2, actions + self._branch_offset)                      # [S, B, nb]
+    def branch_values(self, out: torch.Tensor, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """From a head output ``out`` ``[S, B, n_head]`` and int64 ``actions`` ``[S, B, nb]``: the
+        Q of each taken branch action ``[S, B, nb]`` and the joint Q ``[S, B]`` of the VDN variant.
+
+        Dueling: Q_b = V + A_b(a_b) - mean_a A_b and Q_joint = V + sum_{b in J} (A_b(a_b) -
+        mean_a A_b) over the joint-reward branches J; without dueling Q_b = its head column and
+        Q_joint = sum_{b in J} Q_b. With per-GN credit the beam branches' Q is their raw
+        column (no V: it estimates GN k's reward, not the joint return)."""
+        taken = out.gather(2, actions + self.online.branch_offset)                # [S, B, nb]
         if not self.dueling:
             return taken, taken[..., self._joint].sum(2)
         value = out[..., 0]                                                       # [S, B]
-        means = torch.cat([out[..., c:c + k * n].unflatten(-1, (k, n)).mean(-1) for c, k, n in self._size_runs],
-                          dim=-1)                                                 # [S, B, nb] mean_a A_b
+        means = torch.cat([out[..., c:c + k * n].unflatten(-1, (k, n)).mean(-1)
+                           for c, k, n in self.online.size_runs], dim=-1)         # [S, B, nb] mean_a A_b
         centred = taken - means                                                   # A_b(a_b) - mean_a A_b
         q = centred + value.unsqueeze(-1)                                         # Q_b = V + centred A_b
         # Q_joint = V + sum_J centred A_b, summed without V inside (a sum over an expanded V
-        # in the backward reduced differently at different S)
+        # in the backward reduces differently at different S)
         joint = value + centred[..., self._joint].sum(2)
         if self.per_gn_credit:
             q = torch.cat([q[..., self._joint], taken[..., self._joint.stop:]], dim=2)
         return q, joint
 
-    # -- hand-back ----------------------------------------------------------------------------------
+    # -- one seed, persistence ----------------------------------------------------------------------
+    def _arguments(self, seeds: Sequence[int]) -> dict[str, Any]:
+        return {"learner": self.learner, "obs_dim": self.obs_dim, "branch_sizes": list(self.branch_sizes),
+                "config": self.config.to_dict(), "total_steps": self.total_steps, "seeds": list(seeds),
+                "learning_starts": self.learning_starts, "beam_branches": self.beam_branches,
+                "gn_index": None if self.gn_index is None else self.gn_index.tolist(),
+                "gn_names": None if self.gn_names is None else list(self.gn_names)}
+
+    @classmethod
+    def _build(cls, a: dict[str, Any], config: AgentConfig | None = None) -> StackedAgent:
+        """An agent from :meth:`_arguments` (fresh state), with ``config`` instead of the saved one."""
+        return cls(a["learner"], a["obs_dim"], a["branch_sizes"], config or AgentConfig().replace(**a["config"]),
+                   a["total_steps"], a["seeds"], learning_starts=a["learning_starts"],
+                   beam_branches=a["beam_branches"],
+                   gn_index=None if a["gn_index"] is None else np.asarray(a["gn_index"]), gn_names=a["gn_names"])
+
     @torch.no_grad()
-    def export(self, s: int) -> BranchingAgent:
-        """Write seed ``s``'s networks, noise, optimiser state and counters into ``agents[s]``
-        (its generators and replay stream are the ones the stack used; its own replay buffer
-        stays empty, as a loaded checkpoint's) and return it."""
-        agent = self.agents[s]
-        for single, stacked in ((agent.online, self.online), (agent.target, self.target)):
-            for p, q in zip(single.parameters(), stacked.params):
-                p.copy_(q[s].t() if p.dim() == 2 else q[s])
-            if stacked.noise is not None:
-                single.noise.copy_(stacked.noise[s])
+    def state_dict(self, rows: Sequence[int] | None = None) -> dict[str, Any]:
+        """Networks, noise, optimiser state, counters and RNG states of the seeds ``rows``
+        (default all; not the replay buffer, not the failures)."""
+        rows = list(range(self.S)) if rows is None else list(rows)
         st = self.optimizer.state.get(self.online.flat)
-        state = {}
-        if st:                                   # torch.optim.Adam's per-parameter layout
-            def single(buf, a, b, shape):                                     # [out, in] for weights
-                x = buf[s, a:b].reshape(shape)
-                return (x.t() if x.dim() == 2 else x).contiguous()
+        noise = {name: None if net.noise is None else net.noise[rows].clone()
+                 for name, net in (("online_noise", self.online), ("target_noise", self.target))}
+        return {
+            "online": self.online.flat.detach()[rows].clone(), "target": self.target.flat[rows].clone(), **noise,
+            "optimizer": None if not st else {"step": st["step"].clone(), "exp_avg": st["exp_avg"][rows].clone(),
+                                              "exp_avg_sq": st["exp_avg_sq"][rows].clone()},
+            "steps": self.steps, "updates": self.updates, "fresh_noise": self._fresh_noise,
+            "torch_rng": [self.generators[s].get_state() for s in rows],
+            "explore_rng": [self.rngs[s].bit_generator.state for s in rows],
+            "replay_rng": [self.buffer.rngs[s].bit_generator.state for s in rows],
+        }
 
-            for i, (a, b, shape) in enumerate(self.online.spans):
-                state[i] = {"step": st["step"].clone().float().reshape(()),
-                            "exp_avg": single(st["exp_avg"], a, b, shape),
-                            "exp_avg_sq": single(st["exp_avg_sq"], a, b, shape)}
-        own = agent.optimizer.state_dict()
-        own["state"] = state
-        agent.optimizer.load_state_dict(own)
-        agent.steps, agent.updates, agent._fresh_noise = self.steps, self.updates, self._fresh_noise
-        agent.online.train(True)
-        self._export_replay(s, agent.buffer)
+    @torch.no_grad()
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.online.load_(state["online"], state["online_noise"])
+        self.target.load_(state["target"], state["target_noise"])
+        own = self.optimizer.state_dict()
+        own["state"] = {} if state["optimizer"] is None else {0: {k: v.clone() for k, v in state["optimizer"].items()}}
+        self.optimizer.load_state_dict(own)
+        self.steps, self.updates = int(state["steps"]), int(state["updates"])
+        self._fresh_noise = bool(state["fresh_noise"])
+        for g, rng, replay, t, e, r in zip(self.generators, self.rngs, self.buffer.rngs, state["torch_rng"],
+                                           state["explore_rng"], state["replay_rng"]):
+            g.set_state(t)
+            rng.bit_generator.state = e
+            replay.bit_generator.state = r
+
+    def export(self, s: int) -> StackedAgent:
+        """Seed ``s`` alone: a stack of one holding its networks, noise, optimiser state,
+        counters, RNG states and replay contents, which goes on as seed s would in the stack.
+        What evaluation, checkpoints and diagnostics read."""
+        if not 0 <= s < self.S:
+            raise IndexError(f"seed index {s}: the stack holds {self.S} seeds")
+        one = self._build(self._arguments([self.seeds[s]]), self.config)
+        one.load_state_dict(self.state_dict([s]))
+        one.buffer.copy_row(self.buffer, s)
+        return one
+
+    def save(self, path: str | os.PathLike[str]) -> None:
+        """Write the construction arguments and ``state_dict()`` to ``path`` (torch format)."""
+        torch.save({**self._arguments(self.seeds), "state": self.state_dict()}, path)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str], *, config: AgentConfig | None = None) -> StackedAgent:
+        """Rebuild an agent saved by :meth:`save` (``torch.load(weights_only=True)``).
+
+        ``config`` overrides the saved configuration (it must describe the same networks).
+        The replay buffer is not saved: a loaded agent starts with an empty one."""
+        payload = torch.load(path, weights_only=True)
+        state = payload.pop("state")
+        agent = cls._build(payload, config)
+        agent.load_state_dict(state)
         return agent
-
-    def _export_replay(self, s: int, buf) -> None:
-        """Seed ``s``'s stored transitions (and priorities) into its single-seed buffer ``buf``,
-        which the stack left empty: the exported agent holds what it learned from."""
-        src = self.buffer
-        n = len(src)                                      # <= buf.capacity: the stack's C is capped
-        buf.obs[:n], buf.next_obs[:n] = src.obs[s, :n], src.next_obs[s, :n]
-        buf.actions[:n], buf.rewards[:n], buf.dones[:n] = src.actions[s, :n], src.rewards[s, :n], src.dones[s, :n]
-        if buf.gn_rewards is not None and src.gn_rewards is not None:
-            buf.gn_rewards[:n] = src.gn_rewards[s, :n]
-        buf._size, buf._pos = n, src._pos if buf.capacity == src.capacity else n % buf.capacity
-        if self.prioritized and n:
-            buf.tree.update(np.arange(n), src.tree.leaves(np.tile(np.arange(n), (self.S, 1)))[s])
-            buf.max_priority = float(src.max_priority[s])
