@@ -100,8 +100,8 @@ def vec_env_cost(budget: str) -> dict[str, Any]:
 
     def block(S: int) -> float:
         venv = VecDataCollectionEnv(sc, list(range(S)))
-        venv.reset(list(range(S)))
-        nvec = venv.action_space.nvec
+        venv.reset(seed=list(range(S)))
+        nvec = venv.single_action_space.nvec
         actions = [np.stack([rng.integers(0, nvec) for _ in range(S)]) for _ in range(sc.num_slots)]
         t0 = time.perf_counter()
         for i in range(steps):

@@ -101,14 +101,15 @@ def test_discounted_return_is_logged_and_exported_nan_for_old_runs():
 # -- one seed, one layout and one fading stream whatever the policy --------------------------
 
 def _fading_calls(env) -> list:
-    """Wrap ``env.channel.fading``: each call appends (subset, the generator's state before it,
-    the draws' shape), so two episodes that record equal lists drew equal random numbers."""
+    """Wrap ``env.channel.fading`` (a Gymnasium env's or a vector env's): each call appends
+    (the subsets, every copy's generator state before it, the draws' shape), so two episodes
+    that record equal lists drew equal random numbers."""
     calls, original = [], env.channel.fading
 
-    def fading(links, rng, subset=None):
-        state = rng.bit_generator.state["state"]
-        H = original(links, rng, subset)
-        calls.append((None if subset is None else tuple(int(i) for i in subset), repr(state), H.shape))
+    def fading(links, rngs, subsets=None):
+        states = [repr(rng.bit_generator.state["state"]) for rng in rngs]
+        H = original(links, rngs, subsets)
+        calls.append((None if subsets is None else [tuple(int(i) for i in idx) for idx in subsets], states, H.shape))
         return H
     env.channel.fading = fading
     return calls
@@ -151,14 +152,14 @@ def test_a_learner_and_greedy_of_one_seed_are_evaluated_on_the_same_layout_and_f
     """Through ``train``: the evaluation env of a learner and of a heuristic at seed s has the
     same GN layout, the same evaluation seed and the same sequence of fading draws."""
     seen = {}
-    real = training.evaluate
+    real = training.evaluate_stack
 
-    def recording(policy, env, episodes, seed, **kwargs):
-        calls = _fading_calls(env)
-        out = real(policy, env, episodes, seed, **kwargs)
-        seen[len(seen)] = (seed, env.gn_positions.copy(), calls)
+    def recording(policy, venv, episodes, seeds, **kwargs):
+        calls = _fading_calls(venv)
+        out = real(policy, venv, episodes, seeds, **kwargs)
+        seen[len(seen)] = (list(seeds), venv.gn_positions.copy(), calls)
         return out
-    monkeypatch.setattr(training, "evaluate", recording)
+    monkeypatch.setattr(training, "evaluate_stack", recording)
     preset = get_preset("smoke")
     agent = preset.agent.replace(episodes=1, eval_episodes=2)
     for algorithm in ("alo", "greedy", "greedy_codebook"):   # codebook learner, both references

@@ -8,6 +8,7 @@ import ast
 import re
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import uavdc.algorithms as reg
@@ -17,12 +18,15 @@ from sweeps.jobs import LEARNER_FACTOR, estimated_cost, expand_jobs, longest_fir
 ROOT = Path(__file__).resolve().parents[1]
 
 
-# -- one BEAMFORMERS ------------------------------------------------------------------------
+# -- one registry of beamformers -------------------------------------------------------------
 
-def test_beamformers_are_defined_once_and_the_env_uses_that_list():
+def test_beamformers_are_one_registry_that_the_env_and_the_algorithms_use():
     import uavdc.env
+    from uavdc import beamforming
 
-    assert uavdc.env.BEAMFORMERS is reg.BEAMFORMERS
+    assert uavdc.env.BEAMFORMERS is reg.BEAMFORMERS is beamforming.BEAMFORMERS
+    assert list(beamforming.BEAMFORMERS) == ["mmse", "sca", "codebook", "fixed"]
+    assert [name for name, b in beamforming.BEAMFORMERS.items() if b.agent_beams] == ["codebook"]
     defined = []
     for path in sorted((ROOT / "uavdc").rglob("*.py")):
         for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
@@ -30,17 +34,92 @@ def test_beamformers_are_defined_once_and_the_env_uses_that_list():
                        else [node.target] if isinstance(node, ast.AnnAssign) else [])
             if any(isinstance(t, ast.Name) and t.id == "BEAMFORMERS" for t in targets):
                 defined.append(str(path.relative_to(ROOT)))
-    assert defined == ["uavdc/algorithms.py"]
+    assert defined == ["uavdc/beamforming/registry.py"]
 
 
 def test_every_listed_beamformer_builds_an_env_and_others_are_refused():
     from uavdc import DataCollectionEnv, get_preset
+    from uavdc.beamforming import register_beamformer
 
     sc = get_preset("smoke").scenario
     for name in reg.BEAMFORMERS:
         assert DataCollectionEnv(sc, name).beamformer == name
     with pytest.raises(ValueError, match="beamformer='zf'"):
         DataCollectionEnv(sc, "zf")
+    with pytest.raises(ValueError, match="beamformer='zf'; valid: mmse, sca, codebook, fixed"):
+        reg.Algorithm("x", "zf", "fdqn")
+    with pytest.raises(ValueError, match="name='mmse'.*registered already"):
+        register_beamformer("mmse", lambda slot: None)
+
+
+def test_no_module_imports_another_modules_private_names():
+    """``from .x import _y`` across modules of uavdc/: none (a module's private names are its own)."""
+    found = []
+    for path in sorted((ROOT / "uavdc").rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.ImportFrom):
+                found += [f"{path.relative_to(ROOT)}: {node.module}.{a.name}" for a in node.names
+                          if a.name.startswith("_") and a.name != "__version__"]
+    assert not found, found
+
+
+@pytest.fixture
+def half_mmse(monkeypatch):
+    """docs/extending.md, "Add a beamformer", steps 1-3 as the page gives them: a rule that
+    scores every GN at half the MMSE receiver's SINR (a distinctive rate) and records, per
+    call, whether the trainer or the evaluation asked; registered, and one Algorithm using it."""
+    from uavdc import beamforming as bf
+    from uavdc import training
+
+    calls = {"train": 0, "eval": 0}
+    phase = ["train"]
+
+    def half_mmse_sinr(slot: bf.Slot):
+        calls[phase[0]] += 1
+        return 0.5 * bf.mmse_sinr(slot.channels, slot.powers, slot.noise_power)
+
+    bf.register_beamformer("half_mmse", half_mmse_sinr)
+    monkeypatch.setitem(reg.ALGORITHMS, "rla_half", reg.Algorithm("rla_half", "half_mmse", "fdqn"))
+    real = training.evaluate_stack
+
+    def evaluating(*args, **kwargs):
+        phase[0] = "eval"
+        try:
+            return real(*args, **kwargs)
+        finally:
+            phase[0] = "train"
+    monkeypatch.setattr(training, "evaluate_stack", evaluating)
+    yield calls
+    del bf.BEAMFORMERS["half_mmse"]
+
+
+def test_a_registered_beamformer_is_what_training_and_evaluation_use(half_mmse):
+    """Training steps and evaluation both call the new rule, and its rate is the one scored:
+    had either fallen back to another beamformer (MMSE, say), the calls would be missing and
+    the numbers would be RLA's."""
+    from uavdc import DataCollectionEnv, Scenario, get_preset
+    from uavdc import beamforming as bf
+    from uavdc.training import train
+
+    preset = get_preset("smoke")
+    agent = preset.agent.replace(episodes=2, eval_episodes=1)
+    toy = train("rla_half", preset.scenario, agent, 0)
+    assert half_mmse["train"] > 0 and half_mmse["eval"] > 0
+    rla = train("rla", preset.scenario, agent, 0)
+    assert toy.history["sdc"][0] < rla.history["sdc"][0]          # same flights (warm-up), lower rate
+    assert toy.evaluation[0].sdc != rla.evaluation[0].sdc
+    # one slot through the Gymnasium env: the data is tau B log2(1 + SINR_MMSE / 2)
+    sc = Scenario(num_gns=4, num_antennas=6, num_slots=4, mission_time=40.0, area=300.0, coverage_radius=400.0)
+    env = DataCollectionEnv(sc, "half_mmse", layout_seed=0)
+    env.reset(seed=1)
+    H = env.observed_channel                                       # transmit_then_move: this slot's
+    action = np.zeros(env.action_space.shape, dtype=np.int64)
+    action[2:] = sc.power_levels - 1
+    _, _, _, _, info = env.step(action)
+    tx = np.flatnonzero(info["scheduled"])
+    assert tx.size
+    gamma = bf.mmse_sinr(H[:, tx], info["powers"][tx], sc.noise_power)
+    np.testing.assert_allclose(info["data"][tx], sc.tau * sc.bandwidth * np.log2(1 + 0.5 * gamma), rtol=1e-12)
 
 
 # -- a new learner ----------------------------------------------------------------------------

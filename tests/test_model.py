@@ -91,27 +91,39 @@ def test_layout_is_seeded():
 
 # -- channel ----------------------------------------------------------------------------------
 def test_channel_shape_and_mean_gain():
+    """Eq. (3) over a stack of copies: E ||h_k||^2 = M chi_k, a subset draws only its columns,
+    and a copy's draws come from its own Generator alone."""
     sc = Scenario(num_gns=3)
-    ch, rng = Channel(sc), np.random.default_rng(0)
+    ch = Channel(sc)
     gns = np.array([[100.0, 0.0], [300.0, 400.0], [0.0, 0.0]])
+    links = ch.links(np.zeros((2, 2)), np.stack([gns, gns]))                 # two copies, [2, K]
+    rngs = [np.random.default_rng(0), np.random.default_rng(1)]
     gains = []
-    for _ in range(3000):
-        links, H = ch.draw(np.zeros(2), gns, rng)
-        gains.append(np.sum(np.abs(H) ** 2, axis=0))
-    assert H.shape == (sc.num_antennas, 3) and H.dtype == np.complex128
-    assert ch.fading(links, rng, subset=np.array([2])).shape == (sc.num_antennas, 1)
+    for _ in range(1500):
+        H = ch.fading(links, rngs)                                             # [2, M, K]
+        gains += list(np.sum(np.abs(H) ** 2, axis=1))
+    assert H.shape == (2, sc.num_antennas, 3) and H.dtype == np.complex128
+    sub = ch.fading(links, rngs, [np.array([2]), np.array([], dtype=int)])
+    assert np.all(sub[0, :, :2] == 0) and np.all(sub[0, :, 2] != 0) and np.all(sub[1] == 0)
     d = np.sqrt(np.sum(gns ** 2, axis=1) + sc.altitude ** 2)
     chi = sc.beta0 * d ** -sc.pathloss_exponent
     # E ||h_k||^2 = chi_k / C * M * C = M chi_k
     np.testing.assert_allclose(np.mean(gains, axis=0), sc.num_antennas * chi, rtol=0.06)
-    np.testing.assert_allclose(links.sin_aoa, gns[:, 0] / d)
+    np.testing.assert_allclose(links.sin_aoa[0], gns[:, 0] / d)
+    # copy 1's matrix is the same whatever copy 0 draws: each copy reads only its own stream
+    a = ch.fading(links, [np.random.default_rng(5), np.random.default_rng(7)])
+    b = ch.fading(links, [np.random.default_rng(6), np.random.default_rng(7)])
+    assert np.array_equal(a[1], b[1]) and not np.array_equal(a[0], b[0])
+    np.testing.assert_array_equal(ch.links(np.zeros(2), gns).distance, links.distance[1])  # one UAV: no copy axis
 
 
 def test_single_path_channel_is_steering_vector():
     sc = Scenario(num_paths=1, num_gns=1)
-    links, H = Channel(sc).draw(np.array([10.0, 20.0]), np.array([[200.0, 20.0]]), np.random.default_rng(3))
+    ch = Channel(sc)
+    links = ch.links(np.array([[10.0, 20.0]]), np.array([[[200.0, 20.0]]]))
+    H = ch.fading(links, [np.random.default_rng(3)])[0]
     ratio = H[:, 0] / H[0, 0]
-    np.testing.assert_allclose(ratio, bf.steering(links.sin_aoa, sc.num_antennas)[:, 0], atol=1e-12)
+    np.testing.assert_allclose(ratio, bf.steering(links.sin_aoa[0], sc.num_antennas)[:, 0], atol=1e-12)
 
 
 # -- beamforming ------------------------------------------------------------------------------

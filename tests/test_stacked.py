@@ -52,12 +52,12 @@ def test_a_failing_seed_leaves_its_stack_mates_unchanged(monkeypatch, stacks):
     calls = {"n": 0}
 
     def faulty(self, actions):
-        out = original(self, actions)
+        obs, reward, terminated, truncated, infos = original(self, actions)
         calls["n"] += 1
         if calls["n"] == 20:
-            out.reward = out.reward.copy()
-            out.reward[2] = np.nan
-        return out
+            reward = reward.copy()
+            reward[2] = np.nan
+        return obs, reward, terminated, truncated, infos
 
     monkeypatch.setattr(VecDataCollectionEnv, "step", faulty)
     results = train_stack("rla", SMOKE.scenario, SMOKE.agent, SEEDS)
@@ -129,15 +129,16 @@ def test_masked_beam_loss_ignores_silent_gns():
                               beam_loss="transmitting", batch_size=4, learning_starts=4)
     venv = VecDataCollectionEnv(SMOKE.scenario, [0], "codebook", "compact")
     layout = venv.observation_layout
-    stacked = make_agent("fdqn", venv.observation_space.shape[0], venv.action_space.nvec.tolist(), cfg, 100, [0], 4,
-                         beam_branches=SMOKE.scenario.num_gns, gn_index=layout.gn_index, gn_names=layout.gn_names)
-    obs = venv.reset([0])
+    stacked = make_agent("fdqn", venv.single_observation_space.shape[0], venv.single_action_space.nvec.tolist(),
+                         cfg, 100, [0], 4, beam_branches=SMOKE.scenario.num_gns, gn_index=layout.gn_index,
+                         gn_names=layout.gn_names)
+    obs, _ = venv.reset(seed=[0])
     K = SMOKE.scenario.num_gns
     for _ in range(4):
-        actions = np.stack([np.random.default_rng(0).integers(0, venv.action_space.nvec)])
-        step = venv.step(actions)
-        stacked.store(obs, actions, step.reward, step.obs, False, np.ones((1, K)), gn_mask=np.zeros((1, K), bool))
-        obs = step.obs
+        actions = np.stack([np.random.default_rng(0).integers(0, venv.single_action_space.nvec)])
+        next_obs, reward, *_ = venv.step(actions)
+        stacked.store(obs, actions, reward, next_obs, False, np.ones((1, K)), gn_mask=np.zeros((1, K), bool))
+        obs = next_obs
     before = [p.detach().clone() for p in stacked.online.params]
     stacked.update()
     beam_params = range(12, 20)                       # beam_head.fc, beam_head.out: mu, sigma, bias
@@ -149,7 +150,7 @@ def test_masked_beam_loss_ignores_silent_gns():
 def test_greedy_warmup_fills_the_replay_with_the_greedy_flight():
     """warmup_policy='greedy': the warm-up episodes are the greedy flyer's (same SDC as the
     greedy reference on the training fading), and a seed stays its own."""
-    from uavdc.evaluation import run_episode
+    from uavdc.evaluation import evaluate
     from uavdc.policies import make_policy
     from uavdc.training import _run_seeds
 
@@ -160,7 +161,7 @@ def test_greedy_warmup_fills_the_replay_with_the_greedy_flight():
     env = VecDataCollectionEnv(SMOKE.scenario, [5]).single(0)
     greedy = make_policy("greedy", env)
     train_seed = _run_seeds(5)[0]
-    first = run_episode(env, greedy, seed=train_seed)
+    (first,) = evaluate(greedy, env, 1, seed=train_seed)
     assert alone.history["sdc"][0] == pytest.approx(first.sdc, rel=1e-9)
 
 
@@ -168,14 +169,14 @@ def test_greedy_codebook_warmup_demonstrates_the_observed_strongest_beams():
     """warmup_policy='greedy_codebook' (codebook learners): the warm-up episodes are the
     greedy_codebook reference's on the training fading; other learners are refused before any
     work, naming the field."""
-    from uavdc.evaluation import run_episode
+    from uavdc.evaluation import evaluate
     from uavdc.policies import make_policy
     from uavdc.training import _run_seeds
 
     cfg = SMOKE.agent.replace(warmup_policy="greedy_codebook", learning_starts=10 * SMOKE.scenario.num_slots)
     alone = train("alo_plus", SMOKE.scenario, cfg, 5)
     env = VecDataCollectionEnv(SMOKE.scenario, [5], "codebook").single(0)
-    first = run_episode(env, make_policy("greedy_codebook", env), seed=_run_seeds(5)[0])
+    (first,) = evaluate(make_policy("greedy_codebook", env), env, 1, seed=_run_seeds(5)[0])
     assert alone.history["sdc"][0] == pytest.approx(first.sdc, rel=1e-9)
     with pytest.raises(ValueError, match="warmup_policy='greedy_codebook'.*codebook"):
         train("rla", SMOKE.scenario, cfg, 5)

@@ -7,7 +7,7 @@ import pytest
 from uavdc import beamforming as bf
 from uavdc.config import SLOT_TIMINGS, Scenario
 from uavdc.env import DataCollectionEnv
-from uavdc.evaluation import evaluate, run_episode
+from uavdc.evaluation import evaluate
 from uavdc.policies import GreedyPolicy, RandomPolicy
 
 SMALL = Scenario(num_gns=4, num_antennas=6, num_slots=8, mission_time=80.0)
@@ -141,12 +141,13 @@ def test_first_and_last_slot():
     env = DataCollectionEnv(sc, "mmse")
     policy = RandomPolicy(env, seed=0)
     positions, tx_positions = [], []
-
-    def record(obs, action, reward, next_obs, terminated, info):
+    obs, info = env.reset(seed=3)
+    terminated = False
+    while not terminated:
+        obs, _, terminated, _, info = env.step(policy(obs, info))
         positions.append(info["position"])
         tx_positions.append(info["transmit_position"])
-
-    result = run_episode(env, policy, seed=3, on_step=record)
+    (result,) = evaluate(RandomPolicy(env, seed=0), env, 1, seed=3)
     assert len(tx_positions) == sc.num_slots
     assert np.array_equal(tx_positions[0], start)
     # transmission n happens where move n-1 ended: q[1] = start, q[n] = position after step n-1

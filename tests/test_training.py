@@ -113,9 +113,8 @@ def test_diverging_training_stops_with_clear_error(monkeypatch, capsys):
     real_step = Env.step
 
     def overflowing_step(self, actions):
-        out = real_step(self, actions)
-        out.reward = out.reward * 0 + 1e300
-        return out
+        obs, reward, terminated, truncated, infos = real_step(self, actions)
+        return obs, reward * 0 + 1e300, terminated, truncated, infos
 
     monkeypatch.setattr(Env, "step", overflowing_step)
     code = cli_main.main(["train", "--algorithm", "rla", "--preset", "smoke", "--no-progress"])

@@ -30,6 +30,8 @@ from __future__ import annotations
 from collections.abc import Iterable
 from dataclasses import dataclass
 
+from .beamforming import BEAMFORMERS  # the beamformer registry: name -> rule
+
 __all__ = ["Algorithm", "ALGORITHMS", "ROLES", "BEAMFORMERS", "LEARNERS", "PAPER_ALGORITHMS",
            "PROPOSALS", "BENCHMARKS", "REFERENCE_ALGORITHMS", "EXTRA_ALGORITHMS", "FIGURE_EXTRAS",
            "FIGURE_ALGORITHMS",
@@ -38,8 +40,6 @@ __all__ = ["Algorithm", "ALGORITHMS", "ROLES", "BEAMFORMERS", "LEARNERS", "PAPER
 
 ROLES = ("proposal", "benchmark", "extra", "reference")
 """an algorithm's part in the comparisons; also the rank of its group in tables and legends"""
-BEAMFORMERS = ("mmse", "sca", "codebook", "fixed")
-"""the environment's beamformers (``uavdc.beamforming``)"""
 LEARNERS = ("fdqn", "ddqn")
 """outer-loop learners (``uavdc.agents``); ``None`` is a heuristic policy"""
 

@@ -6,73 +6,89 @@
   geometric angle + U(-spread, spread), redrawn every slot;
 - xi_k (C,): i.i.d. CN(0, 1) small-scale coefficients, redrawn every slot.
 
-Everything is vectorised over GNs, paths and antennas.
+Everything is computed for a stack of S copies (S UAVs over their own GN layouts, each with its
+own random stream), vectorised over copies, GNs, paths and antennas; a copy's numbers never
+depend on the other copies.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from .config import Scenario
 
-__all__ = ["Links", "Channel", "distances"]
-
-
-def distances(position: np.ndarray, gn_positions: np.ndarray, altitude: float) -> np.ndarray:
-    """3-D distances UAV -> GNs. position (2,), gn_positions (K, 2); returns (K,) [m]."""
-    dx = gn_positions[:, 0] - position[0]
-    dy = gn_positions[:, 1] - position[1]
-    return np.sqrt(dx * dx + dy * dy + altitude * altitude)
+__all__ = ["Links", "Channel"]
 
 
 @dataclass(frozen=True)
 class Links:
-    """Large-scale, deterministic part of the channel for one UAV position (all K GNs)."""
+    """Large-scale, deterministic part of the channel at the UAV positions, all K GNs."""
 
-    distance: np.ndarray  # [K] 3-D distance [m]
-    large_scale: np.ndarray  # [K] chi_k = beta_0 d_k^-alpha (linear power gain)
-    sin_aoa: np.ndarray  # [K] sin of the geometric AoA of path 1, (s_x - q_x) / d
+    distance: np.ndarray  # [..., K] 3-D distance [m]
+    large_scale: np.ndarray  # [..., K] chi_k = beta_0 d_k^-alpha (linear power gain)
+    sin_aoa: np.ndarray  # [..., K] sin of the geometric AoA of path 1, (s_x - q_x) / d
 
 
 class Channel:
-    """Draws H_UAV[n]; all randomness from the Generator passed in.
+    """Draws H_UAV[n] for S copies; all randomness from the Generators passed in, one per copy.
 
-    ``links(q, s)`` gives the large-scale part for all GNs; ``fading(links, rng, subset)`` draws
-    the columns of H for the GNs in ``subset`` only. The environment asks for the transmitting
-    GNs alone: the others neither transmit nor interfere, so their fading would never be used.
+    ``links(q, s)`` gives the large-scale part for all GNs; ``fading(links, rngs, subsets)``
+    draws the channel matrices ``[S, M, K]``, for each copy either all GNs or only a subset
+    (the transmitting GNs: the others neither transmit nor interfere, so their fading would
+    never be used).
     """
 
     def __init__(self, scenario: Scenario):
         self.scenario = scenario
-        self._pi_m = np.pi * np.arange(scenario.num_antennas, dtype=np.float64)[:, None]  # [M, 1]
         self._spread = np.deg2rad(scenario.aoa_spread_deg)
 
     def links(self, position: np.ndarray, gn_positions: np.ndarray) -> Links:
+        """``position`` [..., 2] (S UAVs, or one as (2,)), ``gn_positions`` [..., K, 2]: the
+        large-scale part [..., K] of every UAV-GN pair of the same copy."""
         sc = self.scenario
-        d = distances(position, gn_positions, sc.altitude)
-        return Links(distance=d, large_scale=sc.beta0 * d ** (-sc.pathloss_exponent),
-                     sin_aoa=(gn_positions[:, 0] - position[0]) / d)
+        delta = np.asarray(gn_positions) - np.asarray(position)[..., None, :]       # [..., K, 2]
+        d = np.sqrt(delta[..., 0] ** 2 + delta[..., 1] ** 2 + sc.altitude ** 2)     # [..., K] 3-D [m]
+        return Links(distance=d, large_scale=sc.beta0 * d ** (-sc.pathloss_exponent), sin_aoa=delta[..., 0] / d)
 
-    def fading(self, links: Links, rng: np.random.Generator, subset: np.ndarray | None = None) -> np.ndarray:
-        """Columns of H for ``subset`` (default all GNs): [M, |subset|] complex."""
-        C, M = self.scenario.num_paths, self.scenario.num_antennas
-        idx = np.arange(links.distance.size) if subset is None else np.asarray(subset, dtype=np.intp)
-        S = idx.size
-        rho = np.repeat(np.arcsin(links.sin_aoa[idx])[:, None], C, axis=1)     # [S, C]
-        if C > 1:
-            rho[:, 1:] += rng.uniform(-self._spread, self._spread, size=(S, C - 1))
-        xi = (rng.standard_normal((S, C)) + 1j * rng.standard_normal((S, C))) * np.sqrt(0.5)  # CN(0,1)
-        # Theta: [M, S*C] steering vectors e^{j pi m sin(rho)} from cos/sin (cheaper than a
-        # complex exp); then h_k = sqrt(chi_k / C) * sum_c theta_kc xi_kc
-        phase = self._pi_m * np.sin(rho).reshape(1, -1)                        # [M, S*C]
-        theta = np.empty(phase.shape, dtype=np.complex128)
-        theta.real, theta.imag = np.cos(phase), np.sin(phase)
-        return (theta * xi.reshape(1, -1)).reshape(M, S, C).sum(axis=2) * np.sqrt(links.large_scale[idx] / C)
-
-    def draw(self, position: np.ndarray, gn_positions: np.ndarray, rng: np.random.Generator,
-             subset: np.ndarray | None = None) -> tuple[Links, np.ndarray]:
-        """Both parts at once: ``(links, H[:, subset])``."""
-        links = self.links(position, gn_positions)
-        return links, self.fading(links, rng, subset)
+    def fading(self, links: Links, rngs: Sequence[np.random.Generator],
+               subsets: Sequence[np.ndarray] | None = None) -> np.ndarray:
+        """Eq. (3) for every copy: H ``[S, M, K]`` complex from ``links`` ([S, K] arrays).
+        ``subsets``: per copy the GN indices to draw, the other columns 0; None: all GNs. Copy s
+        draws from ``rngs[s]``, uniform path offsets ([n, C - 1]) then the n x C real parts
+        and n x C imaginary parts of xi, n the GNs it draws."""
+        sc = self.scenario
+        S, K = links.distance.shape
+        C, M = sc.num_paths, sc.num_antennas
+        offsets = np.zeros((S, K, C))                                                # [S, K, C] rad
+        normal = np.zeros((2, S, K, C))                                              # real, imaginary parts
+        for s, rng in enumerate(rngs):
+            idx = slice(None) if subsets is None else subsets[s]
+            n = K if subsets is None else len(subsets[s])
+            if n == 0:
+                continue
+            if C > 1:
+                offsets[s, idx, 1:] = rng.uniform(-self._spread, self._spread, size=(n, C - 1))
+            # two draws of n x C normals (real parts, then imaginary) as one call of 2 x n x C:
+            # a Generator's normals do not depend on how a stream is cut into calls
+            normal[:, s, idx] = rng.standard_normal((2, n, C))
+        xi = (normal[0] + 1j * normal[1]) * np.sqrt(0.5)                             # [S, K, C] CN(0, 1)
+        sin_rho = np.sin(np.arcsin(links.sin_aoa)[..., None] + offsets)             # [S, K, C]
+        # steering entries e^{j pi m sin rho} = z^m with z = e^{j pi sin rho}: one complex
+        # exponential per path and a running product over the M antennas (about M ulp of
+        # rounding, instead of M cos/sin per path)
+        z = np.empty(sin_rho.shape, dtype=np.complex128)
+        z.real, z.imag = np.cos(np.pi * sin_rho), np.sin(np.pi * sin_rho)
+        theta = np.empty((M, *z.shape), dtype=np.complex128)                         # [M, S, K, C]
+        theta[0] = 1.0
+        theta[1:] = z
+        np.cumprod(theta, axis=0, out=theta)
+        H = np.einsum("mskc,skc->smk", theta, xi) * np.sqrt(links.large_scale / C)[:, None, :]  # [S, M, K]
+        if subsets is not None:
+            drawn = np.zeros((S, K), dtype=bool)
+            for s, idx in enumerate(subsets):
+                drawn[s, idx] = True
+            H *= drawn[:, None, :]
+        return H

@@ -1,4 +1,5 @@
-"""One evaluator for every policy, learned or heuristic: raw per-episode results."""
+"""One evaluator for every policy, learned or heuristic, over the copies of the vector env (a
+grid point's seeds together; one Gymnasium env is a stack of one): raw per-episode results."""
 
 from __future__ import annotations
 
@@ -8,8 +9,9 @@ from typing import Any
 import numpy as np
 
 from . import metrics
+from .vec_env import copy_info
 
-__all__ = ["EpisodeResult", "evaluate", "summarise", "beam_hit_rates", "run_episode",
+__all__ = ["EpisodeResult", "evaluate", "evaluate_stack", "PerCopy", "summarise", "beam_hit_rates",
            "discounted_return"]
 
 
@@ -61,73 +63,98 @@ def _check_discount(gamma, reward_scale) -> tuple[float, float]:
     return float(gamma), float(reward_scale)
 
 
-def run_episode(env, policy, *, seed: int | None = None, on_step=None) -> EpisodeResult:
-    """Roll out one episode. ``on_step(obs, action, reward, next_obs, terminated, info)`` is
-    called after every step (the trainer stores transitions and updates there)."""
-    base = env.unwrapped
-    sc = base.scenario
-    obs, info = env.reset(seed=seed)
-    if hasattr(policy, "reset"):
-        policy.reset(info)
-    N, K = sc.num_slots, sc.num_gns
-    data = np.zeros((N, K))
-    powers = np.zeros((N, K))
-    trajectory = np.zeros((N + 1, 2))
-    trajectory[0] = info["position"]
-    rewards = np.zeros(N)
-    ret, cover, outs, n = 0.0, 0.0, 0, 0
-    beams = np.zeros(3, dtype=np.int64)  # codebook: transmissions, hits on the best, on the geometric beam
-    done = False
-    while not done:
-        action = policy(obs, info)
-        next_obs, reward, terminated, truncated, info = env.step(action)
-        if on_step is not None:
-            on_step(obs, action, reward, next_obs, terminated, info)
-        data[n], powers[n], rewards[n] = info["data"], info["powers"], reward
-        n += 1
-        trajectory[n] = info["position"]
-        ret += reward
-        cover += info["coverage_reward"]                                         # eq. (13)'s R_cover[n]
-        outs += int(info["out_of_area"])
-        if "beam_chosen" in info:
-            chosen = info["beam_chosen"]
-            sent = chosen >= 0                                                   # [K] transmitted
-            beams += (int(sent.sum()), int(np.sum(sent & (chosen == info["beam_best"]))),
-                      int(np.sum(sent & (chosen == info["beam_geometric"]))))
-        obs = next_obs
-        done = terminated or truncated
-    per_gn = data[:n].sum(axis=0)
-    extra = {}
-    if base.beamformer == "codebook":
-        extra = {"beam_transmissions": int(beams[0]), "beam_hits_best": int(beams[1]),
-                 "beam_hits_geometric": int(beams[2]), "beam_codebook_size": int(sc.num_codebook_beams)}
-    return EpisodeResult(
-        reward=ret, sdc=metrics.sdc(data[:n]),
-        energy_efficiency=metrics.energy_efficiency(data[:n], powers[:n], sc.tau),
-        jain=metrics.jain_index(per_gn), fairness_fraction=metrics.fairness_fraction(per_gn, sc.fairness_floor),
-        per_gn=per_gn, trajectory=trajectory[: n + 1], out_of_area=outs, coverage_return=cover,
-        served=int(np.sum(info["served"])), extra=extra, rewards=rewards[:n])
+class PerCopy:
+    """A policy over a stack from one single-copy policy per copy: ``policy(obs [obs_dim], info)
+    -> action`` with an optional ``reset(info)``, each called with its copy's observation and
+    info (:func:`uavdc.vec_env.copy_info`)."""
+
+    def __init__(self, policies):
+        self.policies = list(policies)
+
+    def reset(self, infos: dict[str, Any]) -> None:
+        for s, policy in enumerate(self.policies):
+            if hasattr(policy, "reset"):
+                policy.reset(copy_info(infos, s))
+
+    def __call__(self, obs: np.ndarray, infos: dict[str, Any]) -> np.ndarray:
+        return np.stack([np.asarray(policy(obs[s], copy_info(infos, s)))
+                         for s, policy in enumerate(self.policies)])
 
 
-def evaluate(policy, env, episodes: int, seed: int, *, gamma: float | None = None,
-             reward_scale: float = 1.0) -> list[EpisodeResult]:
-    """Run ``episodes`` episodes; the first reset is seeded with ``seed`` (fresh fading), the rest
-    continue its stream. Returns the raw per-episode results.
+def evaluate_stack(policy, venv, episodes: int, seeds, *, gamma: float | None = None,
+                   reward_scale: float = 1.0) -> list[list[EpisodeResult]]:
+    """Run ``episodes`` episodes of every copy of the vector env ``venv``
+    (:class:`uavdc.vec_env.VecDataCollectionEnv`) under ``policy(obs [S, obs_dim], infos) ->
+    actions [S, n_branches]`` (with an optional ``reset(infos)`` after every reset; see
+    :class:`PerCopy` for single-copy policies). The first reset seeds copy s with ``seeds[s]``
+    (fresh fading), the rest continue its stream. Returns each copy's per-episode results.
 
     ``gamma``/``reward_scale``: the discount and reward scale a learner is trained with
     (``AgentConfig.gamma``, ``AgentConfig.reward_scale``); with ``gamma`` given every result's
     ``discounted_return`` is :func:`discounted_return` of its per-slot rewards, the objective
     the learner maximises (a heuristic evaluated with the same values is scored on it too).
     Without ``gamma`` it stays None. Neither changes an action or a draw."""
-    if int(episodes) < 1:
-        raise ValueError(f"episodes={episodes!r}: must be >= 1")
+    if isinstance(episodes, bool) or not isinstance(episodes, (int, np.integer)) or episodes < 1:
+        raise ValueError(f"episodes={episodes!r}: must be an integer >= 1")
     if gamma is not None:
         _check_discount(gamma, reward_scale)
-    results = [run_episode(env, policy, seed=seed if i == 0 else None) for i in range(int(episodes))]
-    if gamma is not None:
-        for r in results:
-            r.discounted_return = discounted_return(r.rewards, gamma, reward_scale)
+    seeds = [int(s) for s in seeds]
+    if len(seeds) != venv.num_envs:
+        raise ValueError(f"seeds: need {venv.num_envs} (one per copy), got {len(seeds)}")
+    sc = venv.scenario
+    S, N, K = venv.num_envs, sc.num_slots, sc.num_gns
+    results: list[list[EpisodeResult]] = [[] for _ in range(S)]
+    for episode in range(int(episodes)):
+        obs, infos = venv.reset(seed=seeds if episode == 0 else None)
+        if hasattr(policy, "reset"):
+            policy.reset(infos)
+        data, powers = np.zeros((N, S, K)), np.zeros((N, S, K))
+        trajectory = np.zeros((N + 1, S, 2))
+        trajectory[0] = infos["position"]
+        rewards = np.zeros((N, S))
+        ret, cover = np.zeros(S), np.zeros(S)                 # running sums, slot by slot
+        outs = np.zeros(S, dtype=np.int64)
+        beams = np.zeros((S, 3), dtype=np.int64)   # agent-picked beams: transmissions, hits on best, geometric
+        for n in range(N):
+            obs, reward, _, _, infos = venv.step(policy(obs, infos))
+            data[n], powers[n], rewards[n] = infos["data"], infos["powers"], reward
+            trajectory[n + 1] = infos["position"]
+            ret += reward
+            cover += infos["coverage_reward"]                                    # eq. (13)'s R_cover[n]
+            outs += infos["out_of_area"]
+            if "beam_chosen" in infos:
+                chosen = infos["beam_chosen"]
+                sent = chosen >= 0                                               # [S, K] transmitted
+                beams += np.stack([sent.sum(axis=1), np.sum(sent & (chosen == infos["beam_best"]), axis=1),
+                                   np.sum(sent & (chosen == infos["beam_geometric"]), axis=1)], axis=1)
+        for s in range(S):
+            per_gn = data[:, s].sum(axis=0)
+            extra = {}
+            if "beam_chosen" in infos:
+                extra = {"beam_transmissions": int(beams[s, 0]), "beam_hits_best": int(beams[s, 1]),
+                         "beam_hits_geometric": int(beams[s, 2]), "beam_codebook_size": int(sc.num_codebook_beams)}
+            result = EpisodeResult(
+                reward=float(ret[s]), sdc=metrics.sdc(data[:, s]),
+                energy_efficiency=metrics.energy_efficiency(data[:, s], powers[:, s], sc.tau),
+                jain=metrics.jain_index(per_gn), fairness_fraction=metrics.fairness_fraction(per_gn, sc.fairness_floor),
+                per_gn=per_gn, trajectory=trajectory[:, s].copy(), out_of_area=int(outs[s]),
+                coverage_return=float(cover[s]), served=int(np.sum(infos["served"][s])), extra=extra,
+                rewards=rewards[:, s].copy())
+            if gamma is not None:
+                result.discounted_return = discounted_return(result.rewards, gamma, reward_scale)
+            results[s].append(result)
     return results
+
+
+def evaluate(policy, env, episodes: int, seed: int, *, gamma: float | None = None,
+             reward_scale: float = 1.0) -> list[EpisodeResult]:
+    """Run ``episodes`` episodes of one policy ``policy(obs, info) -> action`` (optional
+    ``reset(info)``) on the Gymnasium env ``env`` (:class:`uavdc.env.DataCollectionEnv`,
+    through its one-copy vector env, so with the numbers of :func:`evaluate_stack`); the first
+    reset is seeded with ``seed`` (fresh fading), the rest continue its stream. Returns the raw
+    per-episode results; ``gamma``/``reward_scale`` as in :func:`evaluate_stack`."""
+    return evaluate_stack(PerCopy([policy]), env.unwrapped.vector, episodes, [seed], gamma=gamma,
+                          reward_scale=reward_scale)[0]
 
 
 def beam_hit_rates(results: list[EpisodeResult]) -> dict[str, Any]:

@@ -24,6 +24,7 @@ the area is always admissible).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -41,15 +42,18 @@ def gn_layout(scenario: Scenario, rng: np.random.Generator) -> np.ndarray:
 
 @dataclass(frozen=True)
 class MoveResult:
-    position: np.ndarray  # (2,) new q[n+1] [m]
-    velocity: np.ndarray  # (2,) realised v [m/s]
-    requested_velocity: np.ndarray  # (2,) v_d [m/s]
-    acceleration_projected: bool  # v_d broke (2)
-    out_of_area: bool  # v_d would have left the area (P_out applies)
+    """One slot's move of every copy ([S, ...]; :meth:`Mover.move` returns one copy's, no S axis)."""
+
+    position: np.ndarray  # [S, 2] new q[n+1] [m]
+    velocity: np.ndarray  # [S, 2] realised v [m/s]
+    requested_velocity: np.ndarray  # [S, 2] v_d [m/s]
+    acceleration_projected: np.ndarray  # [S] bool: v_d broke (2)
+    out_of_area: np.ndarray  # [S] bool: v_d would have left the area (P_out applies)
 
 
 class Mover:
-    """Turns (distance level, heading level) into a feasible move of one slot."""
+    """Turns (distance level, heading level) into a feasible move of one slot, for a stack of S
+    UAVs at once (:meth:`move_stack`) or for one (:meth:`move`), with the same arithmetic."""
 
     def __init__(self, scenario: Scenario):
         self.scenario = scenario
@@ -60,62 +64,87 @@ class Mover:
             self.distances = np.array([0.5 * (scenario.v_min + scenario.v_max) * tau])
         angles = 2.0 * np.pi * np.arange(scenario.heading_levels) / scenario.heading_levels
         self.headings = np.stack([np.cos(angles), np.sin(angles)], axis=1)  # [H, 2] unit vectors
-        # candidate velocities for the border projection: [360 * 13, 2] [m/s]
+        # candidate velocities for the border projection: [Q, 2] = [360 * 13, 2] [m/s]
         cand_angles = np.deg2rad(np.arange(360.0))
         cand_speeds = np.linspace(scenario.v_min, scenario.v_max, 13)
         dirs = np.stack([np.cos(cand_angles), np.sin(cand_angles)], axis=1)
-        self._candidates = (cand_speeds[:, None, None] * dirs[None]).reshape(-1, 2)
+        self.candidates = (cand_speeds[:, None, None] * dirs[None]).reshape(-1, 2)
+        self._cand_step = np.ascontiguousarray((self.candidates * tau).T)               # [2, Q] m per slot
 
-    def requested_velocity(self, distance_level: int, heading_level: int) -> np.ndarray:
-        return self.distances[distance_level] / self.scenario.tau * self.headings[heading_level]
+    @cached_property
+    def _cand_rank(self) -> np.ndarray:
+        """[D*H, Q]: the candidates ranked by squared distance to each requested velocity of the
+        action table (stable: ties keep the lower index, as an argmin does), so the border
+        fallback takes the first admissible one in rank order instead of an argmin over all."""
+        v_table = (self.distances / self.scenario.tau)[:, None, None] * self.headings[None]  # [D, H, 2]
+        diff = self.candidates[None] - v_table.reshape(-1, 1, 2)                               # [D*H, Q, 2]
+        return np.argsort(np.einsum("nqi,nqi->nq", diff, diff), axis=1, kind="stable").astype(np.int32)
+
+    def requested_velocity(self, distance_level, heading_level) -> np.ndarray:
+        """v_d [..., 2] m/s of the action levels (ints or [S] int arrays)."""
+        return (self.distances[distance_level] / self.scenario.tau)[..., None] * self.headings[heading_level]
 
     def move(self, position: np.ndarray, prev_velocity: np.ndarray | None,
              distance_level: int, heading_level: int) -> MoveResult:
-        """One slot's move from ``position`` given the previous velocity (None on the first move)."""
+        """One UAV's move from ``position`` (2,) given the previous velocity (None on the first move)."""
+        m = self.move_stack(np.asarray(position, dtype=np.float64)[None],
+                            None if prev_velocity is None else np.asarray(prev_velocity, dtype=np.float64)[None],
+                            np.array([distance_level]), np.array([heading_level]))
+        return MoveResult(m.position[0], m.velocity[0], m.requested_velocity[0],
+                          bool(m.acceleration_projected[0]), bool(m.out_of_area[0]))
+
+    def move_stack(self, position: np.ndarray, prev_velocity: np.ndarray | None,
+                   distance_levels: np.ndarray, heading_levels: np.ndarray) -> MoveResult:
+        """The move of S UAVs from ``position`` [S, 2] given their previous velocities [S, 2]
+        (None on the first move, which is only speed-bounded); levels [S] int. Each copy's
+        numbers come from its own row alone."""
         sc = self.scenario
         tau, area = sc.tau, sc.area
-        v_req = self.requested_velocity(distance_level, heading_level)
-        v = v_req
-        accel_projected = False
+        v_req = self.requested_velocity(distance_levels, heading_levels)             # [S, 2] m/s
+        v = v_req.copy()
+        accel = np.zeros(len(v), dtype=bool)
         if prev_velocity is not None:
-            dv = v - prev_velocity
-            dv_norm = float(np.hypot(dv[0], dv[1]))
+            dv = v - prev_velocity                                                   # [S, 2]
+            dv_norm = np.hypot(dv[:, 0], dv[:, 1])                                   # [S]
             limit = sc.a_max * tau
-            if dv_norm > limit + _SLACK:
-                v = prev_velocity + dv * (limit / dv_norm)
-                accel_projected = True
-        new_pos = position + v * tau
-        out = not (0.0 <= new_pos[0] <= area and 0.0 <= new_pos[1] <= area)
-        if out:
-            # slide along the border: the box projection of the move (componentwise clip) is the
-            # admissible-in-area velocity closest to v; keep it if it also satisfies (1) and (2)
-            v = (np.clip(new_pos, 0.0, area) - position) / tau
-            if not self._admissible(v, prev_velocity):
-                v = self._closest_admissible(position, prev_velocity, v_req)
-            new_pos = np.clip(position + v * tau, 0.0, area)
-        return MoveResult(new_pos, v, v_req, accel_projected, out)
-
-    def _admissible(self, v: np.ndarray, prev_velocity: np.ndarray | None) -> bool:
-        sc = self.scenario
-        speed = float(np.hypot(v[0], v[1]))
-        if not sc.v_min - _SLACK <= speed <= sc.v_max + _SLACK:
-            return False
-        if prev_velocity is None:
-            return True
-        return float(np.hypot(v[0] - prev_velocity[0], v[1] - prev_velocity[1])) <= sc.a_max * sc.tau + _SLACK
+            accel = dv_norm > limit + _SLACK
+            if accel.any():
+                v[accel] = prev_velocity[accel] + dv[accel] * (limit / dv_norm[accel])[:, None]
+        new_pos = position + v * tau                                                 # [S, 2]
+        out = ~np.all((new_pos >= 0.0) & (new_pos <= area), axis=1)                 # [S]
+        if out.any():
+            # slide along the border: the componentwise clip of the move (the admissible-in-area
+            # velocity closest to v), kept where it also satisfies (1) and (2); elsewhere the
+            # admissible candidate velocity closest to the requested one
+            idx = np.flatnonzero(out)
+            v_box = (np.clip(new_pos[idx], 0.0, area) - position[idx]) / tau        # [n, 2]
+            speed = np.hypot(v_box[:, 0], v_box[:, 1])
+            ok = (sc.v_min - _SLACK <= speed) & (speed <= sc.v_max + _SLACK)
+            if prev_velocity is not None:
+                prev = prev_velocity[idx]
+                ok &= np.hypot(v_box[:, 0] - prev[:, 0], v_box[:, 1] - prev[:, 1]) <= sc.a_max * tau + _SLACK
+            v[idx] = v_box
+            for b in idx[~ok]:
+                v[b] = self._closest_admissible(position[b], None if prev_velocity is None else prev_velocity[b],
+                                                int(distance_levels[b]), int(heading_levels[b]))
+            new_pos[idx] = np.clip(position[idx] + v[idx] * tau, 0.0, area)
+        return MoveResult(new_pos, v, v_req, accel, out)
 
     def _closest_admissible(self, position: np.ndarray, prev_velocity: np.ndarray | None,
-                            v_req: np.ndarray) -> np.ndarray:
+                            distance_level: int, heading_level: int) -> np.ndarray:
+        """The candidate velocity [2] closest to the requested one whose next position stays in
+        the area (with slack) and, from the second move on, within the acceleration bound of
+        the previous velocity: the first such in the requested velocity's rank order."""
         sc = self.scenario
-        cand = self._candidates  # [C, 2], speeds already within [V_min, V_max]
-        nxt = position + cand * sc.tau
-        ok = np.all((nxt >= -_SLACK) & (nxt <= sc.area + _SLACK), axis=1)
+        nx = position[0] + self._cand_step[0]                                       # [Q] m
+        ny = position[1] + self._cand_step[1]
+        lo, hi = -_SLACK, sc.area + _SLACK
+        feasible = (nx >= lo) & (nx <= hi) & (ny >= lo) & (ny <= hi)                 # [Q]
         if prev_velocity is not None:
-            dv = cand - prev_velocity
-            ok &= np.einsum("ij,ij->i", dv, dv) <= (sc.a_max * sc.tau + _SLACK) ** 2
-        if not ok.any():  # unreachable under Scenario validation; fail loudly rather than break (1)/(2)
+            dv = (self.candidates - prev_velocity)[None]                             # [1, Q, 2]
+            feasible &= np.einsum("nqi,nqi->nq", dv, dv)[0] <= (sc.a_max * sc.tau + _SLACK) ** 2
+        rank = self._cand_rank[distance_level * sc.heading_levels + heading_level]   # [Q]
+        first = int(np.argmax(feasible[rank]))           # the first admissible in rank order
+        if not feasible[rank[first]]:  # unreachable under Scenario validation; fail loudly rather than break (1)/(2)
             raise RuntimeError(f"no admissible velocity from position {position} with v[n-1]={prev_velocity}")
-        idx = np.flatnonzero(ok)
-        diff = cand[idx] - v_req
-        best = idx[np.argmin(np.einsum("ij,ij->i", diff, diff))]
-        return cand[best].copy()
+        return self.candidates[rank[first]].copy()

@@ -1,6 +1,8 @@
 """Heuristic reference policies. A policy is a callable ``policy(obs, info) -> action`` with an
 optional ``reset(info)`` called after every ``env.reset``; learned agents are wrapped the same
-way (see :func:`uavdc.training.greedy_policy`), so every policy goes through one evaluator."""
+way (see :func:`uavdc.training.greedy_policy`), so every policy goes through one evaluator
+(:func:`uavdc.evaluation.evaluate`; over a stack, one policy per copy through
+:class:`uavdc.evaluation.PerCopy`)."""
 
 from __future__ import annotations
 
@@ -8,7 +10,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from .beamforming import codebook_directions, nearest_beam
+from .beamforming import BEAMFORMERS, codebook_directions, nearest_beam
 from .env import DataCollectionEnv
 
 __all__ = ["Policy", "RandomPolicy", "GreedyPolicy", "GreedyCodebookPolicy", "POLICIES", "make_policy"]
@@ -75,7 +77,7 @@ class GreedyPolicy:
         action = np.zeros(self._nvec.shape, dtype=np.int64)
         action[0], action[1] = d_level, h_level
         action[2:2 + sc.num_gns] = self._full
-        if env.beamformer == "codebook":
+        if BEAMFORMERS[env.beamformer].agent_beams:
             action[2 + sc.num_gns:] = self._beams(obs, info, q, d_level, h_level)
         return action
 
@@ -103,9 +105,9 @@ class GreedyCodebookPolicy(GreedyPolicy):
     def __init__(self, env: DataCollectionEnv, seed: int = 0):
         super().__init__(env, seed)
         base = self.env
-        if base.beamformer != "codebook":
+        if not BEAMFORMERS[base.beamformer].agent_beams:
             raise ValueError(f"beamformer={base.beamformer!r}: policy greedy_codebook picks DFT beams; "
-                             "it needs the 'codebook' beamformer")
+                             "it needs a beamformer whose beams the agent picks ('codebook')")
         if base.observation_mode != self.required_observation:
             raise ValueError(f"observation={base.observation_mode!r}: policy greedy_codebook reads the "
                              f"observed channel's strongest DFT beam; it needs observation "

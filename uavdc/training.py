@@ -21,8 +21,7 @@ from threadpoolctl import threadpool_limits
 from . import metrics
 from .algorithms import check_agent_config, get_algorithm
 from .config import AgentConfig, Scenario
-from .env import DataCollectionEnv
-from .evaluation import EpisodeResult, discounted_return, evaluate, summarise
+from .evaluation import EpisodeResult, PerCopy, evaluate_stack, summarise
 from .policies import POLICIES, make_policy
 from .provenance import package_versions
 
@@ -128,20 +127,13 @@ def _mean_over_rows(rows) -> np.ndarray:
 def _validation_returns(stacked, venv, fading_seeds: list[int], episodes: int, gamma: float,
                         reward_scale: float) -> np.ndarray:
     """Per seed ``[S]``: the mean over ``episodes`` validation episodes of the discounted return
-    (:func:`uavdc.evaluation.discounted_return`, the evaluation's) of the stack's greedy policy
+    (:func:`uavdc.evaluation.evaluate_stack`, the evaluation itself) of the stack's greedy policy
     (noise off). The fading streams restart from ``fading_seeds`` every round, so every round
     plays the same episodes; nothing is drawn from the training streams
     (``StackedAgent.greedy`` leaves the noise and its freshness flag as they were)."""
-    S, N = venv.num_envs, venv.scenario.num_slots
-    returns = np.zeros((episodes, S))
-    for e in range(episodes):
-        obs = venv.reset(fading_seeds if e == 0 else None)
-        rewards = np.zeros((N, S))                                                # r[n] per seed
-        for n in range(N):
-            step = venv.step(stacked.greedy(obs, training=False))
-            rewards[n], obs = step.reward, step.obs
-        returns[e] = [discounted_return(rewards[:, s], gamma, reward_scale) for s in range(S)]
-    return _mean_over_rows(returns)
+    results = evaluate_stack(lambda obs, infos: stacked.greedy(obs, training=False), venv, episodes,
+                             fading_seeds, gamma=gamma, reward_scale=reward_scale)
+    return _mean_over_rows([[r[e].discounted_return for r in results] for e in range(episodes)])
 
 
 def _check_seed(seed: Any) -> int:
@@ -189,9 +181,6 @@ def train_stack(algorithm: str, scenario: Scenario, agent_config: AgentConfig, s
     observation = getattr(POLICIES.get(algo.policy), "required_observation", None) or cfg.observation
     inner = beamformer or algo.beamformer
 
-    def make_env(seed: int) -> DataCollectionEnv:
-        return DataCollectionEnv(scenario, inner, observation, layout_seed=seed)
-
     N, S = scenario.num_slots, len(seeds)
     history = [{k: [] for k in ("reward", "sdc", "energy_efficiency", "jain", "loss", "exploration")}
                for _ in seeds]
@@ -201,14 +190,14 @@ def train_stack(algorithm: str, scenario: Scenario, agent_config: AgentConfig, s
             stacked = None
         else:
             venv = VecDataCollectionEnv(scenario, seeds, inner, observation)
-            nvec = venv.action_space.nvec
-            stacked = make_run_agent(algo.learner, scenario, cfg, inner, venv,
+            nvec = venv.single_action_space.nvec
+            stacked = make_run_agent(algo.learner, scenario, cfg, inner, venv.single(0),
                                      [agent_seed for _, _, agent_seed, _ in streams])
             per_gn_scale = cfg.reward_scale / scenario.reference_volume   # per-GN credit: D_k[n] / D_ref
             warmup_rngs = [np.random.default_rng(w) for *_, w in streams]
             demonstrating = cfg.warmup_policy != "uniform"   # demonstrations (ours: DQfD-style)
             if demonstrating:
-                demonstrators = [make_policy(cfg.warmup_policy, venv.single(s)) for s in range(S)]
+                demonstrators = PerCopy(make_policy(cfg.warmup_policy, venv.single(s)) for s in range(S))
             validating = cfg.validation_every > 0
             if validating:   # model selection on held-out episodes (ours; AgentConfig.validation_every)
                 val_env = VecDataCollectionEnv(scenario, seeds, inner, observation)
@@ -223,33 +212,31 @@ def train_stack(algorithm: str, scenario: Scenario, agent_config: AgentConfig, s
             # Algorithm 1: for each episode, for each slot: observe, act (outer loop), solve the
             # beamforming (inner loop, inside the env's step), reward, store, sample, update.
             for episode in range(1, cfg.episodes + 1):
-                obs = venv.reset([t for t, *_ in streams] if episode == 1 else None)
+                obs, infos = venv.reset(seed=[t for t, *_ in streams] if episode == 1 else None)
                 if demonstrating:
-                    for s, d in enumerate(demonstrators):
-                        d.reset(venv.info(s))
+                    demonstrators.reset(infos)
                 returns = np.zeros(S)
                 losses: list[np.ndarray] = []
                 for n in range(N):
                     if cfg.random_warmup and stacked.steps < stacked.learning_starts:
                         if demonstrating:
-                            actions = np.stack([d(obs[s], {**venv.info(s), **({"data": data[n - 1, s]} if n else {})})
-                                                for s, d in enumerate(demonstrators)])
+                            actions = demonstrators(obs, infos)
                         else:
                             actions = np.stack([r.integers(0, nvec) for r in warmup_rngs])  # uniform
                     else:
                         actions = stacked.act(obs, explore=True)                         # [S, nb]
-                    step = venv.step(actions)
-                    stacked.store(obs, actions, cfg.reward_scale * step.reward, step.obs, step.terminated,
-                                  per_gn_scale * step.data if stacked.per_gn_credit else None,
-                                  gn_mask=step.powers > 0)
+                    next_obs, reward, terminated, _, infos = venv.step(actions)
+                    stacked.store(obs, actions, cfg.reward_scale * reward, next_obs, bool(terminated[0]),
+                                  per_gn_scale * infos["data"] if stacked.per_gn_credit else None,
+                                  gn_mask=infos["powers"] > 0)
                     if stacked.steps % cfg.train_every == 0:
                         for _ in range(cfg.updates_per_step):
                             loss = stacked.update()
                             if loss is not None:
                                 losses.append(loss)
-                    data[n], powers[n] = step.data, step.powers
-                    returns += step.reward
-                    obs = step.obs
+                    data[n], powers[n] = infos["data"], infos["powers"]
+                    returns += reward
+                    obs = next_obs
                 exploration = stacked.exploration
                 mean_loss = _mean_over_rows(losses) if losses else None
                 rows = []
@@ -281,27 +268,29 @@ def train_stack(algorithm: str, scenario: Scenario, agent_config: AgentConfig, s
                         if best_episode[s] > 0:
                             stacked.online.flat[s] = best_online[s]
         t1 = time.perf_counter()
+        # evaluation: every seed's policy on its own layout and evaluation fading, the stack at once
+        eval_env = VecDataCollectionEnv(scenario, seeds, inner, observation)
+        if stacked is None:
+            policy = PerCopy(make_policy(algo.policy, eval_env.single(s), seed=agent_seed)
+                             for s, (_, _, agent_seed, _) in enumerate(streams))
+        else:
+            policy = lambda obs, infos: stacked.greedy(obs, training=False)  # noqa: E731
+        evaluations = evaluate_stack(policy, eval_env, cfg.eval_episodes, [e for _, e, _, _ in streams],
+                                     gamma=cfg.gamma, reward_scale=cfg.reward_scale)
+        eval_seconds = (time.perf_counter() - t1) / S
         results: list[TrainResult | Exception] = []
-        for s, (seed, (_, eval_seed, agent_seed, _)) in enumerate(zip(seeds, streams)):
+        for s, seed in enumerate(seeds):
             if stacked is not None and s in stacked.failures:
                 results.append(FloatingPointError(f"seed {seed}: {stacked.failures[s]}"))
                 continue
-            env = make_env(seed)
-            if stacked is None:
-                agent, policy = None, make_policy(algo.policy, env, seed=agent_seed)
-            else:
-                agent = stacked.export(s)
-                policy = greedy_policy(agent)
-            te = time.perf_counter()
-            evaluation = evaluate(policy, env, cfg.eval_episodes, seed=eval_seed, gamma=cfg.gamma,
-                                  reward_scale=cfg.reward_scale)
-            timing = {"train_seconds": (t1 - t0) / S, "eval_seconds": time.perf_counter() - te,
+            agent = None if stacked is None else stacked.export(s)
+            timing = {"train_seconds": (t1 - t0) / S, "eval_seconds": eval_seconds,
                       "stack_size": S,
                       "env_steps": (cfg.episodes * N if agent is not None else 0) + cfg.eval_episodes * N}
             if agent is not None and cfg.validation_every > 0:
                 timing["selected_episode"] = int(best_episode[s])   # 0: no round ran, the last weights
-            results.append(TrainResult(algo.name, seed, scenario, cfg, history[s], evaluation,
-                                       env.gn_positions.copy(), timing, agent))
+            results.append(TrainResult(algo.name, seed, scenario, cfg, history[s], evaluations[s],
+                                       eval_env.gn_positions[s].copy(), timing, agent))
     return results
 
 

@@ -1,189 +1,201 @@
-"""The data-collection MDP over a stack of S seeds at once, for the seed-stacked trainer.
+"""The data-collection MDP, written once over a stack of S copies: a ``gymnasium.vector.VectorEnv``.
 
-:class:`VecDataCollectionEnv` is the model of :class:`uavdc.env.DataCollectionEnv` (same
-equations, same defaults, both slot timings, every beamformer and observation mode) with a
-leading seed axis on every array: S GN layouts, S UAVs, S fading streams. Seed s has its own
-``numpy.random.Generator``, seeded exactly as the Gymnasium env seeds ``np_random`` in
-``reset(seed=...)``, and draws from it in the same order and sizes; everything after the draws
-(links, channel, beams, SINR, rates, reward, observation) is array arithmetic over
-``[S, ...]`` in which no seed's numbers read another seed's. So:
+:class:`VecDataCollectionEnv` is the model of Section III-A (docs/model.md; the equations, the
+slot timings, the spaces and the reward are described on :class:`uavdc.env.DataCollectionEnv`,
+its one-copy view) with a leading copy axis on every array: S GN layouts, S UAVs, S fading
+streams. Copy s has its own ``numpy.random.Generator``, seeded exactly as Gymnasium seeds an
+env's ``np_random`` in ``reset(seed=...)``; everything after the draws (links, channel, beams,
+SINR, rates, reward, observation) is array arithmetic over ``[S, ...]`` in which no copy's
+numbers read another copy's. So a copy's trajectory does not depend on which copies share its
+stack, and copy 0 given the seed, layout and actions of a :class:`DataCollectionEnv` is that
+env bit for bit (the env is this class with S = 1).
 
-- a seed's trajectory does not depend on which seeds share its stack (tested bit for bit);
-- with S = 1 and the same actions it matches the Gymnasium env to float rounding (tested; the
-  order of a few sums differs: here the MMSE solve and the SINR run over all K columns with
-  zero power on the silent GNs, the Gymnasium env over the transmitting columns only).
+Links and fading come from :class:`uavdc.channel.Channel`, moves from
+:class:`uavdc.geometry.Mover`, and the SINR from the beamformer registry
+(:data:`uavdc.beamforming.BEAMFORMERS`), the same rule in training and in evaluation.
 
-The Gymnasium env stays the interface for outside agents and for evaluation; this class is a
-plain object (``reset`` / ``step`` on arrays), not a ``gymnasium.vector.VectorEnv``: every
-seed's episode has N slots, so the stack starts and ends its episodes in lockstep and there is
-no autoreset to handle. It returns what the trainer needs and nothing more: observation,
-reward, and the per-GN data and powers of the slot (no beam diagnostics).
+``gymnasium.make_vec("uavdc/DataCollection-v0", num_envs=S, vectorization_mode="vector_entry_point")``
+builds one with S copies of one layout (``layout_seed``, as S ``gymnasium.make`` copies would
+have); the trainer gives each copy its own (``layout_seeds``).
 
-Shapes: S seeds, K GNs, M antennas, C paths, obs_dim observation entries.
+Episode end and autoreset: every episode has N slots, so the copies start and end their episodes
+in lockstep. The autoreset mode is ``AutoresetMode.NEXT_STEP`` (``metadata["autoreset_mode"]``):
+the step after the N-th resets every copy (continuing its fading stream), ignores the actions and
+returns the first observation with reward 0, ``terminated`` and ``truncated`` False and the reset
+infos. Calling ``reset`` yourself at episode end (as the trainer and the evaluation do) is the same.
+
+Infos are vector-style: a dict of arrays with the leading copy axis, every key present for every
+copy (so there are no ``_key`` masks); :func:`copy_info` takes one copy's dict, the Gymnasium
+env's ``info``. Keys after a step: ``data`` [S, K] bit, ``powers`` [S, K] W actually
+transmitted, ``scheduled``, ``served`` [S, K] bool, ``position``, ``transmit_position``,
+``velocity`` [S, 2], ``acceleration_projected``, ``out_of_area`` [S] bool, ``sdc`` [S] bit
+so far, ``coverage_reward`` [S]; whatever the beamformer reports (``sca_failures`` [S]); for a
+beamformer whose beams the agent picks the beam diagnostic ``beam_chosen``, ``beam_best``,
+``beam_geometric`` [S, K] int (-1 where a GN did not transmit). After a reset: ``position``,
+``gn_positions`` [S, K, 2], ``served``, ``scheduled``.
+
+Shapes: S copies, K GNs, M antennas, obs_dim observation entries.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+from gymnasium import spaces
 from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
 
 from . import beamforming as bf
-from .config import Scenario
-from .env import _GAIN_DB_HI, _GAIN_DB_LO, DataCollectionEnv
-from .geometry import _SLACK, Mover, gn_layout
+from .channel import Channel
+from .config import OBSERVATION_MODES, Scenario
+from .geometry import Mover, gn_layout
 
-__all__ = ["VecDataCollectionEnv", "VecStep"]
+__all__ = ["VecDataCollectionEnv", "ObservationLayout", "copy_info", "GAIN_DB_RANGE"]
 
-
-@dataclass
-class VecStep:
-    """What one lockstep slot returns, every array with the leading seed axis."""
-
-    obs: np.ndarray          # [S, obs_dim] float32, the next observation
-    reward: np.ndarray       # [S] eq. (13)
-    terminated: bool         # the N-th slot (all seeds at once)
-    data: np.ndarray         # [S, K] bit delivered this slot
-    powers: np.ndarray       # [S, K] W actually transmitted
-    out_of_area: np.ndarray  # [S] bool: the requested move would have left the area
+GAIN_DB_RANGE = (-30.0, 50.0)
+"""channel-gain features: a full-power MRC SNR in dB, mapped from this range onto [0, 1] (clipped)"""
 
 
-class VecDataCollectionEnv:
-    """S copies of the data-collection MDP, one per layout seed, stepped together.
+@dataclass(frozen=True, eq=False)
+class ObservationLayout:
+    """Where each entry of the observation vector sits, for a learner that treats GNs alike
+    (a head shared across GNs, attention over GNs, ...).
 
-    ``layout_seeds`` ``[S]``: GN layout of copy s, as ``DataCollectionEnv(layout_seed=...)``.
-    ``reset(seeds)`` seeds every copy's fading stream (a list of S ints, or None to continue
-    the streams); ``step(actions)`` takes int ``[S, n_branches]`` in the Gymnasium env's
-    ``MultiDiscrete`` layout. ``single(s)`` is the Gymnasium env of copy s (same layout),
-    whose ``observation_space``, ``action_space`` and ``observation_layout`` this stack
-    shares.
+    ``obs[global_index]`` are the entries that belong to no GN (``global_names`` in order);
+    ``obs[gn_index[k]]`` are GN k's F features, in the order of ``gn_names``, for every k.
+    Together the two index arrays cover every entry of the observation exactly once.
     """
 
-    def __init__(self, scenario: Scenario, layout_seeds, beamformer: str = "mmse",
-                 observation: str = "compact", sca_options: dict | None = None) -> None:
+    global_index: np.ndarray  # [F_global] int
+    gn_index: np.ndarray  # [K, F] int
+    global_names: tuple[str, ...]  # (F_global,)
+    gn_names: tuple[str, ...]  # (F,)
+
+    @property
+    def num_gns(self) -> int:
+        return int(self.gn_index.shape[0])
+
+    @property
+    def size(self) -> int:
+        """length of the observation vector"""
+        return int(self.global_index.size + self.gn_index.size)
+
+
+def copy_info(infos: dict[str, Any], index: int) -> dict[str, Any]:
+    """Copy ``index``'s entries of vector-style ``infos`` (scalars as Python numbers)."""
+    out = {}
+    for key, value in infos.items():
+        v = value[index]
+        out[key] = v.item() if isinstance(v, np.generic) else v.copy()
+    return out
+
+
+class VecDataCollectionEnv(VectorEnv):
+    """S copies of the data-collection MDP, stepped together.
+
+    ``layout_seeds`` [S]: the GN layout of each copy (``gn_layout`` from
+    ``default_rng([seed, 0x6E])``); without them ``num_envs`` copies (default 1) of
+    ``layout_seed``'s layout. ``reset(seed=...)`` seeds the fading streams: an int seeds copy s
+    with ``seed + s`` (Gymnasium's convention), a list one seed per copy (None: that copy
+    continues its stream), None continues every stream. ``step(actions)`` takes int
+    ``[S, n_branches]`` in the single env's ``MultiDiscrete`` layout.
+    """
+
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+
+    def __init__(self, scenario: Scenario | None = None, layout_seeds=None, beamformer: str = "mmse",
+                 observation: str = "compact", sca_options: dict[str, Any] | None = None, *,
+                 num_envs: int | None = None, layout_seed: int = 0) -> None:
+        if scenario is None:
+            scenario = Scenario()
+        if not isinstance(scenario, Scenario):
+            raise TypeError(f"scenario: expected a uavdc.Scenario, got {type(scenario).__name__}")
+        rule = bf.get_beamformer(beamformer)
+        if observation not in OBSERVATION_MODES:
+            raise ValueError(f"observation={observation!r}: unknown; valid: {list(OBSERVATION_MODES)}")
+        if layout_seeds is None:
+            S = 1 if num_envs is None else num_envs
+            if isinstance(S, bool) or not isinstance(S, (int, np.integer)) or S < 1:
+                raise ValueError(f"num_envs={num_envs!r}: must be an integer >= 1")
+            layout_seeds = [layout_seed] * int(S)
         seeds = [int(s) for s in np.atleast_1d(layout_seeds)]
         if not seeds or min(seeds) < 0:
             raise ValueError(f"layout_seeds={layout_seeds!r}: need >= 1 non-negative seed")
-        # the spaces and the observation layout are the Gymnasium env's (which also checks
-        # the scenario, the beamformer and the observation mode, naming the bad one)
-        template = DataCollectionEnv(scenario, beamformer, observation, layout_seed=seeds[0])
+        if num_envs is not None and num_envs != len(seeds):
+            raise ValueError(f"num_envs={num_envs!r}: {len(seeds)} layout_seeds given")
         self.scenario = sc = scenario
         self.beamformer = beamformer
+        self._rule = rule
         self.observation_mode = observation
+        self.slot_timing = sc.slot_timing
         self.sca_options = dict(sca_options or {})
         self.layout_seeds = tuple(seeds)
         self.num_envs = S = len(seeds)
-        K, M, C = sc.num_gns, sc.num_antennas, sc.num_paths
-        self.observation_space = template.observation_space
-        self.action_space = template.action_space
-        self.observation_layout = template.observation_layout
-        self._nvec = self.action_space.nvec
-        self._obs_low = self.observation_space.low
-        self._obs_high = self.observation_space.high
+        K, M = sc.num_gns, sc.num_antennas
 
         self.mover = Mover(sc)
-        # The border fallback picks the admissible candidate velocity closest to the requested
-        # one. Requested velocities come from a table (distance level x heading level), so
-        # every candidate's squared distance to each is computed once, with the same einsum as
-        # the brute-force argmin, and the candidates are ranked by it (stable: ties keep the
-        # lower index, as argmin does); a step then takes the first admissible one in rank order.
-        cand = self.mover._candidates                                                # [Q, 2] m/s
-        v_table = (self.mover.distances / sc.tau)[:, None, None] * self.mover.headings[None]  # [D, H, 2]
-        diff = cand[None] - v_table.reshape(-1, 1, 2)                               # [D*H, Q, 2]
-        self._cand_rank = np.argsort(np.einsum("nqi,nqi->nq", diff, diff), axis=1,
-                                     kind="stable").astype(np.int32)                 # [D*H, Q]
-        self._cand_step = np.ascontiguousarray((cand * sc.tau).T)                    # [2, Q] m per slot
-        self.gn_positions = np.stack([                                               # [S, K, 2] [m]
-            gn_layout(sc, np.random.default_rng([s, 0x6E])) for s in seeds])
-        self._static_obs = (self.gn_positions / sc.area).reshape(S, 2 * K)           # [S, 2K]
+        self.channel = Channel(sc)
+        self.gn_positions = np.stack([gn_layout(sc, np.random.default_rng([s, 0x6E])) for s in seeds])  # [S, K, 2] m
+        self._static_obs = (self.gn_positions / sc.area).reshape(S, 2 * K)           # [S, 2K], fixed per layout
         self._power_table = np.linspace(0.0, sc.p_max, sc.power_levels)              # [G] W
         self._noise = sc.noise_power
         self._d_ref = sc.reference_volume
-        self._gain_scale = sc.p_max * M / self._noise
+        self._gain_scale = sc.p_max * M / self._noise      # chi -> expected full-power MRC SNR
         self._num_beams = sc.num_codebook_beams
-        self._codebook = bf.codebook(M, self._num_beams)                             # [M, |W|]
-        self._codebook_h = np.ascontiguousarray(self._codebook.conj().T)              # [|W|, M]
-        self._beam_sin = bf.codebook_directions(self._num_beams)                     # [|W|]
-        self._pi_m = np.pi * np.arange(M, dtype=np.float64)                          # [M]
-        self._spread = np.deg2rad(sc.aoa_spread_deg)
-        self._eye = np.eye(M)
+        self._codebook = bf.codebook(M, self._num_beams)                             # [M, |W|] unit-norm DFT beams
+        self._beam_sin = bf.codebook_directions(self._num_beams)                     # [|W|] where they point
         self._literal = sc.slot_timing == "transmit_then_move"
-        self._draw_all = self._literal or observation != "summary"                   # as the Gymnasium env
-        self._C = C
-        self._rngs: list[np.random.Generator] | None = None   # per copy, set by reset(seeds)
+        # the whole M x K channel is drawn per slot when an observation shows it, or when the
+        # slot transmits on the channel observed before it (then the fading stream is the same
+        # in every observation mode); otherwise only the transmitting GNs' columns
+        self._draw_all = self._literal or observation != "summary"
+
+        nvec = [sc.distance_levels, sc.heading_levels] + [sc.power_levels] * K
+        if rule.agent_beams:
+            nvec += [self._num_beams] * K
+        self.single_action_space = spaces.MultiDiscrete(np.array(nvec, dtype=np.int64))
+        self.action_space = batch_space(self.single_action_space, S)
+        self._nvec = self.single_action_space.nvec
+        low, high = self._bounds()
+        self.single_observation_space = spaces.Box(low.astype(np.float32), high.astype(np.float32), dtype=np.float32)
+        self.observation_space = batch_space(self.single_observation_space, S)
+        self._obs_low, self._obs_high = self.single_observation_space.low, self.single_observation_space.high
+        self.observation_layout = self._layout()
+
+        self._rngs: list[np.random.Generator] | None = None      # one per copy, set by reset
         self._n = 0
         self._started = False
 
-    def info(self, index: int) -> dict:
-        """Copy ``index``'s state as the Gymnasium env's ``info`` after its last step (or reset):
-        ``position``, ``served``, ``velocity`` (None before the first move), for heuristic
-        policies acting inside the stack (the greedy warm-up)."""
-        return {"position": self._position[index].copy(), "served": self._served[index].copy(),
-                "velocity": self._velocity[index].copy() if self._has_velocity else None}
+    # -- Gymnasium API ----------------------------------------------------------------------------
+    def reset(self, *, seed=None, options: dict[str, Any] | None = None):
+        """Start an episode in every copy (see the class docstring for ``seed``); returns
+        (obs [S, obs_dim], infos)."""
+        S = self.num_envs
+        if seed is None:
+            seeds = [None] * S
+        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            seeds = [int(seed) + s for s in range(S)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != S:
+                raise ValueError(f"seed: need {S} seeds (one per copy), got {len(seeds)}")
+        rngs = list(self._rngs) if self._rngs is not None else [None] * S
+        for s, value in enumerate(seeds):
+            if value is not None or rngs[s] is None:           # an unseeded first reset: OS entropy
+                rngs[s] = seeding.np_random(None if value is None else int(value))[0]
+        return self.begin(rngs)
 
-    def single(self, index: int) -> DataCollectionEnv:
-        """The Gymnasium env of copy ``index`` (its layout; fresh episode state)."""
-        return DataCollectionEnv(self.scenario, self.beamformer, self.observation_mode,
-                                 layout_seed=self.layout_seeds[index], sca_options=self.sca_options)
-
-    # -- channel ------------------------------------------------------------------------------
-    def _links(self, position: np.ndarray):
-        """Large-scale part at ``position`` [S, 2]: distance, chi, sin(AoA), each [S, K]."""
-        sc = self.scenario
-        delta = self.gn_positions - position[:, None, :]                             # [S, K, 2]
-        d = np.sqrt(delta[..., 0] ** 2 + delta[..., 1] ** 2 + sc.altitude ** 2)     # [S, K] 3-D [m]
-        return d, sc.beta0 * d ** (-sc.pathloss_exponent), delta[..., 0] / d
-
-    def _fading(self, large_scale: np.ndarray, sin_aoa: np.ndarray, subsets=None) -> np.ndarray:
-        """Eq. (3) for every copy: H ``[S, M, K]`` complex. ``subsets``: per copy the GN indices
-        to draw (the Gymnasium env's ``fading(..., subset)``), the other columns 0; None: all."""
-        S, K, C = self.num_envs, self.scenario.num_gns, self._C
-        offsets = np.zeros((S, K, C))                                                # [S, K, C] rad
-        normal = np.zeros((2, S, K, C))                                              # real, imaginary parts
-        for s, rng in enumerate(self._rngs):           # the draws, per seed, in the env's order
-            idx = slice(None) if subsets is None else subsets[s]
-            n = K if subsets is None else len(subsets[s])
-            if n == 0:
-                continue
-            if C > 1:
-                offsets[s, idx, 1:] = rng.uniform(-self._spread, self._spread, size=(n, C - 1))
-            # the env's two draws of n x C normals (real parts, then imaginary) as one call of
-            # 2 x n x C: a Generator's normals do not depend on how a stream is cut into calls
-            normal[:, s, idx] = rng.standard_normal((2, n, C))
-        xi = (normal[0] + 1j * normal[1]) * np.sqrt(0.5)                             # [S, K, C] CN(0, 1)
-        sin_rho = np.sin(np.arcsin(sin_aoa)[..., None] + offsets)                   # [S, K, C]
-        # steering entries e^{j pi m sin rho} = z^m with z = e^{j pi sin rho}: one complex
-        # exponential per path and a running product over the M antennas (about M ulp of
-        # rounding, instead of M cos/sin per path)
-        z = np.empty(sin_rho.shape, dtype=np.complex128)
-        z.real, z.imag = np.cos(np.pi * sin_rho), np.sin(np.pi * sin_rho)
-        theta = np.empty((self.scenario.num_antennas, *z.shape), dtype=np.complex128)   # [M, S, K, C]
-        theta[0] = 1.0
-        theta[1:] = z
-        np.cumprod(theta, axis=0, out=theta)
-        H = np.einsum("mskc,skc->smk", theta, xi) * np.sqrt(large_scale / C)[:, None, :]  # [S, M, K]
-        if subsets is not None:
-            drawn = np.zeros((S, K), dtype=bool)
-            for s, idx in enumerate(subsets):
-                drawn[s, idx] = True
-            H *= drawn[:, None, :]
-        return H
-
-    # -- API ------------------------------------------------------------------------------------
-    def reset(self, seeds=None) -> np.ndarray:
-        """Start an episode in every copy; ``seeds`` [S] re-seeds the fading streams (as
-        ``DataCollectionEnv.reset(seed=...)``), None continues them. Returns obs [S, obs_dim]."""
+    def begin(self, generators: list[np.random.Generator]):
+        """Start an episode in every copy drawing from ``generators`` (one per copy, kept and
+        used as they are: the Gymnasium env passes its ``np_random``). Returns (obs, infos)."""
         sc = self.scenario
         S, K = self.num_envs, sc.num_gns
-        if seeds is not None:
-            seeds = [int(s) for s in np.atleast_1d(seeds)]
-            if len(seeds) != S:
-                raise ValueError(f"seeds: need {S} (one per copy), got {len(seeds)}")
-            self._rngs = [seeding.np_random(s)[0] for s in seeds]
-        elif self._rngs is None:
-            raise ValueError("reset(seeds=None) before the first seeded reset: every draw of a "
-                             "run comes from its seed, so the first reset needs seeds")
+        if len(generators) != S:
+            raise ValueError(f"generators: need {S} (one per copy), got {len(generators)}")
+        self._rngs = list(generators)
         self._n = 0
         self._position = np.tile([sc.start_x, sc.start_y], (S, 1)).astype(np.float64)  # [S, 2]
         self._velocity = np.zeros((S, 2))
@@ -191,187 +203,174 @@ class VecDataCollectionEnv:
         self._delivered = np.zeros((S, K))
         self._sdc = np.zeros(S)
         self._served = np.zeros((S, K), dtype=bool)
-        self._dist, self._chi, self._sin = self._links(self._position)
-        self._H_obs = self._fading(self._chi, self._sin) if self._draw_all else None
-        self._scheduled = self._dist <= sc.coverage_radius
+        self._links = self.channel.links(self._position, self.gn_positions)
+        self._H_obs = self.channel.fading(self._links, self._rngs) if self._draw_all else None  # H[1] at q[1]
+        self._scheduled = self._links.distance <= sc.coverage_radius
         self._started = True
-        return self._observe()
+        infos = {"position": self._position.copy(), "gn_positions": self.gn_positions.copy(),
+                 "served": self._served.copy(), "scheduled": self._scheduled.copy()}
+        return self._observe(), infos
 
-    def step(self, actions) -> VecStep:
+    def step(self, actions):
         if not self._started:
             raise RuntimeError("step() called before reset()")
         sc = self.scenario
-        if self._n >= sc.num_slots:
-            raise RuntimeError("step() called after the episode terminated; call reset()")
-        a = np.asarray(actions)
-        if a.shape != (self.num_envs, self._nvec.size) or not np.issubdtype(a.dtype, np.integer):
-            raise ValueError(f"actions: expected an integer array of shape "
-                             f"{(self.num_envs, self._nvec.size)}, got {a.dtype} {a.shape}")
-        if ((a < 0) | (a >= self._nvec)).any():
-            raise ValueError(f"actions: outside the action space {self.action_space}")
+        if self._n >= sc.num_slots:                # NEXT_STEP autoreset
+            obs, infos = self.reset()
+            S = self.num_envs
+            return obs, np.zeros(S), np.zeros(S, dtype=bool), np.zeros(S, dtype=bool), infos
+        a = self.check_actions(actions)
         K = sc.num_gns
         requested = self._power_table[a[:, 2:2 + K]]                                 # [S, K] W
-        observed_sin = self._sin
-        if self._literal:      # transmit at q[n] on the observed H[n], then fly and draw H[n+1]
-            scheduled = self._scheduled
-            data, powers = self._transmit(self._H_obs, self._chi, self._sin, scheduled, requested, a,
-                                          observed_sin)
-            position, velocity, out = self._move(a)
-            self._dist, self._chi, self._sin = self._links(position)
-            self._H_obs = self._fading(self._chi, self._sin)
-            self._scheduled = self._dist <= sc.coverage_radius
+        observed_sin = self._links.sin_aoa
+        infos: dict[str, Any] = {}
+        if self._literal:      # Algorithm 1: transmit at q[n] on the observed H[n], then fly and draw H[n+1]
+            tx_position, links, scheduled = self._position, self._links, self._scheduled
+            data, powers = self._transmit(self._H_obs, links, scheduled, requested, a, observed_sin, infos)
+            move = self._move(a)
+            self._links = self.channel.links(move.position, self.gn_positions)
+            self._H_obs = self.channel.fading(self._links, self._rngs)
+            self._scheduled = self._links.distance <= sc.coverage_radius
         else:                  # fly q[n-1] -> q[n], redraw the fading there, transmit at q[n]
-            position, velocity, out = self._move(a)
-            self._dist, self._chi, self._sin = self._links(position)
-            scheduled = self._scheduled = self._dist <= sc.coverage_radius
-            H = None
+            move = self._move(a)
+            tx_position = move.position
+            links = self._links = self.channel.links(move.position, self.gn_positions)
+            scheduled = self._scheduled = links.distance <= sc.coverage_radius          # [S, K] 1_k[n]
             if self._draw_all:
-                H = self._H_obs = self._fading(self._chi, self._sin)
-            data, powers = self._transmit(H, self._chi, self._sin, scheduled, requested, a, observed_sin)
+                self._H_obs = self.channel.fading(links, self._rngs)
+            data, powers = self._transmit(self._H_obs, links, scheduled, requested, a, observed_sin, infos)
         self._n += 1
-        self._position, self._velocity, self._has_velocity = position, velocity, True
+        self._position, self._velocity, self._has_velocity = move.position, move.velocity, True
         self._served |= scheduled
         self._delivered += data
         self._sdc += data.sum(axis=1)
-        reward = (self._sdc / self._d_ref + sc.coverage_bonus * self._served.sum(axis=1)
-                  - np.where(out, sc.out_penalty, 0.0))                              # [S] eq. (13)
-        return VecStep(self._observe(), reward, self._n >= sc.num_slots, data, powers, out)
+        coverage_reward = sc.coverage_bonus * self._served.sum(axis=1)                # [S] R_cover[n]
+        reward = self._sdc / self._d_ref + coverage_reward - np.where(move.out_of_area, sc.out_penalty, 0.0)
+        terminated = np.full(self.num_envs, self._n >= sc.num_slots)
+        infos.update(data=data, powers=powers, scheduled=scheduled, served=self._served.copy(),
+                     position=self._position.copy(), transmit_position=np.array(tx_position, dtype=np.float64),
+                     velocity=self._velocity.copy(), acceleration_projected=move.acceleration_projected,
+                     out_of_area=move.out_of_area, sdc=self._sdc.copy(), coverage_reward=coverage_reward)
+        return self._observe(), reward, terminated, np.zeros(self.num_envs, dtype=bool), infos
+
+    @property
+    def observed_channel(self) -> np.ndarray | None:
+        """The [S, M, K] channels the current observations describe (a copy): under
+        ``transmit_then_move`` the ones the next step transmits on; under ``move_then_transmit``
+        the last slot's draws (None in ``summary`` mode, which draws only transmitting GNs)."""
+        return None if self._H_obs is None else self._H_obs.copy()
+
+    def single(self, index: int):
+        """The Gymnasium env of copy ``index`` (its layout; fresh episode state), e.g. for a
+        heuristic policy that reads the env it acts in."""
+        from .env import DataCollectionEnv
+
+        return DataCollectionEnv(self.scenario, self.beamformer, self.observation_mode,
+                                 layout_seed=self.layout_seeds[index], sca_options=self.sca_options)
+
+    def check_actions(self, actions, name: str = "actions") -> np.ndarray:
+        """``actions`` as an int array [S, n_branches], or a ValueError naming the bad entry."""
+        a = np.asarray(actions)
+        shape = (self.num_envs, self._nvec.size)
+        if a.shape != shape or not np.issubdtype(a.dtype, np.integer):
+            raise ValueError(f"{name}: expected an integer array of shape {shape}, got {a.dtype} {a.shape}")
+        bad = (a < 0) | (a >= self._nvec)
+        if bad.any():
+            s, i = (int(x) for x in np.argwhere(bad)[0])
+            raise ValueError(f"{name}[{s}, {i}]={int(a[s, i])}: outside [0, {int(self._nvec[i]) - 1}] "
+                             f"(action space {self.single_action_space})")
+        return a
 
     # -- internals --------------------------------------------------------------------------------
     def _move(self, a: np.ndarray):
-        """The discrete move of every copy, projected as :class:`uavdc.geometry.Mover` does:
-        the acceleration bound (2) from the second move on, then the area (slide along the
-        border; the rare corner case per copy through the Mover itself)."""
-        sc, mover = self.scenario, self.mover
-        tau, area = sc.tau, sc.area
-        v_req = (mover.distances[a[:, 0]] / tau)[:, None] * mover.headings[a[:, 1]]   # [S, 2] m/s
-        v = v_req.copy()
-        if self._has_velocity:
-            prev = self._velocity
-            dv = v - prev                                                            # [S, 2]
-            dv_norm = np.hypot(dv[:, 0], dv[:, 1])                                   # [S]
-            limit = sc.a_max * tau
-            hit = dv_norm > limit + _SLACK
-            if hit.any():
-                v[hit] = prev[hit] + dv[hit] * (limit / dv_norm[hit])[:, None]
-        new_pos = self._position + v * tau                                           # [S, 2]
-        out = ~np.all((new_pos >= 0.0) & (new_pos <= area), axis=1)                 # [S]
-        if out.any():
-            # slide along the border: the componentwise clip of the move, kept where it is
-            # admissible (speed (1), acceleration (2)); elsewhere the admissible candidate
-            # velocity closest to the requested one (Mover._closest_admissible, for all at once)
-            idx = np.flatnonzero(out)
-            pos = self._position[idx]
-            v_box = (np.clip(new_pos[idx], 0.0, area) - pos) / tau                  # [n, 2]
-            speed = np.hypot(v_box[:, 0], v_box[:, 1])
-            ok = (sc.v_min - _SLACK <= speed) & (speed <= sc.v_max + _SLACK)
-            if self._has_velocity:
-                prev = self._velocity[idx]
-                ok &= np.hypot(v_box[:, 0] - prev[:, 0], v_box[:, 1] - prev[:, 1]) <= sc.a_max * tau + _SLACK
-            v[idx] = v_box
-            for b in idx[~ok]:
-                v[b] = self._closest_admissible(b, a[b])
-            new_pos[idx] = np.clip(self._position[idx] + v[idx] * tau, 0.0, area)
-        return new_pos, v, out
+        return self.mover.move_stack(self._position, self._velocity if self._has_velocity else None,
+                                     a[:, 0], a[:, 1])
 
-    def _closest_admissible(self, b: int, action: np.ndarray) -> np.ndarray:
-        """The admissible candidate velocity [2] closest to copy ``b``'s requested one (the
-        argmin of ``Mover._closest_admissible``): the first in the requested velocity's rank
-        order whose next position stays in the area (with slack) and, from the second move on,
-        within the acceleration bound of the previous velocity. Every check is the brute-force
-        argmin's, elementwise, so the pick is the same bit for bit (tested)."""
-        sc = self.scenario
-        position = self._position[b]
-        nx = position[0] + self._cand_step[0]                                       # [Q] m
-        ny = position[1] + self._cand_step[1]
-        lo, hi = -_SLACK, sc.area + _SLACK
-        feasible = (nx >= lo) & (nx <= hi) & (ny >= lo) & (ny <= hi)                 # [Q]
-        if self._has_velocity:
-            dv = (self.mover._candidates - self._velocity[b])[None]                  # [1, Q, 2]
-            feasible &= np.einsum("nqi,nqi->nq", dv, dv)[0] <= (sc.a_max * sc.tau + _SLACK) ** 2
-        rank = self._cand_rank[action[0] * sc.heading_levels + action[1]]            # [Q]
-        first = int(np.argmax(feasible[rank]))           # the first admissible in rank order
-        if not feasible[rank[first]]:   # unreachable under Scenario validation
-            raise RuntimeError(f"no admissible velocity from position {position} with "
-                               f"v[n-1]={self._velocity[b] if self._has_velocity else None}")
-        return self.mover._candidates[rank[first]]
-
-    def _transmit(self, H, chi, sin_aoa, scheduled, requested, a, observed_sin):
+    def _transmit(self, H, links, scheduled, requested, a, observed_sin, infos):
         """Eqs. (5)-(7) for every copy: data and powers [S, K] of the scheduled GNs with
-        nonzero power; the silent GNs carry power 0, so they neither transmit nor interfere."""
+        nonzero power; the silent GNs carry power 0, so they neither transmit nor interfere.
+        The rule runs every slot, transmissions or not, so its infos have the same keys in
+        every slot."""
         sc = self.scenario
         S, K = self.num_envs, sc.num_gns
         tx = scheduled & (requested > 0)                                             # [S, K]
         P = np.where(tx, requested, 0.0)                                             # [S, K] W
-        if not tx.any():
-            return np.zeros((S, K)), P
+        chosen = a[:, 2 + K:] if self._rule.agent_beams else None                   # [S, K]
+        if self._rule.agent_beams:
+            for key in ("beam_chosen", "beam_best", "beam_geometric"):
+                infos[key] = np.full((S, K), -1, dtype=np.int64)
         if H is None:                                   # summary mode, moved first: draw tx only
-            H = self._fading(chi, sin_aoa, [np.flatnonzero(t) for t in tx])
-        if self.beamformer == "sca":
-            gamma = np.zeros((S, K))
-            for s in range(S):
-                idx = np.flatnonzero(tx[s])
-                if idx.size:
-                    W = bf.sca(H[s][:, idx], P[s, idx], self._noise, **self.sca_options)
-                    gamma[s, idx] = bf.sinr(H[s][:, idx], P[s, idx], W, self._noise)
-        elif self.beamformer == "mmse":
-            gamma = self._mmse_sinr(H, P)
-        else:
-            gamma = self._sinr(H, P, self._beams(H, P, a, sin_aoa, observed_sin))
-        data = np.where(tx, sc.tau * sc.bandwidth * np.log2(1.0 + gamma), 0.0)      # [S, K] bit
+            H = self.channel.fading(links, self._rngs, [np.flatnonzero(t) for t in tx])
+        slot = bf.Slot(H, P, self._noise, links.sin_aoa, observed_sin, chosen, self._codebook,
+                       sc.fixed_beams, self.sca_options)
+        gamma = self._rule.sinr(slot)                                                # [S, K] eq. (5)
+        infos.update(slot.info)
+        if self._rule.agent_beams:
+            infos["beam_chosen"][tx] = chosen[tx]
+            infos["beam_best"][tx] = bf.strongest_beam(H, self._codebook)[0][tx]
+            infos["beam_geometric"][tx] = bf.nearest_beam(links.sin_aoa, self._num_beams)[tx]
+        data = np.where(tx, sc.tau * sc.bandwidth * np.log2(1.0 + gamma), 0.0)      # [S, K] bit, eqs. (6), (7)
         return data, P
 
-    def _mmse_sinr(self, H, P) -> np.ndarray:
-        """The MMSE receiver's SINR without forming its beams (``bf.mmse_sinr``): gamma_k =
-        a_k / (1 - a_k), a_k = P_k h_k^H R^{-1} h_k, R = H diag(P) H^H + sigma^2 I. [S, K]."""
-        R = np.matmul(H * P[:, None, :], H.conj().transpose(0, 2, 1))               # [S, M, M]
-        R += self._noise * self._eye
-        X = np.linalg.solve(R, H)                                                    # [S, M, K] R^{-1} h_k
-        a = P * np.einsum("smk,smk->sk", H.conj(), X).real                          # [S, K]
-        return a / np.maximum(1.0 - a, np.finfo(float).tiny)
+    def _bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """The Box of one observation, block by block as :meth:`_observe` builds it."""
+        K, M = self.scenario.num_gns, self.scenario.num_antennas
+        low = np.concatenate([np.zeros(2), -np.ones(2), np.zeros(1),
+                              np.zeros(2 * K), np.zeros(K), -np.ones(K), np.zeros(K), np.zeros(K)])
+        high = np.ones(5 + 6 * K)
+        if self.observation_mode == "full":
+            low, high = np.concatenate([low, -np.ones(2 * M * K)]), np.concatenate([high, np.ones(2 * M * K)])
+        elif self.observation_mode == "compact":
+            low = np.concatenate([low, np.zeros(K), -np.ones(K), np.zeros(K)])
+            high = np.concatenate([high, np.ones(3 * K)])
+        return low, high
 
-    def _beams(self, H, P, a, sin_aoa, observed_sin) -> np.ndarray:
-        """Receive beams W [S, M, K] (unit-norm columns) of the codebook and fixed beamformers."""
-        sc = self.scenario
-        if self.beamformer == "codebook":
-            chosen = a[:, 2 + sc.num_gns:]                                           # [S, K]
-            return self._codebook[:, chosen].transpose(1, 0, 2)                      # [S, M, K]
-        if sc.fixed_beams == "codebook_geometric":
-            nearest = np.argmin(np.abs(observed_sin[..., None] - self._beam_sin), axis=2)  # [S, K]
-            return self._codebook[:, nearest].transpose(1, 0, 2)
-        phase = self._pi_m[None, :, None] * sin_aoa[:, None, :]                      # [S, M, K]
-        return (np.cos(phase) + 1j * np.sin(phase)) / np.sqrt(sc.num_antennas)
-
-    def _sinr(self, H, P, W) -> np.ndarray:
-        """Eq. (5) for every copy and GN: [S, K]."""
-        gains = np.abs(np.matmul(W.conj().transpose(0, 2, 1), H)) ** 2             # [S, K, K] |w_k^H h_j|^2
-        received = gains * P[:, None, :]
-        signal = np.diagonal(received, axis1=1, axis2=2)                             # [S, K]
-        interference = received.sum(axis=2) - signal
-        beam_energy = np.einsum("smk,smk->sk", W.conj(), W).real                     # [S, K]
-        out = np.zeros_like(signal)
-        np.divide(signal, interference + self._noise * beam_energy, out=out, where=beam_energy > 0)
-        return out
+    def _layout(self) -> ObservationLayout:
+        """Index map of the observation vector built by :meth:`_observe` (block by block)."""
+        K, M = self.scenario.num_gns, self.scenario.num_antennas
+        k = np.arange(K)
+        columns = [5 + 2 * k, 5 + 2 * k + 1]                                     # s_k x, y
+        names = ["position_x", "position_y"]
+        offset = 5 + 2 * K
+        for name in ("large_scale_gain", "sin_aoa", "covered", "delivered"):
+            columns.append(offset + k)
+            names.append(name)
+            offset += K
+        if self.observation_mode == "full":
+            m = np.arange(M)
+            for part in ("re", "im"):
+                columns += list((offset + k[:, None] * M + m[None]).T)           # M columns of [K]
+                names += [f"channel_{part}_{i}" for i in range(M)]
+                offset += K * M
+        elif self.observation_mode == "compact":
+            for name in ("channel_gain", "best_beam_sin", "best_beam_share"):
+                columns.append(offset + k)
+                names.append(name)
+                offset += K
+        gn_index = np.stack(columns, axis=1).astype(np.intp)                     # [K, F]
+        return ObservationLayout(global_index=np.arange(5, dtype=np.intp), gn_index=gn_index,
+                                 global_names=("uav_x", "uav_y", "velocity_x", "velocity_y", "time"),
+                                 gn_names=tuple(names))
 
     def _observe(self) -> np.ndarray:
-        """The Gymnasium env's observation for every copy: [S, obs_dim] float32, clipped to the Box."""
+        """Every copy's observation: [S, obs_dim] float32, clipped to the Box."""
         sc = self.scenario
         S = self.num_envs
-        gain_feat = (10.0 * np.log10(self._chi * self._gain_scale) - _GAIN_DB_LO) / (_GAIN_DB_HI - _GAIN_DB_LO)
+        lo, hi = GAIN_DB_RANGE
+        gain_feat = (10.0 * np.log10(self._links.large_scale * self._gain_scale) - lo) / (hi - lo)  # [S, K]
         parts = [self._position / sc.area, self._velocity / sc.v_max,
-                 np.full((S, 1), self._n / sc.num_slots), self._static_obs, gain_feat, self._sin,
+                 np.full((S, 1), self._n / sc.num_slots), self._static_obs, gain_feat, self._links.sin_aoa,
                  self._scheduled.astype(np.float64), self._delivered / (self._delivered + self._d_ref)]
         if self.observation_mode == "full":
             z = self._H_obs.transpose(0, 2, 1).reshape(S, -1) * np.sqrt(sc.p_max / self._noise)  # [S, K*M]
             parts += [z.real / (1.0 + np.abs(z.real)), z.imag / (1.0 + np.abs(z.imag))]
         elif self.observation_mode == "compact":
             H = self._H_obs                                                          # [S, M, K]
-            energy = np.maximum(np.einsum("smk,smk->sk", H.conj(), H).real, np.finfo(float).tiny)
-            inst_db = 10.0 * np.log10(energy * sc.p_max / self._noise)               # [S, K]
-            power = np.abs(np.matmul(self._codebook_h, H)) ** 2                      # [S, |W|, K]
-            best = np.argmax(power, axis=1)                                          # [S, K]
-            best_power = power.max(axis=1)                                           # [S, K] power at best
-            parts += [(inst_db - _GAIN_DB_LO) / (_GAIN_DB_HI - _GAIN_DB_LO),
-                      self._beam_sin[best], best_power / energy]
+            energy = np.maximum(np.einsum("smk,smk->sk", H.conj(), H).real, np.finfo(float).tiny)  # ||h_k||^2
+            inst_db = 10.0 * np.log10(energy * sc.p_max / self._noise)               # [S, K] full-power MRC SNR
+            best, best_power = bf.strongest_beam(H, self._codebook)                  # [S, K], [S, K]
+            parts += [(inst_db - lo) / (hi - lo), self._beam_sin[best], best_power / energy]
         obs = np.concatenate(parts, axis=1).astype(np.float32)
+        # one clip bounds every feature to the Box (gain features to [0, 1], velocity and angle
+        # to [-1, 1], share to [0, 1] against rounding; the rest are in range by construction)
         return np.clip(obs, self._obs_low, self._obs_high)

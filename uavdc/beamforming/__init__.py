@@ -1,4 +1,6 @@
-"""Receive beamformers behind one contract (see :mod:`uavdc.beamforming.core`).
+"""Receive beamformers behind one contract (see :mod:`uavdc.beamforming.core`), and their one
+registry (:mod:`uavdc.beamforming.registry`): ``BEAMFORMERS`` maps each name to the rule the
+environment applies, in training and in evaluation.
 
 - :func:`mmse`: closed-form max-SINR receiver, the exact optimum of (P2); RLA's default.
 - :func:`sca`: the paper's SCA with semidefinite relaxation (eqs. (16)-(19a)) in cvxpy + Clarabel
@@ -8,14 +10,17 @@
   beam with the most received power on a channel).
 - :func:`sinr`: eq. (5) for any beams.
 
-``sca`` and ``SCAInfo`` are imported on first use: cvxpy takes ~0.6 s to import and only the
-SCA inner loop needs it.
+Every function takes leading copy axes (``H [..., M, K]``) except :func:`sca` (one (M, K)
+problem). ``sca`` and ``SCAInfo`` are imported on first use: cvxpy takes ~0.6 s to import and
+only the SCA inner loop needs it.
 """
 
 from .core import codebook, codebook_directions, fixed, mmse, mmse_sinr, nearest_beam, sinr, steering, strongest_beam
+from .registry import BEAMFORMERS, Beamformer, Slot, get_beamformer, register_beamformer
 
 __all__ = ["sinr", "mmse", "mmse_sinr", "sca", "SCAInfo", "codebook", "codebook_directions",
-           "nearest_beam", "strongest_beam", "fixed", "steering"]
+           "nearest_beam", "strongest_beam", "fixed", "steering", "BEAMFORMERS", "Beamformer", "Slot",
+           "get_beamformer", "register_beamformer"]
 
 
 def __getattr__(name: str):

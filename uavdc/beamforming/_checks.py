@@ -1,5 +1,5 @@
 """Input validation shared by the beamformers: shapes, dtypes and finiteness of the contract
-``H (M, K) complex, powers (K,) [W], noise_power [W]``."""
+``H [..., M, K] complex, powers [..., K] [W], noise_power [W]`` (any leading copy axes)."""
 
 from __future__ import annotations
 
@@ -9,13 +9,14 @@ import numpy as np
 def check_inputs(H: np.ndarray, powers: np.ndarray, noise_power: float) -> tuple[np.ndarray, np.ndarray, float]:
     """Validate and return ``(H as complex128, powers as float64, noise_power as float)``."""
     H = np.asarray(H)
-    if H.ndim != 2:
-        raise ValueError(f"H: expected a 2-D (M, K) array, got shape {H.shape}")
+    if H.ndim < 2:
+        raise ValueError(f"H: expected an (M, K) or stacked (..., M, K) array, got shape {H.shape}")
     if not np.all(np.isfinite(H)):
         raise ValueError("H: contains NaN or inf")
     powers = np.asarray(powers, dtype=np.float64)
-    if powers.shape != (H.shape[1],):
-        raise ValueError(f"powers: expected shape ({H.shape[1]},) to match H {H.shape}, got {powers.shape}")
+    if powers.shape != H.shape[:-2] + H.shape[-1:]:
+        raise ValueError(f"powers: expected shape {H.shape[:-2] + H.shape[-1:]} to match H {H.shape}, "
+                         f"got {powers.shape}")
     if not np.all(np.isfinite(powers)):
         raise ValueError("powers: contains NaN or inf")
     if np.any(powers < 0):

@@ -1,9 +1,11 @@
 """SINR (eq. (5)) and the closed-form beamformers: MMSE (exact optimum of P2), DFT codebook
 (ALO) and fixed geometric beams (FBS).
 
-Contract shared by every beamformer: ``H`` is complex (M, K), column k the channel of the k-th
-scheduled GN; ``powers`` (K,) in watts; ``W`` (M, K), column k the receive beam of GN k;
-``noise_power`` sigma^2 in watts.
+Contract shared by every beamformer: ``H`` is complex ``[..., M, K]``, column k the channel of
+the k-th GN; ``powers`` ``[..., K]`` in watts (0: the GN does not transmit, so it neither
+delivers nor interferes); ``W`` ``[..., M, K]``, column k the receive beam of GN k;
+``noise_power`` sigma^2 in watts. The leading axes ``...`` are copies of the problem (the
+environment's stack of S seeds, or none): every copy's numbers are computed from that copy alone.
 """
 
 from __future__ import annotations
@@ -19,46 +21,37 @@ __all__ = ["sinr", "mmse", "mmse_sinr", "codebook", "codebook_directions", "near
 def sinr(H: np.ndarray, powers: np.ndarray, W: np.ndarray, noise_power: float) -> np.ndarray:
     """Eq. (5): gamma_k = P_k |w_k^H h_k|^2 / (sum_{j!=k} P_j |w_k^H h_j|^2 + sigma^2 ||w_k||^2).
 
-    Returns (K,) float. A zero beam gives SINR 0.
+    Returns ``[..., K]`` float. A zero beam gives SINR 0.
     """
     H, powers, noise_power = check_inputs(H, powers, noise_power)
     W = check_beams(W, H)
-    return _sinr(H, powers, W, noise_power)
-
-
-def _sinr(H: np.ndarray, powers: np.ndarray, W: np.ndarray, noise_power: float) -> np.ndarray:
-    gains = np.abs(W.conj().T @ H) ** 2                # [K, K]: row k = beam k, col j = GN j
-    received = gains * powers                          # [K, K] P_j |w_k^H h_j|^2
-    signal = np.diagonal(received)                     # [K]
-    interference = received.sum(axis=1) - signal       # [K]
-    beam_energy = np.einsum("mk,mk->k", W.conj(), W).real  # [K] ||w_k||^2
-    denom = interference + noise_power * beam_energy
+    gains = np.abs(np.matmul(W.conj().swapaxes(-1, -2), H)) ** 2   # [..., K, K]: row k = beam k, col j = GN j
+    received = gains * powers[..., None, :]                          # P_j |w_k^H h_j|^2
+    signal = np.diagonal(received, axis1=-2, axis2=-1)               # [..., K]
+    interference = received.sum(axis=-1) - signal                    # [..., K]
+    beam_energy = np.einsum("...mk,...mk->...k", W.conj(), W).real   # [..., K] ||w_k||^2
     out = np.zeros_like(signal)
-    np.divide(signal, denom, out=out, where=beam_energy > 0)
+    np.divide(signal, interference + noise_power * beam_energy, out=out, where=beam_energy > 0)
     return out
 
 
+def _covariance(H: np.ndarray, powers: np.ndarray, noise_power: float) -> np.ndarray:
+    """R = H diag(P) H^H + sigma^2 I: ``[..., M, M]`` received covariance."""
+    R = np.matmul(H * powers[..., None, :], H.conj().swapaxes(-1, -2))   # sum_j P_j h_j h_j^H
+    R += noise_power * np.eye(H.shape[-2])
+    return R
+
+
 def mmse(H: np.ndarray, powers: np.ndarray, noise_power: float) -> np.ndarray:
-    """The max-SINR (MMSE) receiver, unit-norm columns.
+    """The max-SINR (MMSE) receiver, unit-norm columns ``[..., M, K]``.
 
     w_k ∝ R_{-k}^{-1} h_k with R_{-k} = sum_{j!=k} P_j h_j h_j^H + sigma^2 I. By Sherman-Morrison
     R_{-k}^{-1} h_k ∝ R^{-1} h_k with the full R = H diag(P) H^H + sigma^2 I, so one Hermitian
     solve serves every GN: O(M^3 + M^2 K).
     """
     H, powers, noise_power = check_inputs(H, powers, noise_power)
-    return _mmse(H, powers, noise_power)
-
-
-def _covariance(H: np.ndarray, powers: np.ndarray, noise_power: float) -> np.ndarray:
-    """R = H diag(P) H^H + sigma^2 I: [M, M] received covariance of the scheduled GNs."""
-    R = (H * powers) @ H.conj().T                      # [M, M] sum_j P_j h_j h_j^H
-    R[np.diag_indices(H.shape[0])] += noise_power
-    return R
-
-
-def _mmse(H: np.ndarray, powers: np.ndarray, noise_power: float) -> np.ndarray:
-    W = np.linalg.solve(_covariance(H, powers, noise_power), H)  # [M, K]
-    norms = np.linalg.norm(W, axis=0)
+    W = np.linalg.solve(_covariance(H, powers, noise_power), H)     # [..., M, K]
+    norms = np.linalg.norm(W, axis=-2, keepdims=True)
     norms[norms == 0] = 1.0
     return W / norms
 
@@ -66,22 +59,25 @@ def _mmse(H: np.ndarray, powers: np.ndarray, noise_power: float) -> np.ndarray:
 def mmse_sinr(H: np.ndarray, powers: np.ndarray, noise_power: float) -> np.ndarray:
     """Optimal SINR without forming the beams: gamma_k* = a_k / (1 - a_k), a_k = P_k h_k^H R^{-1} h_k.
 
-    (Matrix inversion lemma on R = R_{-k} + P_k h_k h_k^H.) Returns (K,).
+    (Matrix inversion lemma on R = R_{-k} + P_k h_k h_k^H.) Returns ``[..., K]``.
     """
     H, powers, noise_power = check_inputs(H, powers, noise_power)
-    X = np.linalg.solve(_covariance(H, powers, noise_power), H)  # [M, K] R^{-1} h_k
-    a = powers * np.einsum("mk,mk->k", H.conj(), X).real
+    X = np.linalg.solve(_covariance(H, powers, noise_power), H)     # [..., M, K] R^{-1} h_k
+    a = powers * np.einsum("...mk,...mk->...k", H.conj(), X).real
     return a / np.maximum(1.0 - a, np.finfo(float).tiny)
 
 
 def steering(sin_aoa: np.ndarray, num_antennas: int) -> np.ndarray:
     """Half-wavelength ULA steering vectors [1, e^{j pi s}, ..., e^{j pi (M-1) s}]^T.
 
-    ``sin_aoa`` any shape S; returns shape (M, *S) complex.
+    ``sin_aoa`` any shape S; returns shape (M, *S) complex (cos and sin of the phase pi m s).
     """
     sin_aoa = np.asarray(sin_aoa, dtype=np.float64)
-    m = np.arange(num_antennas).reshape((num_antennas,) + (1,) * sin_aoa.ndim)
-    return np.exp(1j * np.pi * m * sin_aoa)
+    pi_m = (np.pi * np.arange(num_antennas, dtype=np.float64)).reshape((num_antennas,) + (1,) * sin_aoa.ndim)
+    phase = pi_m * sin_aoa                                                   # [M, *S] rad
+    out = np.empty(phase.shape, dtype=np.complex128)
+    out.real, out.imag = np.cos(phase), np.sin(phase)
+    return out
 
 
 def codebook(num_antennas: int, size: int | None = None) -> np.ndarray:
@@ -102,28 +98,29 @@ def codebook_directions(size: int) -> np.ndarray:
 
 def nearest_beam(sin_aoa: np.ndarray, size: int) -> np.ndarray:
     """Index of the DFT beam (of a ``size``-beam codebook) whose direction is nearest each
-    ``sin_aoa`` (K,); ties go to the lower index. Returns (K,) int."""
+    ``sin_aoa`` ``[..., K]``; ties go to the lower index. Returns ``[..., K]`` int."""
     directions = codebook_directions(int(size))                              # [|W|]
     sin_aoa = np.asarray(sin_aoa, dtype=np.float64)
-    return np.argmin(np.abs(sin_aoa[:, None] - directions[None]), axis=1)
+    return np.argmin(np.abs(sin_aoa[..., None] - directions), axis=-1)
 
 
 def strongest_beam(H: np.ndarray, beams: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """For each column h_k of ``H`` (M, K), the beam of ``beams`` (M, |W|, unit-norm columns)
-    with the largest received power |w^H h_k|^2, and that power. Returns ((K,) int, (K,) float).
+    """For each column h_k of ``H`` ``[..., M, K]``, the beam of ``beams`` (M, |W|, unit-norm
+    columns) with the largest received power |w^H h_k|^2, and that power. Returns
+    (``[..., K]`` int, ``[..., K]`` float).
 
     With no interference this beam is also the max-SNR one: SNR = P |w^H h|^2 / sigma^2."""
-    power = np.abs(beams.conj().T @ H) ** 2                                  # [|W|, K]
-    best = np.argmax(power, axis=0)                                          # [K]
-    return best, power[best, np.arange(H.shape[1])]
+    power = np.abs(np.matmul(np.ascontiguousarray(beams.conj().T), H)) ** 2   # [..., |W|, K]
+    return np.argmax(power, axis=-2), power.max(axis=-2)
 
 
 def fixed(sin_aoa: np.ndarray, num_antennas: int) -> np.ndarray:
     """FBS: one unit-norm beam steered at each GN's geometric direction (no channel knowledge,
-    no interference handling). ``sin_aoa`` (K,) = (s_x - q_x) / d; returns (M, K) complex."""
+    no interference handling). ``sin_aoa`` ``[..., K]`` = (s_x - q_x) / d; returns
+    ``[..., M, K]`` complex."""
     sin_aoa = np.asarray(sin_aoa, dtype=np.float64)
-    if sin_aoa.ndim != 1:
-        raise ValueError(f"sin_aoa: expected shape (K,), got {sin_aoa.shape}")
+    if sin_aoa.ndim < 1:
+        raise ValueError(f"sin_aoa: expected shape (..., K), got {sin_aoa.shape}")
     if not np.all(np.isfinite(sin_aoa)) or np.any(np.abs(sin_aoa) > 1):
         raise ValueError("sin_aoa: entries must be finite and in [-1, 1]")
-    return steering(sin_aoa, num_antennas) / np.sqrt(num_antennas)
+    return np.moveaxis(steering(sin_aoa, num_antennas), 0, -2) / np.sqrt(num_antennas)

@@ -100,7 +100,7 @@ import cvxpy as cp
 import numpy as np
 
 from ._checks import check_inputs
-from .core import _sinr
+from .core import sinr
 
 __all__ = ["sca", "SCAInfo"]
 
@@ -208,9 +208,9 @@ def _rates_of_beams(G: np.ndarray, k: int, V: np.ndarray) -> np.ndarray:
     interference = gains.sum(axis=0) - signal
     energy = np.einsum("nc,nc->c", V.conj(), V).real
     denom = interference + energy
-    sinr = np.zeros_like(signal)
-    np.divide(signal, denom, out=sinr, where=denom > 0)
-    return np.log2(1.0 + sinr)
+    gamma = np.zeros_like(signal)
+    np.divide(signal, denom, out=gamma, where=denom > 0)
+    return np.log2(1.0 + gamma)
 
 
 def _subspace(G_act: np.ndarray, M: int) -> np.ndarray:
@@ -340,7 +340,7 @@ def sca(
             W_out[:, k] = Q @ best_v
             W_out[:, k] /= np.linalg.norm(W_out[:, k])
 
-    rates = np.log2(1.0 + _sinr(H, powers, W_out, noise_power)) if K else np.zeros(0)
+    rates = np.log2(1.0 + sinr(H, powers, W_out, noise_power)) if K else np.zeros(0)
     init = np.array([h[0] if h else 0.0 for h in history])
     info = SCAInfo(
         iterations=iterations,
