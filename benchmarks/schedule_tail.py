@@ -12,7 +12,7 @@ first worker that is free. Printed per order: the makespan, and the idle tail, t
 first worker running out of work to the last job ending (with 2 workers: the time one worker is
 idle while the other runs). The lower bound is max(total / workers, longest job).
 
-``--real``: runs the figure's jobs (a tiny preset: smoke) through :func:`sweeps.backends.run_jobs`
+``--real``: runs the figure's jobs (a tiny preset: smoke) through :func:`sweeps.backends.run_stacks`
 twice, expansion order then longest-first, and reads the tail from the workers' own start and
 end times (per process). Nothing is logged to MLflow. Wall-clock ratios on a shared machine
 drift; the simulation is the number to quote, the real run a check that the order reaches the
@@ -101,13 +101,13 @@ def from_table(path: Path, workers: int, algorithms: list[str] | None = None) ->
 
 
 def real(figure: str, preset: str, workers: int) -> None:
-    from sweeps.backends import run_jobs
+    from sweeps.backends import run_stacks
 
     jobs = expand_jobs([figure], preset)
-    warm = [j for j in jobs if j.algorithm in ("random", "greedy")][:workers]
-    list(run_jobs(warm, workers=workers))  # start the pool and pay the imports outside the timing
+    warm = [(j,) for j in jobs if j.algorithm in ("random", "greedy")][:workers]
+    list(run_stacks(warm, workers=workers))  # start the pool and pay the imports outside the timing
     for name, order in (("expansion order (old)", jobs), ("longest first (new)", longest_first(jobs))):
-        outcomes = [outcome for _, outcome in run_jobs(order, workers=workers)]
+        outcomes = [outcome for _, outcome in run_stacks([(j,) for j in order], workers=workers)]
         start = min(o["start_time"] for o in outcomes)
         ends: dict[int, float] = {}
         for o in outcomes:

@@ -40,15 +40,17 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def child(args: argparse.Namespace) -> None:
     """One measurement, in this (fresh) process."""
-    from sweeps.run import sweep
+    from sweeps.run import SweepOptions, sweep
     from uavdc.overrides import parse_overrides
 
     tmp = Path(args.child)
-    report = sweep(args.figures, preset=args.preset, seeds=args.seeds,
-                   algorithms=args.algorithms.split(",") if args.algorithms else None,
-                   overrides=parse_overrides(args.set), workers=args.workers,
-                   tracking_uri=f"sqlite:///{tmp / 'db.sqlite'}", results_dir=tmp / "results",
-                   runner=args.runner, progress=False, out=open(os.devnull, "w"))
+    options = SweepOptions(args.figures, preset=args.preset, seeds=args.seeds,
+                           algorithms=args.algorithms.split(",") if args.algorithms else None,
+                           overrides=parse_overrides(args.set), workers=args.workers,
+                           tracking_uri=f"sqlite:///{tmp / 'db.sqlite'}", results_dir=tmp / "results",
+                           runner=args.runner, progress=False)
+    with open(os.devnull, "w") as devnull:
+        report = sweep(options, out=devnull)
     compute = [d["compute_seconds"] for d in report.finished.values()]
     (tmp / "report.json").write_text(json.dumps({
         "jobs": len(report.jobs), "finished": len(report.finished), "failed": len(report.failed),

@@ -1,14 +1,15 @@
-"""Where jobs run: joblib's loky worker processes on this machine, or a Dask cluster through
-joblib's dask backend.
+"""Stage 4 of a sweep: where the stacks run. joblib's loky worker processes on this machine, or
+a Dask cluster (a ``distributed.Client``).
 
-:func:`run_jobs` yields ``(job, outcome)`` in completion order while the workers go on, so the
-parent logs each run as soon as it is done. A worker process that dies (segfault, OOM kill)
-breaks the pool: the jobs not yet returned run again in a fresh pool, and the job that breaks
-it is found and recorded as failed (see :func:`run_jobs`).
+:func:`run_stacks` yields ``(job, outcome)`` in completion order while the workers go on, so the
+sweep records each run as soon as it is done, and calls the sweep back while it waits (the
+progress poller, :class:`sweeps.progress.Progress`). A worker process that dies (segfault, OOM
+kill) breaks the pool: the stacks not yet returned run again in a fresh pool, and the job that
+breaks it is found and recorded as failed.
 
-Dask and local tracking stores (see :func:`check_tracking_for_cluster`): the parent logs every
-run, so workers never touch the store; still, a sweep whose workers are on other machines must
-record to a tracking server, and a ``sqlite:``/``file:`` URI is refused for it.
+Dask and local tracking stores (see :func:`check_tracking_for_cluster`): the sweep's own process
+records every run, so workers never touch the store; still, a sweep whose workers are on other
+machines must record to a tracking server, and a ``sqlite:``/``file:`` URI is refused for it.
 """
 
 from __future__ import annotations
@@ -16,16 +17,16 @@ from __future__ import annotations
 import ipaddress
 import os
 import socket
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from typing import Any
 from urllib.parse import urlsplit
 
 from .tracking import is_server_uri
-from .worker import DEFAULT_RUNNER, execute_stack, resolve_stack_runner
+from .worker import DEFAULT_RUNNER, execute_stack
 
-__all__ = ["BACKENDS", "BackendError", "run_jobs", "stack_jobs", "dask_client", "scheduler_host",
-           "is_loopback", "check_tracking_for_cluster", "capped_workers", "oversubscription_warning"]
+__all__ = ["BACKENDS", "BackendError", "run_stacks", "dask_client", "scheduler_host", "is_loopback",
+           "check_tracking_for_cluster", "capped_workers", "oversubscription_warning"]
 
 BACKENDS = ("loky", "dask")
 
@@ -178,114 +179,98 @@ def _loky_executor(workers: int) -> Any:
     return get_reusable_executor(max_workers=workers, timeout=300, env=THREAD_ENV)
 
 
-def _loky_round(units: list, workers: int, runner: str, progress_dir: str | None) -> Iterator[list[dict]]:
-    """All of ``units`` (tuples of jobs, each one stack) on joblib's loky process pool
-    (``joblib.externals.loky``, the executor joblib's loky backend drives). It is used
-    directly rather than through ``joblib.Parallel`` because ``Parallel(n_jobs=1)`` runs in the
-    calling process: here every stack runs in a worker process whatever ``--workers`` is, so
-    a dying job never takes the sweep with it and the parent never imports torch. Yields each
-    unit's outcomes as it comes back, then raises the pool's error if some did not."""
-    from concurrent.futures import as_completed
+class _LokyPool:
+    """joblib's loky process pool (``joblib.externals.loky``, the executor joblib's loky backend
+    drives), used directly rather than through ``joblib.Parallel``, whose ``n_jobs=1`` runs in the
+    calling process: here every stack runs in a worker process whatever ``--workers`` is, so a
+    dying job never takes the sweep with it and the sweep's process never imports torch. The
+    executor hands stacks to free workers in submission order (the longest-first schedule)."""
 
-    executor = _loky_executor(workers)
-    # the executor hands units to free workers in submission order (the caller's schedule)
-    futures = [executor.submit(execute_stack, unit, runner, progress_dir) for unit in units]
-    error: BaseException | None = None
-    drained = False
-    try:
-        for future in as_completed(futures):
-            if future.exception() is None:
-                yield future.result()
-            else:
-                error = error or future.exception()
-        drained = True
-    finally:
-        if not drained:  # interrupted or closed early: leave no job running behind the sweep
-            executor.shutdown(wait=False, kill_workers=True)  # (fails the queued futures too)
-    if error is not None:
-        raise error
+    def __init__(self, workers: int) -> None:
+        self.executor = _loky_executor(workers)
+
+    def submit(self, *args: Any) -> Any:
+        return self.executor.submit(*args)
+
+    def wait(self, futures: Iterable[Any], timeout: float) -> set:
+        from concurrent.futures import FIRST_COMPLETED, wait
+
+        return wait(list(futures), timeout=timeout, return_when=FIRST_COMPLETED).done
+
+    def stop(self, futures: Iterable[Any]) -> None:
+        self.executor.shutdown(wait=False, kill_workers=True)  # (fails the queued futures too)
 
 
-def _dask_round(units: list, runner: str, progress_dir: str | None) -> Iterator[list[dict]]:
-    """All of ``units`` on the active ``distributed.Client`` through joblib's dask backend."""
-    from joblib import Parallel, delayed, parallel_config
+class _DaskPool:
+    """The stacks as tasks of a ``distributed.Client`` (``pure=False``: a stack resubmitted
+    after a crash is a new task); its parallelism is the cluster's."""
 
-    with parallel_config(backend="dask"):
-        yield from Parallel(n_jobs=-1, return_as="generator_unordered", batch_size=1)(
-            delayed(execute_stack)(unit, runner, progress_dir) for unit in units)
+    def __init__(self, client: Any) -> None:
+        self.client = client
 
+    def submit(self, fn: Callable, *args: Any) -> Any:
+        return self.client.submit(fn, *args, pure=False)
 
-def stack_jobs(jobs: Iterable[Any], stack_size: int) -> list[tuple[Any, ...]]:
-    """Group ``jobs`` into stacks for the seed-stacked trainer: learning jobs that differ only
-    in their seed (same algorithm, scenario, agent configuration and preset), at most
-    ``stack_size`` seeds each, in increasing seed order; heuristic references and everything
-    with ``stack_size`` 1 stay alone. Stacks come in the order of their first job in
-    ``jobs`` (the caller's longest-first schedule: the seeds of a group cost alike)."""
-    from uavdc.algorithms import get_algorithm
+    def wait(self, futures: Iterable[Any], timeout: float) -> set:
+        from distributed import wait
 
-    if isinstance(stack_size, bool) or not isinstance(stack_size, int) or stack_size < 1:
-        raise ValueError(f"--stack-size={stack_size!r}: must be an integer >= 1")
-    groups: dict[Any, list] = {}
-    for job in jobs:
-        learns = stack_size > 1 and get_algorithm(job.algorithm).learner is not None
-        key = (job.algorithm, job.scenario, job.agent, job.preset) if learns else ("single", job.run_key)
-        groups.setdefault(key, []).append(job)
-    units = []
-    for members in groups.values():
-        members = sorted(members, key=lambda j: j.seed)
-        units += [tuple(members[i:i + stack_size]) for i in range(0, len(members), stack_size)]
-    return units
+        try:
+            return wait(list(futures), timeout=timeout, return_when="FIRST_COMPLETED").done
+        except TimeoutError:
+            return set()
+
+    def stop(self, futures: Iterable[Any]) -> None:
+        self.client.cancel(list(futures))
 
 
-def run_jobs(jobs: Iterable[Any], *, backend: str = "loky", workers: int = 2,
-             runner: str = DEFAULT_RUNNER, progress_dir: str | None = None,
-             stack_size: int = 1) -> Iterator[tuple[Any, dict]]:
-    """Run ``jobs`` (started in the given order) and yield ``(job, outcome)`` as each completes.
-    ``backend="dask"`` needs an active ``distributed.Client`` (see :func:`dask_client`); its
-    parallelism is the cluster's. ``progress_dir``: a folder the workers can write, where each
-    job counts its training episodes (:func:`sweeps.worker.episode_counter`); None for none.
-    ``stack_size`` > 1: jobs that differ only in their seed train as one stack of at most that
-    many seeds in one process (:func:`stack_jobs`), when the runner has a stacked form
-    (:func:`sweeps.worker.resolve_stack_runner`); a stack's outcomes arrive together.
+def run_stacks(stacks: Sequence[tuple[Any, ...]], *, runner: str = DEFAULT_RUNNER, workers: int = 1,
+               client: Any = None, progress_dir: str | None = None, idle: Callable[[], None] | None = None,
+               interval: float = 0.5) -> Iterator[tuple[Any, dict]]:
+    """Run ``stacks`` (tuples of jobs, :func:`sweeps.jobs.stack_jobs`; started in the given
+    order) on ``workers`` loky processes, or on Dask's ``client``, and yield ``(job, outcome)``
+    as each stack completes (:func:`sweeps.worker.execute_stack`: a stack's outcomes arrive
+    together). ``progress_dir``: a folder the workers can write (:mod:`sweeps.progress`), None
+    for none; ``idle()`` is called at least every ``interval`` seconds while the stacks run.
 
     A broken pool (a worker died) costs only the stacks it was running: what is left runs
     again in a fresh pool; if a pool breaks before returning anything, the next stacks run one
     at a time until the one that breaks it is found; a stack of several seeds that breaks a
     pool alone is split into single seeds, and a single job that does is recorded as failed,
-    and the rest goes back to running in parallel."""
-    if backend not in BACKENDS:
-        raise ValueError(f"--backend={backend!r}: valid: {', '.join(BACKENDS)}")
-    jobs = list(jobs)
-    if stack_size > 1 and resolve_stack_runner(runner) is None:
-        stack_size = 1                                   # a runner without a stacked form
-    pending = {unit[0].run_key: unit for unit in stack_jobs(jobs, stack_size)}
-    isolate = False
+    and the rest goes back to running in parallel. Closing the iterator early (an interrupted
+    sweep) stops the workers."""
+    pending = {stack[0].run_key: stack for stack in stacks}
+    alone = False
     while pending:
-        batch = [next(iter(pending.values()))] if isolate else list(pending.values())
-        progressed = False
-        rounds = (_loky_round(batch, workers, runner, progress_dir) if backend == "loky"
-                  else _dask_round(batch, runner, progress_dir))
-        crash: Exception | None = None
+        batch = list(pending.values())[:1] if alone else list(pending.values())
+        pool = _LokyPool(workers) if client is None else _DaskPool(client)
+        futures = {pool.submit(execute_stack, stack, runner, progress_dir): stack for stack in batch}
+        broke: BaseException | None = None
+        returned = False
         try:
-            for outcomes in rounds:
-                progressed = True
-                unit = pending.pop(outcomes[0]["run_key"])
-                yield from zip(unit, outcomes)
-        except Exception as exc:  # noqa: BLE001 - the pool broke, not a job (jobs never raise)
-            crash = exc
+            while futures:
+                done = pool.wait(futures, interval)
+                if idle is not None:
+                    idle()
+                for future in done:
+                    stack = futures.pop(future)
+                    if future.exception() is None:     # jobs never raise: an exception is the pool's
+                        returned = True
+                        del pending[stack[0].run_key]
+                        yield from zip(stack, future.result())
+                    else:
+                        broke = broke or future.exception()
         finally:
-            rounds.close()
-        if crash is None:
+            if futures:          # interrupted or closed early: leave no job running behind the sweep
+                pool.stop(futures)
+        if broke is None:
             continue
-        if len(batch) == 1:
-            unit = batch[0]
-            if unit[0].run_key in pending:
-                del pending[unit[0].run_key]
-                if len(unit) == 1:
-                    yield unit[0], _crashed(unit[0], crash)
-                else:                                    # find the seed that breaks it
-                    pending = {**{job.run_key: (job,) for job in unit}, **pending}
-                    continue
-            isolate = False
-        elif not progressed:
-            isolate = True
+        if len(batch) > 1:
+            alone = not returned
+            continue
+        (stack,) = batch
+        del pending[stack[0].run_key]
+        if len(stack) > 1:                               # find the seed that breaks it
+            pending = {**{job.run_key: (job,) for job in stack}, **pending}
+        else:
+            yield stack[0], _crashed(stack[0], broke)
+            alone = False

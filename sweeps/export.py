@@ -1,10 +1,10 @@
 """Tidy CSV tables for the report, rebuilt from MLflow alone.
 
 ``python -m sweeps.export FIGURE [FIGURE ...] [--preset P]`` reads the FINISHED runs of the
-experiment tagged ``figure.<FIGURE>`` and ``preset.<P>`` under the current run-key schema
-(``schema_version`` = :data:`sweeps.jobs.RUN_KEY_SCHEMA`; runs of another schema are counted in
-a warning on stderr and left out), the newest run per ``run_key`` when ``--force`` made
-several, and writes, under ``results/<P>/`` at the project root by default
+experiment tagged ``figure.<FIGURE>`` and ``preset.<P>`` whose ``run_key`` is the key of their
+recorded configuration under today's rule (:func:`sweeps.tracking.recorded_run_key`; the others
+are counted in a warning on stderr and left out), the newest run per ``run_key`` when ``--force``
+made several, and writes, under ``results/<P>/`` at the project root by default
 (one folder per preset label, so a smoke or quick sweep never replaces the paper preset's
 tables; ``--results-dir`` names the folder itself):
 
@@ -36,8 +36,15 @@ from typing import Any
 import pandas as pd
 
 from .figures import FIGURES, resolve_figures
-from .jobs import RUN_KEY_SCHEMA
-from .tracking import DEFAULT_EXPERIMENT, Tracker, TrackingError, default_tracking_uri, flatten_params, project_root
+from .tracking import (
+    DEFAULT_EXPERIMENT,
+    Tracker,
+    TrackingError,
+    default_tracking_uri,
+    flatten_params,
+    project_root,
+    recorded_run_key,
+)
 
 __all__ = ["RESULT_COLUMNS", "EVAL_COLUMNS", "READING_COLUMNS", "HISTORY_COLUMNS", "PATH_COLUMNS",
            "GN_COLUMNS", "ExportError",
@@ -55,7 +62,7 @@ READING_COLUMNS = {"slot_timing": "scenario.slot_timing", "observation": "agent.
                    "codebook_size": "scenario.codebook_size"}
 """column -> MLflow param: the readings and choices the paper leaves open that the run was
 made under, so a table says what its numbers were computed with (the report prints them per
-figure). Every exported run records them all (run-key schema 2 writes every field)"""
+figure); every run records every field as a param"""
 RESULT_COLUMNS = ["figure", "algorithm", "seed", "M", "P_max", "K", "sdc", "energy_efficiency",
                   "jain", "train_seconds", "eval_seconds", "preset", "run_key", "run_id",
                   *EVAL_COLUMNS, *READING_COLUMNS]
@@ -104,23 +111,22 @@ def check_results_dir(path: Path, *, option: str = "--results-dir") -> Path:
     return path
 
 
-def finished_runs_for(tracker: Tracker, figure: str, preset: str,
-                      skipped: dict[str, int] | None = None) -> list:
-    """FINISHED runs tagged with ``figure`` and ``preset`` under the current run-key schema
-    (tag ``schema_version``), newest per run_key, in a stable order (algorithm, M, P_max, K,
-    seed). A run of another schema (or without the tag) is left out: its key hashes another
-    form of the configuration, so it would stand beside today's run of the same configuration
-    as a second row. ``skipped``, if given, receives their count per schema."""
+def finished_runs_for(tracker: Tracker, figure: str, preset: str, left_out: list | None = None) -> list:
+    """FINISHED runs tagged with ``figure`` and ``preset`` whose ``run_key`` tag is the key of
+    their recorded configuration under today's rule (:func:`sweeps.tracking.recorded_run_key`),
+    newest per run_key, in a stable order (algorithm, M, P_max, K, seed). Any other run is left
+    out (appended to ``left_out`` if given): keyed under another rule, or recording a
+    configuration today's code does not have, it would stand beside today's run of the same
+    configuration as a second row."""
     runs = tracker.search(f"attributes.status = 'FINISHED' and tags.`figure.{figure}` = 'true' "
                           f"and tags.`preset.{preset}` = 'true'")
     newest: dict[str, Any] = {}
     for run in runs:
-        schema = run.data.tags.get("schema_version", "none")
-        if schema != str(RUN_KEY_SCHEMA):
-            if skipped is not None:
-                skipped[schema] = skipped.get(schema, 0) + 1
+        key = run.data.tags.get("run_key")
+        if key is None or recorded_run_key(run) != key:
+            if left_out is not None:
+                left_out.append(run)
             continue
-        key = run.data.tags.get("run_key", run.info.run_id)
         if key not in newest or (run.info.end_time or 0) > (newest[key].info.end_time or 0):
             newest[key] = run
     return sorted(newest.values(), key=lambda r: (
@@ -204,13 +210,12 @@ def export_figure(tracker: Tracker, figure: str, preset: str, results_dir: Path)
     figure has no finished run with this preset)."""
     if figure not in FIGURES:
         raise ValueError(f"figure={figure!r}: unknown figure; valid: {', '.join(FIGURES)}")
-    skipped: dict[str, int] = {}
-    runs = finished_runs_for(tracker, figure, preset, skipped)
-    if skipped:
-        print(f"warning: {figure}, preset {preset!r}: {sum(skipped.values())} FINISHED run(s) of "
-              f"another run-key schema left out ("
-              + ", ".join(f"schema {k}: {n}" for k, n in sorted(skipped.items()))
-              + f"; the current schema is {RUN_KEY_SCHEMA}: run the sweep again to record them under it)",
+    left_out: list = []
+    runs = finished_runs_for(tracker, figure, preset, left_out)
+    if left_out:
+        print(f"warning: {figure}, preset {preset!r}: {len(left_out)} FINISHED run(s) left out whose "
+              f"run_key is not today's key of their recorded configuration (keyed under another "
+              f"rule, or with a field today's code lacks): run the sweep again to record them",
               file=sys.stderr)
     out: dict[Path, int] = {}
     if not runs:  # never replace another preset's tables with empty ones

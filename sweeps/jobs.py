@@ -1,13 +1,14 @@
 """A sweep is an explicit list of jobs (the figures and grids: docs/model.md section 11).
 
 A :class:`Job` is one training-and-evaluation run: algorithm, scenario, agent configuration and
-seed, plus the figures and preset it is recorded under. Its ``run_key`` hashes the whole
-configuration (every field, under :data:`RUN_KEY_SCHEMA`) and nothing else (not the figure, not
-the preset name), so a configuration that several figures share, such as the default point, is
-one job that knows all its figures.
+seed, plus the figures and preset it is recorded under. Its ``run_key`` hashes the configuration
+(:func:`canonical_config`) and nothing else (not the figure, not the preset name), so a
+configuration that several figures share, such as the default point, is one job that knows all
+its figures.
 
 Everything here is pure: building a job list touches neither MLflow nor worker processes, and
 every bad input raises ``ValueError`` naming the field and the value before any job starts.
+The last section groups a job list into the stacks that run in one process each.
 """
 
 from __future__ import annotations
@@ -21,88 +22,43 @@ from functools import cached_property
 from typing import Any
 
 from uavdc.algorithms import check_agent_config
-from uavdc.config import AgentConfig, Scenario, get_preset
+from uavdc.config import NEUTRAL_VALUES, AgentConfig, Scenario, get_preset
 from uavdc.overrides import coerce_value, parse_overrides, parse_value
 
 from .figures import FIGURES, GRID_COLUMNS, resolve_figures
 
-__all__ = ["RUN_KEY_SCHEMA", "SCHEMA_VERSION", "SCHEMA_ADDITIONS", "ADOPTABLE_SCHEMAS", "Job", "run_key",
-           "canonical_config", "legacy_run_keys", "expand_jobs",
-           "valid_algorithms", "parse_value", "parse_overrides", "parse_grid",
-           "training_episodes", "estimated_cost", "longest_first"]
-
-RUN_KEY_SCHEMA = 6
-"""the version of what a run key hashes (:func:`canonical_config`), hashed with it and recorded
-on every run as the tag ``schema_version``. Bump it whenever a Scenario or AgentConfig field is
-added, removed or renamed or changes its meaning or unit (tests/test_sweeps.py pins the field
-list to it, and :data:`SCHEMA_ADDITIONS` records a bump that only adds fields): runs of another
-schema match no job and are not exported, unless a sweep adopts them (:func:`legacy_run_keys`,
-:mod:`sweeps.resume`). 1: reading and variant
-fields left out at their former values; 2: every field at every value; 3: ``beam_input``,
-``beam_loss``, ``warmup_policy``; 4: ``updates_per_step``; 5: ``validation_every``,
-``validation_episodes``; 6: ``demo_loss_weight``, ``demo_margin``."""
-SCHEMA_VERSION = RUN_KEY_SCHEMA
-"""the same number under its older name (the ``schema_version`` tag)"""
-
-SCHEMA_ADDITIONS: dict[int, dict[str, dict[str, Any]]] = {
-    4: {"agent": {"updates_per_step": 1}},
-    5: {"agent": {"validation_every": 0, "validation_episodes": 5}},
-    6: {"agent": {"demo_loss_weight": 0.0, "demo_margin": 0.8}},
-}
-"""the bumps that only added fields: schema -> section -> field -> the value the code before
-the bump computed with (the added field's default, which reproduces the old loop). A job whose
-added fields all hold those values is the computation an older schema's run with the rest of
-its configuration was; :func:`legacy_run_keys` gives that run's key, so a sweep can adopt it
-(:mod:`sweeps.resume`) instead of training it again."""
-
-
-def _adoptable_schemas() -> tuple[int, ...]:
-    first = RUN_KEY_SCHEMA
-    while first in SCHEMA_ADDITIONS:                 # the unbroken run of additive bumps up to now
-        first -= 1
-    return tuple(range(first, RUN_KEY_SCHEMA))
-
-
-ADOPTABLE_SCHEMAS = _adoptable_schemas()
-"""the older schemas whose runs a sweep may adopt: every bump after them, up to the current
-one, is in :data:`SCHEMA_ADDITIONS` (empty once a bump that is not additive lands; schema 3
-changed what earlier keys hashed, so nothing before it)"""
+__all__ = ["Job", "run_key", "key_of_record", "canonical_config", "expand_jobs", "valid_algorithms", "parse_value",
+           "parse_overrides", "parse_grid", "training_episodes", "estimated_cost", "longest_first",
+           "stack_jobs"]
 
 
 def canonical_config(algorithm: str, scenario: Scenario, agent: AgentConfig, seed: int) -> dict:
-    """What a run's result depends on, as plain JSON data: the schema, the algorithm, the seed
-    and every Scenario and AgentConfig field (``to_dict`` writes each one at every value)."""
-    return {"schema": RUN_KEY_SCHEMA, "algorithm": algorithm, "seed": seed,
-            "scenario": scenario.to_dict(), "agent": agent.to_dict()}
+    """What a run's result depends on, as plain JSON data: the algorithm, the seed and every
+    Scenario and AgentConfig field except those at their neutral value
+    (``uavdc.config.NEUTRAL_VALUES``), which compute what the code computes without them. So a
+    new field whose default is its neutral value changes no key, and setting it does."""
+    return _canonical(algorithm, seed, scenario.to_dict(), agent.to_dict())
 
 
-def _digest(config: dict) -> str:
-    text = json.dumps(config, sort_keys=True, separators=(",", ":"), allow_nan=False)
+def _canonical(algorithm: str, seed: int, scenario: Mapping[str, Any], agent: Mapping[str, Any]) -> dict:
+    config: dict[str, Any] = {"algorithm": algorithm, "seed": seed}
+    for section, values in (("scenario", scenario), ("agent", agent)):
+        neutral = NEUTRAL_VALUES[section]
+        config[section] = {k: v for k, v in values.items() if not (k in neutral and v == neutral[k])}
+    return config
+
+
+def key_of_record(algorithm: str, seed: int, scenario: Mapping[str, Any], agent: Mapping[str, Any]) -> str:
+    """The run key of a configuration in its ``to_dict`` form (a run's record): sha256 (hex) of
+    the canonical JSON (sorted keys, no whitespace) of :func:`canonical_config`."""
+    text = json.dumps(_canonical(algorithm, seed, scenario, agent), sort_keys=True,
+                      separators=(",", ":"), allow_nan=False)
     return hashlib.sha256(text.encode()).hexdigest()
 
 
 def run_key(algorithm: str, scenario: Scenario, agent: AgentConfig, seed: int) -> str:
-    """sha256 (hex) of the canonical JSON (sorted keys, no whitespace) of
-    :func:`canonical_config`."""
-    return _digest(canonical_config(algorithm, scenario, agent, seed))
-
-
-def legacy_run_keys(algorithm: str, scenario: Scenario, agent: AgentConfig, seed: int) -> dict[int, str]:
-    """Older schema -> the key this job's run had under it, for each schema of
-    :data:`ADOPTABLE_SCHEMAS` whose later bumps' fields the job holds at their earlier values
-    (:data:`SCHEMA_ADDITIONS`); a job that sets any of them (two updates per step, say) has no
-    run under that schema. Walking back from the current schema, each step drops the fields
-    its bump added from the canonical configuration, as the older code wrote it."""
-    config = canonical_config(algorithm, scenario, agent, seed)
-    keys: dict[int, str] = {}
-    for schema in sorted(ADOPTABLE_SCHEMAS, reverse=True):
-        for section, fields in SCHEMA_ADDITIONS[schema + 1].items():
-            for name, value in fields.items():
-                if config[section].pop(name) != value:
-                    return keys                                        # nor any older schema
-        config["schema"] = schema
-        keys[schema] = _digest(config)
-    return keys
+    """:func:`key_of_record` of the job's configuration."""
+    return key_of_record(algorithm, seed, scenario.to_dict(), agent.to_dict())
 
 
 @dataclass(frozen=True)
@@ -119,11 +75,6 @@ class Job:
     @cached_property
     def run_key(self) -> str:
         return run_key(self.algorithm, self.scenario, self.agent, self.seed)
-
-    @cached_property
-    def legacy_run_keys(self) -> dict[int, str]:
-        """:func:`legacy_run_keys` of this job: older schema -> its key there."""
-        return legacy_run_keys(self.algorithm, self.scenario, self.agent, self.seed)
 
     @property
     def grid_point(self) -> dict[str, Any]:
@@ -298,3 +249,25 @@ def longest_first(jobs: Iterable[Job]) -> list[Job]:
     a function of the job set alone. Workers take jobs in this order: the long ones start
     first and the short ones fill the end, so no worker waits long for the last job."""
     return sorted(jobs, key=lambda j: (-estimated_cost(j), j.name, j.run_key))
+
+
+def stack_jobs(jobs: Iterable[Job], stack_size: int) -> list[tuple[Job, ...]]:
+    """Group ``jobs`` into stacks for the seed-stacked trainer: learning jobs that differ only
+    in their seed (same algorithm, scenario, agent configuration and preset), at most
+    ``stack_size`` seeds each, in increasing seed order; heuristic references and everything
+    with ``stack_size`` 1 stay alone. Stacks come in the order of their first job in
+    ``jobs`` (the caller's longest-first schedule: the seeds of a group cost alike)."""
+    from uavdc.algorithms import get_algorithm
+
+    if isinstance(stack_size, bool) or not isinstance(stack_size, int) or stack_size < 1:
+        raise ValueError(f"--stack-size={stack_size!r}: must be an integer >= 1")
+    groups: dict[Any, list[Job]] = {}
+    for job in jobs:
+        learns = stack_size > 1 and get_algorithm(job.algorithm).learner is not None
+        key = (job.algorithm, job.scenario, job.agent, job.preset) if learns else ("single", job.run_key)
+        groups.setdefault(key, []).append(job)
+    stacks = []
+    for members in groups.values():
+        members = sorted(members, key=lambda j: j.seed)
+        stacks += [tuple(members[i:i + stack_size]) for i in range(0, len(members), stack_size)]
+    return stacks

@@ -1,24 +1,24 @@
 """``python -m sweeps.run FIGURE``: a figure's grid x algorithms x seeds as a job list, run over
 worker processes, every run recorded in MLflow, resumable, exported as CSV at the end.
 
-Order of work, so bad input or an unusable store fails before any job starts:
+:func:`sweep` is a pipeline the job list flows through once, each stage a module with one job:
 
 1. expand the job list (:func:`sweeps.jobs.expand_jobs`: figures, preset, seeds, algorithms,
-   grid and ``--set`` values are all validated here); ``--dry-run`` prints it and stops;
-2. check that the results folder (``results/<preset>/``, or ``--results-dir``) can be written;
-   open the tracking store and the experiment in this process (:class:`sweeps.tracking.Tracker`;
-   a server is probed first), connect the Dask scheduler if asked;
-3. take the experiment's sweep lock (:mod:`sweeps.lock`; another sweep holding it: exit 2, or
-   ``--wait``), then skip jobs with a FINISHED run of the same ``run_key`` (unless ``--force``;
-   :mod:`sweeps.resume`);
-4. fan out (:func:`sweeps.backends.run_jobs`) longest job first
-   (:func:`sweeps.jobs.longest_first`), the seeds of one algorithm and grid point as one stack
-   (``--stack-size``, default 10: the seed-stacked trainer, :func:`uavdc.training.train_stack`),
-   on at most as many workers as stacks; each job's run is created when it starts and logged
-   when its stack returns; the bar counts
-   training episodes across all workers, fed by the workers
-   while they run (:class:`sweeps.worker.ProgressFiles`);
-5. export the figures' CSVs, print a table, exit 1 if any job failed or the export failed.
+   grid and ``--set`` values are all validated here, with the options in :class:`SweepOptions`);
+   ``--dry-run`` prints it and stops; the results folder must be writable, the tracking store
+   (:class:`sweeps.tracking.Tracker`, a server probed first) and a Dask scheduler usable;
+2. drop the jobs already done (:func:`sweeps.resume.plan`), holding the experiment's sweep lock
+   (:mod:`sweeps.lock`; another sweep holding it: exit 2, or ``--wait``), by run key and
+   behavioural fingerprint (:mod:`sweeps.fingerprint`), unless ``--force``;
+3. group the rest into stacks, longest first (:func:`sweeps.jobs.longest_first`,
+   :func:`sweeps.jobs.stack_jobs`: the seeds of one algorithm and grid point, ``--stack-size``);
+4. run the stacks on the backend (:func:`sweeps.backends.run_stacks`: loky or Dask), while one
+   poller reads the workers' progress files (:class:`sweeps.progress.Progress`: the bar, and the
+   job starts);
+5. record each job as its run (:class:`sweeps.tracking.Recorder`: created when the job starts,
+   the outcome logged when its stack returns, FAILED with its error if it raised);
+6. export the figures' CSVs (:func:`sweeps.export.export_figures`), print a table, exit 1 if any
+   job failed or the export failed.
 """
 
 from __future__ import annotations
@@ -29,7 +29,6 @@ import os
 import signal
 import sys
 import tempfile
-import threading
 import time
 from collections.abc import Sequence
 from contextlib import ExitStack
@@ -42,6 +41,7 @@ from typing import Any, TextIO
 from uavdc.config import PRESETS
 from uavdc.overrides import parse_overrides
 
+from . import resume
 from .backends import (
     BACKENDS,
     BackendError,
@@ -50,26 +50,100 @@ from .backends import (
     dask_client,
     is_loopback,
     oversubscription_warning,
-    run_jobs,
+    run_stacks,
     scheduler_host,
-    stack_jobs,
     worker_addresses,
 )
 from .export import check_results_dir, export_figures, results_dir_for
 from .figures import FIGURES, resolve_figures
-from .jobs import Job, expand_jobs, longest_first, parse_grid, training_episodes
+from .fingerprint import compute_fingerprints
+from .jobs import Job, expand_jobs, longest_first, parse_grid, stack_jobs
+from .lock import sweep_lock
+from .progress import Progress
 from .tracking import (
     DEFAULT_EXPERIMENT,
+    Recorder,
     Tracker,
     TrackingError,
     default_tracking_uri,
-    describe_error,
     root_cause_line,
     sweep_context,
 )
-from .worker import DEFAULT_RUNNER, ProgressFiles, resolve_stack_runner
+from .worker import DEFAULT_RUNNER, resolve_stack_runner
 
-__all__ = ["SweepReport", "sweep", "check_options", "tls_security", "main", "build_parser"]
+__all__ = ["SweepOptions", "SweepReport", "sweep", "dry_run", "options_from_args", "tls_security", "main",
+           "build_parser"]
+
+DEFAULT_STACK_SIZE = 10
+"""seeds trained together per process (``--stack-size``): the paper preset's 10 seeds of a grid point"""
+
+
+@dataclass(frozen=True)
+class SweepOptions:
+    """What to sweep and how: the command line's options, checked at construction (``ValueError``
+    naming the option) before anything is opened."""
+
+    figures: Sequence[str]
+    # -- the job list (sweeps.jobs.expand_jobs) ---------------------------------------------
+    preset: str = "paper"
+    seeds: int | None = None
+    """seeds first_seed.. first_seed + seeds - 1; None: the preset's"""
+    first_seed: int = 0
+    algorithms: Sequence[str] | None = None
+    """replaces every figure's algorithms and references; None: the figures' own"""
+    grid: Sequence[Any] | None = None
+    """replaces the x values of the one grid figure asked for"""
+    overrides: dict[str, Any] = field(default_factory=dict)
+    """``"scenario.f"`` / ``"agent.f"`` -> value (``--set``)"""
+    # -- where it runs ----------------------------------------------------------------------
+    workers: int = 2
+    backend: str = "loky"
+    scheduler: str | None = None
+    """a Dask scheduler's address; None with dask: a loopback LocalCluster"""
+    security: Any = None
+    """the Dask TLS settings (:func:`tls_security`); None: Dask's own configuration"""
+    stack_size: int = DEFAULT_STACK_SIZE
+    runner: str = DEFAULT_RUNNER
+    connect_timeout: float = 5.0
+    """seconds to reach the tracking server or the scheduler"""
+    # -- where it is recorded ---------------------------------------------------------------
+    tracking_uri: str | None = None
+    """None: sqlite:///<project root>/mlflow.db"""
+    experiment: str = DEFAULT_EXPERIMENT
+    results_dir: Path | None = None
+    """None: <project root>/results/<preset label>"""
+    wait: bool = False
+    break_lock: bool = False
+    # -- what counts as done ----------------------------------------------------------------
+    force: bool = False
+    stale: str = "refuse"
+    """FINISHED runs of another fingerprint: refuse, rerun or accept"""
+    progress: bool = True
+
+    def __post_init__(self) -> None:
+        workers = self.workers
+        if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+            raise ValueError(f"--workers={workers!r}: must be an integer >= 1")
+        if self.backend not in BACKENDS:
+            raise ValueError(f"--backend={self.backend!r}: valid: {', '.join(BACKENDS)}")
+        if self.scheduler is not None and self.backend != "dask":
+            raise ValueError(f"--scheduler={self.scheduler}: needs --backend dask")
+        if not self.connect_timeout > 0:
+            raise ValueError(f"--connect-timeout={self.connect_timeout!r}: must be > 0")
+        if self.stale not in resume.STALE_POLICIES:
+            raise ValueError(f"stale={self.stale!r}: valid: {', '.join(resume.STALE_POLICIES)}")
+        stack_jobs([], self.stack_size)  # validates --stack-size
+        _check_runner(self.runner)
+
+    def jobs(self) -> list[Job]:
+        """Stage 1: the job list (``ValueError`` naming the bad value)."""
+        return expand_jobs(self.figures, self.preset, seeds=self.seeds, algorithms=self.algorithms,
+                           grid=self.grid, overrides=self.overrides, first_seed=self.first_seed)
+
+    @property
+    def local_workers(self) -> bool:
+        """Whether ``--workers`` starts the processes (loky, or a Dask LocalCluster)."""
+        return self.backend == "loky" or self.scheduler is None
 
 
 @dataclass
@@ -82,7 +156,7 @@ class SweepReport:
     finished: dict[str, dict] = field(default_factory=dict)
     """run_key -> {"run_id", "metrics", "compute_seconds"} for runs this sweep finished"""
     failed: dict[str, dict] = field(default_factory=dict)
-    """run_key -> {"run_id", "error"}"""
+    """run_key -> {"run_id", "error", "traceback"}"""
     setup_seconds: float = 0.0
     """start of :func:`sweep` to the fan-out (store, experiment, resume query)"""
     run_seconds: float = 0.0
@@ -97,7 +171,7 @@ class SweepReport:
     """why the tables could not be written (the runs are in the store: a rerun only exports)"""
     results_dir: Path | None = None
     workers: int = 0
-    """worker processes started (``--workers`` capped at the pending jobs; 0 if none pending)"""
+    """worker processes started (``--workers`` capped at the pending stacks; 0 if none pending)"""
     order: list[str] = field(default_factory=list)
     """run_keys of the pending jobs in the order they were handed to the workers"""
     interrupted: bool = False
@@ -106,61 +180,112 @@ class SweepReport:
     def ok(self) -> bool:
         return not self.failed and not self.interrupted and self.export_error is None
 
+    def add(self, job: Job, outcome: dict, run_id: str | None, status: str, error: str | None) -> None:
+        if status == "FINISHED":
+            ev = outcome["result"]["eval"]
+            self.finished[job.run_key] = {"run_id": run_id, "compute_seconds": outcome["compute_seconds"],
+                                          "metrics": {k: ev.get(k) for k in ("sdc", "energy_efficiency", "jain")}}
+        else:
+            self.failed[job.run_key] = {"run_id": run_id, "error": error, "traceback": outcome.get("traceback")}
 
-class _EpisodeBar:
-    """The sweep's tqdm bar in training episodes across all workers, with an ETA: a thread
-    polls the workers' episode files every ``interval`` seconds; a job that returns counts its
-    full episodes (jobs that report nothing, e.g. on remote Dask workers or with a runner that
-    takes no ``progress``, move the bar when they end). Only references to run: counts runs."""
 
-    def __init__(self, jobs: Sequence[Job], progress_dir: str | None, *, enabled: bool,
-                 interval: float = 0.5) -> None:
-        from tqdm import tqdm
+def sweep(options: SweepOptions, out: TextIO | None = None) -> SweepReport:
+    """Run a sweep (the stages of the module docstring), printing to ``out`` (default stdout).
+    Raises ``ValueError`` for bad input (an unwritable results folder included) and
+    :class:`TrackingError` / :class:`BackendError` for an unusable store or scheduler, all before
+    any job starts; a failing job does not raise, it is in ``report.failed``, and a failed export
+    is in ``report.export_error``."""
+    t0 = time.perf_counter()
+    out = out or sys.stdout
+    opts = options
+    jobs = opts.jobs()                                                              # 1. expand
+    names, preset = resolve_figures(opts.figures), jobs[0].preset
+    uri = opts.tracking_uri or default_tracking_uri()
+    if opts.backend == "dask":
+        check_tracking_for_cluster(uri, opts.scheduler)
+    report = SweepReport(jobs, results_dir=check_results_dir(results_dir_for(preset, opts.results_dir)))
+    warning = oversubscription_warning(opts.workers) if opts.local_workers else None
+    if warning:
+        print(warning, file=sys.stderr)
 
-        self.weights = {j.run_key: training_episodes(j) for j in jobs}
-        unit = "episode"
-        if not any(self.weights.values()):
-            self.weights, unit = {k: 1 for k in self.weights}, "run"
-        self.files = ProgressFiles(Path(progress_dir)) if progress_dir else None
-        self.returned: set[str] = set()
-        self.failed = 0
-        self.lock = threading.Lock()
-        # on a terminal the bar redraws twice a second; into a log (dvc repro, CI) a line every 30 s
-        self.bar = tqdm(total=sum(self.weights.values()), unit=unit, desc="sweep", file=sys.stderr,
-                        dynamic_ncols=True, disable=not enabled or not jobs,
-                        mininterval=0.5 if sys.stderr.isatty() else 30.0)
-        self.stop = threading.Event()
-        self.thread = None
-        if self.files is not None and not self.bar.disable:
-            self.thread = threading.Thread(target=self._poll, args=(interval,), daemon=True)
-            self.thread.start()
-        self.refresh()
+    with ExitStack() as stack:
+        tracker = Tracker(uri, opts.experiment, timeout=opts.connect_timeout)
+        client = None
+        if opts.backend == "dask":  # (before the resume query: an unreachable scheduler fails fast)
+            client = stack.enter_context(dask_client(opts.scheduler, capped_workers(opts.workers, len(jobs)),
+                                                     opts.connect_timeout, opts.security))
+            check_tracking_for_cluster(uri, opts.scheduler, worker_addresses(client))
+        context = sweep_context(opts.backend)
+        # the experiment is this sweep's from here to its last write (sweeps/lock.py)
+        stack.enter_context(sweep_lock(tracker, context["sweeps.sweep_id"], wait=opts.wait,
+                                       break_lock=opts.break_lock))
+        fingerprints, tree = compute_fingerprints(
+            [j.algorithm for j in jobs], opts.runner,
+            lambda probes: run_stacks([(p,) for p in probes], runner=opts.runner,
+                                      workers=capped_workers(opts.workers, len(probes))))
+        plan = resume.plan(tracker, jobs, fingerprints, force=opts.force, stale=opts.stale,  # 2. drop done
+                           sweep_id=context["sweeps.sweep_id"])
+        report.skipped = plan.skipped
+        stack_size = opts.stack_size if resolve_stack_runner(opts.runner) is not None else 1
+        stacks = stack_jobs(longest_first(plan.pending), stack_size)                # 3. stacks
+        report.order = [j.run_key for s in stacks for j in s]
+        if opts.local_workers:
+            report.workers = capped_workers(opts.workers, len(stacks)) if stacks else 0
+        where = opts.scheduler or (f"a local Dask cluster of {report.workers}" if client is not None
+                                   else f"{report.workers} loky worker(s)")
+        print(f"sweep {','.join(names)} preset={preset}: {len(jobs)} jobs, "
+              f"{len(report.skipped)} already finished, {len(plan.pending)} to run"
+              + (f" in {len(stacks)} stack(s) of <= {stack_size} seeds" if stack_size > 1 and stacks else "")
+              + f" on {where}; tracking {uri} experiment {opts.experiment!r}" + plan.summary(), file=out)
+        report.setup_seconds = time.perf_counter() - t0
 
-    def _poll(self, interval: float) -> None:
-        while not self.stop.wait(interval):
-            self.refresh()
+        t1 = time.perf_counter()
+        # the progress files: only where the workers share this file system (loky, local Dask)
+        progress_dir = (stack.enter_context(tempfile.TemporaryDirectory(prefix="uavdc-progress-"))
+                        if stacks and (opts.scheduler is None or is_loopback(scheduler_host(opts.scheduler)))
+                        else None)
+        recorder = stack.enter_context(Recorder(tracker, context, fingerprints, tree))  # 5. record
+        progress = Progress(plan.pending, progress_dir, bar=opts.progress, started=recorder.started)
+        outcomes = run_stacks(stacks, runner=opts.runner, workers=report.workers or 1,    # 4. run
+                              client=client, progress_dir=progress_dir, idle=progress.poll)
+        try:
+            for job, outcome in outcomes:
+                t_log = time.perf_counter()
+                if report.first_result_seconds is None:
+                    report.first_result_seconds = t_log - t1
+                run_id, status, error = recorder.log(job, outcome)
+                report.add(job, outcome, run_id, status, error)
+                report.log_seconds += time.perf_counter() - t_log
+                progress.returned(job, status == "FINISHED")
+        except KeyboardInterrupt:
+            report.interrupted = True
+        finally:
+            outcomes.close()  # interrupted: stop the workers (finished runs are all logged)
+            progress.close()
+            report.run_seconds = time.perf_counter() - t1
+            t_export = time.perf_counter()                                          # 6. export
+            try:  # what has finished, after failures and interruptions too
+                report.exported = export_figures(tracker, names, preset, report.results_dir)
+            except Exception as exc:  # noqa: BLE001 - never hide the sweep's own outcome
+                report.export_error = f"{type(exc).__name__}: {exc}"
+            report.export_seconds = time.perf_counter() - t_export
 
-    def refresh(self) -> None:
-        with self.lock:
-            running = [k for k in self.weights if k not in self.returned]
-            seen = self.files.episodes(running) if self.files is not None else {}
-            done = sum(self.weights[k] for k in self.returned) + sum(
-                min(n, self.weights[k]) for k, n in seen.items())
-            self.bar.update(done - self.bar.n)
-            self.bar.set_postfix(runs=f"{len(self.returned)}/{len(self.weights)}",
-                                 failed=self.failed, refresh=False)
-
-    def job_returned(self, run_key: str, ok: bool) -> None:
-        with self.lock:
-            self.returned.add(run_key)
-            self.failed += not ok
-        self.refresh()
-
-    def close(self) -> None:
-        self.stop.set()
-        if self.thread is not None:
-            self.thread.join()
-        self.bar.close()
+    print(_table(report), file=out)
+    for key, info in report.failed.items():
+        job = next(j for j in jobs if j.run_key == key)
+        print(f"FAILED {job.name} run_key={key[:12]} run_id={info['run_id']}: "
+              f"{_failure_line(info)}", file=out)
+    print(f"{len(report.finished)} finished, {len(report.failed)} failed, {len(report.skipped)} "
+          f"skipped in {report.setup_seconds + report.run_seconds:.1f} s"
+          + ("; interrupted" if report.interrupted else ""), file=out)
+    for path, rows in report.exported.items():
+        print(f"  {path} ({rows} rows)", file=out)
+    if report.export_error:
+        print(f"error: export to {report.results_dir} failed: {report.export_error}\n"
+              f"  the runs are recorded in {uri} (experiment {opts.experiment!r}): run the same command "
+              f"again (finished runs are skipped, so it only exports), or python -m sweeps.export "
+              f"{' '.join(names)} --preset {preset} --results-dir DIR", file=sys.stderr)
+    return report
 
 
 SUMMARY_HEADER = ("mean over each algorithm's finished and skipped runs: SDC [Gbit], energy efficiency "
@@ -195,22 +320,14 @@ def _table(report: SweepReport) -> str:
     return "\n".join([SUMMARY_HEADER, *lines])
 
 
-DEFAULT_STACK_SIZE = 10
-"""seeds trained together per process (``--stack-size``): the paper preset's 10 seeds of a grid point"""
-
-
-def check_options(*, workers: int, backend: str, scheduler: str | None, connect_timeout: float,
-                  runner: str) -> None:
-    """The execution options, checked before anything is opened (``ValueError`` naming them)."""
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ValueError(f"--workers={workers!r}: must be an integer >= 1")
-    if backend not in BACKENDS:
-        raise ValueError(f"--backend={backend!r}: valid: {', '.join(BACKENDS)}")
-    if scheduler is not None and backend != "dask":
-        raise ValueError(f"--scheduler={scheduler}: needs --backend dask")
-    if not connect_timeout > 0:
-        raise ValueError(f"--connect-timeout={connect_timeout!r}: must be > 0")
-    _check_runner(runner)
+def _failure_line(info: dict) -> str:
+    """One line for a failed job: the error's first line and, for a chained exception, its root
+    cause (from the traceback when the worker sent one)."""
+    error = (info.get("error") or "").strip()
+    first = error.splitlines()[0] if error else ""
+    root = root_cause_line(info.get("traceback"))
+    line = first if not root or root in first else f"{first} (root cause: {root})"
+    return line if len(line) <= 400 else line[:397] + "..."
 
 
 def _check_runner(spec: str) -> None:
@@ -261,146 +378,6 @@ def tls_security(*, ca_file: str | None, cert: str | None, key: str | None, back
     roles = {f"tls_{role}_{part}": path for role in ("client", "scheduler", "worker")
              for part, path in (("cert", cert), ("key", key)) if path}
     return Security(tls_ca_file=ca_file, require_encryption=True, **roles)
-
-
-def sweep(figures: Sequence[str], *, preset: str = "paper", seeds: int | None = None,
-          first_seed: int = 0,
-          algorithms: Sequence[str] | None = None, grid: Sequence[Any] | None = None,
-          overrides: dict[str, Any] | None = None, workers: int = 2, backend: str = "loky",
-          scheduler: str | None = None, tracking_uri: str | None = None,
-          experiment: str = DEFAULT_EXPERIMENT, results_dir: Path | None = None,
-          force: bool = False, connect_timeout: float = 5.0, runner: str = DEFAULT_RUNNER,
-          stale: str = "refuse", wait: bool = False, break_lock: bool = False,
-          progress: bool = True, out: TextIO | None = None, security: Any = None,
-          stack_size: int = DEFAULT_STACK_SIZE) -> SweepReport:
-    """Run a sweep (see the module docstring). ``security``: the Dask TLS settings
-    (:func:`tls_security`), None for Dask's own configuration. Raises ``ValueError`` for bad input
-    (an unwritable results folder included) and :class:`TrackingError` / :class:`BackendError` for an unusable
-    store or scheduler, all before any job starts; a failing job does not raise, it is in
-    ``report.failed``, and a failed export is in ``report.export_error``."""
-    t0 = time.perf_counter()
-    out = out or sys.stdout
-    check_options(workers=workers, backend=backend, scheduler=scheduler,
-                  connect_timeout=connect_timeout, runner=runner)
-    stack_jobs([], stack_size)  # validates --stack-size
-    jobs = expand_jobs(figures, preset, seeds=seeds, algorithms=algorithms, grid=grid,
-                       overrides=overrides, first_seed=first_seed)
-    names = resolve_figures(figures)
-    uri = tracking_uri or default_tracking_uri()
-    if backend == "dask":
-        check_tracking_for_cluster(uri, scheduler)
-    report = SweepReport(jobs)
-    report.results_dir = check_results_dir(results_dir_for(jobs[0].preset, results_dir))
-    local_workers = backend == "loky" or scheduler is None  # --workers starts the processes
-    warning = oversubscription_warning(workers) if local_workers else None
-    if warning:
-        print(warning, file=sys.stderr)
-
-    with ExitStack() as stack:
-        tracker = Tracker(uri, experiment, timeout=connect_timeout)
-        if backend == "dask":  # (before the resume query: an unreachable scheduler fails fast)
-            # a LocalCluster of at most one worker per job
-            client = stack.enter_context(dask_client(scheduler, capped_workers(workers, len(jobs)),
-                                                     connect_timeout, security))
-            check_tracking_for_cluster(uri, scheduler, worker_addresses(client))
-        from .lock import sweep_lock
-        from .resume import Resume, RunStarts  # fingerprints, stale runs, run creation
-
-        context = sweep_context(backend)
-        # the experiment is this sweep's from here to its last write (sweeps/lock.py)
-        stack.enter_context(sweep_lock(tracker, context["sweeps.sweep_id"], wait=wait,
-                                       break_lock=break_lock))
-        resume = Resume(tracker, context)
-        pending = resume.plan(jobs, force=force, stale=stale, runner=runner, workers=workers)
-        report.skipped = resume.skipped
-        pending = longest_first(pending)
-        if resolve_stack_runner(runner) is None:
-            stack_size = 1                          # a runner without a stacked form
-        units = stack_jobs(pending, stack_size)     # the seeds of a grid point train as one stack
-        report.order = [j.run_key for unit in units for j in unit]
-        if local_workers:
-            report.workers = capped_workers(workers, len(units)) if pending else 0
-        where = scheduler or (f"a local Dask cluster of {report.workers}" if backend == "dask"
-                              else f"{report.workers} loky worker(s)")
-        print(f"sweep {','.join(names)} preset={jobs[0].preset}: {len(jobs)} jobs, "
-              f"{len(report.skipped)} already finished, {len(pending)} to run"
-              + (f" in {len(units)} stack(s) of <= {stack_size} seeds" if stack_size > 1 and pending else "")
-              + f" on {where}; "
-              f"tracking {uri} experiment {experiment!r}"
-              + resume.summary(), file=out)
-        report.setup_seconds = time.perf_counter() - t0
-
-        t1 = time.perf_counter()
-        # episode files (the bar, and the job starts that create the runs): only where the
-        # workers share this file system (loky, local Dask)
-        progress_dir = (stack.enter_context(tempfile.TemporaryDirectory(prefix="uavdc-progress-"))
-                        if pending and (scheduler is None or is_loopback(scheduler_host(scheduler)))
-                        else None)
-        resume.starts = RunStarts(resume, pending, progress_dir)
-        stack.callback(resume.starts.close)  # runs started and never logged end KILLED
-        bar = _EpisodeBar(pending, progress_dir, enabled=progress)
-        outcomes = run_jobs([j for unit in units for j in unit], backend=backend,
-                            workers=report.workers or 1, runner=runner, progress_dir=progress_dir,
-                            stack_size=stack_size)
-        try:
-            for job, outcome in outcomes:
-                t_log = time.perf_counter()
-                if report.first_result_seconds is None:
-                    report.first_result_seconds = t_log - t1
-                try:
-                    run_id, status, error = resume.log_outcome(job, outcome)
-                except Exception as exc:  # noqa: BLE001 - the store refused the run itself
-                    run_id, status, error = None, "FAILED", f"tracking store: {describe_error(exc)}"
-                report.log_seconds += time.perf_counter() - t_log
-                if status == "FINISHED":
-                    ev = outcome["result"]["eval"]
-                    report.finished[job.run_key] = {
-                        "run_id": run_id, "compute_seconds": outcome["compute_seconds"],
-                        "metrics": {k: ev.get(k) for k in ("sdc", "energy_efficiency", "jain")}}
-                else:
-                    report.failed[job.run_key] = {"run_id": run_id, "error": error,
-                                                  "traceback": outcome.get("traceback")}
-                bar.job_returned(job.run_key, status == "FINISHED")
-        except KeyboardInterrupt:
-            report.interrupted = True
-        finally:
-            outcomes.close()  # interrupted: stop the workers (finished runs are all logged)
-            bar.close()
-            report.run_seconds = time.perf_counter() - t1
-            # export what has finished, after failures and interruptions too
-            t_export = time.perf_counter()
-            try:
-                report.exported = export_figures(tracker, names, jobs[0].preset, report.results_dir)
-            except Exception as exc:  # noqa: BLE001 - never hide the sweep's own outcome
-                report.export_error = f"{type(exc).__name__}: {exc}"
-            report.export_seconds = time.perf_counter() - t_export
-
-    print(_table(report), file=out)
-    for key, info in report.failed.items():
-        job = next(j for j in jobs if j.run_key == key)
-        print(f"FAILED {job.name} run_key={key[:12]} run_id={info['run_id']}: "
-              f"{_failure_line(info)}", file=out)
-    print(f"{len(report.finished)} finished, {len(report.failed)} failed, {len(report.skipped)} "
-          f"skipped in {report.setup_seconds + report.run_seconds:.1f} s"
-          + ("; interrupted" if report.interrupted else ""), file=out)
-    for path, rows in report.exported.items():
-        print(f"  {path} ({rows} rows)", file=out)
-    if report.export_error:
-        print(f"error: export to {report.results_dir} failed: {report.export_error}\n"
-              f"  the runs are recorded in {uri} (experiment {experiment!r}): run the same command "
-              f"again (finished runs are skipped, so it only exports), or python -m sweeps.export "
-              f"{' '.join(names)} --preset {jobs[0].preset} --results-dir DIR", file=sys.stderr)
-    return report
-
-
-def _failure_line(info: dict) -> str:
-    """One line for a failed job: the error's first line and, for a chained exception, its root
-    cause (from the traceback when the worker sent one)."""
-    error = (info.get("error") or "").strip()
-    first = error.splitlines()[0] if error else ""
-    root = root_cause_line(info.get("traceback"))
-    line = first if not root or root in first else f"{first} (root cause: {root})"
-    return line if len(line) <= 400 else line[:397] + "..."
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -480,6 +457,42 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def options_from_args(args: argparse.Namespace) -> SweepOptions:
+    """The :class:`SweepOptions` of parsed command-line arguments (``ValueError`` naming the
+    option that is wrong)."""
+    return SweepOptions(
+        args.figures, preset=args.preset, seeds=args.seeds or None, first_seed=args.first_seed,
+        algorithms=([a.strip() for a in args.algorithms.split(",") if a.strip()]
+                    if args.algorithms is not None else None),
+        grid=parse_grid(args.grid) if args.grid is not None else None,
+        overrides=parse_overrides(args.overrides), workers=args.workers, backend=args.backend,
+        scheduler=args.scheduler, stack_size=args.stack_size, runner=args.runner,
+        security=tls_security(ca_file=args.tls_ca_file, cert=args.tls_cert, key=args.tls_key,
+                              backend=args.backend, scheduler=args.scheduler),
+        connect_timeout=args.connect_timeout, tracking_uri=args.tracking_uri, experiment=args.experiment,
+        results_dir=args.results_dir, wait=args.wait, break_lock=args.break_lock, force=args.force,
+        stale="rerun" if args.rerun_stale else "accept" if args.accept_stale else "refuse",
+        progress=not args.no_progress)
+
+
+def dry_run(options: SweepOptions) -> int:
+    """``--dry-run``: the job list as JSON lines on stdout, a count and the worker cap on stderr."""
+    jobs = options.jobs()
+    try:
+        for job in jobs:
+            print(json.dumps(job.to_json()))
+        sys.stdout.flush()
+    except BrokenPipeError:  # `| head`: stop quietly
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
+    warning = oversubscription_warning(options.workers) if options.local_workers else None
+    if warning:
+        print(warning, file=sys.stderr)
+    print(f"{len(jobs)} jobs ({sum(len(j.figures) > 1 for j in jobs)} shared by several figures); at "
+          f"most {capped_workers(options.workers, len(jobs))} worker(s)", file=sys.stderr)
+    return 0
+
+
 def _terminate(signum: int, frame: Any) -> None:
     raise KeyboardInterrupt(f"signal {signum}")
 
@@ -495,41 +508,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
 
     try:
-        algorithms = ([a.strip() for a in args.algorithms.split(",") if a.strip()]
-                      if args.algorithms is not None else None)
-        grid = parse_grid(args.grid) if args.grid is not None else None
-        overrides = parse_overrides(args.overrides)
-        security = tls_security(ca_file=args.tls_ca_file, cert=args.tls_cert, key=args.tls_key,
-                                backend=args.backend, scheduler=args.scheduler)
+        options = options_from_args(args)
         if args.dry_run:
-            check_options(workers=args.workers, backend=args.backend, scheduler=args.scheduler,
-                          connect_timeout=args.connect_timeout, runner=args.runner)
-            jobs = expand_jobs(args.figures, args.preset, seeds=args.seeds or None, algorithms=algorithms,
-                               grid=grid, overrides=overrides, first_seed=args.first_seed)
-            try:
-                for job in jobs:
-                    print(json.dumps(job.to_json()))
-                sys.stdout.flush()
-            except BrokenPipeError:  # `| head`: stop quietly
-                os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-                return 0
-            shared = sum(len(j.figures) > 1 for j in jobs)
-            warning = (oversubscription_warning(args.workers)
-                       if args.backend == "loky" or args.scheduler is None else None)
-            if warning:
-                print(warning, file=sys.stderr)
-            print(f"{len(jobs)} jobs ({shared} shared by several figures); at most "
-                  f"{capped_workers(args.workers, len(jobs))} worker(s)", file=sys.stderr)
-            return 0
-        report = sweep(args.figures, preset=args.preset, seeds=args.seeds or None,
-                       first_seed=args.first_seed, algorithms=algorithms,
-                       grid=grid, overrides=overrides, workers=args.workers, backend=args.backend,
-                       scheduler=args.scheduler, tracking_uri=args.tracking_uri,
-                       experiment=args.experiment, results_dir=args.results_dir, force=args.force,
-                       connect_timeout=args.connect_timeout, runner=args.runner,
-                       stale="rerun" if args.rerun_stale else "accept" if args.accept_stale else "refuse",
-                       wait=args.wait, break_lock=args.break_lock,
-                       progress=not args.no_progress, security=security, stack_size=args.stack_size)
+            return dry_run(options)
+        report = sweep(options)
     except (ValueError, TrackingError, BackendError) as exc:
         return fail(str(exc))
     if not report.interrupted:

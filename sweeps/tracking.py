@@ -5,19 +5,18 @@ Only the parent process of a sweep talks to MLflow; workers return outcome dicts
 any fan-out, takes the experiment's sweep lock (:mod:`sweeps.lock`: no other sweep writes its
 runs meanwhile), and logs each job through :class:`mlflow.MlflowClient` with explicit run ids:
 
-1. when the job starts, ``create_run`` (status RUNNING) with all tags (:mod:`sweeps.resume`
-   sees the start; a job whose start it cannot see gets its run when its outcome returns, with
-   the job's own start time), so RUNNING means running and a run's duration is its job's;
+1. when the job starts, ``create_run`` (status RUNNING) with all tags, at the job's start time
+   as the worker recorded it (:class:`Recorder`; a job whose start the sweep cannot see gets its
+   run when its outcome returns, with the same start time), so RUNNING means running;
 2. when the outcome returns: the worker's tags, params, metrics (``log_batch`` in chunks within
-   MLflow's batch limits), artifacts; 3. ``set_terminated(FINISHED)`` last, at the job's end time.
+   MLflow's batch limits), artifacts; 3. ``set_terminated`` last, at the job's end time, so a
+   run's MLflow duration is its job's.
 
 A run is FINISHED only once everything is in it, so a SIGKILL at any moment leaves RUNNING runs
 only; the next sweep on the experiment, holding the lock, marks them KILLED and repeats their
 jobs. Resume reads only FINISHED runs (by the ``run_key`` tag, every page of them), and a
-FINISHED run is never touched except to add figure/preset membership tags, with
-``--accept-stale`` its fingerprint (:mod:`sweeps.fingerprint`), and, for a run of an older
-run-key schema adopted by a job (:meth:`Tracker.adopt`), its key and schema tags and the params
-of the fields added since. A job that raised is logged the
+FINISHED run is never touched except to add figure/preset membership tags and, with
+``--accept-stale``, its fingerprint (:mod:`sweeps.fingerprint`). A job that raised is logged the
 same way and ends FAILED, with its error in the ``error`` tag and the traceback as
 ``traceback.txt``.
 
@@ -29,12 +28,12 @@ created over, reset or migrated.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
 import socket
 import sys
-import time
 import urllib.error
 import urllib.parse
 import urllib.request
@@ -45,11 +44,11 @@ from typing import Any
 
 from uavdc.provenance import git_commit, git_dirty, package_versions, project_root
 
-from .jobs import SCHEMA_VERSION
+from .jobs import key_of_record
 
-__all__ = ["DEFAULT_EXPERIMENT", "TrackingError", "Tracker", "project_root",
+__all__ = ["DEFAULT_EXPERIMENT", "TrackingError", "Tracker", "Recorder", "project_root",
            "default_tracking_uri", "is_server_uri", "check_tracking_uri", "check_sqlite_file",
-           "sweep_context", "result_metrics", "flatten_params", "run_name", "describe_error",
+           "sweep_context", "result_metrics", "flatten_params", "recorded_run_key", "run_name", "describe_error",
            "root_cause_line", "pid_alive", "TRACKING_SCHEMES", "EXPERIMENT_KIND", "RUNS_VIEW_QUERY", "runs_view_url"]
 
 DEFAULT_EXPERIMENT = "uavdc"
@@ -264,6 +263,40 @@ def flatten_params(job: Any) -> dict[str, str]:
     return params
 
 
+def recorded_run_key(run: Any) -> str | None:
+    """The key today's rule (:func:`sweeps.jobs.key_of_record`) gives the configuration ``run``
+    recorded as its params (:func:`flatten_params`, each value read back to its ``to_dict``
+    form): its ``run_key`` tag when the run was keyed as today's jobs are. None when the params
+    are not a configuration of today's code: a field it no longer has, or one missing that has
+    no neutral value (``uavdc.config.NEUTRAL_VALUES``) to stand for it."""
+    from uavdc.config import NEUTRAL_VALUES, AgentConfig, Scenario
+
+    params = run.data.params
+    record: dict[str, dict[str, Any]] = {}
+    for section, cls in (("scenario", Scenario), ("agent", AgentConfig)):
+        types = {f.name: str(f.type) for f in dataclasses.fields(cls)}
+        given = {name.partition(".")[2]: text for name, text in params.items()
+                 if name.startswith(section + ".")}
+        if set(given) - set(types) or set(types) - set(given) - set(NEUTRAL_VALUES[section]):
+            return None
+        values = record[section] = {}
+        for name, text in given.items():
+            if types[name] == "str":
+                values[name] = text
+            elif types[name] == "bool":
+                values[name] = {"True": True, "False": False}.get(text, text)
+            else:
+                try:
+                    values[name] = json.loads(text)
+                except ValueError:
+                    values[name] = text
+    try:
+        seed = int(params.get("seed", ""))
+    except ValueError:
+        return None
+    return key_of_record(params.get("algorithm", ""), seed, record["scenario"], record["agent"])
+
+
 EVAL_EXTRA_METRICS = ("reward", "discounted_return", "coverage_return", "served", "beam_hit_best",
                       "beam_hit_geometric", "beam_chance", "beam_transmissions")
 """evaluation means logged beside the headline (step 0), under their own names
@@ -451,23 +484,6 @@ class Tracker:
         self.client.set_tag(run.info.run_id, ACCEPTED_FROM_TAG, old)
         self.client.set_tag(run.info.run_id, FINGERPRINT_TAG, fingerprint)
 
-    def adopt(self, run: Any, job: Any, schema: int) -> None:
-        """Make a FINISHED run of the older run-key ``schema`` the job's current run: it was
-        recorded under the key ``job.legacy_run_keys[schema]`` by code that computes what the
-        current code computes (the caller checked its fingerprint). Its tags take the current
-        key and schema, the old ones stay on record (``run_key.adopted_from``,
-        ``schema_version.adopted_from``), and the params it lacks (the fields added since) are
-        logged at the job's values; its metrics and artifacts stay as they were recorded."""
-        from mlflow.entities import Param, RunTag
-
-        run_id, tags = run.info.run_id, run.data.tags
-        new_tags = {"run_key.adopted_from": tags.get("run_key", ""),
-                    "schema_version.adopted_from": tags.get("schema_version", str(schema)),
-                    "run_key": job.run_key, "schema_version": str(SCHEMA_VERSION)}
-        missing = {k: v for k, v in flatten_params(job).items() if k not in run.data.params}
-        self.client.log_batch(run_id, params=[Param(k, v) for k, v in missing.items()],
-                              tags=[RunTag(k, v) for k, v in new_tags.items()])
-
     def kill(self, run_ids: Iterable[str], why: str) -> int:
         """Mark KILLED (tag ``sweeps.killed``: ``why``) runs that will never get their outcome:
         left RUNNING by a sweep that died, or in flight when this sweep was interrupted."""
@@ -505,7 +521,6 @@ class Tracker:
         tags.update({
             "run_key": job.run_key, "algorithm": job.algorithm, "seed": str(job.seed),
             "preset": job.preset, f"preset.{job.preset}": "true", "figures": ",".join(job.figures),
-            "schema_version": str(SCHEMA_VERSION),
         })
         tags.update({f"figure.{f}": "true" for f in job.figures})
         tags.update(extra or {})
@@ -554,7 +569,53 @@ class Tracker:
             self.client.set_tag(run_id, "error", (error or "")[-_TAG_MAX:])
             if tb:
                 self.client.log_text(run_id, tb, "traceback.txt")
-            self.client.set_terminated(run_id, "FAILED", end_time=int(time.time() * 1000))
+            self.client.set_terminated(run_id, "FAILED", end_time=int(outcome["end_time"] * 1000))
         except Exception:  # noqa: BLE001 - the store is down: the run stays RUNNING, resume repeats it
             pass
         return run_id, "FAILED", error
+
+
+class Recorder:
+    """Stage 5 of a sweep: each job's run in the tracking store. :meth:`started` creates it,
+    RUNNING, at the job's start (the progress poller saw the job's file); :meth:`log` records
+    the outcome into it, or into a run created then with the outcome's start time when the start
+    was not seen. Used as a context manager, it marks KILLED the runs started and never logged
+    (an interrupted sweep)."""
+
+    def __init__(self, tracker: Tracker, context: dict[str, str], fingerprints: dict[str, str],
+                 source_tree: str) -> None:
+        self.tracker, self.context = tracker, context
+        self.fingerprints, self.source_tree = fingerprints, source_tree
+        self.runs: dict[str, str] = {}
+        """run_key -> run id of the runs created and not yet logged"""
+
+    def tags(self, job: Any) -> dict[str, str]:
+        from .fingerprint import FINGERPRINT_TAG, SOURCE_TAG
+
+        return self.tracker.job_tags(job, self.context, {
+            FINGERPRINT_TAG: self.fingerprints[job.algorithm], SOURCE_TAG: self.source_tree[:16]})
+
+    def started(self, job: Any, start: float) -> None:
+        if job.run_key not in self.runs:
+            try:
+                self.runs[job.run_key] = self.tracker.create_run(job, self.tags(job), start)
+            except Exception:  # noqa: BLE001 - the store hiccuped: the run is created with the outcome
+                pass
+
+    def log(self, job: Any, outcome: dict) -> tuple[str | None, str, str | None]:
+        """``(run_id, status, error)``; FAILED with the store's error if the store refused the
+        run itself."""
+        run_id = self.runs.pop(job.run_key, None)
+        try:
+            if run_id is None:
+                run_id = self.tracker.create_run(job, self.tags(job), outcome["start_time"])
+            return self.tracker.log_outcome(job, outcome, run_id)
+        except Exception as exc:  # noqa: BLE001 - record why, keep sweeping
+            return run_id, "FAILED", f"tracking store: {describe_error(exc)}"
+
+    def __enter__(self) -> Recorder:
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.tracker.kill(list(self.runs.values()), "the sweep was interrupted")
+        self.runs.clear()

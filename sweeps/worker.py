@@ -5,11 +5,11 @@ so one bad run cannot take the sweep down, and it never touches MLflow: the pare
 every outcome (see :mod:`sweeps.tracking`), so workers need neither a database nor network
 access to the tracking server.
 
-Progress: given a ``progress_dir``, :func:`execute` passes the runner a ``progress(episode,
-row)`` callback (when the runner takes one, as ``uavdc.training.run`` does) that appends one
-byte to ``<progress_dir>/<run_key>`` per training episode; the parent sums the file sizes for
-its bar (:class:`ProgressFiles`). The callback only writes that file, so it changes no number,
-and a write that fails switches it off instead of failing the job.
+Progress: given a ``progress_dir``, :func:`execute` writes the job's start time to
+``<progress_dir>/<run_key>`` as the job starts and passes the runner a ``progress(episode, row)``
+callback (when the runner takes one, as ``uavdc.training.run`` does) that appends one byte to
+that file per training episode (:mod:`sweeps.progress`: the sweep creates the job's run from the
+start time and moves its bar by the bytes).
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ import os
 import socket
 import time
 import traceback
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Sequence
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -29,8 +29,10 @@ from threadpoolctl import threadpool_limits
 
 from uavdc.provenance import NUMERIC_PACKAGES, package_versions
 
+from .progress import progress_file
+
 __all__ = ["DEFAULT_RUNNER", "execute", "execute_stack", "resolve_runner", "resolve_stack_runner",
-           "worker_versions", "accepts_progress", "episode_counter", "ProgressFiles"]
+           "worker_versions", "accepts_progress"]
 
 DEFAULT_RUNNER = "uavdc.training:run"
 """``module:function`` with the signature of ``uavdc.training.run(algorithm, scenario, agent,
@@ -73,57 +75,23 @@ def accepts_progress(fn: Callable[..., Any]) -> bool:
                or p.kind is p.VAR_KEYWORD for p in params)
 
 
-def episode_counter(path: Path) -> Callable[[int, dict], None]:
-    """A ``progress(episode, row)`` callback appending one byte to ``path`` per call (emptied
-    first, so a job retried after a pool crash counts from 0). Best effort: after a failed write
-    it does nothing more."""
-    state = {"ok": True}
-    try:
-        path.write_bytes(b"")
-    except OSError:
-        state["ok"] = False
-
-    def progress(episode: int, row: dict) -> None:
-        if state["ok"]:
-            try:
-                with open(path, "ab") as f:
-                    f.write(b".")
-            except OSError:
-                state["ok"] = False
-    return progress
-
-
-class ProgressFiles:
-    """The parent's side: episodes done per job, read from the files of :func:`episode_counter`
-    in ``folder`` (missing file = 0)."""
-
-    def __init__(self, folder: Path) -> None:
-        self.folder = Path(folder)
-
-    def episodes(self, run_keys: Iterable[str]) -> dict[str, int]:
-        out = {}
-        for key in run_keys:
-            try:
-                out[key] = (self.folder / key).stat().st_size
-            except OSError:
-                out[key] = 0
-        return out
-
-
 def execute(job: Any, runner: str = DEFAULT_RUNNER, progress_dir: str | None = None) -> dict[str, Any]:
     """Run one :class:`sweeps.jobs.Job` with BLAS/OpenMP limited to one thread (torch threads are
-    set by the runner from ``agent.torch_threads``); with ``progress_dir``, count its training
-    episodes there (see the module docstring). Returns the outcome:
+    set by the runner from ``agent.torch_threads``); with ``progress_dir``, record its start and
+    training episodes there (see the module docstring). Returns the outcome:
     ``{"run_key", "ok", "result" | None, "error" | None, "traceback" | None, "start_time",
-    "end_time" (epoch s), "compute_seconds" (the runner call alone), "host", "pid",
-    "versions"}``."""
+    "end_time" (epoch s: the runner call's), "compute_seconds" (the runner call alone), "host",
+    "pid", "versions"}``."""
     result = error = tb = None
     start, t0 = time.time(), time.perf_counter()
     try:
         fn = resolve_runner(runner)  # the first job of a worker pays the imports (harness time)
-        kwargs = ({"progress": episode_counter(Path(progress_dir) / job.run_key)}
-                  if progress_dir is not None and accepts_progress(fn) else {})
         start, t0 = time.time(), time.perf_counter()
+        kwargs = {}
+        if progress_dir is not None:
+            counter = progress_file(Path(progress_dir) / job.run_key, start)
+            if accepts_progress(fn):
+                kwargs["progress"] = counter
         with threadpool_limits(limits=1):
             result = fn(job.algorithm, job.scenario, job.agent, job.seed, **kwargs)
         if not isinstance(result, dict):
@@ -132,9 +100,9 @@ def execute(job: Any, runner: str = DEFAULT_RUNNER, progress_dir: str | None = N
         result = None
         error = f"{type(exc).__name__}: {exc}"
         tb = traceback.format_exc()
-    compute = time.perf_counter() - t0
+    compute, end = time.perf_counter() - t0, time.time()
     return {"run_key": job.run_key, "ok": error is None, "result": result, "error": error,
-            "traceback": tb, "start_time": start, "end_time": time.time(),
+            "traceback": tb, "start_time": start, "end_time": end,
             "compute_seconds": compute, "host": socket.gethostname(), "pid": os.getpid(),
             "versions": worker_versions()}
 
@@ -153,10 +121,11 @@ def execute_stack(jobs: Sequence[Any], runner: str = DEFAULT_RUNNER,
         return [execute(job, runner, progress_dir) for job in jobs]
     first = jobs[0]
     kwargs: dict[str, Any] = {}
-    if progress_dir is not None and accepts_progress(stack_fn):
-        counters = [episode_counter(Path(progress_dir) / job.run_key) for job in jobs]
-        kwargs["progress"] = lambda episode, rows: [c(episode, r) for c, r in zip(counters, rows)]
     start, t0 = time.time(), time.perf_counter()
+    if progress_dir is not None:
+        counters = [progress_file(Path(progress_dir) / job.run_key, start) for job in jobs]
+        if accepts_progress(stack_fn):
+            kwargs["progress"] = lambda episode, rows: [c(episode, r) for c, r in zip(counters, rows)]
     try:
         with threadpool_limits(limits=1):
             results = stack_fn(first.algorithm, first.scenario, first.agent, [job.seed for job in jobs], **kwargs)

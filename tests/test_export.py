@@ -192,33 +192,65 @@ def test_export_cli_exits_1_when_a_table_cannot_be_written(tmp_path, monkeypatch
     assert "export failed" in capsys.readouterr().err
 
 
-def test_runs_of_an_older_run_key_schema_are_run_again_and_never_exported(tmp_path, capsys):
-    """Run-key schema 2 hashes every field, so the runs a store holds from schema 1 (tag
-    ``schema_version`` 1, a key of the configuration without its reading and variant fields)
-    match no job: a sweep on such a store runs the jobs again, without an error, and both
-    exports (the sweep's and the CLI's) write today's runs alone and say how many they left out."""
+def recorded_again(uri: str, *, key=lambda run: run.data.tags["run_key"], without: tuple[str, ...] = ()) -> set[str]:
+    """Replace every FINISHED run of the store by a copy with its ``run_key`` tag ``key(run)``
+    and without the params ``without`` (as code of another time recorded it; metrics and other
+    tags copied, the original deleted); returns the copies' run ids."""
     from mlflow import MlflowClient
+    from mlflow.entities import Metric, Param, RunTag
 
+    client = MlflowClient(uri)
+    exp = client.get_experiment_by_name("uavdc")
+    copies = set()
+    for run in client.search_runs([exp.experiment_id], "attributes.status = 'FINISHED'"):
+        tags = {k: v for k, v in run.data.tags.items() if not k.startswith("mlflow.")}
+        copy = client.create_run(exp.experiment_id, start_time=run.info.start_time).info.run_id
+        client.log_batch(copy, metrics=[Metric(k, v, 0, 0) for k, v in run.data.metrics.items()],
+                         params=[Param(k, v) for k, v in run.data.params.items() if k not in without],
+                         tags=[RunTag(k, v) for k, v in {**tags, "run_key": key(run)}.items()])
+        client.set_terminated(copy, "FINISHED", end_time=run.info.end_time)
+        client.delete_run(run.info.run_id)
+        copies.add(copy)
+    return copies
+
+
+def test_runs_recorded_before_a_neutral_field_existed_are_todays_runs(tmp_path, capsys):
+    """A run that lacks the params of fields at their neutral value (recorded before those
+    fields existed) has today's key: the sweep skips its job, with no adoption, and the export
+    takes it."""
+    results = tmp_path / "results"
+    argv = ["fig_jain", "--preset", "smoke", "--algorithms", "greedy", "--seeds", "1", "--runner", FAKE,
+            "--tracking-uri", db_uri(tmp_path), "--results-dir", str(results), "--no-progress"]
+    assert sweeps_run.main(argv) == 0
+    copies = recorded_again(db_uri(tmp_path), without=("agent.demo_loss_weight", "agent.demo_margin"))
+    (results / "fig_jain.csv").unlink()
+    capsys.readouterr()
+    assert sweeps_run.main(argv) == 0
+    captured = capsys.readouterr()
+    assert f"0 finished, 0 failed, {len(copies)} skipped" in captured.out and "warning" not in captured.err
+    assert set(pd.read_csv(results / "fig_jain.csv").run_id) == copies
+
+
+def test_runs_keyed_under_another_rule_are_run_again_and_never_exported(tmp_path, capsys):
+    """A run whose ``run_key`` is not today's key of the configuration it records (keyed under
+    another rule) matches no job: a sweep on such a store runs the jobs again, without an error,
+    and both exports (the sweep's and the CLI's) write today's runs alone and say how many they
+    left out."""
     results = tmp_path / "results"
     argv = ["fig_jain", "--preset", "smoke", "--algorithms", "greedy", "--seeds", "1", "--runner", FAKE,
             "--tracking-uri", db_uri(tmp_path), "--results-dir", str(results), "--no-progress"]
     assert sweeps_run.main(argv) == 0
     jobs = len(expand_jobs(["fig_jain"], "smoke", algorithms=["greedy"], seeds=1))
-    client = MlflowClient(db_uri(tmp_path))
-    exp = client.get_experiment_by_name("uavdc")
-    for run in client.search_runs([exp.experiment_id], "attributes.status = 'FINISHED'"):
-        # what the code before schema 2 recorded: its own key, schema_version 1
-        client.set_tag(run.info.run_id, "schema_version", "1")
-        client.set_tag(run.info.run_id, "run_key", "schema1-" + run.data.tags["run_key"])
+    recorded_again(db_uri(tmp_path), key=lambda run: "other-rule-" + run.data.tags["run_key"])
     capsys.readouterr()
     assert sweeps_run.main(argv) == 0
     captured = capsys.readouterr()
     assert f"{jobs} finished, 0 failed, 0 skipped" in captured.out     # run again, not resumed
-    warning = f"{jobs} FINISHED run(s) of another run-key schema left out (schema 1: {jobs};"
+    warning = f"{jobs} FINISHED run(s) left out whose run_key is not today's key of their recorded configuration"
     assert warning in captured.err
     assert finished_runs(db_uri(tmp_path)) == 2 * jobs
     table = pd.read_csv(results / "fig_jain.csv")
-    assert len(table) == jobs and not table["run_key"].str.startswith("schema1-").any()
+    assert len(table) == jobs and not table["run_key"].str.startswith("other-rule-").any()
     assert export_main(["fig_jain", "--preset", "smoke", "--tracking-uri", db_uri(tmp_path),
                         "--results-dir", str(tmp_path / "again")]) == 0
     assert warning in capsys.readouterr().err

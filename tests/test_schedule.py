@@ -10,8 +10,6 @@ from __future__ import annotations
 
 import json
 import random
-import threading
-import time
 from pathlib import Path
 
 import numpy as np
@@ -22,12 +20,18 @@ from benchmarks.schedule_tail import recorded_tails, simulate
 from sweeps import backends
 from sweeps import run as sweeps_run
 from sweeps.jobs import estimated_cost, expand_jobs, longest_first
-from sweeps.worker import ProgressFiles, accepts_progress, episode_counter, execute
+from sweeps.progress import progress_file, read_progress_file
+from sweeps.run import SweepOptions
+from sweeps.worker import accepts_progress, execute
 from uavdc.algorithms import REFERENCE_ALGORITHMS
 
 
 def db_uri(tmp_path: Path, name: str = "db.sqlite") -> str:
     return f"sqlite:///{tmp_path / name}"
+
+
+def sweep(figures, **options):
+    return sweeps_run.sweep(SweepOptions(figures, **options))
 
 
 def metrics_by_key(uri: str) -> dict:
@@ -113,7 +117,7 @@ def test_recorded_tails_read_back_from_a_real_sweep(tmp_path, capsys):
     """A two-worker sweep into SQLite: ``--tracking URI`` finds it with every run and at most
     two worker processes, and its span covers the runs' seconds; an empty store is an error."""
     uri = db_uri(tmp_path)
-    report = sweeps_run.sweep(["fig_jain"], preset="smoke", seeds=1, algorithms=["rla", "greedy"],
+    report = sweep(["fig_jain"], preset="smoke", seeds=1, algorithms=["rla", "greedy"],
                               workers=2, tracking_uri=uri, results_dir=tmp_path / "results",
                               runner="sweep_runners:fake_run", progress=False)
     assert report.ok
@@ -128,15 +132,15 @@ def test_recorded_tails_read_back_from_a_real_sweep(tmp_path, capsys):
 
 def test_sweep_hands_jobs_to_the_workers_longest_first(tmp_path, monkeypatch):
     submitted = []
-    real_run_jobs = sweeps_run.run_jobs
+    real_run_stacks = sweeps_run.run_stacks
 
-    def spy(jobs, **kwargs):
-        jobs = list(jobs)
-        submitted.extend(j.run_key for j in jobs)
-        return real_run_jobs(jobs, **kwargs)
+    def spy(stacks, **kwargs):
+        if kwargs.get("idle") is not None:  # the sweep's stacks, not the fingerprint probes
+            submitted.extend(j.run_key for stack in stacks for j in stack)
+        return real_run_stacks(stacks, **kwargs)
 
-    monkeypatch.setattr(sweeps_run, "run_jobs", spy)
-    report = sweeps_run.sweep(["fig_jain"], preset="smoke", seeds=1, tracking_uri=db_uri(tmp_path),
+    monkeypatch.setattr(sweeps_run, "run_stacks", spy)
+    report = sweep(["fig_jain"], preset="smoke", seeds=1, tracking_uri=db_uri(tmp_path),
                               results_dir=tmp_path / "results", runner="sweep_runners:fake_run",
                               progress=False)
     assert report.ok
@@ -153,7 +157,7 @@ def test_workers_capped_at_the_jobs_and_warned_past_the_cpus(tmp_path, monkeypat
     real_executor = backends._loky_executor
     monkeypatch.setattr(backends, "_loky_executor", lambda n: pools.append(n) or real_executor(n))
     monkeypatch.setattr(backends.os, "cpu_count", lambda: 4)
-    report = sweeps_run.sweep(["fig_antenna"], preset="smoke", seeds=1, algorithms=["greedy"],
+    report = sweep(["fig_antenna"], preset="smoke", seeds=1, algorithms=["greedy"],
                               grid=[4, 8], workers=8, tracking_uri=db_uri(tmp_path),
                               results_dir=tmp_path / "results", runner="sweep_runners:fake_run",
                               progress=False)
@@ -163,7 +167,7 @@ def test_workers_capped_at_the_jobs_and_warned_past_the_cpus(tmp_path, monkeypat
     assert "--workers=8" in err and "4 CPUs" in err and "os.cpu_count()" in err
 
     # within the CPU count: no warning
-    report = sweeps_run.sweep(["fig_antenna"], preset="smoke", seeds=1, algorithms=["random"],
+    report = sweep(["fig_antenna"], preset="smoke", seeds=1, algorithms=["random"],
                               grid=[4, 8, 16], workers=4, tracking_uri=db_uri(tmp_path),
                               results_dir=tmp_path / "results", runner="sweep_runners:fake_run",
                               progress=False)
@@ -187,49 +191,42 @@ def test_worker_counts_episodes_only_for_runners_that_take_progress(tmp_path):
     assert accepts_progress(lambda a, s, g, seed, **kwargs: None)
     assert not accepts_progress(lambda a, s, g, seed: None)
     outcome = execute(job, "sweep_runners:episodic_run", str(tmp_path))
-    assert outcome["ok"] and ProgressFiles(tmp_path).episodes([job.run_key]) == {job.run_key: 3}
+    assert outcome["ok"] and read_progress_file(tmp_path / job.run_key) == (outcome["start_time"], 3)
     other = tmp_path / "other"
     other.mkdir()
-    assert execute(job, "sweep_runners:fake_run", str(other))["ok"]  # takes no progress: no file
-    assert ProgressFiles(other).episodes([job.run_key]) == {job.run_key: 0}
+    outcome = execute(job, "sweep_runners:fake_run", str(other))  # takes no progress: its start only
+    assert outcome["ok"] and read_progress_file(other / job.run_key) == (outcome["start_time"], 0)
+    assert read_progress_file(other / "not-started") is None
     # a retried job counts from 0; a write that fails never fails the job
-    counter = episode_counter(tmp_path / job.run_key)
+    counter = progress_file(tmp_path / job.run_key, 12.5)
     counter(1, {})
-    assert (tmp_path / job.run_key).stat().st_size == 1
-    episode_counter(tmp_path / "missing" / "x")(1, {})
+    assert read_progress_file(tmp_path / job.run_key) == (12.5, 1)
+    progress_file(tmp_path / "missing" / "x", 0.0)(1, {})
 
 
 def test_loky_workers_report_episodes_while_they_run(tmp_path):
-    """The parent sees a job's episodes before the job returns (polled from another thread)."""
+    """The sweep sees a job's episodes before the job returns (polled while the backend waits)."""
     jobs = expand_jobs(["fig_training"], "smoke", seeds=2, algorithms=["rla"],
                        overrides={"agent.episodes": 10})  # 2 jobs of 10 x 0.05 s
-    files = ProgressFiles(tmp_path)
     returned: set[str] = set()
     partial: list[int] = []
-    stop = threading.Event()
 
     def poll():
-        while not stop.is_set():
-            seen = files.episodes(j.run_key for j in jobs if j.run_key not in returned)
-            partial.extend(n for n in seen.values() if 0 < n < 10)
-            time.sleep(0.01)
+        for job in jobs:
+            found = read_progress_file(tmp_path / job.run_key)
+            if job.run_key not in returned and found is not None and 0 < found[1] < 10:
+                partial.append(found[1])
 
-    thread = threading.Thread(target=poll)
-    thread.start()
-    try:
-        for job, outcome in backends.run_jobs(jobs, workers=2, runner="sweep_runners:episodic_run",
-                                              progress_dir=str(tmp_path)):
-            assert outcome["ok"]
-            returned.add(job.run_key)
-    finally:
-        stop.set()
-        thread.join()
+    for job, outcome in backends.run_stacks([(j,) for j in jobs], workers=2, runner="sweep_runners:episodic_run",
+                                            progress_dir=str(tmp_path), idle=poll, interval=0.02):
+        assert outcome["ok"]
+        returned.add(job.run_key)
     assert partial, "no partial episode count seen while the jobs ran"
-    assert files.episodes(j.run_key for j in jobs) == {j.run_key: 10 for j in jobs}
+    assert all(read_progress_file(tmp_path / j.run_key)[1] == 10 for j in jobs)
 
 
 def test_sweep_bar_counts_episodes_across_workers(tmp_path, capsys):
-    report = sweeps_run.sweep(["fig_training"], preset="smoke", seeds=2, algorithms=["rla", "greedy"],
+    report = sweep(["fig_training"], preset="smoke", seeds=2, algorithms=["rla", "greedy"],
                               overrides={"agent.episodes": 4}, tracking_uri=db_uri(tmp_path),
                               results_dir=tmp_path / "results", runner="sweep_runners:episodic_run",
                               progress=True)
@@ -239,7 +236,7 @@ def test_sweep_bar_counts_episodes_across_workers(tmp_path, capsys):
 
 
 def test_only_references_count_runs(tmp_path, capsys):
-    sweeps_run.sweep(["fig_training"], preset="smoke", seeds=2, algorithms=["greedy"],
+    sweep(["fig_training"], preset="smoke", seeds=2, algorithms=["greedy"],
                      tracking_uri=db_uri(tmp_path), results_dir=tmp_path / "results",
                      runner="sweep_runners:fake_run", progress=True)
     err = capsys.readouterr().err
@@ -250,10 +247,10 @@ def test_only_references_count_runs(tmp_path, capsys):
 def test_progress_changes_no_number_in_a_sweep(tmp_path, capsys):
     """The real runner on the smoke preset, the same jobs with the bar and without it."""
     kwargs = dict(preset="smoke", seeds=1, algorithms=["rla", "ddqn_alo"], runner="uavdc.training:run")
-    with_bar = sweeps_run.sweep(["fig_training"], tracking_uri=db_uri(tmp_path, "a.sqlite"),
+    with_bar = sweep(["fig_training"], tracking_uri=db_uri(tmp_path, "a.sqlite"),
                                 results_dir=tmp_path / "a", progress=True, **kwargs)
     assert "episode" in capsys.readouterr().err
-    without = sweeps_run.sweep(["fig_training"], tracking_uri=db_uri(tmp_path, "b.sqlite"),
+    without = sweep(["fig_training"], tracking_uri=db_uri(tmp_path, "b.sqlite"),
                                results_dir=tmp_path / "b", progress=False, **kwargs)
     assert "episode" not in capsys.readouterr().err  # --no-progress: no bar
     assert with_bar.ok and without.ok

@@ -191,17 +191,47 @@ def test_a_run_is_created_when_its_job_starts_and_lasts_as_long_as_it(tmp_path):
         assert second.info.start_time >= first.info.end_time - 1000
 
 
-def test_an_interrupted_sweep_leaves_no_run_running(tmp_path, monkeypatch):
-    real = sweeps_run.run_jobs
+def test_sub_second_runs_start_before_they_end_and_last_their_compute_time(tmp_path, monkeypatch):
+    """The heuristic references of the real runner take well under a second: each run's MLflow
+    start is its job's start and its end the job's end, so no run ends before it starts (a run
+    created when the sweep noticed the job, after it ended, would) and the UI's Duration is the
+    job's compute time. Logging is slowed down, as big runs slow it, so the sweep notices most
+    jobs only after they ended."""
+    log_outcome = Tracker.log_outcome
 
-    def interrupted(jobs, **kwargs):
-        outcomes = real(jobs, **kwargs)
+    def slow_log(self, *args, **kwargs):
+        time.sleep(0.3)
+        return log_outcome(self, *args, **kwargs)
+
+    monkeypatch.setattr(Tracker, "log_outcome", slow_log)
+    argv = ["fig_jain", "--preset", "smoke", "--algorithms", "random,greedy,greedy_codebook", "--seeds", "2",
+            "--workers", "2"]
+    assert cli(tmp_path, *argv) == 0
+    runs = all_runs(db_uri(tmp_path))
+    assert len(runs) == 12 and {r.info.status for r in runs} == {"FINISHED"}
+    for run in runs:
+        assert run.info.start_time <= run.info.end_time
+        compute = run.data.metrics["compute_seconds"]
+        assert compute < 1.0 and abs((run.info.end_time - run.info.start_time) / 1000 - compute) < 2.0
+
+
+def test_an_interrupted_sweep_leaves_no_run_running(tmp_path, monkeypatch):
+    real = sweeps_run.run_stacks
+
+    def interrupted(stacks, **kwargs):
+        outcomes = real(stacks, **kwargs)
+        if kwargs.get("idle") is None:  # the fingerprint probes
+            yield from outcomes
+            return
         yield next(outcomes)
-        time.sleep(1.5)  # the next job has started (its run exists) when the user presses Ctrl-C
+        deadline = time.monotonic() + 1.5
+        while time.monotonic() < deadline:  # the next job has started (its run exists) when the
+            kwargs["idle"]()                 # user presses Ctrl-C
+            time.sleep(0.1)
         outcomes.close()
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(sweeps_run, "run_jobs", interrupted)
+    monkeypatch.setattr(sweeps_run, "run_stacks", interrupted)
     assert cli(tmp_path, "fig_jain", "--preset", "smoke", "--algorithms", "fbs", "--seeds", "3",
                "--workers", "1", "--stack-size", "1", "--set", "agent.episodes=60",
                "--runner", "sweep_runners:episodic_run") == 130
@@ -343,73 +373,6 @@ def test_runs_recorded_before_fingerprints_are_stale_until_accepted(tmp_path, ca
     runs = all_runs(uri)
     assert len(runs) == 4 and {r.data.tags[fp.ACCEPTED_FROM_TAG] for r in runs} == {"none"}
     assert cli(tmp_path, *ONE_FIGURE, *FAKE) == 0 and len(all_runs(uri)) == 4
-
-
-def active_runs(uri: str) -> list:
-    return [r for r in all_runs(uri) if r.info.lifecycle_stage == "active"]
-
-
-ADDED_SINCE_3 = ("agent.updates_per_step", "agent.validation_every", "agent.validation_episodes",
-                 "agent.demo_loss_weight", "agent.demo_margin")
-
-
-def as_an_older_schema_recorded_them(uri: str, schema: int = 3) -> dict[str, str]:
-    """Replace each of the store's runs by a copy as run-key schema ``schema`` recorded it (its
-    key and tag, without the params of the fields added since; metrics and other tags
-    copied, the original deleted); returns the copy's run id -> its key."""
-    from mlflow.entities import Metric, Param, RunTag
-
-    tracker = Tracker(uri)
-    client = tracker.client
-    jobs = {j.run_key: j for j in jobs_of()}
-    old = {}
-    for run in all_runs(uri):
-        key = jobs[run.data.tags["run_key"]].legacy_run_keys[schema]
-        tags = {k: v for k, v in run.data.tags.items() if not k.startswith("mlflow.")}
-        tags.update(run_key=key, schema_version=str(schema))
-        copy = client.create_run(tracker.experiment_id, start_time=run.info.start_time).info.run_id
-        client.log_batch(copy, metrics=[Metric(k, v, 0, 0) for k, v in run.data.metrics.items()],
-                         params=[Param(k, v) for k, v in run.data.params.items() if k not in ADDED_SINCE_3],
-                         tags=[RunTag(k, v) for k, v in tags.items()])
-        client.set_terminated(copy, "FINISHED", end_time=run.info.end_time)
-        client.delete_run(run.info.run_id)
-        old[copy] = key
-    return old
-
-
-def test_runs_of_an_older_schema_are_adopted_when_their_behaviour_is_the_current(tmp_path, capsys):
-    """A run recorded under an older run-key schema, whose bumps since only added fields the job
-    holds at their old values, is the job's run once its fingerprint is the current one: it is
-    re-tagged under today's key (the old key kept), nothing trains, and the export takes it."""
-    uri = db_uri(tmp_path)
-    assert cli(tmp_path, *ONE_FIGURE, *FAKE) == 0
-    old = as_an_older_schema_recorded_them(uri)
-    (tmp_path / "results" / "fig_jain.csv").unlink()          # the export has to find them again
-    capsys.readouterr()
-    assert cli(tmp_path, *ONE_FIGURE, *FAKE) == 0
-    out = capsys.readouterr().out
-    assert "4 already finished, 0 to run" in out and "4 run(s) of run-key schema 3 adopted" in out
-    runs = active_runs(uri)
-    assert {r.info.run_id for r in runs} == set(old)
-    assert {r.info.run_id: r.data.tags["run_key.adopted_from"] for r in runs} == old
-    assert finished_per_key(runs) == {j.run_key: 1 for j in jobs_of()}
-    assert {r.data.tags["schema_version"] for r in runs} == {"6"}
-    assert {r.data.tags["schema_version.adopted_from"] for r in runs} == {"3"}
-    assert all({r.data.params[p] for p in ADDED_SINCE_3} == {"1", "0", "5", "0.0", "0.8"} for r in runs)
-    assert set(pd.read_csv(tmp_path / "results" / "fig_jain.csv").run_id) == set(old)
-    assert cli(tmp_path, *ONE_FIGURE, *FAKE) == 0 and len(active_runs(uri)) == 4     # current now
-
-
-def test_runs_of_an_older_schema_made_by_other_behaviour_are_not_adopted(tmp_path, capsys):
-    uri = db_uri(tmp_path)
-    assert cli(tmp_path, *ONE_FIGURE, *FAKE) == 0
-    old = as_an_older_schema_recorded_them(uri)
-    capsys.readouterr()
-    assert cli(tmp_path, *ONE_FIGURE, "--runner", "sweep_runners:fake_run_changed") == 0
-    assert "0 already finished, 4 to run" in capsys.readouterr().out
-    runs = active_runs(uri)
-    assert len(runs) == 8 and {r.info.run_id: r.data.tags["run_key"] for r in runs if r.info.run_id in old} == old
-    assert not any("run_key.adopted_from" in r.data.tags for r in runs)
 
 
 def test_rerun_and_accept_are_exclusive(tmp_path, capsys):

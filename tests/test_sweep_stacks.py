@@ -9,18 +9,17 @@ import pandas as pd
 import pytest
 from test_sweeps import all_runs, db_uri
 
-from sweeps.backends import stack_jobs
-from sweeps.jobs import expand_jobs
-from sweeps.run import sweep
+from sweeps.jobs import expand_jobs, stack_jobs
+from sweeps.run import SweepOptions, sweep
 
 RUNNER = "sweep_runners:stacked_fake_run"
 
 
 def _sweep(tmp_path, seeds, *, runner=RUNNER, algorithms=("rla", "greedy"), stack_size=10, db="db.sqlite",
            results="results", workers=1):
-    return sweep(["fig_training"], preset="smoke", seeds=seeds, algorithms=list(algorithms),
-                 tracking_uri=db_uri(tmp_path, db), results_dir=tmp_path / results, runner=runner,
-                 progress=False, stack_size=stack_size, workers=workers)
+    return sweep(SweepOptions(["fig_training"], preset="smoke", seeds=seeds, algorithms=list(algorithms),
+                              tracking_uri=db_uri(tmp_path, db), results_dir=tmp_path / results, runner=runner,
+                              progress=False, stack_size=stack_size, workers=workers))
 
 
 @pytest.fixture(autouse=True)

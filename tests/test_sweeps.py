@@ -28,7 +28,7 @@ from sweeps.backends import check_tracking_for_cluster
 from sweeps.export import RESULT_COLUMNS
 from sweeps.export import main as export_main
 from sweeps.figures import FIGURES
-from sweeps.jobs import expand_jobs, legacy_run_keys, run_key
+from sweeps.jobs import expand_jobs, run_key
 from sweeps.tracking import default_tracking_uri, project_root
 from uavdc.config import get_preset
 
@@ -162,76 +162,60 @@ def test_run_key_hashes_configuration_not_figure_or_preset():
     assert one.run_key == run_key("random", a.scenario.replace(p_max=1.0), a.agent, 0)
 
 
-def test_run_key_hashes_every_field_at_every_value_under_the_schema():
-    """The key is sha256 of the whole configuration: the schema (RUN_KEY_SCHEMA = 3), the
-    algorithm, the seed and every Scenario and AgentConfig field, also at the values schema 1
-    left out (move_then_transmit, geometric, the variant fields' defaults), so a change of any
-    field changes it."""
+def test_run_key_hashes_every_field_but_those_at_their_neutral_value():
+    """The key is sha256 of the canonical JSON of the algorithm, the seed and every Scenario and
+    AgentConfig field except those at their neutral value (uavdc.config.NEUTRAL_VALUES), so a
+    change of any field changes it, a neutral field set to another value included."""
     import dataclasses
     import hashlib
 
-    from sweeps.jobs import RUN_KEY_SCHEMA, SCHEMA_VERSION, canonical_config
-    from uavdc.config import AgentConfig, Scenario
+    from sweeps.jobs import canonical_config
+    from uavdc.config import NEUTRAL_VALUES, AgentConfig, Scenario
 
-    sc, ag = Scenario(slot_timing="move_then_transmit", fixed_beams="geometric"), AgentConfig()
+    sc, ag = Scenario(slot_timing="move_then_transmit"), AgentConfig()
     cfg = canonical_config("rla", sc, ag, 3)
-    assert cfg["schema"] == RUN_KEY_SCHEMA == SCHEMA_VERSION == 6
-    assert set(cfg["scenario"]) == {f.name for f in dataclasses.fields(Scenario)}
-    assert set(cfg["agent"]) == {f.name for f in dataclasses.fields(AgentConfig)}
-    assert cfg["scenario"]["slot_timing"] == "move_then_transmit" and cfg["agent"]["beam_head"] == "per_branch"
+    assert set(cfg) == {"algorithm", "seed", "scenario", "agent"}
+    assert set(cfg["scenario"]) == {f.name for f in dataclasses.fields(Scenario)} - set(NEUTRAL_VALUES["scenario"])
+    assert set(cfg["agent"]) == {f.name for f in dataclasses.fields(AgentConfig)} - set(NEUTRAL_VALUES["agent"])
+    assert cfg["scenario"]["slot_timing"] == "move_then_transmit" and "beam_head" not in cfg["agent"]
     text = json.dumps(cfg, sort_keys=True, separators=(",", ":"))
     assert run_key("rla", sc, ag, 3) == hashlib.sha256(text.encode()).hexdigest()
-    assert run_key("rla", sc, ag.replace(beam_head_hidden=32), 3) != run_key("rla", sc, ag, 3)
+    keys = {run_key("rla", sc, ag.replace(**{name: value}), 3) for name, value in
+            {"beam_head_hidden": 32, "updates_per_step": 2, "demo_margin": 2.0, "lr": 1e-3}.items()}
+    assert len(keys) == 4 and run_key("rla", sc, ag, 3) not in keys
+    # every neutral value is a value of its field: the configuration at all of them is valid
+    assert Scenario().replace(**NEUTRAL_VALUES["scenario"]) and AgentConfig().replace(**NEUTRAL_VALUES["agent"])
 
 
-# the fields run-key schema 3 hashes; a change to them changes what a key means
-SCHEMA_FIELDS = {2: "e169b78057392500", 3: "29ceb369d2216b53", 4: "ef6bc7eea9b5219b", 5: "49252a06af981880",
-                 6: "98685cc4c0af5ac2"}
-
-
-def test_run_key_schema_is_bumped_with_the_configuration_fields():
-    """Adding, removing or renaming a Scenario or AgentConfig field changes what run keys hash:
-    bump RUN_KEY_SCHEMA (sweeps/jobs.py) and record the new digest here, so the export never
-    puts runs of the two layouts side by side (it reads the current schema's runs only)."""
+@pytest.mark.parametrize("section", ["scenario", "agent"])
+def test_a_field_added_at_its_neutral_value_changes_no_key_and_setting_it_does(monkeypatch, section):
+    """The staleness rule's promise: a new field whose default is its neutral value (the code
+    computes as without it) leaves every key as it was, with no schema to bump and no run to
+    adopt; a job that sets it is a new configuration. Its record without the field (a run made
+    before it existed) reads back at the neutral value."""
     import dataclasses
-    import hashlib
 
-    from sweeps.jobs import RUN_KEY_SCHEMA
-    from uavdc.config import AgentConfig, Scenario
+    from uavdc import config
+    from uavdc.training import config_from_dict
 
-    names = [f"scenario.{f.name}:{f.type}" for f in dataclasses.fields(Scenario)]
-    names += [f"agent.{f.name}:{f.type}" for f in dataclasses.fields(AgentConfig)]
-    digest = hashlib.sha256(",".join(sorted(names)).encode()).hexdigest()[:16]
-    assert SCHEMA_FIELDS.get(RUN_KEY_SCHEMA) == digest, (
-        f"the configuration's fields changed (digest {digest}): bump RUN_KEY_SCHEMA in "
-        "sweeps/jobs.py and add its digest to SCHEMA_FIELDS in tests/test_sweeps.py")
-
-
-def test_recorded_schema_3_keys_are_the_legacy_keys_of_todays_jobs():
-    """legacy_run_keys rebuilds the key an older schema hashed: ``tests/data/`` keeps the run
-    keys of the paper preset's fig_antenna as schema-3 code recorded them (the export of the
-    rerun before the schema bumps, every algorithm and seed), and each is its job's schema-3
-    key today (schemas 4-6 only added fields, at values the paper preset still holds)."""
-    from sweeps.jobs import ADOPTABLE_SCHEMAS, SCHEMA_ADDITIONS
-
-    table = pd.read_csv(ROOT / "tests" / "data" / "schema3_run_keys_fig_antenna.csv")
-    jobs = {(j.algorithm, j.seed, j.scenario.num_antennas): j for j in expand_jobs(["fig_antenna"], "paper", seeds=10)}
-    rebuilt = [jobs[(r.algorithm, r.seed, r.M)].legacy_run_keys[3] for r in table.itertuples()]
-    assert len(table) == 400 and rebuilt == list(table.run_key)
-    job = next(iter(jobs.values()))
-    assert set(job.legacy_run_keys) == set(ADOPTABLE_SCHEMAS) == {3, 4, 5}
-    assert job.run_key not in job.legacy_run_keys.values()
-    assert len(set(job.legacy_run_keys.values())) == 3
-    # a job that sets a field added since has no run under the schemas before that field
-    two = job.agent.replace(updates_per_step=2)
-    assert set(legacy_run_keys(job.algorithm, job.scenario, two, job.seed)) == {4, 5}
-    demo = job.agent.replace(demo_margin=2.0)
-    assert legacy_run_keys(job.algorithm, job.scenario, demo, job.seed) == {}
-    assert sorted(SCHEMA_ADDITIONS) == [4, 5, 6]
-    # the keys schemas 4 and 5 hashed, computed by their own code (commits b3e445d, 5e7aab6)
-    smoke = expand_jobs(["fig_training"], "smoke", algorithms=["rla"], seeds=1)[0]
-    assert smoke.legacy_run_keys[4] == "e3a1edc122e5a1097b1c83def73a5026c8ac7f2c158f207c23e166d68b673f4d"
-    assert smoke.legacy_run_keys[5] == "6e65dd77d29b9e29c8a7507e579a3803e330a31f5b6086290a857e2b62457a7a"
+    base = {"scenario": config.Scenario, "agent": config.AgentConfig}[section]
+    extended = dataclasses.make_dataclass(f"Extended{base.__name__}", [("toy_switch", float, 0.0)],
+                                          bases=(base,), frozen=True)
+    monkeypatch.setitem(config.NEUTRAL_VALUES[section], "toy_switch", 0.0)
+    sc, ag = config.Scenario(), config.AgentConfig()
+    before = run_key("rla", sc, ag, 0)
+    configs = {"scenario": sc, "agent": ag}
+    configs[section] = extended()
+    assert run_key("rla", configs["scenario"], configs["agent"], 0) == before
+    configs[section] = extended(toy_switch=0.5)
+    assert run_key("rla", configs["scenario"], configs["agent"], 0) != before
+    # a record without a neutral field holds it at its neutral value; without another, refused
+    record = ag.replace(demo_margin=0.8).to_dict()
+    del record["demo_margin"]
+    assert config_from_dict(sc.to_dict(), record) == (sc, ag)
+    del record["lr"]
+    with pytest.raises(ValueError, match=r"missing config field.*agent\.lr"):
+        config_from_dict(sc.to_dict(), record)
 
 
 # -- bad input -------------------------------------------------------------------------------

@@ -339,20 +339,27 @@ def run(algorithm: str, scenario: Scenario, agent: AgentConfig, seed: int, **kwa
 
 
 def config_from_dict(scenario: dict[str, Any], agent: dict[str, Any]) -> tuple[Scenario, AgentConfig]:
-    """Rebuild validated configs from their ``to_dict`` forms (e.g. from a run JSON), which hold
-    every field. A missing field is an error naming it, never filled in with today's default: a
-    record written before run-key schema 2 (``sweeps.jobs.RUN_KEY_SCHEMA``) left some fields out
-    at values that were not the defaults of today."""
-    scenario, agent = dict(scenario), dict(agent)
-    if "hidden" in agent:
-        agent["hidden"] = tuple(agent["hidden"])
-    names_s = {f.name for f in dataclasses.fields(Scenario)}
-    names_a = {f.name for f in dataclasses.fields(AgentConfig)}
-    bad = sorted((set(scenario) - names_s) | (set(agent) - names_a))
+    """Rebuild validated configs from their ``to_dict`` forms (e.g. from a run JSON or a run's
+    params). A field the record lacks takes its neutral value (``uavdc.config.NEUTRAL_VALUES``:
+    the record was written before the field existed, by code that computed as that value does);
+    a missing field without one, or an unknown field, is an error naming it, never filled in
+    with today's default."""
+    from .config import NEUTRAL_VALUES
+
+    records = {"scenario": dict(scenario), "agent": dict(agent)}
+    if "hidden" in records["agent"]:
+        records["agent"]["hidden"] = tuple(records["agent"]["hidden"])
+    bad, missing = [], []
+    for section, cls in (("scenario", Scenario), ("agent", AgentConfig)):
+        names, record = {f.name for f in dataclasses.fields(cls)}, records[section]
+        bad += [f"{section}.{n}" for n in sorted(set(record) - names)]
+        for name in sorted(names - set(record)):
+            if name in NEUTRAL_VALUES[section]:
+                record[name] = NEUTRAL_VALUES[section][name]
+            else:
+                missing.append(f"{section}.{name}")
     if bad:
         raise ValueError(f"unknown config field(s): {bad}")
-    missing = sorted([f"scenario.{n}" for n in names_s - set(scenario)] + [f"agent.{n}" for n in names_a - set(agent)])
     if missing:
-        raise ValueError(f"missing config field(s): {missing} (a record of an older run-key schema, "
-                         "which left fields out; rebuild it with the code that wrote it)")
-    return Scenario(**scenario), AgentConfig(**agent)
+        raise ValueError(f"missing config field(s): {missing} (no neutral value to stand in for them)")
+    return Scenario(**records["scenario"]), AgentConfig(**records["agent"])
