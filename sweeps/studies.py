@@ -148,6 +148,26 @@ class Study:
                        algorithms=c.algorithms or self.algorithms, seeds=c.seeds or self.seeds,
                        folder=c.folder or f"{self.name}/{name}", ran_on=c.ran_on or self.ran_on)
 
+    def check(self) -> None:
+        """Refuse, before any run, a figure, preset, algorithm or override that a configuration
+        cannot run: ``ValueError`` naming the configuration and the value."""
+        from uavdc.algorithms import get_algorithm
+        from uavdc.config import get_preset
+        from uavdc.overrides import apply_overrides, parse_overrides
+
+        from .figures import resolve_figures
+
+        resolve_figures([self.figure])
+        preset = get_preset(self.preset)
+        for name in self.configs:
+            config = self.config(name)
+            try:
+                for algorithm in config.algorithms:
+                    get_algorithm(algorithm)
+                apply_overrides(preset.scenario, preset.agent, parse_overrides(config.overrides))
+            except ValueError as exc:
+                raise ValueError(f"configuration {name!r}: {exc}") from None
+
     def folder(self, name: str, seeds: tuple[int, int] | None = None) -> str:
         """Export folder of configuration ``name`` relative to ``results/tuning/``: its own, or
         ``<folder>_sFIRST-LAST`` on seeds other than its own."""
@@ -218,7 +238,7 @@ def load_study(path: Path) -> Study:
     if "question" not in data:
         raise ValueError(f"{where}: no question")
     try:
-        return Study(
+        study = Study(
             path.parent.name, data["question"], configs, experiment=data.get("experiment"),
             algorithms=_strings(data.get("algorithms", list(Study.algorithms)), f"{where} algorithms"),
             figure=data.get("figure", Study.figure), preset=data.get("preset", Study.preset),
@@ -227,8 +247,10 @@ def load_study(path: Path) -> Study:
             verdict=record.get("verdict", ""), ran_on=record.get("ran_on"),
             commit_source=record.get("commit_source", ""),
             defaults_then=_strings(record.get("defaults_then", []), f"{where} defaults_then"))
+        study.check()
     except (ValueError, TypeError) as exc:
         raise ValueError(f"{where}: {exc}") from None
+    return study
 
 
 def load_studies(root: Path = TUNING) -> dict[str, Study]:
@@ -350,6 +372,7 @@ def run_study(study: Study, *, only: Sequence[str] | None = None, seeds: tuple[i
     if unknown:
         raise ValueError(f"--only: unknown configuration(s) {unknown} of study {study.name!r}; "
                          f"valid: {list(study.configs)}")
+    study.check()
     status = 0
     for name in names:
         span = seeds or study.config(name).seeds

@@ -360,6 +360,10 @@ def test_a_declaration_reads_as_the_study_it_says(tmp_path):
     (("wins_at_least = 8\n", ""), r"\[configs.lr\].rule: .*wins_at_least"),
     (("verdict = \"nothing adopted\"", "ran_on = \"8ec7c75\""), r"ran_on='8ec7c75': give the full 40-hex"),
     (("question = \"a test\"", "question = "), r"t/study.toml: "),
+    (("agent.lr=1e-3", "agent.lrate=1e-3"), r"t/study.toml: configuration 'lr': --set agent.lrate=1e-3: unknown"),
+    (("agent.lr=1e-3", "agent.lr=-1"), r"t/study.toml: configuration 'lr': lr=-1.0"),
+    (("algorithms = [\"rla\", \"greedy\"]", "algorithms = [\"rla\", \"ppo\"]"),
+     r"configuration 'base': algorithm='ppo': unknown"),
 ])
 def test_a_bad_declaration_is_refused_naming_its_file_and_key(tmp_path, edit, message):
     (tmp_path / "t").mkdir()
