@@ -13,9 +13,9 @@ GROUP`` (a comma list for several; no ``--only``: all), each one module:
   ``sca_mmse_rate_gap``;
 - ``env`` (:mod:`benchmarks.bench_env`): ``env_steps_per_s``, with the observation modes' step
   cost;
-- ``train`` (:mod:`benchmarks.bench_training`): ``train_steps_per_s`` and its tables, of the
-  single-seed agent's update against the bare-MLP DQN floor (the one-seed baseline: runs train
-  through the seed-stacked trainer, the ``stacked`` group);
+- ``train`` (:mod:`benchmarks.bench_training`): ``train_steps_per_s`` and its tables, of a
+  stack of one seed against the bare-MLP DQN floor (the one-seed baseline: runs train S seeds
+  at once, the ``stacked`` group);
 - ``workers`` (:mod:`benchmarks.bench_workers`): ``worker_scaling``, through
   :mod:`benchmarks.sweeps_bench`;
 - ``runs`` (:mod:`benchmarks.bench_runs`): ``seconds_per_paper_run``, ``paper_preset_hours``,
@@ -33,7 +33,4 @@ What the suite does not run has a command of its own (``--help`` for the options
   overhead per job;
 - ``python -m benchmarks.schedule_tail``: a sweep's idle tail per job order (from a results
   table, ``--real``, ``--tracking``).
-- ``python -m benchmarks.trainer_drift``: the seed-stacked trainer against the single-seed
-  trainer it replaced, per seed (where they part ways, both evaluations, the paired difference;
-  ``results/trainer_drift/``). Not a timing: a check of numbers.
 """

@@ -114,14 +114,15 @@ def peak_rss_mb(algorithm: str, episodes: int) -> float:
 
 def replay_mb(algorithm: str, transitions: int) -> float:
     """Bytes of the replay storage for ``transitions`` slots [MB]: obs and next obs (float32),
-    one int64 action per branch, reward and done (float32), and for FDQN one float64 leaf."""
+    one int64 action per branch, reward and done (float32), and for FDQN the sum tree's float64
+    nodes, two per slot (up to four with its power-of-two padding)."""
     from uavdc.algorithms import get_algorithm
     from uavdc.env import DataCollectionEnv
 
     preset = get_preset("paper")
     env = DataCollectionEnv(preset.scenario, get_algorithm(algorithm).beamformer, preset.agent.observation)
     obs_dim, branches = env.observation_space.shape[0], len(env.action_space.nvec)
-    per = 2 * 4 * obs_dim + 8 * branches + 4 + 4 + (8 if get_algorithm(algorithm).learner == "fdqn" else 0)
+    per = 2 * 4 * obs_dim + 8 * branches + 4 + 4 + (16 if get_algorithm(algorithm).learner == "fdqn" else 0)
     return transitions * per / 2**20
 
 

@@ -20,8 +20,8 @@ grid point, and the three references), on 2 workers: 13 x sum over learners of (
 stack of 10 at the default point, extrapolated to 500 episodes + 10 evaluation episodes per
 seed) / 2, plus the references at their measured seconds per run. The other grid points are
 taken to cost what the default point costs (M, P_max and K move the cost both ways). Compared
-with 4.7 h, what the same 1,040 jobs took one seed per process (the sweeps' own summary lines
-on the round-5 defaults).
+with 4.7 h, what the same 1,040 jobs took one seed per process (recorded from the sweeps' own
+summary lines).
 
 ``stack_peak_rss_mb``: a stack of 10 RLA seeds of the paper preset, a few learning episodes,
 in a fresh interpreter that reports its peak RSS (``VmHWM``), against one seed alone.
@@ -45,7 +45,7 @@ from ._common import measurement, pick
 
 STACK_SIZES = (1, 5, 10)
 PREVIOUS_PRESET_HOURS = 4.7
-"""the paper preset's 1,040 jobs one seed per process (sweep summaries, round-5 defaults)"""
+"""the paper preset's 1,040 jobs one seed per process (recorded from the sweep summaries)"""
 GRID_POINTS = 13
 SEEDS = 10
 

@@ -1,19 +1,17 @@
-"""The single-seed agent's training step per second (environment step + act + store + one FDQN
-update), one core: the one-seed baseline of the ``train`` group.
+"""One seed's training step per second (environment step + act + store + one FDQN update), one
+core: the one-seed baseline of the ``train`` group.
 
-What it measures now: the loop of the single-seed agent, :class:`~uavdc.agents.BranchingAgent`
-(``FDQNAgent`` / ``DDQNAgent`` as ``uavdc.training.make_agent`` builds them): ``act``,
-``env.step``, ``store`` and the agent's own ``update`` (the hand-written backward,
-``BranchingQNetwork.train_forward`` / ``backward_taken``), one update per environment step.
-That update no longer trains runs: every run trains through the seed-stacked trainer,
-``uavdc.training.train_stack`` (``train(seed)`` is a stack of one; docs/agents.md, "The
+What it measures: the loop of a stack of one, :class:`~uavdc.agents.StackedAgent` with one seed
+as ``uavdc.training.make_agent`` builds it (``act``, ``env.step`` of the Gymnasium env,
+``store``, ``update``), one update per environment step. Runs train S seeds at once
+(``uavdc.training.train_stack``; ``train(seed)`` is a stack of one; docs/agents.md, "The
 seed-stacked trainer"), whose cost per seed-step at S = 1, 5, 10 is the ``stacked`` group's
 ``stacked_train_cost`` (:mod:`benchmarks.bench_stacked`) and whose seconds per run are the
-``runs`` group's (:mod:`benchmarks.bench_runs`). This group stays as the one-seed baseline:
-what one network's update costs by hand, against the floor below. Set-up: the default
-scenario and the default agent configuration (``AgentConfig()``, which is the paper preset's:
-trunk 64 x 64, batch 32, replay 100,000, the ``compact`` observation), one torch thread;
-measured after learning starts. Two baselines from the same run:
+``runs`` group's (:mod:`benchmarks.bench_runs`). This group is what one network's step costs,
+against the floor below. Set-up: the default scenario and the default agent configuration
+(``AgentConfig()``, which is the paper preset's: trunk 64 x 64, batch 32, replay 100,000, the
+``compact`` observation), one torch thread; measured after learning starts. Two baselines from
+the same run:
 
 - the issue's target, 500 steps/s;
 - the floor: a bare DQN step on the same environment and layer sizes (a plain 3-layer MLP to
@@ -25,7 +23,7 @@ measured after learning starts. Two baselines from the same run:
 Blocks of the two alternate (the ratio is the median of the per-pair ratios), so a burst of
 load on a shared machine hits both.
 
-More figures of the same single-seed loop, each against a baseline measured in the same run
+More figures of the same one-seed loop, each against a baseline measured in the same run
 with alternating blocks:
 
 - ``train_steps_per_s_by_size``: RLA at trunk widths 256 x 256, 128 x 128, 64 x 64 and
@@ -41,10 +39,9 @@ with alternating blocks:
 
 Also reported: the split of the step into act / environment / store + update, and the one-off
 cost of the first ``torch.optim`` optimiser of a process (it imports ``torch._dynamo``;
-measured in a fresh interpreter), which the single-seed agent does not pay
-(``uavdc.agents.optim.FusedAdam``) and the stacked trainer pays once per process
-(``StackedAgent`` builds a ``torch.optim.Adam``).
+measured in a fresh interpreter), which every process that trains pays once.
 """
+
 
 from __future__ import annotations
 
@@ -81,11 +78,11 @@ def _env(scenario: Scenario, seed: int, beamformer: str = "mmse", observation: s
 def learner_block(algorithm: str = "rla", seed: int = 0, config: AgentConfig | None = None, *,
                   observation: str | None = None, warmup: int = 200
                   ) -> tuple[Callable[[int], float], np.ndarray]:
-    """``block(n)``: n steps of ``algorithm``'s single-seed training loop (``act``, ``env.step``,
-    ``store``, ``update`` of one :class:`~uavdc.agents.BranchingAgent`; after one episode
-    without updates and a warm-up), returning steps per second; and the accumulated split
-    [act, env, store + update] in seconds (zeroed after the warm-up). ``observation`` None:
-    the config's."""
+    """``block(n)``: n steps of ``algorithm``'s one-seed training loop (``act``, ``env.step``,
+    ``store``, ``update`` of a :class:`~uavdc.agents.StackedAgent` of one seed; after one
+    episode without updates and a warm-up), returning steps per second; and the accumulated
+    split [act, env, store + update] in seconds (zeroed after the warm-up). ``observation``
+    None: the config's."""
     from uavdc.algorithms import get_algorithm
     from uavdc.training import make_agent
 
@@ -94,7 +91,7 @@ def learner_block(algorithm: str = "rla", seed: int = 0, config: AgentConfig | N
     env, obs = _env(scenario, seed, algo.beamformer, observation or cfg.observation)
     N = scenario.num_slots
     agent = make_agent(algo.learner, env.observation_space.shape[0], env.action_space.nvec.tolist(), cfg,
-                       total_steps=cfg.episodes * N, seed=seed, learning_starts=N)
+                       total_steps=cfg.episodes * N, seeds=[seed], learning_starts=N)
     split = np.zeros(3)                                                 # act, env, store + update
 
     def block(n: int) -> float:
@@ -102,11 +99,11 @@ def learner_block(algorithm: str = "rla", seed: int = 0, config: AgentConfig | N
         t_start = time.perf_counter()
         for _ in range(n):
             t0 = time.perf_counter()
-            action = agent.act(obs)
+            action = agent.act(obs[None])                                # [1, nb]
             t1 = time.perf_counter()
-            next_obs, reward, terminated, truncated, _ = env.step(action)
+            next_obs, reward, terminated, truncated, _ = env.step(action[0])
             t2 = time.perf_counter()
-            agent.store(obs, action, reward, next_obs, terminated)
+            agent.store(obs[None], action, [reward], next_obs[None], terminated)
             agent.update()
             t3 = time.perf_counter()
             split[:] += (t1 - t0, t2 - t1, t3 - t2)
@@ -222,7 +219,7 @@ def run(budget: str) -> dict[str, Any]:
         out["train_steps_per_s"] = measurement(
             ours_rate, "steps/s", baseline="bare MLP DQN step, same env and sizes (floor)",
             baseline_value=floor_rate, ratio=ratio,
-            note=(f"RLA, single-seed agent (runs train stacked), default scenario and agent config, "
+            note=(f"RLA, a stack of one seed, default scenario and agent config, "
                   f"1 torch thread; target "
                   f"{TARGET_STEPS_PER_S:.0f}/s; split act {act_ms:.2f} / env {env_ms:.2f} / "
                   f"store+update {update_ms:.2f} ms"),
@@ -274,7 +271,7 @@ def run(budget: str) -> dict[str, Any]:
         alo_rate, rla_rate = statistics.median(rates["alo"]), statistics.median(rates["rla"])
         alo_over_rla = median_ratio(rates["rla"], rates["alo"])          # ALO's step cost / RLA's
         out["alo_train_steps_per_s"] = measurement(
-            alo_rate, "steps/s", baseline="RLA, the same single-seed loop, same run", baseline_value=rla_rate,
+            alo_rate, "steps/s", baseline="RLA, the same one-seed loop, same run", baseline_value=rla_rate,
             ratio=median_ratio(rates["alo"], rates["rla"]),
             note=(f"ALO (K codebook branches of M = 30 beams), default agent config; {1e3 / alo_rate:.2f} "
                   f"ms/step against RLA's {1e3 / rla_rate:.2f}: ALO costs {alo_over_rla:.2f} x RLA per step"),
