@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import ast
 import re
+import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -63,63 +64,119 @@ def test_no_module_imports_another_modules_private_names():
     assert not found, found
 
 
+def _page_code(section: str) -> list[str]:
+    """The python code blocks of a section of docs/extending.md, dedented, in page order."""
+    text = (ROOT / "docs" / "extending.md").read_text(encoding="utf-8")
+    body = text.split(f"## {section}", 1)[1].split("\n## ", 1)[0]
+    return [textwrap.dedent(block) for block in re.findall(r"```python\n(.*?)```", body, flags=re.S)]
+
+
 @pytest.fixture
-def half_mmse(monkeypatch):
-    """docs/extending.md, "Add a beamformer", steps 1-3 as the page gives them: a rule that
-    scores every GN at half the MMSE receiver's SINR (a distinctive rate) and records, per
-    call, whether the trainer or the evaluation asked; registered, and one Algorithm using it."""
-    from uavdc import beamforming as bf
+def phases(monkeypatch):
+    """Counts of calls per phase: ``train`` until ``training.evaluate_stack`` runs, ``eval`` inside it."""
     from uavdc import training
 
-    calls = {"train": 0, "eval": 0}
-    phase = ["train"]
-
-    def half_mmse_sinr(slot: bf.Slot):
-        calls[phase[0]] += 1
-        return 0.5 * bf.mmse_sinr(slot.channels, slot.powers, slot.noise_power)
-
-    bf.register_beamformer("half_mmse", half_mmse_sinr)
-    monkeypatch.setitem(reg.ALGORITHMS, "rla_half", reg.Algorithm("rla_half", "half_mmse", "fdqn"))
+    calls = {"train": 0, "eval": 0, "phase": "train"}
     real = training.evaluate_stack
 
     def evaluating(*args, **kwargs):
-        phase[0] = "eval"
+        calls["phase"] = "eval"
         try:
             return real(*args, **kwargs)
         finally:
-            phase[0] = "train"
+            calls["phase"] = "train"
     monkeypatch.setattr(training, "evaluate_stack", evaluating)
-    yield calls
-    del bf.BEAMFORMERS["half_mmse"]
+    return calls
 
 
-def test_a_registered_beamformer_is_what_training_and_evaluation_use(half_mmse):
-    """Training steps and evaluation both call the new rule, and its rate is the one scored:
-    had either fallen back to another beamformer (MMSE, say), the calls would be missing and
-    the numbers would be RLA's."""
+def test_add_a_beamformer_as_the_page_says(monkeypatch, phases):
+    """"Add a beamformer", its three steps run from the page's own code: the zero-forcing rule,
+    its registration and an Algorithm line. Training steps and evaluation both call the rule
+    (counted) and score its rate: had either fallen back to another beamformer (MMSE, say), a
+    count would be 0 and the numbers RLA's."""
     from uavdc import DataCollectionEnv, Scenario, get_preset
     from uavdc import beamforming as bf
     from uavdc.training import train
 
-    preset = get_preset("smoke")
-    agent = preset.agent.replace(episodes=2, eval_episodes=1)
-    toy = train("rla_half", preset.scenario, agent, 0)
-    assert half_mmse["train"] > 0 and half_mmse["eval"] > 0
-    rla = train("rla", preset.scenario, agent, 0)
-    assert toy.history["sdc"][0] < rla.history["sdc"][0]          # same flights (warm-up), lower rate
-    assert toy.evaluation[0].sdc != rla.evaluation[0].sdc
-    # one slot through the Gymnasium env: the data is tau B log2(1 + SINR_MMSE / 2)
-    sc = Scenario(num_gns=4, num_antennas=6, num_slots=4, mission_time=40.0, area=300.0, coverage_radius=400.0)
-    env = DataCollectionEnv(sc, "half_mmse", layout_seed=0)
-    env.reset(seed=1)
-    H = env.observed_channel                                       # transmit_then_move: this slot's
-    action = np.zeros(env.action_space.shape, dtype=np.int64)
-    action[2:] = sc.power_levels - 1
-    _, _, _, _, info = env.step(action)
-    tx = np.flatnonzero(info["scheduled"])
-    assert tx.size
-    gamma = bf.mmse_sinr(H[:, tx], info["powers"][tx], sc.noise_power)
-    np.testing.assert_allclose(info["data"][tx], sc.tau * sc.bandwidth * np.log2(1 + 0.5 * gamma), rtol=1e-12)
+    rule, registration = _page_code("Add a beamformer")
+    namespace: dict = {}
+    exec(rule, namespace)                                              # step 1
+    zf_sinr = namespace["zf_sinr"]
+
+    def counted(slot):
+        phases[phases["phase"]] += 1
+        return zf_sinr(slot)
+    namespace["zf_sinr"] = counted
+    exec(registration, namespace)                                      # step 2 (undone below)
+    try:
+        assert "zf" in reg.BEAMFORMERS and not reg.BEAMFORMERS["zf"].agent_beams
+        monkeypatch.setitem(reg.ALGORITHMS, "rla_zf",                  # step 3
+                            reg.Algorithm("rla_zf", "zf", "fdqn", label="RLA (ZF)"))
+        preset = get_preset("smoke")
+        agent = preset.agent.replace(episodes=2, eval_episodes=1)
+        toy = train("rla_zf", preset.scenario, agent, 0)
+        assert phases["train"] > 0 and phases["eval"] > 0
+        rla = train("rla", preset.scenario, agent, 0)
+        assert toy.history["sdc"][0] != rla.history["sdc"][0]          # same warm-up flight, ZF's rate
+        assert toy.evaluation[0].sdc != rla.evaluation[0].sdc
+        # one slot through the Gymnasium env: tau B log2(1 + SINR) of the transmitting GNs' ZF beams
+        sc = Scenario(num_gns=4, num_antennas=6, num_slots=4, mission_time=40.0, area=300.0, coverage_radius=400.0)
+        env = DataCollectionEnv(sc, "zf", layout_seed=0)
+        env.reset(seed=1)
+        H = env.observed_channel                                       # transmit_then_move: this slot's
+        action = np.zeros(env.action_space.shape, dtype=np.int64)
+        action[2:] = sc.power_levels - 1
+        _, _, _, _, info = env.step(action)
+        tx = np.flatnonzero(info["scheduled"])
+        assert tx.size >= 2
+        W = np.linalg.pinv(H[:, tx]).conj().T                          # [M, |tx|]
+        gamma = bf.sinr(H[:, tx], info["powers"][tx], W, sc.noise_power)
+        np.testing.assert_allclose(info["data"][tx], sc.tau * sc.bandwidth * np.log2(1 + gamma), rtol=1e-9)
+    finally:
+        bf.BEAMFORMERS.pop("zf", None)
+
+
+def test_add_a_channel_model_as_the_page_says(phases):
+    """"Add a channel model", steps 1-3 run from the page's own code: the Rician channel keeps
+    eq. (3)'s mean gain M chi_k, one seed draws one matrix, and a run selecting it trains and
+    evaluates on it (its draws counted in both phases)."""
+    from uavdc import DataCollectionEnv, Scenario, get_preset
+    from uavdc import channel as channel_module
+    from uavdc.beamforming import steering
+    from uavdc.training import train
+
+    model, registration = _page_code("Add a channel model")
+    namespace = {"np": np, "Channel": channel_module.Channel, "steering": steering,
+                 "register_channel": channel_module.register_channel}
+    exec(model, namespace)                                             # step 1
+    Rician = namespace["RicianChannel"]
+
+    class Counted(Rician):
+        def fading(self, links, rngs, subsets=None):
+            phases[phases["phase"]] += 1
+            return super().fading(links, rngs, subsets)
+    namespace["RicianChannel"] = Counted
+    exec(registration, namespace)                                      # step 2
+    try:
+        with pytest.raises(ValueError, match="channel_model='nope'"):
+            Scenario(channel_model="nope")
+        preset = get_preset("smoke")
+        sc = preset.scenario.replace(channel_model="rician")           # step 3
+        env = DataCollectionEnv(sc, layout_seed=2)
+        assert isinstance(env.channel, Rician)
+        links = env.channel.links(np.zeros((1, 2)), env.gn_positions[None])
+        rng = np.random.default_rng(0)
+        H = np.stack([env.channel.fading(links, [rng])[0] for _ in range(2000)])      # [2000, M, K]
+        np.testing.assert_allclose(np.mean(np.abs(H) ** 2, axis=(0, 1)), links.large_scale[0], rtol=0.08)
+        again = env.channel.fading(links, [np.random.default_rng(0)])[0]
+        assert np.array_equal(again, H[0])                             # one seed, one matrix
+        assert not np.allclose(np.abs(H[0]), np.abs(channel_module.Channel(sc).fading(
+            links, [np.random.default_rng(0)])[0]))                     # the line-of-sight path is there
+        phases["train"] = phases["eval"] = 0
+        train("rla", sc, preset.agent.replace(episodes=1, eval_episodes=1), 0)
+        assert phases["train"] > 0 and phases["eval"] > 0
+    finally:
+        channel_module.CHANNELS.pop("rician", None)
 
 
 # -- a new learner ----------------------------------------------------------------------------

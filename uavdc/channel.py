@@ -6,21 +6,24 @@
   geometric angle + U(-spread, spread), redrawn every slot;
 - xi_k (C,): i.i.d. CN(0, 1) small-scale coefficients, redrawn every slot.
 
-Everything is computed for a stack of S copies (S UAVs over their own GN layouts, each with its
-own random stream), vectorised over copies, GNs, paths and antennas; a copy's numbers never
-depend on the other copies.
+``Scenario.channel_model`` picks the model from :data:`CHANNELS` (``multipath``: this one;
+docs/extending.md, "Add a channel model"). Everything is computed for a stack of S copies (S
+UAVs over their own GN layouts, each with its own random stream), vectorised over copies, GNs,
+paths and antennas; a copy's numbers never depend on the other copies.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .config import Scenario
+if TYPE_CHECKING:
+    from .config import Scenario
 
-__all__ = ["Links", "Channel"]
+__all__ = ["Links", "Channel", "CHANNELS", "register_channel", "make_channel"]
 
 
 @dataclass(frozen=True)
@@ -92,3 +95,26 @@ class Channel:
                 drawn[s, idx] = True
             H *= drawn[:, None, :]
         return H
+
+
+CHANNELS: dict[str, type] = {"multipath": Channel}
+"""``Scenario.channel_model`` -> the channel class the environment builds, ``cls(scenario)``,
+with :class:`Channel`'s ``links`` and ``fading``"""
+
+
+def register_channel(name: str, cls: type) -> type:
+    """Register the channel model ``cls`` under ``name`` (``Scenario(channel_model=name)`` then
+    selects it). A name is registered once."""
+    if not isinstance(name, str) or not name.isidentifier():
+        raise ValueError(f"name={name!r}: a channel model's name must be an identifier")
+    if name in CHANNELS:
+        raise ValueError(f"name={name!r}: a channel model of that name is registered already")
+    if not (isinstance(cls, type) and callable(getattr(cls, "links", None)) and callable(getattr(cls, "fading", None))):
+        raise ValueError(f"cls={cls!r}: must be a class with Channel's links and fading methods")
+    CHANNELS[name] = cls
+    return cls
+
+
+def make_channel(scenario: Scenario):
+    """The channel model ``scenario.channel_model`` for ``scenario``."""
+    return CHANNELS[scenario.channel_model](scenario)

@@ -15,6 +15,8 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+from .channel import CHANNELS
+
 __all__ = ["Scenario", "AgentConfig", "Preset", "PRESETS", "get_preset", "OBSERVATION_MODES",
            "Range", "SCENARIO_RANGES", "AGENT_RANGES", "MAX_PEAK_SNR_DB", "MIN_REFERENCE_SNR_DB",
            "SLOT_TIMINGS", "FIXED_BEAMS"]
@@ -196,6 +198,9 @@ class Scenario:
     """FBS's beams, one of FIXED_BEAMS: ``geometric`` (exact geometric direction from the
     transmitting position) or ``codebook_geometric`` (the DFT beam nearest the geometric
     direction from the observed position) (ours; docs/readings.md)"""
+    channel_model: str = "multipath"
+    """the channel model, a key of ``uavdc.channel.CHANNELS``: ``multipath`` is eq. (3) (paper);
+    others are registered with ``uavdc.channel.register_channel`` (docs/extending.md)"""
 
     def __post_init__(self) -> None:
         _check_ranges(self, SCENARIO_RANGES)
@@ -220,6 +225,8 @@ class Scenario:
             _fail("slot_timing", self.slot_timing, f"must be one of {SLOT_TIMINGS}")
         if self.fixed_beams not in FIXED_BEAMS:
             _fail("fixed_beams", self.fixed_beams, f"must be one of {FIXED_BEAMS}")
+        if self.channel_model not in CHANNELS:
+            _fail("channel_model", self.channel_model, f"must be one of {tuple(CHANNELS)} (uavdc.channel.CHANNELS)")
         self._check_link_budget()
 
     def _check_link_budget(self) -> None:
@@ -553,7 +560,7 @@ class AgentConfig:
 
 
 NEUTRAL_VALUES: dict[str, dict[str, Any]] = {
-    "scenario": {},
+    "scenario": {"channel_model": "multipath"},
     "agent": {"warmup_policy": "uniform", "updates_per_step": 1, "q_decomposition": "branch_mean",
               "beam_head": "per_branch", "beam_head_hidden": 64, "beam_credit": "joint",
               "beam_input": "features", "beam_loss": "all", "noisy_sigma_floor": 0.0,

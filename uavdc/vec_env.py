@@ -10,7 +10,8 @@ numbers read another copy's. So a copy's trajectory does not depend on which cop
 stack, and copy 0 given the seed, layout and actions of a :class:`DataCollectionEnv` is that
 env bit for bit (the env is this class with S = 1).
 
-Links and fading come from :class:`uavdc.channel.Channel`, moves from
+Links and fading come from the channel model (:class:`uavdc.channel.Channel` unless
+``Scenario.channel_model`` names another), moves from
 :class:`uavdc.geometry.Mover`, and the SINR from the beamformer registry
 (:data:`uavdc.beamforming.BEAMFORMERS`), the same rule in training and in evaluation.
 
@@ -49,7 +50,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from . import beamforming as bf
-from .channel import Channel
+from .channel import make_channel
 from .config import OBSERVATION_MODES, Scenario
 from .geometry import Mover, gn_layout
 
@@ -137,7 +138,7 @@ class VecDataCollectionEnv(VectorEnv):
         K, M = sc.num_gns, sc.num_antennas
 
         self.mover = Mover(sc)
-        self.channel = Channel(sc)
+        self.channel = make_channel(sc)
         self.gn_positions = np.stack([gn_layout(sc, np.random.default_rng([s, 0x6E])) for s in seeds])  # [S, K, 2] m
         self._static_obs = (self.gn_positions / sc.area).reshape(S, 2 * K)           # [S, 2K], fixed per layout
         self._power_table = np.linspace(0.0, sc.p_max, sc.power_levels)              # [G] W
