@@ -360,3 +360,24 @@ def test_update_matches_an_autograd_reference(learner, grad_clip):
             expected = [(td[k] + config.per_eps) ** config.per_alpha for k in last.values()]
             leaves = agent.buffer.tree.leaves(np.array([list(last)] * 2))[s]
             np.testing.assert_allclose(leaves, expected, rtol=1e-5)
+
+
+def test_a_new_combination_of_ingredients_is_one_entry_and_one_name(monkeypatch):
+    """A learner is a ``Learner`` in ``LEARNER_KINDS`` and its name in ``LEARNERS``
+    (docs/extending.md, "Add a learner"): a dueling, prioritised, epsilon-greedy DQN trains
+    through ``train`` with nothing else registered, and explores by epsilon, not noise."""
+    import uavdc.algorithms as reg
+    from uavdc.agents.stacked import LEARNER_KINDS, Learner
+    from uavdc.config import get_preset
+    from uavdc.training import train
+
+    monkeypatch.setitem(LEARNER_KINDS, "dueling_ddqn", Learner(dueling=True, noisy=False, prioritized=True))
+    monkeypatch.setattr(reg, "LEARNERS", (*reg.LEARNERS, "dueling_ddqn"))
+    monkeypatch.setitem(reg.ALGORITHMS, "rla_dd", reg.Algorithm("rla_dd", "mmse", "dueling_ddqn"))
+    p = get_preset("smoke")
+    result = train("rla_dd", p.scenario, p.agent, 0)
+    agent = result.agent
+    assert (agent.dueling, agent.noisy, agent.prioritized) == (True, False, True) and agent.updates > 0
+    assert agent.online.noise is None and agent.online.n_head == 1 + sum(agent.branch_sizes)
+    assert result.history["exploration"][-1] == pytest.approx(agent.epsilon)
+    assert agent.buffer.tree is not None
