@@ -12,8 +12,8 @@ The issue's target (5,000 steps/s) is reported as a second ratio. Blocks of the 
 The observation modes' step cost rides along in the same record (``observation_modes``): for
 ``full`` and ``compact``, in both slot timings, steps per second of the ``mmse`` env against
 the ``summary`` mode in the same timing, alternating blocks as above (``ratio`` < 1: slower);
-the default observation (``AgentConfig().observation``, ``compact`` since tuning round 5) is
-one of them. ``python -m benchmarks --only env`` prints them with the table
+the default observation (``AgentConfig().observation``, ``compact``) is one of them.
+``python -m benchmarks --only env`` prints them with the table
 (``env_steps_per_s.observation_modes[<timing>/<mode>]``).
 """
 

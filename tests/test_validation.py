@@ -176,7 +176,7 @@ CODE_HISTORY = re.compile(
     r"\b(?=[0-9a-f]*[a-f])(?=[0-9a-f]*\d)([0-9a-f]{7,10}|[0-9a-f]{40})\b", re.IGNORECASE)
 """a tuning diary in code: rounds, "the default until", commit hashes, dates, "used to"; it
 belongs in CHANGELOG.md and results/tuning/ (the studies' declarations and records)"""
-HISTORY_PENDING = {"sweeps/jobs.py", "benchmarks/bench_env.py"}
+HISTORY_PENDING = {"sweeps/jobs.py"}
 """files of other areas still to be cleaned (their phrases are listed for their owners)"""
 
 
