@@ -17,6 +17,7 @@ from __future__ import annotations
 import ipaddress
 import os
 import socket
+import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from typing import Any
@@ -157,8 +158,6 @@ def worker_addresses(client: Any) -> list[str]:
 
 
 def _crashed(job: Any, exc: BaseException) -> dict[str, Any]:
-    import time
-
     now = time.time()
     return {"run_key": job.run_key, "ok": False, "result": None,
             "error": f"worker pool failed on this job (did its process die?): {type(exc).__name__}: {exc}",

@@ -195,9 +195,7 @@ def sweep(options: SweepOptions, out: TextIO | None = None) -> SweepReport:
     :class:`TrackingError` / :class:`BackendError` for an unusable store or scheduler, all before
     any job starts; a failing job does not raise, it is in ``report.failed``, and a failed export
     is in ``report.export_error``."""
-    t0 = time.perf_counter()
-    out = out or sys.stdout
-    opts = options
+    t0, out, opts = time.perf_counter(), out or sys.stdout, options
     jobs = opts.jobs()                                                              # 1. expand
     names, preset = resolve_figures(opts.figures), jobs[0].preset
     uri = opts.tracking_uri or default_tracking_uri()
@@ -269,23 +267,27 @@ def sweep(options: SweepOptions, out: TextIO | None = None) -> SweepReport:
             except Exception as exc:  # noqa: BLE001 - never hide the sweep's own outcome
                 report.export_error = f"{type(exc).__name__}: {exc}"
             report.export_seconds = time.perf_counter() - t_export
-
-    print(_table(report), file=out)
-    for key, info in report.failed.items():
-        job = next(j for j in jobs if j.run_key == key)
-        print(f"FAILED {job.name} run_key={key[:12]} run_id={info['run_id']}: "
-              f"{_failure_line(info)}", file=out)
-    print(f"{len(report.finished)} finished, {len(report.failed)} failed, {len(report.skipped)} "
-          f"skipped in {report.setup_seconds + report.run_seconds:.1f} s"
-          + ("; interrupted" if report.interrupted else ""), file=out)
-    for path, rows in report.exported.items():
-        print(f"  {path} ({rows} rows)", file=out)
+    print_summary(report, out)
     if report.export_error:
         print(f"error: export to {report.results_dir} failed: {report.export_error}\n"
               f"  the runs are recorded in {uri} (experiment {opts.experiment!r}): run the same command "
               f"again (finished runs are skipped, so it only exports), or python -m sweeps.export "
               f"{' '.join(names)} --preset {preset} --results-dir DIR", file=sys.stderr)
     return report
+
+
+def print_summary(report: SweepReport, out: TextIO) -> None:
+    """The table per algorithm, a line per failed job, the counts and the tables written."""
+    print(_table(report), file=out)
+    jobs = {j.run_key: j for j in report.jobs}
+    for key, info in report.failed.items():
+        print(f"FAILED {jobs[key].name} run_key={key[:12]} run_id={info['run_id']}: "
+              f"{_failure_line(info)}", file=out)
+    print(f"{len(report.finished)} finished, {len(report.failed)} failed, {len(report.skipped)} "
+          f"skipped in {report.setup_seconds + report.run_seconds:.1f} s"
+          + ("; interrupted" if report.interrupted else ""), file=out)
+    for path, rows in report.exported.items():
+        print(f"  {path} ({rows} rows)", file=out)
 
 
 SUMMARY_HEADER = ("mean over each algorithm's finished and skipped runs: SDC [Gbit], energy efficiency "
