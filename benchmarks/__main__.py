@@ -4,8 +4,8 @@
     python -m benchmarks                              # the full budget (tens of minutes)
     python -m benchmarks --quick --only env,train     # some groups
 
-Groups: beamforming (SCA vs MMSE), env (environment steps/s), train (the single-seed agent's
-RLA training steps/s, the one-seed baseline), workers (1 vs 2 worker sweep), runs (seconds per
+Groups: beamforming (SCA vs MMSE), env (environment steps/s), train (RLA training steps/s of a
+stack of one seed, the one-seed baseline), workers (1 vs 2 worker sweep), runs (seconds per
 paper run, paper-preset hours, peak RSS), stacked (the seed-stacked trainer at S = 1, 5, 10).
 The benchmarks the suite does not run have a module each: ``benchmarks/__init__.py``.
 One torch thread and one BLAS thread throughout, like a sweep worker. Timings are never
