@@ -211,8 +211,8 @@ stages:
       - results/${preset}/diag_alo_beams.csv:
           cache: false
 
-  # Figures and REPORT.md from the exports. Not persisted: DVC clears them first, so the
-  # folder holds exactly what this build drew. The code deps are listed file by file, since
+  # Figures, the per-point CSV tables and REPORT.md from the exports. Not persisted: DVC clears
+  # them first, so the folders hold exactly what this build wrote. The code deps are listed file by file, since
   # the outputs live inside reports/.
   report:
     cmd: python -m reports.build --results results/${preset} --out reports
@@ -237,21 +237,26 @@ stages:
       - reports/__init__.py
       - reports/aggregate.py
       - reports/build.py
+      - reports/checks.py
       - reports/claims.py
       - reports/diagnostics.py
       - reports/load.py
-      - reports/markdown.py
       - reports/objective.py
       - reports/plots.py
+      - reports/render.py
       - reports/sections.py
       - reports/specs.py
       - reports/stats.py
+      - reports/templates          # the page's sentences
       - uavdc/provenance.py
-      - uavdc/config.py            # today's defaults, which each table is checked against
+      - uavdc/config.py            # today's defaults and the presets' seeds, which each table is checked against
       - uavdc/algorithms.py        # labels and order of the algorithms
+      - sweeps/figures.py          # the figures' grids and algorithms, which each table is checked against
       - results/tuning
     outs:
       - reports/figures:
+          cache: false
+      - reports/tables:
           cache: false
       - reports/REPORT.md:
           cache: false

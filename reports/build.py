@@ -1,18 +1,24 @@
 """Build the report: ``python -m reports.build [--results DIR] [--out DIR]``.
 
-Reads the sweep export (``<results>/*.csv``, or ``<results>/paper/*.csv``), writes
-``<out>/figures/*.png`` and ``<out>/REPORT.md``. Any input may be missing (a user ran only some
-figures): what exists is built, what is missing is listed in the report, nothing crashes on it.
-Output is deterministic: the bootstrap seed is fixed and PNGs are written without timestamps or
-version metadata, so the same tables give the same bytes (REPORT.md differs only in its
-provenance: date and commit; ``SOURCE_DATE_EPOCH`` fixes the date).
+Reads the sweep export (``<results>/*.csv``, or ``<results>/paper/*.csv``; our labelled
+variants from ``<results>/variants/``), writes ``<out>/figures/*.png``, ``<out>/tables/*.csv``
+(the per-point tables the page links to) and ``<out>/REPORT.md``. Any input may be missing (a
+user ran only some figures): what exists is built, what is missing is listed in the report.
+Every table that exists is checked first (:mod:`reports.checks`): a truncated or garbled one
+(a partly written last line, a value that is not a number, a missing column, a grid point x
+algorithm x seed without its row) stops the build with one line naming the table, the row and
+the column, exit status 1, and nothing written; a complete table smaller than its preset
+(fewer seeds) is reported as such in the summary. Output is deterministic: the bootstrap seed
+is fixed and PNGs are written without timestamps or version metadata, so the same tables give
+the same bytes (REPORT.md differs only in its provenance: date and commit;
+``SOURCE_DATE_EPOCH`` fixes the date).
 
-The pieces: :mod:`reports.load` (inputs), :mod:`reports.specs` (one spec per figure),
-:mod:`reports.sections` (spec -> PNG and the numbers under it), :mod:`reports.plots` (drawing),
-:mod:`reports.claims` (verdicts, as tidy tables), :mod:`reports.objective` and
-:mod:`reports.diagnostics` (the other sections' numbers), :mod:`reports.markdown` (the one
-renderer: every sentence and table of the page). Defaults are resolved
-from the project root, not the working directory: ``<project>/results`` and
+The pieces: :mod:`reports.load` and :mod:`reports.checks` (inputs), :mod:`reports.specs` (one
+spec per figure), :mod:`reports.sections` (spec -> PNG and the numbers under it),
+:mod:`reports.plots` (drawing), :mod:`reports.claims` (verdicts, as tidy tables),
+:mod:`reports.objective` and :mod:`reports.diagnostics` (the other sections' numbers),
+:mod:`reports.render` (the page's tables) and ``reports/templates`` (its sentences). Defaults
+are resolved from the project root, not the working directory: ``<project>/results`` and
 ``<project>/reports``.
 """
 
@@ -20,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import os
 import sys
 from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
@@ -34,12 +41,24 @@ import seaborn as sns  # noqa: E402
 from uavdc.algorithms import EXTRA_ALGORITHMS  # noqa: E402
 from uavdc.provenance import build_date, format_versions, git_commit, git_dirty, package_versions  # noqa: E402
 
-from .claims import evaluate_claims  # noqa: E402
+from .checks import TableError  # noqa: E402
+from .claims import claims_table, evaluate_claims  # noqa: E402
 from .diagnostics import diagnostics_data  # noqa: E402
 from .load import INPUTS, ROOT, find_results_dir, load_results, load_tuning  # noqa: E402
-from .markdown import FINDINGS, render_report  # noqa: E402
 from .objective import objective_result  # noqa: E402
-from .sections import build_section, training_window  # noqa: E402
+from .render import (  # noqa: E402
+    FINDINGS,
+    claim_table,
+    inner_loop_csv,
+    objective_csv,
+    objective_view,
+    page_context,
+    render_report,
+    sweep_csv,
+    tuning_table,
+    write_tables,
+)
+from .sections import build_section, comparison_figures, training_window  # noqa: E402
 from .specs import FIGURE_SPECS, FIGURES  # noqa: E402
 
 __all__ = ["ROOT", "FIGURES", "INPUTS", "load_results", "training_window", "build",
@@ -95,43 +114,70 @@ def draw_figures(results_dir: Path, tables: Iterable[str] | None = None,
 
 def build(results_dir: Path = ROOT / "results", out_dir: Path = ROOT / "reports",
           tuning_dir: Path = ROOT / "results" / "tuning", **bootstrap) -> Path:
-    """Write ``<out_dir>/figures/*.png`` and ``<out_dir>/REPORT.md``; return the report path.
+    """Write ``<out_dir>/figures/*.png``, ``<out_dir>/tables/*.csv`` and ``<out_dir>/REPORT.md``;
+    return the report path.
 
     ``bootstrap``: ``n_resamples``, ``confidence``, ``random_state`` of every interval
-    (:mod:`reports.stats`). Figures whose inputs are missing are not drawn, and a stale PNG of
-    that name is removed, so the folder always matches the report.
+    (:mod:`reports.stats`). Raises :class:`reports.checks.TableError` before writing anything
+    when a table fails its checks. Figures whose inputs are missing are not drawn, and a PNG or
+    CSV of the folders that this build did not write is removed, so they always match the report.
     """
     results_dir, out_dir = Path(results_dir), Path(out_dir)
+    inputs = load_results(results_dir)                       # every check before any output
+    variants_dir = find_results_dir(results_dir) / VARIANTS_DIR   # beside the tables read
+    v_inputs = load_results(variants_dir, algorithms=False) if variants_dir.is_dir() else None
+    studies = load_tuning(tuning_dir)
     figures_dir = out_dir / "figures"
     figures_dir.mkdir(parents=True, exist_ok=True)
-    inputs = load_results(results_dir)
+    claims = evaluate_claims(inputs.tables, **bootstrap)
+    objective = objective_result(inputs.tables, **bootstrap)
+    variants = objective_result(v_inputs.tables, EXTRA_ALGORITHMS, **bootstrap) if v_inputs else None
+    preset = next((k for k, _ in inputs.presets.values() if k), None)
     with figure_style():
         sections = [build_section(spec, inputs, figures_dir, **bootstrap) for spec in FIGURE_SPECS]
-    for s in sections:
-        if s.png is None:
-            (figures_dir / f"{s.name}.png").unlink(missing_ok=True)
-    claims = evaluate_claims(inputs.tables, **bootstrap)
-    variants = None
-    variants_dir = find_results_dir(results_dir) / VARIANTS_DIR   # beside the tables read
-    if variants_dir.is_dir():           # our labelled variants on the evaluation seeds
-        v_inputs = load_results(variants_dir)    # None when it holds no variant and heuristic
-        variants = (objective_result(v_inputs.tables, EXTRA_ALGORITHMS, **bootstrap),
-                    {name: v_inputs.path(name) for name in v_inputs.tables})
-    report = out_dir / "REPORT.md"
+        cmp_main = comparison_figures(objective, figures_dir, preset)
+        cmp_variants = comparison_figures(variants, figures_dir, preset)
+    drawn = {Path(p).name for p in (*[s.png for s in sections if s.png], *cmp_main.values(), *cmp_variants.values())}
+    for png in figures_dir.glob("*.png"):
+        if png.name not in drawn:
+            png.unlink()
+    tables = {s.name: sweep_csv(s) for s in sections if s.png and s.kind == "sweep"}
+    tables.update({s.name: inner_loop_csv(s) for s in sections if s.png and s.kind == "inner_loop"})
+    tables["claims_comparisons"] = claims_table(claims)
+    if claims[1].parts is not None and not claims[1].parts.empty:
+        tables["claim_2_points"] = claim_table(claims[1])
+    for name, result in (("objective_points", objective), ("variants_points", variants)):
+        if result is not None and not result.table.empty:
+            tables[name] = objective_csv(result)
+    links = write_tables(out_dir, tables)
     findings_path = out_dir / FINDINGS
     findings = findings_path.read_text(encoding="utf-8") if findings_path.is_file() else ""
-    report.write_text(render_report(sections, claims, inputs, provenance(ROOT), findings,
-                                    load_tuning(tuning_dir),
-                                    objective=objective_result(inputs.tables, **bootstrap),
-                                    variants=variants,
-                                    diagnostics=diagnostics_data(inputs, **bootstrap), **bootstrap),
-                      encoding="utf-8")
+
+    def link(path: Path) -> str:
+        return Path(os.path.relpath(Path(path).resolve(), out_dir.resolve())).as_posix()
+
+    sources = {name: inputs.path(name) for name in inputs.tables}
+    context = page_context(
+        sections, claims, inputs, provenance(ROOT), findings,
+        tuning_table(studies, link) if studies else "",
+        objective=objective_view(objective, sources, cmp_main, links.get("objective_points")),
+        variants=objective_view(variants, {n: v_inputs.path(n) for n in v_inputs.tables} if v_inputs else {},
+                                cmp_variants, links.get("variants_points")),
+        diagnostics=diagnostics_data(inputs, **bootstrap), links=links, **bootstrap)
+    report = out_dir / "REPORT.md"
+    report.write_text(render_report(context), encoding="utf-8")
     return report
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m reports.build",
-                                     description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(
+        prog="python -m reports.build", formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="Build the report (REPORT.md, figures/, tables/) from the sweep export.",
+        epilog="Every table is checked before it is summarised: its columns and types, a partly "
+               "written last line, and one row per\ngrid point x algorithm x seed. A truncated or "
+               "garbled table is refused with one line naming the table,\nthe row and the column "
+               "(exit status 1, nothing written); a complete table with fewer seeds, grid points or\n"
+               "algorithms than its preset is built and listed as such in the report's summary.")
     parser.add_argument("--results", type=Path, default=ROOT / "results" / "paper",
                         help="folder with the sweep export *.csv, or a folder whose paper/ "
                              "subfolder has it (default: %(default)s)")
@@ -143,8 +189,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if not args.results.is_dir():
         parser.error(f"--results={args.results}: not a folder")  # exit status 2
-    report = build(args.results, args.out, args.tuning)
-    print(f"wrote {report} and {report.parent / 'figures'}", file=sys.stderr)
+    try:
+        report = build(args.results, args.out, args.tuning)
+    except TableError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    print(f"wrote {report}, {report.parent / 'figures'} and {report.parent / 'tables'}", file=sys.stderr)
     return 0
 
 

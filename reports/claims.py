@@ -3,7 +3,7 @@
 Pure functions in the style of rliable's ``metrics.py``: runs tables (already preset-filtered)
 in, numbers out, nothing else. Each ``claim_N`` returns a :class:`ClaimResult` that holds tables
 only; no sentence is written here. The report's text (the claim as worded, the rule, the
-one-line result, the tables' layout) is :mod:`reports.markdown`'s, read from these tables.
+one-line result) is its templates', read from these tables (:mod:`reports.render`).
 
 - ``comparisons``: the tidy table, one row per comparison, columns :data:`COMPARISON_COLUMNS`:
   which claim and part, which table and grid point (``M``, ``P_max``, ``K``; NaN where the
@@ -14,7 +14,11 @@ one-line result, the tables' layout) is :mod:`reports.markdown`'s, read from the
   ``threshold``, ``at_least`` ``threshold``, ``within`` +- ``threshold`` of the baseline's
   |mean|), the estimate, its 95% interval ``ci_low, ci_high``, ``method``, ``paired``,
   ``n_seeds`` and the ``outcome`` (``holds``, ``fails``, ``unresolved``; None without an
-  interval). :func:`claims_table` stacks every claim's rows.
+  interval), and for an unresolved comparison the ``spread`` behind it and the
+  ``seeds_needed`` to resolve an effect of its size (:func:`reports.stats.seeds_needed`; the
+  spread is the per-seed standard deviation of the paired differences, of the seed values for
+  a mean, or the one a Spearman interval implies). :func:`claims_table` stacks every claim's
+  rows.
 - ``parts``: one row per part of the claim, the unit its verdict is rolled up from (claim 1:
   part a-d; claim 2: grid point x metric; claims 3, 4: figure x algorithm; claim 5: K), with the
   numbers derived from its comparisons and its combined ``outcome``.
@@ -48,7 +52,16 @@ import pandas as pd
 from uavdc.algorithms import BENCHMARKS, PAPER_ALGORITHMS, PROPOSALS
 
 from .aggregate import combine_runs, final_window_per_seed, seed_summary
-from .stats import FAILS, HOLDS, UNRESOLVED, difference_interval, spearman_interval, verdict
+from .stats import (
+    FAILS,
+    HOLDS,
+    UNRESOLVED,
+    difference_interval,
+    interval_spread,
+    seeds_needed,
+    spearman_interval,
+    verdict,
+)
 
 __all__ = ["ClaimResult", "COMPARISON_COLUMNS", "MEAN_COLUMNS", "PART_COLUMNS", "UNITS",
            "REWARD_CLOSE_TOL", "FINAL_FRACTION", "JAIN_HIGH", "TREND_SPECS", "combine", "compare",
@@ -69,7 +82,7 @@ GRID = ("M", "P_max", "K")
 COMPARISON_COLUMNS = ["claim", "part", "figure", "preset", *GRID, "x", "metric", "unit",
                       "statistic", "algorithm", "baseline", "algorithm_mean", "baseline_mean",
                       "test", "threshold", "estimate", "ci_low", "ci_high", "method", "paired",
-                      "n_seeds", "outcome"]
+                      "n_seeds", "outcome", "spread", "seeds_needed"]
 """the tidy table of every claim: one row per comparison (see the module docstring)"""
 MEAN_COLUMNS = ["claim", "figure", *GRID, "x", "metric", "unit", "algorithm", "mean", "ci_low",
                 "ci_high", "ci_method", "n_seeds"]
@@ -99,7 +112,7 @@ _CLAIM_INPUTS = {1: ("fig_training_history", "fig_training"),
 
 @dataclass(frozen=True)
 class ClaimResult:
-    """One claim's tables and its verdict; data only (the words are :mod:`reports.markdown`'s)."""
+    """One claim's tables and its verdict; data only (the words are the templates')."""
     number: int
     outcome: str | None
     """``holds``, ``fails``, ``unresolved``, or None where the data cannot decide"""
@@ -147,10 +160,14 @@ def compare(a: pd.Series, b: pd.Series, **bootstrap) -> dict:
     paired = set(a.index) == set(b.index)
     if paired:
         b = b.loc[a.index]
-    est, low, high, method = difference_interval(a.to_numpy(float), b.to_numpy(float),
-                                                 paired=paired, **bootstrap)
+    x, y = a.to_numpy(float), b.to_numpy(float)
+    est, low, high, method = difference_interval(x, y, paired=paired, **bootstrap)
+    if min(x.size, y.size) < 2:
+        spread = np.nan
+    else:   # per seed: of the paired differences, or of a difference of two independent seeds
+        spread = float(np.std(x - y, ddof=1) if paired else np.hypot(x.std(ddof=1), y.std(ddof=1)))
     return {"estimate": est, "ci_low": low, "ci_high": high, "method": method,
-            "paired": paired, "n_seeds": int(min(len(a), len(b)))}
+            "paired": paired, "n_seeds": int(min(len(a), len(b))), "spread": spread}
 
 
 def within_tolerance(low: float, high: float, scale: float, tolerance: float) -> str | None:
@@ -183,10 +200,18 @@ def _per_seed(runs: pd.DataFrame, value: str) -> dict[str, pd.Series]:
 
 
 def _row(claim: int, **values) -> dict:
-    """A comparison row: the columns not given are empty (strings) or NaN."""
+    """A comparison row: the columns not given are empty (strings) or NaN; ``seeds_needed`` is
+    filled in where the outcome is unresolved (``effect``: the estimate's distance from what it
+    must clear, default estimate - threshold)."""
     blank = {"part": "", "figure": "", "preset": "", "x": "", "unit": "", "baseline": "",
              "method": "none", "paired": None, "outcome": None}
-    return {"claim": claim, **{c: blank.get(c, np.nan) for c in COMPARISON_COLUMNS[1:]}, **values}
+    effect = values.pop("effect", None)
+    row = {"claim": claim, **{c: blank.get(c, np.nan) for c in COMPARISON_COLUMNS[1:]}, **values}
+    if row["outcome"] == UNRESOLVED:
+        effect = row["estimate"] - row["threshold"] if effect is None else effect
+        needed = seeds_needed(effect, row["spread"])
+        row["seeds_needed"] = np.nan if needed is None else needed
+    return row
 
 
 def _difference(claim: int, values: Mapping[str, pd.Series], a: str, b: str, test: str,
@@ -195,15 +220,17 @@ def _difference(claim: int, values: Mapping[str, pd.Series], a: str, b: str, tes
     in ``bootstrap``)."""
     bootstrap = fields.pop("bootstrap")
     c = compare(values[a], values[b], **bootstrap)
+    effect = None
     if test == "within":
-        outcome = within_tolerance(c["ci_low"], c["ci_high"], abs(float(values[b].mean())),
-                                   threshold)
+        scale = abs(float(values[b].mean()))
+        outcome = within_tolerance(c["ci_low"], c["ci_high"], scale, threshold)
+        effect = threshold * scale - abs(c["estimate"])    # distance to the nearer tolerance edge
     else:
         outcome = verdict(c["ci_low"], c["ci_high"], direction=+1 if test == "above" else -1,
                           threshold=threshold)
     return _row(claim, statistic="difference", algorithm=a, baseline=b,
                 algorithm_mean=float(values[a].mean()), baseline_mean=float(values[b].mean()),
-                test=test, threshold=threshold, **c, outcome=outcome, **fields)
+                test=test, threshold=threshold, **c, outcome=outcome, effect=effect, **fields)
 
 
 # -- claim 1 --------------------------------------------------------------------------------
@@ -326,7 +353,7 @@ def _trend(claim: int, runs: pd.DataFrame, figure: str, x: str, metric: str,
                          statistic="spearman", algorithm=alg,
                          test="above" if sign > 0 else "below", threshold=0.0, estimate=rho,
                          ci_low=low, ci_high=high, method=method, n_seeds=n_seeds,
-                         outcome=outcome))
+                         outcome=outcome, spread=interval_spread(low, high, n_seeds)))
         parts.append({"figure": figure, "algorithm": alg, "x": x,
                       "down_steps": int((np.diff(grid_means) < 0).sum()),
                       "up_steps": int((np.diff(grid_means) > 0).sum()),
@@ -395,6 +422,7 @@ def claim_5(jain_runs: pd.DataFrame | None, **bootstrap) -> ClaimResult:
                              threshold=JAIN_HIGH, estimate=g.at[a, "mean"],
                              ci_low=g.at[a, "ci_low"], ci_high=g.at[a, "ci_high"],
                              method=g.at[a, "ci_method"], n_seeds=int(g.at[a, "n_seeds"]),
+                             spread=g.at[a, "std"],
                              outcome=verdict(g.at[a, "ci_low"], g.at[a, "ci_high"],
                                              threshold=JAIN_HIGH, inclusive=True)))
         parts.append({"K": k, **{f"mean_{a}": g.at[a, "mean"] if a in g.index else np.nan

@@ -1,7 +1,7 @@
 """The numbers of the report's diagnostic sections (the tables of ``python -m sweeps.diagnostics``).
 
 Pure functions, tables in, tables out; the sections' words are
-:func:`reports.markdown.diagnostics_md`'s.
+the templates' (``reports/templates/diagnostics.md.j2``).
 """
 
 from __future__ import annotations

@@ -1,9 +1,12 @@
 """Read the sweep export: which tables the report uses, which columns each must have.
 
 Any input may be missing (a user ran only some figures): :func:`load_results` returns what is
-usable and, for the rest, why not; nothing raises on a missing or malformed table. Runs tables
-keep one preset each (:func:`reports.aggregate.select_preset`), so seeds of different budgets
-are never averaged together.
+there and lists the rest as missing. A table that is there is checked before it is used
+(:mod:`reports.checks`): a garbled or partly written one raises
+:class:`reports.checks.TableError`, one that is complete but smaller than its preset is listed
+in ``Inputs.shortfalls``. Runs tables keep one preset each
+(:func:`reports.aggregate.select_preset`), so seeds of different budgets are never averaged
+together.
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ import pandas as pd
 from uavdc.provenance import project_root
 
 from .aggregate import select_preset
+from .checks import check_complete, preset_shortfall, read_table
 
 __all__ = ["ROOT", "INPUTS", "RUN_TABLES", "EXTRA_TABLES", "READING_FIELDS", "Inputs",
            "TuningStudy", "load_results", "find_results_dir", "default_readings", "load_tuning"]
@@ -79,7 +83,9 @@ class Inputs:
     tables: dict[str, pd.DataFrame] = field(default_factory=dict)
     """name -> table, for the usable inputs only"""
     problems: dict[str, str] = field(default_factory=dict)
-    """name -> why it is not usable (missing, empty, unreadable, lacks columns)"""
+    """name -> why it is not there (``missing``)"""
+    shortfalls: dict[str, str] = field(default_factory=dict)
+    """runs table -> how it falls short of its preset (:func:`reports.checks.preset_shortfall`)"""
     presets: dict[str, tuple[str | None, list[str]]] = field(default_factory=dict)
     """runs table -> (preset kept, presets dropped), see :func:`aggregate.select_preset`"""
     source: str = "results"
@@ -112,9 +118,11 @@ def _source_label(folder: Path) -> str:
         return folder.name or str(folder)
 
 
-def load_results(results_dir: Path) -> Inputs:
-    """Read every known input of ``results_dir`` (see :func:`find_results_dir`); runs tables
-    keep one preset each."""
+def load_results(results_dir: Path, *, algorithms: bool = True) -> Inputs:
+    """Read and check every known input of ``results_dir`` (see :func:`find_results_dir`);
+    runs tables keep one preset each. Raises :class:`reports.checks.TableError` on the first
+    table that fails a check; ``algorithms``: a figure's table lacking one of the figure's
+    algorithms is a shortfall (off for a sweep run with ``--algorithms``, as the variants')."""
     folder = find_results_dir(results_dir)
     inputs = Inputs(source=_source_label(folder))
     for name, needed in INPUTS.items():
@@ -122,23 +130,15 @@ def load_results(results_dir: Path) -> Inputs:
         if not path.is_file():
             inputs.problems[name] = "missing"
             continue
-        try:
-            table = pd.read_csv(path)
-        except (pd.errors.EmptyDataError, pd.errors.ParserError, UnicodeDecodeError) as exc:
-            inputs.problems[name] = f"unreadable ({type(exc).__name__})"
-            continue
-        lacking = sorted(needed - set(table.columns))
-        if lacking:
-            inputs.problems[name] = f"lacks columns {', '.join(lacking)}"
-            continue
-        if table.empty:
-            inputs.problems[name] = "no rows"
-            continue
-        if "algorithm" in table.columns:
-            table["algorithm"] = table["algorithm"].astype(str)
+        table = read_table(path, inputs.path(name), needed)
         if name in RUN_TABLES:
             table, kept, dropped = select_preset(table)
             inputs.presets[name] = (kept, dropped)
+        check_complete(table, name, inputs.path(name))
+        if name in RUN_TABLES:
+            shortfall = preset_shortfall(table, kept, algorithms=algorithms)
+            if shortfall:
+                inputs.shortfalls[name] = shortfall
         inputs.tables[name] = table
     return inputs
 
@@ -152,6 +152,8 @@ class TuningStudy:
     """its ``about.md`` (what was varied, on which commit), stripped; None if absent"""
     table: pd.DataFrame
     """its ``summary.csv``"""
+    path: Path
+    """where that table is"""
 
 
 def load_tuning(tuning_dir: Path) -> list[TuningStudy]:
@@ -163,8 +165,9 @@ def load_tuning(tuning_dir: Path) -> list[TuningStudy]:
     for study in sorted(p.parent for p in Path(tuning_dir).glob("*/summary.csv")):
         about = study / "about.md"
         about_text = about.read_text(encoding="utf-8").strip() if about.is_file() else None
-        studies.append(TuningStudy(study.name, about_text, pd.read_csv(study / "summary.csv")))
+        studies.append(TuningStudy(study.name, about_text, pd.read_csv(study / "summary.csv"),
+                                   study / "summary.csv"))
         for other in sorted(study.glob("summary_s*.csv")):
             seeds = other.stem.removeprefix("summary_s")
-            studies.append(TuningStudy(f"{study.name}, seeds {seeds}", None, pd.read_csv(other)))
+            studies.append(TuningStudy(f"{study.name}, seeds {seeds}", None, pd.read_csv(other), other))
     return studies

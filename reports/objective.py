@@ -14,7 +14,7 @@ so a learner and a heuristic of one seed see the same layouts and fading
 Pure functions, as in :mod:`reports.claims`: :func:`paired_comparison` (arrays in, numbers
 out), :func:`objective_table`, :func:`objective_summary` (tables in, tables out) and
 :func:`objective_result` (everything the section shows). The section's sentences are written
-by :func:`reports.markdown.objective_md`, from those tables.
+in the report's templates (:mod:`reports.render`), from those tables.
 """
 
 from __future__ import annotations
@@ -28,11 +28,11 @@ import pandas as pd
 from uavdc.algorithms import FIGURE_ALGORITHMS, get_algorithm
 
 from .aggregate import combine_runs
-from .stats import FAILS, HOLDS, UNRESOLVED, difference_interval, verdict
+from .stats import CONFIDENCE, FAILS, HOLDS, UNRESOLVED, difference_interval, seeds_needed, verdict
 
 __all__ = ["OBJECTIVE", "LEARNERS", "SOURCES", "TABLE_COLUMNS", "ObjectiveResult",
            "heuristics_for", "paired_comparison", "objective_table", "objective_summary",
-           "objective_availability", "loose_pairing_runs", "objective_result"]
+           "objective_availability", "loose_pairing_runs", "objective_result", "point_labels"]
 
 OBJECTIVE = "discounted_return"
 """the runs tables' column of the learner's own objective"""
@@ -43,7 +43,7 @@ SOURCES = ("fig_training", "fig_antenna", "fig_power", "fig_jain")
 several tables share counts once)"""
 GRID = ("M", "P_max", "K")
 TABLE_COLUMNS = ["M", "P_max", "K", "learner", "heuristic", "metric", "n_seeds", "wins",
-                 "estimate", "ci_low", "ci_high", "method", "outcome"]
+                 "estimate", "ci_low", "ci_high", "method", "outcome", "spread", "seeds_needed"]
 
 
 def heuristics_for(learner: str) -> tuple[str, ...]:
@@ -59,17 +59,25 @@ def paired_comparison(learner: np.ndarray, heuristic: np.ndarray, **bootstrap) -
     seed i's values (same order, finite). Returns ``n_seeds``, ``wins`` (seeds where the learner
     is strictly higher), ``estimate`` (mean paired difference learner - heuristic), its 95%
     interval ``ci_low, ci_high`` (BCa, paired bootstrap over seeds; NaN with one seed),
-    ``method`` and ``outcome`` (:func:`reports.stats.verdict` of "difference > 0": ``holds``,
-    ``fails``, ``unresolved``, None without an interval)."""
+    ``method``, ``outcome`` (:func:`reports.stats.verdict` of "difference > 0": ``holds``,
+    ``fails``, ``unresolved``, None without an interval), ``spread`` (standard deviation of the
+    per-seed differences, ddof=1) and, where unresolved, ``seeds_needed``
+    (:func:`reports.stats.seeds_needed`; NaN otherwise)."""
     a, b = np.asarray(learner, dtype=float), np.asarray(heuristic, dtype=float)
     if a.shape != b.shape or a.ndim != 1:
         raise ValueError(f"paired values need two equal 1-D arrays, got {a.shape} and {b.shape}")
     if a.size == 0:
         return {"n_seeds": 0, "wins": 0, "estimate": np.nan, "ci_low": np.nan,
-                "ci_high": np.nan, "method": "none", "outcome": None}
+                "ci_high": np.nan, "method": "none", "outcome": None, "spread": np.nan,
+                "seeds_needed": np.nan}
     est, low, high, method = difference_interval(a, b, paired=True, **bootstrap)
+    outcome = verdict(low, high)
+    spread = float(np.std(a - b, ddof=1)) if a.size > 1 else np.nan
+    needed = seeds_needed(est, spread, confidence=bootstrap.get("confidence", CONFIDENCE)) \
+        if outcome == UNRESOLVED else None
     return {"n_seeds": int(a.size), "wins": int(np.sum(a > b)), "estimate": est, "ci_low": low,
-            "ci_high": high, "method": method, "outcome": verdict(low, high)}
+            "ci_high": high, "method": method, "outcome": outcome, "spread": spread,
+            "seeds_needed": np.nan if needed is None else needed}
 
 
 def _paired_values(runs: pd.DataFrame, learner: str, heuristic: str,
@@ -134,7 +142,7 @@ def objective_summary(table: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=cols)
 
 
-# -- what the section is computed from (its words are reports.markdown's) -----------------
+# -- what the section is computed from (its words are the templates') ----------------------
 
 @dataclass(frozen=True)
 class ObjectiveResult:
@@ -201,3 +209,25 @@ def objective_result(tables: Mapping[str, pd.DataFrame | None], learners: tuple[
     table = objective_table(runs, metrics, learners, **bootstrap)
     return ObjectiveResult(tuple(used), runs, availability, loose_pairing_runs(runs), metrics,
                            table, objective_summary(table))
+
+
+def point_labels(table: pd.DataFrame) -> dict[tuple, str]:
+    """Grid point ``(M, P_max, K)`` -> its short label, the coordinates where it differs from
+    the default point (each coordinate's most common value over the points; ``default (...)``
+    where none differs), ordered by the coordinate that differs (the M sweep, then P_max, K,
+    then the default point) and its value."""
+    points = list(dict.fromkeys(zip(table["M"], table["P_max"], table["K"])))
+    if not points:
+        return {}
+    frame = pd.DataFrame(points, columns=list(GRID))
+    default = {c: frame[c].mode().iloc[0] for c in GRID}
+    labels = {}
+    for p in points:
+        if not np.isfinite(p[0]):
+            labels[p] = (0, (), "all runs")
+            continue
+        diff = [i for i, c in enumerate(GRID) if p[i] != default[c]]
+        text = ", ".join(f"{GRID[i]}={p[i]:g}" for i in diff) or (
+            "default (" + ", ".join(f"{c}={default[c]:g}" for c in GRID) + ")")
+        labels[p] = (diff[0] if diff else len(GRID), tuple(p[i] for i in diff), text)
+    return {p: labels[p][2] for p in sorted(labels, key=lambda p: labels[p][:2])}

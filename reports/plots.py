@@ -25,7 +25,8 @@ from .aggregate import si_scale
 
 __all__ = ["algorithm_style", "plot_lines", "plot_training", "plot_antenna", "plot_power",
            "plot_energy", "plot_energy_antenna", "plot_jain", "plot_inner_loop",
-           "plot_trajectory_2d", "plot_trajectory_3d", "horizontal_coverage_radius"]
+           "plot_trajectory_2d", "plot_trajectory_3d", "horizontal_coverage_radius",
+           "plot_comparison", "VERDICT_COLOURS"]
 
 _PALETTE = sns.color_palette("colorblind", 10)
 _COLOURS = {"rla": _PALETTE[0], "alo": _PALETTE[1], "ddqn_alo": _PALETTE[2], "fbs": _PALETTE[3],
@@ -283,3 +284,43 @@ def plot_trajectory_3d(path: pd.DataFrame, gns: pd.DataFrame, ax: Axes | None = 
     ax.view_init(elev=25, azim=-60)
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, 0.0), ncol=3, fontsize="small")
     return ax
+
+
+VERDICT_COLOURS = {"holds": _PALETTE[2], "fails": _PALETTE[3], "unresolved": "0.55"}
+"""a paired difference's marker by its verdict: above 0 (green), below (red), unresolved (grey)"""
+
+
+def plot_comparison(table: pd.DataFrame, labels: dict[tuple, str], metrics: Sequence[str],
+                    axes: np.ndarray, metric_names: dict[str, str] | None = None) -> np.ndarray:
+    """A forest plot of one learner against its heuristics: one row of panels per heuristic,
+    one column per metric; in each, the mean paired difference learner - heuristic at every
+    grid point (``labels``: ``(M, P_max, K)`` -> the y tick, in order) with its interval,
+    coloured by the verdict (:data:`VERDICT_COLOURS`), and a dotted line at 0.
+
+    ``table``: :func:`reports.objective.objective_table` rows of one learner (SDC in bit,
+    drawn SI-scaled); ``axes``: ``[heuristics, metrics]`` Axes.
+    """
+    names = metric_names or {}
+    heuristics = list(dict.fromkeys(table["heuristic"]))
+    ys = {point: i for i, point in enumerate(labels)}
+    for i, h in enumerate(heuristics):
+        for j, metric in enumerate(metrics):
+            ax = axes[i, j]
+            d = table[(table["heuristic"] == h) & (table["metric"] == metric) & (table["n_seeds"] > 0)]
+            scale, unit = si_scale(pd.concat([d["ci_low"], d["ci_high"], d["estimate"]]), "bit") \
+                if metric == "sdc" else (1.0, "")
+            for r in d.itertuples():
+                y = ys[(r.M, r.P_max, r.K)]
+                colour = VERDICT_COLOURS.get(r.outcome if isinstance(r.outcome, str) else "", "0.8")
+                if np.isfinite(r.ci_low):
+                    ax.plot([r.ci_low / scale, r.ci_high / scale], [y, y], color=colour, linewidth=2.0)
+                ax.plot([r.estimate / scale], [y], marker="o", color=colour, markersize=5,
+                        markeredgecolor="black", markeredgewidth=0.5)
+            ax.axvline(0.0, color="0.3", linestyle=":", linewidth=1.0)
+            if j == 0:           # the panels of a row share their y-axis
+                ax.set_yticks(range(len(labels)), list(labels.values()), fontsize="small")
+                ax.set_ylim(len(labels) - 0.5, -0.5)
+            label = names.get(metric, metric) + (f" [{unit}]" if unit else "")
+            ax.set_xlabel(f"{label}: {algorithm_label(table['learner'].iloc[0])} - {algorithm_label(h)}",
+                          fontsize="small")
+    return axes

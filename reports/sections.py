@@ -2,9 +2,10 @@
 
 One builder per spec ``kind`` (:data:`BUILDERS`); each is ``builder(spec, inputs, figures_dir,
 **bootstrap) -> Section``. A builder aggregates with :mod:`reports.aggregate` and draws with the
-spec's plot function; the caption and the tables under the figure are written by
-:func:`reports.markdown.section_md` from the section's ``data``. When its input is missing a
-builder returns the section with ``missing`` set and draws nothing.
+spec's plot function; the caption and the tables under the figure are written by the report's
+templates from the section's ``data``. When its input is missing a builder returns the section
+with ``missing`` set and draws nothing. :func:`comparison_figures` draws the forest plots of the
+learners against the heuristics.
 """
 
 from __future__ import annotations
@@ -23,10 +24,11 @@ from uavdc.algorithms import REFERENCE_ALGORITHMS, algorithm_label, order_algori
 from . import aggregate as agg
 from . import plots
 from .load import Inputs
+from .objective import OBJECTIVE, ObjectiveResult, point_labels
 from .specs import FigureSpec
 from .stats import N_RESAMPLES
 
-__all__ = ["Section", "BUILDERS", "build_section", "training_window"]
+__all__ = ["Section", "BUILDERS", "build_section", "training_window", "comparison_figures"]
 
 _SAVE = {"dpi": 150, "bbox_inches": "tight", "metadata": {"Software": None}}
 """PNGs without timestamps or version metadata, so the same tables give the same bytes"""
@@ -38,7 +40,7 @@ class Section:
     name: str
     title: str
     kind: str = "sweep"
-    """the spec's kind: which renderer of :mod:`reports.markdown` writes its caption"""
+    """the spec's kind: which template block writes its caption"""
     png: str | None = None
     missing: str = ""
     """why the figure was not built: the input as the report cites it and its problem"""
@@ -259,3 +261,27 @@ BUILDERS: dict[str, Callable[..., Section]] = {
 def build_section(spec: FigureSpec, inputs: Inputs, figures_dir: Path, **bootstrap) -> Section:
     """The section of ``spec``, drawn into ``figures_dir``."""
     return BUILDERS[spec.kind](spec, inputs, figures_dir, **bootstrap)
+
+
+def comparison_figures(result: ObjectiveResult | None, figures_dir: Path,
+                       preset: str | None = None) -> dict[str, str]:
+    """One forest plot per learner of ``result`` (:func:`reports.plots.plot_comparison`: a row
+    of panels per heuristic, a column per metric), ``<figures_dir>/cmp_<learner>.png``;
+    returns learner -> the PNG's path from the report."""
+    if result is None or result.table.empty:
+        return {}
+    labels = point_labels(result.table)
+    names = {OBJECTIVE: "discounted return", "sdc": "SDC"}
+    out = {}
+    for learner, table in result.table.groupby("learner", sort=False):
+        heuristics = list(dict.fromkeys(table["heuristic"]))
+        fig, axes = plt.subplots(len(heuristics), len(result.metrics), squeeze=False, sharey=True,
+                                 figsize=(3.6 * len(result.metrics) + 1.6, 0.26 * len(labels) * len(heuristics) + 1.3))
+        plots.plot_comparison(table, labels, result.metrics, axes, names)
+        seeds = int(table["n_seeds"].max())
+        fig.suptitle(f"{algorithm_label(learner)} against the heuristics, paired by seed "
+                     f"({'preset ' + preset + ', ' if preset else ''}{seeds} seeds, 95% BCa)",
+                     fontsize="medium")
+        fig.tight_layout()
+        out[learner] = _save(fig, figures_dir, f"cmp_{learner}")
+    return out

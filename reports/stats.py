@@ -16,6 +16,18 @@ seeds do not decide it).
 Arrays: ``samples`` are ``[G, n]`` (one row per group, one column per seed, no NaN); each row
 is bootstrapped on its own with the same ``random_state``, so a row's interval never depends on
 the other rows.
+
+Seeds a question needs (:func:`seeds_needed`): for a comparison the seeds leave unresolved, the
+number of seeds n at which an effect of the observed size ``d`` (the estimate's distance from
+the threshold it must clear), with the observed per-seed spread ``s`` (the standard deviation
+of the paired differences across seeds, ddof=1), would put the interval on one side of the
+threshold with probability ``POWER``: the smallest n with
+``sqrt(n) |d| / s >= t_{1-a/2, n-1} + t_{POWER, n-1}`` (a = 1 - confidence), the t-based form of
+``n = ((z_{1-a/2} + z_POWER) s / |d|)^2``. It assumes the per-seed values are roughly normal,
+the effect and spread stay as observed, and that the BCa interval is about as wide as the t
+interval at these n. For a statistic without per-seed values (Spearman's rho) ``s`` is the
+spread the observed interval implies, ``sqrt(n) (high - low) / (2 t_{1-a/2, n-1})``
+(:func:`interval_spread`).
 """
 
 from __future__ import annotations
@@ -28,7 +40,7 @@ from scipy import stats
 
 __all__ = ["N_RESAMPLES", "CONFIDENCE", "RANDOM_STATE", "HOLDS", "FAILS", "UNRESOLVED",
            "METHOD_NOTE", "mean_interval", "difference_interval", "spearman_interval",
-           "verdict"]
+           "verdict", "POWER", "MAX_SEEDS", "seeds_needed", "interval_spread"]
 
 N_RESAMPLES = 2000
 """bootstrap resamples per interval"""
@@ -39,6 +51,11 @@ RANDOM_STATE = 0
 
 HOLDS, FAILS, UNRESOLVED = "holds", "fails", "unresolved"
 """the three outcomes of a comparison read from its interval"""
+
+POWER = 0.8
+"""the chance, at the seeds :func:`seeds_needed` names, that the interval resolves the question"""
+MAX_SEEDS = 10_000
+""":func:`seeds_needed` looks no further (an effect too small for any sweep)"""
 
 METHOD_NOTE = ("95% BCa bootstrap interval over seeds (scipy.stats.bootstrap, bias-corrected and "
                "accelerated; percentile where BCa is undefined because all seeds agree)")
@@ -175,3 +192,29 @@ def verdict(low: float, high: float, *, direction: int = +1, threshold: float = 
     if hi < 0:
         return FAILS
     return UNRESOLVED
+
+
+def seeds_needed(effect: float, spread: float, *, confidence: float = CONFIDENCE,
+                 power: float = POWER) -> int | None:
+    """Seeds at which an effect ``effect`` (estimate minus threshold) with per-seed standard
+    deviation ``spread`` is resolved at ``confidence`` with probability ``power`` (module
+    docstring); None when it is not finite, when there is no effect, or beyond
+    :data:`MAX_SEEDS`. A zero spread with an effect needs 2 seeds (the fewest with an
+    interval)."""
+    if not (np.isfinite(effect) and np.isfinite(spread)) or effect == 0:
+        return None
+    if spread == 0:
+        return 2
+    ratio = abs(effect) / spread
+    n = np.arange(2, MAX_SEEDS + 1)
+    df = n - 1
+    enough = np.sqrt(n) * ratio >= stats.t.ppf(1 - (1 - confidence) / 2, df) + stats.t.ppf(power, df)
+    return int(n[enough.argmax()]) if enough.any() else None
+
+
+def interval_spread(low: float, high: float, n: int, *, confidence: float = CONFIDENCE) -> float:
+    """The per-seed standard deviation an interval ``[low, high]`` over ``n`` seeds implies, as
+    if it were the t interval of a mean: ``sqrt(n) (high - low) / (2 t_{1-a/2, n-1})``."""
+    if n < 2 or not (np.isfinite(low) and np.isfinite(high)):
+        return np.nan
+    return float(np.sqrt(n) * (high - low) / (2 * stats.t.ppf(1 - (1 - confidence) / 2, n - 1)))

@@ -1,6 +1,6 @@
 """reports/objective.py: the learners against the heuristics on their own objective (discounted
-return) and on SDC, paired by seed, on small hand-made runs tables; the section with and without
-the ``discounted_return`` column, alone and in the built report."""
+return) and on SDC, paired by seed, on small hand-made runs tables; the section's tables with and
+without the ``discounted_return`` column, alone and in the built report (its figures and CSV)."""
 
 from __future__ import annotations
 
@@ -9,8 +9,9 @@ import pandas as pd
 import pytest
 
 from reports import objective as ob
+from reports import stats as st
 from reports.build import build
-from reports.markdown import OBJECTIVE_TITLE, objective_md
+from reports.render import OBJECTIVE_TITLE, objective_view
 
 BOOT = {"n_resamples": 200}
 SEEDS = (0, 1, 2, 3)
@@ -95,44 +96,49 @@ def test_objective_table_pairs_only_seeds_both_have():
     assert ob.objective_table(runs, ("sdc",), **BOOT)["metric"].unique().tolist() == ["sdc"]
 
 
-def _section(tables, sources=None, **bootstrap) -> str:
-    """The section as the report writes it: the numbers, then the renderer."""
-    return objective_md(ob.objective_result(tables, **bootstrap), sources)
+def _section(tables, sources=None, **bootstrap) -> dict:
+    """The section's context as the report builds it: the numbers, then the tables."""
+    return objective_view(ob.objective_result(tables, **bootstrap), sources)
 
 
 def test_section_with_the_column():
-    text = _section({"fig_antenna": _runs()}, {"fig_antenna": "results/x/fig_antenna.csv"},
-                    **BOOT)
-    assert text.startswith(f"## {OBJECTIVE_TITLE}")
-    assert "`results/x/fig_antenna.csv`" in text
-    assert "no `discounted_return` column" not in text
-    assert "| learner | against | grid points | discounted return: learner higher | SDC: learner higher |" in text
-    assert "| RLA | greedy (ref.) | 2 | 6/8 seeds; points:" in text
-    assert "| ALO | greedy-CB (ref.) | 2 | 8/8 seeds; points: 2 above" in text
-    assert "| M=30, P_max=0.1, K=20 | RLA | greedy (ref.) | 3/4, +1.25 [" in text
-    assert "0/4, -2.5 [" in text                                        # RLA's SDC in Gbit
-    # where, in words: each learner x heuristic x metric names its points by outcome
-    assert ("- RLA against greedy (ref.), SDC: below at (M=30, P_max=0.1, K=20), "
-            "(M=50, P_max=0.1, K=20)") in text
-    assert "- ALO against greedy-CB (ref.), discounted return: above at (M=30, P_max=0.1, K=20)" in text
-    assert "SDC [Gbit]" in text
+    view = _section({"fig_antenna": _runs()}, {"fig_antenna": "results/x/fig_antenna.csv"}, **BOOT)
+    assert view["used"] == ["results/x/fig_antenna.csv"] and view["availability"]["state"] == "ok"
+    assert view["metrics"] == ["discounted return", "SDC"] and view["points"] == 2
+    lines = view["summary"].splitlines()
+    assert lines[0] == "| learner | against | discounted return: seeds higher; points | SDC: seeds higher; points |"
+    table = ob.objective_table(_runs(), **BOOT)
+    rla = table[(table["learner"] == "rla") & (table["metric"] == "discounted_return")]
+    above, open_ = int((rla["outcome"] == "holds").sum()), int((rla["outcome"] == "unresolved").sum())
+    assert lines[2] == f"| RLA | greedy (ref.) | 6/8; {above} ▲, 0 ▼, {open_} · | 0/8; 0 ▲, 2 ▼, 0 · |"
+    assert lines[4].startswith("| ALO | greedy-CB (ref.) | 8/8; 2 ▲, 0 ▼, 0 · |")
+    # the grid: one row per pair, one column per point; RLA's SDC below at both
+    grid = view["grid"].splitlines()
+    assert grid[0] == "| pair | M=50 | default |"
+    assert grid[2].startswith("| RLA vs greedy (ref.) |") and grid[2].count("/ ▼") == 2
+    # ALO - greedy_codebook SDC per seed +1, +1, -1, +1 Gbit: unresolved, with the seeds an
+    # effect of +0.5 needs at that spread
+    diffs = np.array(ALO_MINUS_GREEDY_CB["sdc"])
+    n = st.seeds_needed(diffs.mean(), diffs.std(ddof=1))
+    assert grid[4] == f"| ALO vs greedy-CB (ref.) | ▲ / · {n} | ▲ / · {n} |" and n > len(SEEDS)
 
 
 def test_section_without_the_column_gives_the_sdc_comparisons():
-    text = _section({"fig_antenna": _runs(objective=False)}, **BOOT)
-    assert "The runs tables have no `discounted_return` column" in text
-    assert "| learner | against | grid points | SDC: learner higher |" in text
-    assert "discounted return: learner higher" not in text
-    assert "| RLA | greedy (ref.) | 2 | 0/8 seeds; points: 0 above, 2 below" in text
+    view = _section({"fig_antenna": _runs(objective=False)}, **BOOT)
+    assert view["availability"]["state"] == "no_column" and view["metrics"] == ["SDC"]
+    lines = view["summary"].splitlines()
+    assert lines[0] == "| learner | against | SDC: seeds higher; points |"
+    assert lines[2] == "| RLA | greedy (ref.) | 0/8; 0 ▲, 2 ▼, 0 · |"
+    assert "/" not in view["grid"].splitlines()[2]                       # one metric per cell
     empty = _runs()
     empty["discounted_return"] = np.nan                                 # exported, never logged
-    assert "is empty for every learner and heuristic run" in _section({"fig_antenna": empty}, **BOOT)
+    assert _section({"fig_antenna": empty}, **BOOT)["availability"]["state"] == "empty"
     partial = _runs()
     partial.loc[partial["seed"] == 0, "discounted_return"] = np.nan
-    assert "8 of 32 learner and heuristic runs have no `discounted_return`" in _section(
-        {"fig_antenna": partial}, **BOOT)
+    assert _section({"fig_antenna": partial}, **BOOT)["availability"] == {
+        "usable": True, "state": "partial", "lacking": 8, "compared": 32}
     assert ob.objective_result({"fig_antenna": _runs().query("algorithm in ['rla', 'alo']")}) is None
-    assert ob.objective_result({}) is None and objective_md(None) == ""
+    assert ob.objective_result({}) is None and objective_view(None) is None
 
 
 def test_section_counts_runs_shared_by_two_tables_once_and_warns_on_loose_pairing():
@@ -140,9 +146,9 @@ def test_section_counts_runs_shared_by_two_tables_once_and_warns_on_loose_pairin
     default = runs[runs["M"] == 30].assign(figure="fig_training")
     loose = runs.assign(slot_timing="move_then_transmit", observation="summary")
     once = _section({"fig_antenna": runs, "fig_training": default}, **BOOT)
-    assert "| RLA | greedy (ref.) | 2 | 6/8 seeds" in once                     # not 9/12
-    assert "share the GN layout but not every fading draw" in _section({"fig_antenna": loose}, **BOOT)
-    assert "not every fading draw" not in once
+    assert once["summary"].splitlines()[2].startswith("| RLA | greedy (ref.) | 6/8;")   # not 9/12
+    assert _section({"fig_antenna": loose}, **BOOT)["loose_pairs"] == len(runs)
+    assert once["loose_pairs"] == 0
 
 
 def test_objective_result_is_numbers_only():
@@ -170,14 +176,22 @@ def test_built_report_has_the_section(tmp_path, objective):
     _runs(objective=objective).to_csv(folder / "fig_antenna.csv", index=False)
     text = build(folder, tmp_path / "out", tmp_path / "no-tuning", **BOOT).read_text()
     assert f"## {OBJECTIVE_TITLE}" in text
-    assert ("The runs tables have no `discounted_return` column" in text) is (not objective)
+    section = text.split(f"## {OBJECTIVE_TITLE}")[1].split("\n## ")[0]
+    assert "![rla](figures/cmp_rla.png)" in section and "![alo](figures/cmp_alo.png)" in section
+    assert "](tables/objective_points.csv)" in section
+    points = pd.read_csv(tmp_path / "out" / "tables" / "objective_points.csv")
+    table = ob.objective_table(_runs(objective=objective), **BOOT)
+    assert len(points) == len(table) and list(points.columns) == [*ob.TABLE_COLUMNS[:6], "unit", *ob.TABLE_COLUMNS[6:]]
+    sdc = points[(points["learner"] == "RLA") & (points["metric"] == "sdc") & (points["M"] == 30)].iloc[0]
+    assert sdc["unit"] == "Gbit" and sdc["estimate"] == pytest.approx(-2.5)
+    assert ("| discounted return: seeds higher; points |" in section) is objective
 
 
 def test_built_report_has_a_variants_section_from_the_variants_folder(tmp_path):
     """``<results>/variants/``: our labelled variants (here rla_plus, its rows those of the
     synthetic RLA) against the heuristics in a section of their own, the paper learners'
     section unchanged; without the folder there is no such section."""
-    from reports.markdown import VARIANTS_TITLE
+    from reports.render import VARIANTS_TITLE
 
     folder = tmp_path / "results"
     (folder / "variants").mkdir(parents=True)
@@ -196,6 +210,8 @@ def test_built_report_has_a_variants_section_from_the_variants_folder(tmp_path):
     for name, value in overrides:          # the section says what the variant changes
         assert f"`{name}={value}`" in section
     assert "variants/fig_antenna.csv" in section
+    assert "![rla_plus](figures/cmp_rla_plus.png)" in section and "](tables/variants_points.csv)" in section
+    assert (tmp_path / "out" / "figures" / "cmp_rla_plus.png").is_file()
     # the same pairs as RLA's in the main section: 3 of 4 seeds higher on the return at both points
     result = ob.objective_result({"fig_antenna": variant}, ("rla_plus",), **BOOT)
     same = ob.objective_result({"fig_antenna": runs}, **BOOT).table

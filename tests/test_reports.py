@@ -1,5 +1,7 @@
 """reports/: aggregation on hand-computable tables, the claim rules on tables built to pass and
-to fail, and the whole build on a small synthetic results set."""
+to fail, the input checks on truncated and garbled tables, and the whole build on a small
+synthetic results set. The assertions are on numbers and tables; the sentences are the
+templates'."""
 
 from __future__ import annotations
 
@@ -10,7 +12,7 @@ from scipy import stats as scipy_stats
 
 from reports import aggregate as agg
 from reports import claims as cl
-from reports import markdown as md
+from reports import render as md
 from reports import stats as st
 from reports.build import FIGURES, build, load_results, main, training_window
 
@@ -219,15 +221,18 @@ def test_all_claims_hold_on_consistent_data():
     res = cl.evaluate_claims(_synthetic())
     assert [c.number for c in res] == [1, 2, 3, 4, 5]
     for c in res:
-        assert c.holds is True, (c.number, md.claim_explanation(c))
-        assert not c.comparisons.empty and md.claim_explanation(c) and md.claim_rule(c)
+        assert c.holds is True, (c.number, md.claim_facts(c))
+        assert not c.comparisons.empty and not md.claim_table(c).empty
+        assert c.comparisons["seeds_needed"].isna().all()          # nothing unresolved
 
 
 def test_claim_1_fails_when_alo_reward_far_or_sdc_higher():
     hist = _history()
     hist.loc[hist["algorithm"] == "alo", "reward"] *= 0.5  # 50% below RLA
     c = cl.claim_1(hist, _runs("fig_training", None, None))
-    assert c.holds is False and "of RLA's reward (tolerance 10%): fails" in md.claim_explanation(c)
+    assert c.holds is False
+    row = next(r for r in md.claim_facts(c)["deciding"] if r["part"] == "c")
+    assert row["outcome"] == "fails" and row["value"].endswith("of RLA's reward (tolerance 10%)")
     part_c = c.comparisons.set_index("part").loc["c"]
     assert part_c["outcome"] == "fails" and part_c["estimate"] < 0
     runs = _runs("fig_training", None, None)
@@ -239,15 +244,16 @@ def test_claim_1_writes_sdc_in_gbit():
     runs = _runs("fig_training", None, None)
     c = cl.claim_1(_history(), runs)
     means = runs.groupby("algorithm")["sdc"].mean() / 1e9
-    assert f"RLA - ALO SDC {means['rla'] - means['alo']:.4g} Gbit" in md.claim_explanation(c)
-    assert "e+" not in md.claim_explanation(c)
+    row = next(r for r in md.claim_facts(c)["deciding"] if r["part"] == "d")
+    assert row["what"] == "RLA - ALO SDC" and row["value"].startswith(f"{means['rla'] - means['alo']:.4g} [")
+    assert row["value"].endswith(" Gbit") and "e+" not in row["value"]
     row = md.claim_table(c).set_index("part").loc["d"]  # (b) compares the same pair: RLA is highest
     assert row["unit"] == "Gbit" and row["estimate"] == pytest.approx(means["rla"] - means["alo"])
 
 
 def test_claim_1_undecided_without_history():
     c = cl.claim_1(None, _runs("fig_training", None, None))
-    assert c.holds is None and "training history" in md.claim_explanation(c)
+    assert c.holds is None and md.claim_facts(c)["missing"] == ["training history"]
     assert c.missing == ("fig_training_history",)
 
 
@@ -261,9 +267,10 @@ def test_claim_2_fails_at_one_grid_point():
     assert list(bad["metric"]) == ["jain"] and list(bad["K"]) == [30]
     assert list(bad["outcome"]) == ["fails"] and bad["weakest_baseline"].item() == "fbs"
     # each proposal counted on its own (3 K values; FBS is fairest at K = 30)
-    text = md.claim_explanation(c)
-    assert "RLA alone beats both at 3/3 (sdc), 3/3 (energy_efficiency), 2/3 (jain)" in text
-    assert "ALO alone beats both at 3/3 (sdc), 3/3 (energy_efficiency), 2/3 (jain)" in text
+    facts = md.claim_facts(c)
+    for who in ("RLA", "ALO"):
+        assert facts["beats_both"][who] == {"sdc": (3, 3), "energy_efficiency": (3, 3), "jain": (2, 3)}
+    assert facts["tally"] == {"holds": 8, "fails": 1} and facts["by_metric"]["fails"] == {"jain": 1}
 
 
 def test_claim_2_is_not_resolved_when_seeds_overlap_although_the_means_order():
@@ -278,7 +285,18 @@ def test_claim_2_is_not_resolved_when_seeds_overlap_although_the_means_order():
     assert c.outcome == "unresolved" and md.verdict_text(c) == "not resolved by 3 seeds"
     row = c.parts[(c.parts["metric"] == "jain") & (c.parts["K"] == 30)].iloc[0]
     assert row["outcome"] == "unresolved" and row["weakest_ci_low"] < 0 < row["weakest_ci_high"]
-    assert "not resolved: jain at 1 point(s)" in md.claim_explanation(c)
+    facts = md.claim_facts(c)
+    assert facts["by_metric"]["not resolved"] == {"jain": 1}
+    # the seeds the unresolved point needs: the most its unresolved pairs need, each from the
+    # spread of its paired differences
+    open_pairs = c.comparisons[c.comparisons["outcome"] == "unresolved"]
+    assert len(open_pairs) and (open_pairs["metric"] == "jain").all()
+    for r in open_pairs.itertuples():
+        assert r.seeds_needed == st.seeds_needed(r.estimate, r.spread) and r.seeds_needed > 3
+    assert facts["unresolved_points"] == [{"where": "jain at K=30", "seeds": open_pairs["seeds_needed"].max()}]
+    most = open_pairs["seeds_needed"].max()
+    assert md.claim_table(c).set_index(["metric", "K"]).loc[("jain", 30), "seeds_needed"] == most
+    assert facts["seeds_needed"] == open_pairs["seeds_needed"].max()
 
 
 def test_claim_5_is_not_resolved_when_the_interval_straddles_the_threshold():
@@ -287,7 +305,12 @@ def test_claim_5_is_not_resolved_when_the_interval_straddles_the_threshold():
     runs.loc[alo, "jain"] = runs.loc[alo, "seed"].map({0: 0.3, 1: 0.6, 2: 0.75})  # mean 0.55
     c = cl.claim_5(runs)
     assert md.verdict_text(c) == "not resolved by 3 seeds" and c.holds is None
-    assert "not resolved at K = 10, 20" in md.claim_explanation(c)
+    assert md.claim_facts(c)["at"]["not resolved"] == ["10", "20"]
+    alo_rows = c.comparisons[c.comparisons["algorithm"] == "alo"]
+    # the mean's distance from the threshold against the seeds' spread (ddof=1)
+    values = np.array([0.3, 0.6, 0.75])
+    expect = st.seeds_needed(values.mean() - cl.JAIN_HIGH, values.std(ddof=1))
+    assert list(alo_rows["seeds_needed"]) == [expect, expect] and expect > 3
 
 
 def test_claim_verdicts_combine_fails_first_then_missing_then_unresolved():
@@ -317,7 +340,9 @@ def test_claim_3_fails_when_sdc_falls_with_m():
     mask = runs["algorithm"] == "fbs"
     runs.loc[mask, "sdc"] = runs.loc[mask, "sdc"] * (60 - runs.loc[mask, "M"]) ** 2  # falls with M
     c = cl.claim_3(runs, _runs("fig_power", "P_max", (0.01, 0.1)))
-    assert c.holds is False and "FBS" in md.claim_explanation(c)
+    assert c.holds is False
+    fbs = next(r for r in md.claim_facts(c)["figures"]["fig_antenna"] if r["what"] == "FBS")
+    assert fbs["outcome"] == "fails"
     row = md.claim_table(c).set_index(["figure", "algorithm"]).loc[("fig_antenna", "FBS")]
     # pooled over seeds with ties in M: every run at a larger M is below every run at a
     # smaller one, rho = -sqrt(0.9) (the x ties), and the interval lies below 0
@@ -332,7 +357,7 @@ def test_claim_3_fails_when_sdc_falls_with_m():
 
 def test_claim_3_undecided_with_one_figure_missing():
     c = cl.claim_3(_runs("fig_antenna", "M", (10, 30, 50)), None)
-    assert c.holds is None and "fig_power" in md.claim_explanation(c)
+    assert c.holds is None and md.claim_facts(c)["missing"] == ["fig_power"]
 
 
 def test_claim_4_fails_when_ee_grows():
@@ -348,7 +373,7 @@ def test_claim_5_threshold_and_benchmarks():
     low = runs.copy()
     low.loc[low["algorithm"] == "alo", "jain"] = 0.4  # below the 0.5 threshold
     c = cl.claim_5(low)
-    assert c.holds is False and "0.5" in md.claim_rule(c)
+    assert c.holds is False and cl.JAIN_HIGH == 0.5 and (c.comparisons["threshold"] == cl.JAIN_HIGH).all()
     beaten = runs.copy()
     beaten.loc[beaten["algorithm"] == "ddqn_alo", "jain"] = 0.99  # a benchmark is fairer:
     c = cl.claim_5(beaten)  # claim 2's business, shown but not part of this verdict
@@ -361,17 +386,37 @@ def test_claim_5_threshold_and_benchmarks():
 def test_build_writes_every_figure_and_the_report(tmp_path):
     write_results(tmp_path / "results")
     report = build(tmp_path / "results", tmp_path / "out", n_resamples=200)
-    for name in FIGURES:
+    text = report.read_text()
+    # the paper's figures and one comparison figure per learner against its heuristics
+    for name in (*FIGURES, "cmp_rla", "cmp_alo", "cmp_ddqn_alo", "cmp_fbs"):
         png = tmp_path / "out" / "figures" / f"{name}.png"
         assert png.is_file() and png.stat().st_size > 1000, name
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-        assert f"figures/{name}.png" in report.read_text()
-    text = report.read_text()
+        assert f"figures/{name}.png" in text
+    assert {p.stem for p in (tmp_path / "out" / "figures").glob("*.png")} == {
+        *FIGURES, "cmp_rla", "cmp_alo", "cmp_ddqn_alo", "cmp_fbs"}
+    # the per-point tables beside the report, each linked from it
+    tables = {p.stem for p in (tmp_path / "out" / "tables").glob("*.csv")}
+    assert tables == {"claims_comparisons", "claim_2_points", "objective_points", "fig_antenna",
+                      "fig_power", "fig_energy", "fig_jain", "fig_antenna_energy", "fig_inner_loop"}
+    for name in tables:
+        assert f"](tables/{name}.csv)" in text, name
+    comparisons = pd.read_csv(tmp_path / "out" / "tables" / "claims_comparisons.csv")
+    assert list(comparisons.columns) == cl.COMPARISON_COLUMNS and len(comparisons) == 8 + 84 + 8 + 4 + 6
+    antenna = pd.read_csv(tmp_path / "out" / "tables" / "fig_antenna.csv")
+    rla10 = antenna[(antenna["algorithm"] == "RLA") & (antenna["M"] == 10)].iloc[0]
+    expect = agg.seed_summary(_runs("fig_antenna", "M", (10, 30, 50)), ["algorithm", "M"], "sdc",
+                              n_resamples=200).set_index(["algorithm", "M"]).loc[("rla", 10)]
+    assert rla10["mean"] == pytest.approx(expect["mean"] / 1e9, rel=1e-5) and rla10["unit"] == "Gbit"
+    assert rla10["ci_low"] == pytest.approx(expect["ci_low"] / 1e9, rel=1e-5)
     for heading in ("## Paper claims", "## Provenance", "## Where this reproduction disagrees",
-                    "Claim 1", "Claim 5", "(n=3)", "Git commit"):
+                    "### Claim 1", "### Claim 5", "(n=3)", "Git commit"):
         assert heading in text
     assert "Missing inputs" not in text
     assert "seed 1 (the first of 2 seeds)" in text  # the trajectory names its seed
+    # every verdict of the claims table is on the page
+    for c in cl.evaluate_claims(_synthetic(), n_resamples=200):
+        assert f"| {c.number} | " in text and f"### Claim {c.number}: {md.verdict_text(c)}" in text
 
 
 @pytest.mark.slow  # two full builds; test_build_writes_every_figure_and_the_report builds one
@@ -387,18 +432,17 @@ def test_build_is_deterministic(tmp_path):
 def test_build_with_missing_inputs(tmp_path):
     write_results(tmp_path / "results", skip=("fig_jain", "fig_training_history",
                                               "fig_trajectory_path", "fig_energy",
-                                              "fig_inner_loop"))
-    (tmp_path / "results" / "fig_antenna.csv").write_text("")  # empty file
+                                              "fig_inner_loop", "fig_antenna"))
     out = tmp_path / "out"
     (out / "figures").mkdir(parents=True)
     (out / "figures" / "fig_jain.png").write_bytes(b"stale")
     text = build(tmp_path / "results", out, n_resamples=100).read_text()
     built = {p.stem for p in (out / "figures").glob("*.png")}
     # fig_energy falls back on fig_power (the same runs)
-    assert built == {"fig_power", "fig_energy"}
-    assert "`results/fig_jain.csv` missing" in text
-    assert "fig_antenna.csv` unreadable" in text
-    assert "not built" in text and "not evaluated" in text
+    assert built == {"fig_power", "fig_energy", "cmp_rla", "cmp_alo", "cmp_ddqn_alo", "cmp_fbs"}
+    assert "`results/fig_jain.csv` missing" in text and "`results/fig_antenna.csv` missing" in text
+    assert "*`fig_jain.png` not built: results/fig_jain.csv missing.*" in text
+    assert "### Claim 5: not evaluated" in text
 
 
 def test_build_with_no_results_at_all(tmp_path):
@@ -413,8 +457,11 @@ def test_report_flags_disagreement(tmp_path):
     runs["energy_efficiency"] = runs["P_max"] * 1e8  # EE grows with P_max: claim 4 fails
     runs.to_csv(tmp_path / "results" / "fig_energy.csv", index=False)
     text = build(tmp_path / "results", tmp_path / "out", n_resamples=100).read_text()
-    assert "**Claim 4 does not hold here.**" in text
-    assert "smoke" in text and "Not on the paper preset" in text
+    assert "| 4 | Energy efficiency falls as P_max grows. | **fails** |" in text
+    assert "### Claim 4: fails" in text
+    other = md._other_presets(load_results(tmp_path / "results"))
+    assert other["e_max"] == 40 and set(other["by_preset"]) == {"smoke"}
+    assert "fig_inner_loop" not in other["by_preset"]["smoke"]     # the extra comparison's own preset
 
 
 @pytest.mark.slow  # the default tier builds with build() and runs uavdc-report --help (test_cli.py)
@@ -430,10 +477,12 @@ def test_training_window():
 
 
 def test_load_results_problems(tmp_path):
-    (tmp_path / "fig_jain.csv").write_text("algorithm,seed\nrla,0\n")
+    from reports.checks import TableError
     inputs = load_results(tmp_path)
-    assert inputs.problems["fig_jain"].startswith("lacks columns")
     assert inputs.problems["fig_power"] == "missing" and not inputs.tables
+    (tmp_path / "fig_jain.csv").write_text("algorithm,seed\nrla,0\n")
+    with pytest.raises(TableError, match=r"fig_jain.csv: no column `K` \(nor `energy_efficiency`, `jain`, `sdc`\)"):
+        load_results(tmp_path)
 
 
 def test_inner_loop_section_pairs_seeds(tmp_path):
@@ -442,15 +491,16 @@ def test_inner_loop_section_pairs_seeds(tmp_path):
     section = text.split("### Inner loop: closed-form MMSE vs SCA + SDR inside RLA")[1]
     section = section.split("\n## ")[0]
     assert "figures/fig_inner_loop.png" in section and "preset quick" in section
-    assert section.count("| +1.00e-06 |") == 3  # one row per seed, (SCA - MMSE) / MMSE
-    assert "max abs 1.00e-06" in section and "10 (median)" in section
-    # the swap table: one policy, both inner loops
-    assert "One trained policy, both inner loops" in section
-    assert "max abs 4.00e-09" in section and "125 (median)" in section
-    # the small preset of the extra comparison is not a "not the paper preset" disagreement
-    # of the paper's figures: there, only the smoke tables are named
-    assert "Not on the paper preset: fig_training, fig_antenna" in text
-    assert "fig_inner_loop" not in text.split("Not on the paper preset")[1].split("\n")[0]
+    # the seeds' mean SDC, the largest relative difference and the median time ratio of both
+    # comparisons (trained with each; one policy, both inner loops), every seed in the CSV
+    assert "| each trained with its own | 400 | 400 | max abs 1.00e-06 | 2 | 20 | 10 (median) |" in section
+    assert "| one policy (MMSE), both | 250 | 250 | max abs 4.00e-09 | 0.15 | 20 | 125 (median) |" in section
+    per_seed = pd.read_csv(tmp_path / "out" / "tables" / "fig_inner_loop.csv")
+    trained = per_seed[per_seed["kind"] == "trained"]
+    assert list(trained["seed"]) == [0, 1, 2] and trained["rel"].to_numpy() == pytest.approx(1e-6)
+    assert list(trained["ratio"]) == pytest.approx([10.0, 10.0, 10.0])
+    swap = per_seed[per_seed["kind"] == "swap"]
+    assert swap["rel"].to_numpy() == pytest.approx([2e-9, -4e-9]) and list(swap["ratio"]) == [100.0, 150.0]
 
 
 def test_inner_loop_missing_algorithm_is_reported(tmp_path):
@@ -502,7 +552,7 @@ def _report_with(tmp_path, name: str, table: pd.DataFrame) -> str:
 
 def test_provenance_counts_runs_that_figures_share_once():
     from reports.load import Inputs
-    from reports.markdown import _runs_line
+    from reports.render import _runs_line
     power = pd.DataFrame({"run_key": ["a", "b"], "train_seconds": [3600.0, 1800.0],
                           "eval_seconds": [0.0, 1800.0]})
     antenna = pd.DataFrame({"run_key": ["b", "c"], "train_seconds": [1800.0, 3600.0],
@@ -517,23 +567,27 @@ def test_provenance_counts_runs_that_figures_share_once():
 
 def test_tuning_studies_are_listed_from_their_summary_tables(tmp_path):
     from reports.load import load_tuning
-    from reports.markdown import tuning_md
+    from reports.render import tuning_table
 
-    assert load_tuning(tmp_path) == [] and tuning_md([]) == ""  # no study: no section
+    assert load_tuning(tmp_path) == []                                 # no study: no section
     study = tmp_path / "omega"
     study.mkdir()
-    pd.DataFrame({"omega": [1.0, 4.0], "algorithm": ["rla", "rla"], "sdc_mean": [489.256, 401.5]}).to_csv(
+    pd.DataFrame({"omega": [1.0, 4.0], "algorithm": ["rla", "alo"], "sdc_mean": [489.256, 401.5]}).to_csv(
         study / "summary.csv", index=False)
     (study / "about.md").write_text("omega in {1, 4}, seeds 100-102.\n")
-    text = tuning_md(load_tuning(tmp_path))
-    assert "### `omega`" in text and "omega in {1, 4}, seeds 100-102." in text
-    assert "| 1 | rla | 489.3 |" in text and "| 4 | rla | 401.5 |" in text
+    (studies,) = load_tuning(tmp_path)
+    assert studies.about == "omega in {1, 4}, seeds 100-102." and studies.table["sdc_mean"].tolist() == [489.256, 401.5]
     # a confirmation on other seeds follows its study, named by its seeds
     pd.DataFrame({"omega": [4.0], "algorithm": ["rla"], "sdc_mean": [350.25]}).to_csv(
         study / "summary_s110-119.csv", index=False)
     studies = load_tuning(tmp_path)
     assert [s.name for s in studies] == ["omega", "omega, seeds 110-119"]
-    assert "### `omega, seeds 110-119`" in tuning_md(studies) and "| 4 | rla | 350.2 |" in tuning_md(studies)
+    assert studies[1].path == study / "summary_s110-119.csv"
+    # the page lists each study once, with its rows, learners and links to its tables and record
+    table = tuning_table(studies, lambda path: path.relative_to(tmp_path).as_posix())
+    assert table.splitlines()[2] == ("| `omega` | 2 | RLA, ALO | [summary.csv](omega/summary.csv) | "
+                                     "[110-119](omega/summary_s110-119.csv) | [about.md](omega/about.md) |")
+    assert len(table.splitlines()) == 3
 
 
 @pytest.mark.slow  # default tier <= ~4 min on 2 cores; CI runs the slow tier
@@ -541,7 +595,7 @@ def test_report_says_which_configuration_each_table_was_computed_under(tmp_path)
     """The reading columns of the export: a table on today's defaults reads "yes"; a table on
     another reading, or one exported before the columns existed, reads "no" and the summary
     names it, so a half-rerun preset cannot pass for a consistent one."""
-    from reports.markdown import NOT_RECORDED, table_configurations
+    from reports.render import NOT_RECORDED, configuration_view, table_configurations
     from sweeps.export import default_readings
     from uavdc.config import AgentConfig, Scenario
     sc, ag = Scenario(), AgentConfig()
@@ -557,14 +611,18 @@ def test_report_says_which_configuration_each_table_was_computed_under(tmp_path)
     assert configs["fig_training"]["hidden"] == today["hidden"]
     assert configs["fig_jain"]["slot_timing"] == "move_then_transmit"
     assert configs["fig_inner_loop"]["slot_timing"] == NOT_RECORDED     # written without the columns
+    assert configuration_view(load_results(folder))["off"] == ["fig_jain"]
     text = build(folder, tmp_path / "out", n_resamples=100).read_text()
     assert "## Configuration each table was computed under" in text
-    assert "1 of the paper's runs tables are **not** on today's code defaults (fig_jain)" in text
     assert "| `fig_training` | " + " | ".join([sc.slot_timing, ag.observation]) in text
+    assert "| `fig_jain` | move_then_transmit |" in text and text.count("| **no** |") == 2   # and fig_inner_loop
     # every table on today's defaults (fig_inner_loop is an extra comparison, not counted)
     tables["fig_jain"].assign(**today).to_csv(folder / "fig_jain.csv", index=False)
+    tables["fig_inner_loop"].assign(**today).to_csv(folder / "fig_inner_loop.csv", index=False)
+    view = configuration_view(load_results(folder))
+    assert view["off"] == [] and not view["unrecorded"]
     text = build(folder, tmp_path / "out", n_resamples=100).read_text()
-    assert "- Configuration: every runs table is on today's code defaults" in text
+    assert "| **no** |" not in text
 
 
 # -- claims as tidy tables, one renderer, no formatting from sweeps/ ------------------------
@@ -656,7 +714,7 @@ def test_claim_5_is_not_evaluated_when_a_proposal_has_one_seed_at_some_k():
     runs = runs[~((runs["algorithm"] == "alo") & (runs["K"] == 20) & (runs["seed"] > 0))]
     c = cl.claim_5(runs, n_resamples=100)
     assert c.outcome is None and c.holds is None and md.verdict_text(c) == "not evaluated"
-    assert "1 no interval" in md.claim_explanation(c)
+    assert md.claim_facts(c)["tally"]["no interval"] == 1
 
 
 def _trend_result() -> cl.ClaimResult:
@@ -679,7 +737,7 @@ def _trend_result() -> cl.ClaimResult:
                            "down_steps": 0, "up_steps": 1, "n_seeds": 3,
                            "outcome": "unresolved"}], columns=cl.PART_COLUMNS[4])
     comparisons = pd.DataFrame([comparison("rla", -0.9, -1.0, -0.8, "holds"),
-                                comparison("alo", 0.1, -0.4, 0.5, "unresolved")],
+                                {**comparison("alo", 0.1, -0.4, 0.5, "unresolved"), "seeds_needed": 120}],
                                columns=cl.COMPARISON_COLUMNS)
     return cl.ClaimResult(4, "unresolved", comparisons, parts, means, used=("fig_energy",))
 
@@ -687,16 +745,18 @@ def _trend_result() -> cl.ClaimResult:
 def test_the_renderer_writes_a_claim_from_its_tables():
     c = _trend_result()
     assert md.verdict_text(c) == "not resolved by 3 seeds"
-    assert md.claim_statement(c) == "Energy efficiency falls as P_max grows."
-    assert md.claim_explanation(c) == ("fig_energy: Spearman RLA -0.90 [-1.00, -0.80], "
-                                       "ALO +0.10 [-0.40, +0.50] -> not resolved for ALO")
-    text = md.claims_md([c])
-    assert "### Claim 4: not resolved by 3 seeds" in text
-    assert "| 4 | Energy efficiency falls as P_max grows. | **not resolved by 3 seeds** |" in text
+    facts = md.claim_facts(c)
+    rows = facts["figures"]["fig_energy"]
+    assert [(r["what"], r["value"], r["outcome"]) for r in rows] == [
+        ("RLA", "-0.90 [-1.00, -0.80]", "holds"), ("ALO", "+0.10 [-0.40, +0.50]", "unresolved")]
+    assert np.isnan(rows[0]["seeds"]) and rows[1]["seeds"] == 120
+    assert facts["seeds_needed"] == 120
     # one SI unit for the figure (Gbit/J), the means along the grid in it
+    table = md.frame_table(md.claim_table(c))
     assert ("| fig_energy | RLA | P_max | 0.01, 0.1 | Gbit/J | 4, 2 | 4 | 2 | -0.9 | -1 | -0.8 "
-            "| BCa | 1 | 0 | 3 | holds |") in text
-    assert "| fig_energy | ALO | P_max | 0.01, 0.1 | Gbit/J | 1, 1.5 | 1 | 1.5 | 0.1 |" in text
+            "| BCa | 1 | 0 | 3 | holds | – |") in table
+    assert "| fig_energy | ALO | P_max | 0.01, 0.1 | Gbit/J | 1, 1.5 | 1 | 1.5 | 0.1 |" in table
+    assert table.splitlines()[-1].endswith("| unresolved | 120 |")
 
 
 def test_the_renderer_writes_claim_1_part_c_relative_to_rla():
@@ -708,16 +768,19 @@ def test_the_renderer_writes_claim_1_part_c_relative_to_rla():
            "outcome": "holds"}
     c = cl.ClaimResult(1, None, pd.DataFrame([row], columns=cl.COMPARISON_COLUMNS),
                        complete=False, missing=("fig_training",))
-    assert md.claim_explanation(c) == (
-        "(c) ALO - RLA reward -5 [-6, -4] = -5.0% [-6.0%, -4.0%] of RLA's reward (tolerance "
-        "10%): holds (missing: fig_training evaluation runs)")
+    facts = md.claim_facts(c)
+    (d,) = facts["deciding"]
+    assert (d["part"], d["what"], d["outcome"]) == ("c", "ALO - RLA reward", "holds")
+    assert d["value"] == "-5 [-6, -4] = -5.0% [-6.0%, -4.0%] of RLA's reward (tolerance 10%)"
+    assert facts["missing"] == ["fig_training evaluation runs"]
     assert md.frame_table(md.claim_table(c)).splitlines()[-1] == (
-        "| c | ALO - RLA reward | - | -5 | -6 | -4 | percentile | yes | 3 | holds |")
+        "| c | ALO - RLA reward | - | -5 | -6 | -4 | percentile | yes | 3 | holds | – |")
 
 
-def test_reports_imports_nothing_from_sweeps():
-    """Formatting and model knowledge the report needs live in reports/ (or uavdc/); the
-    sweeps/ package runs and exports, the report only reads its tables."""
+def test_reports_imports_nothing_from_sweeps_but_the_figures_grids():
+    """Formatting and model knowledge the report needs live in reports/ (or uavdc/); of sweeps/
+    it reads only the figures' grids and algorithms (``sweeps.figures``, data), to check a
+    table against its preset: the sweep runs and exports, the report only reads its tables."""
     import ast
     from pathlib import Path
     root = Path(__file__).resolve().parents[1] / "reports"
@@ -727,7 +790,8 @@ def test_reports_imports_nothing_from_sweeps():
             names = ([a.name for a in node.names] if isinstance(node, ast.Import)
                      else [node.module or ""] if isinstance(node, ast.ImportFrom) and not node.level
                      else [])
-            bad += [f"{path.name}:{node.lineno} {n}" for n in names if n.split(".")[0] == "sweeps"]
+            bad += [f"{path.name}:{node.lineno} {n}" for n in names
+                    if n.split(".")[0] == "sweeps" and n != "sweeps.figures"]
     assert not bad, bad
 
 
@@ -754,12 +818,200 @@ def test_diagnostics_use_the_builds_bootstrap(tmp_path):
     assert md.cell(s.loc["mmse"], 1e9) not in section
 
 
-def test_the_report_stage_depends_on_every_module_of_the_report_and_on_no_sweep_code():
+def test_the_report_stage_depends_on_every_module_and_template_of_the_report_and_on_no_sweep_code():
     from pathlib import Path
 
     import yaml
     root = Path(__file__).resolve().parents[1]
-    deps = yaml.safe_load((root / "dvc.yaml").read_text())["stages"]["report"]["deps"]
+    stage = yaml.safe_load((root / "dvc.yaml").read_text())["stages"]["report"]
+    deps = stage["deps"]
     modules = {p.relative_to(root).as_posix() for p in (root / "reports").glob("*.py")}
     assert modules <= set(deps), sorted(modules - set(deps))
-    assert not [d for d in deps if d.startswith("sweeps")]
+    assert "reports/templates" in deps
+    assert [d for d in deps if d.startswith("sweeps")] == ["sweeps/figures.py"]   # the presets' grids
+    outs = {next(iter(o)) if isinstance(o, dict) else o for o in stage["outs"]}
+    assert outs == {"reports/figures", "reports/tables", "reports/REPORT.md"}
+
+
+def test_templates_ship_with_the_package():
+    import tomllib
+    from pathlib import Path
+    root = Path(__file__).resolve().parents[1]
+    data = tomllib.loads((root / "pyproject.toml").read_text())["tool"]["setuptools"]["package-data"]
+    templates = sorted(p.name for p in (root / "reports" / "templates").glob("*"))
+    assert data == {"reports": ["templates/*.j2"]} and templates and all(n.endswith(".md.j2") for n in templates)
+
+
+# -- inputs that cannot mislead -----------------------------------------------------------
+
+def _refused(tmp_path, capsys) -> str:
+    """``python -m reports.build`` on ``tmp_path/results``: its exit status must be 1, nothing
+    written, one line on stderr (no traceback); returns that line."""
+    out = tmp_path / "out"
+    assert main(["--results", str(tmp_path / "results"), "--out", str(out), "--tuning",
+                 str(tmp_path / "no-tuning")]) == 1
+    assert not out.exists()
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    return err.strip()
+
+
+def test_a_table_cut_mid_line_is_refused_naming_the_table_the_row_and_the_column(tmp_path, capsys):
+    write_results(tmp_path / "results")
+    path = tmp_path / "results" / "fig_antenna.csv"
+    text = path.read_text()
+    cut = text.index("\n", 2000) + 30          # 30 characters into a line: inside a field
+    path.write_text(text[:cut])
+    row = text[:cut].count("\n")                # data rows before the cut one, + 1
+    column = pd.read_csv(path.parent / "fig_power.csv", nrows=0).columns[text[:cut].split("\n")[-1].count(",")]
+    line = _refused(tmp_path, capsys)
+    assert line == (f"error: results/fig_antenna.csv: row {row} (line {row + 1}) is partly written: the "
+                    f"file ends inside column `{column}`, without a line end (a copy or export cut mid-write)")
+
+
+def test_a_table_cut_between_rows_is_refused_naming_the_first_missing_row(tmp_path, capsys):
+    tables = write_results(tmp_path / "results")
+    antenna = tables["fig_antenna"]
+    antenna.iloc[:-4].to_csv(tmp_path / "results" / "fig_antenna.csv", index=False)   # 4 rows short
+    line = _refused(tmp_path, capsys)
+    assert line.startswith("error: results/fig_antenna.csv: no row for M=50, P_max=0.1, K=20, algorithm=greedy, seed=")
+    assert f"(3 grid points x 6 algorithms x 3 seeds = 54 rows), it has {len(antenna) - 4}" in line
+
+
+def test_a_value_that_is_not_a_number_is_refused_naming_the_row_and_the_column(tmp_path, capsys):
+    tables = write_results(tmp_path / "results")
+    power = tables["fig_power"].astype({"sdc": object, "seed": object})
+    power.loc[7, "sdc"] = "12.5 Gbit"
+    power.to_csv(tmp_path / "results" / "fig_power.csv", index=False)
+    assert _refused(tmp_path, capsys) == ("error: results/fig_power.csv: row 8 (line 9), column `sdc`: "
+                                          "'12.5 Gbit' is not a finite number")
+    power.loc[7, "sdc"] = 1.0
+    power.loc[3, "seed"] = 1.5
+    power.to_csv(tmp_path / "results" / "fig_power.csv", index=False)
+    assert _refused(tmp_path, capsys).endswith("row 4 (line 5), column `seed`: '1.5' is not an integer")
+
+
+@pytest.mark.parametrize("content, message", [
+    ("", "empty file (no header line)"),
+    ("algorithm,seed,M,P_max,K,sdc,energy_efficiency,jain\n", "a header and no rows"),
+    ("algorithm,seed,M,P_max,K,sdc,energy_efficiency,jain\nrla,0,30,0.1,20,1e11,1e9\n",
+     "row 1 (line 2) has 7 fields, the header 8, it ends after column `energy_efficiency`"),
+])
+def test_empty_headless_and_ragged_tables_are_refused(tmp_path, content, message):
+    from reports.checks import TableError
+    write_results(tmp_path / "results")
+    (tmp_path / "results" / "fig_jain.csv").write_text(content)
+    with pytest.raises(TableError) as err:
+        build(tmp_path / "results", tmp_path / "out", n_resamples=50)
+    assert str(err.value) == f"results/fig_jain.csv: {message}"
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_complete_table_with_fewer_seeds_than_its_preset_is_built_and_reported(tmp_path):
+    """Complete (every grid point x algorithm x seed it holds has its row) but one seed of the
+    preset's: built, and the summary names the shortfall from the preset (uavdc.config) and the
+    figure's grid and algorithms (sweeps.figures)."""
+    from sweeps.figures import FIGURES
+    from uavdc.config import get_preset
+    tables = write_results(tmp_path / "results")
+    antenna = tables["fig_antenna"].assign(preset="paper")
+    antenna[antenna["seed"] == 0].to_csv(tmp_path / "results" / "fig_antenna.csv", index=False)
+    inputs = load_results(tmp_path / "results")
+    missing_grid = sorted(set(FIGURES["fig_antenna"].values("paper")) - {10, 30, 50})
+    missing_algs = [a for a in (*FIGURES["fig_antenna"].algorithms, *FIGURES["fig_antenna"].references)
+                    if a not in set(antenna["algorithm"])]
+    assert inputs.shortfalls["fig_antenna"] == (
+        f"1 of preset paper's {get_preset('paper').seeds} seeds; no M = "
+        + ", ".join(f"{v:g}" for v in missing_grid) + " of its grid; no " + ", ".join(missing_algs)
+        + " of its algorithms")
+    # the smoke tables hold their preset's seeds and grid; only the figure's algorithms they lack
+    assert inputs.shortfalls["fig_power"] == "no " + ", ".join(
+        a for a in (*FIGURES["fig_power"].algorithms, *FIGURES["fig_power"].references)
+        if a not in set(tables["fig_power"]["algorithm"])) + " of its algorithms"
+    text = build(tmp_path / "results", tmp_path / "out", n_resamples=50).read_text()
+    summary = text.split("## Summary")[1].split("\n## ")[0]
+    assert f"`results/fig_antenna.csv`: {inputs.shortfalls['fig_antenna']}" in summary
+    assert "fig_antenna 0" in summary                                # the seeds line says so too
+
+
+def test_help_says_what_is_checked(capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main(["--help"])
+    assert exit_.value.code == 0
+    text = " ".join(capsys.readouterr().out.split())
+    assert "Every table is checked before it is summarised" in text
+    assert "refused with one line naming the table, the row and the column (exit status 1, nothing written)" in text
+    assert "fewer seeds" in text
+
+
+# -- a report to look at: the comparison grid and the seeds a question needs ---------------
+
+def test_the_verdict_grid_marks_every_point_and_the_seeds_an_unresolved_one_needs():
+    from reports.objective import objective_table, point_labels
+    rows = []
+    for m, k in ((10, 20), (30, 20), (50, 20), (30, 10)):       # an M sweep and a K point
+        for s in range(4):
+            base = {"seed": s, "M": m, "P_max": 0.1, "K": k, "preset": "smoke"}
+            gap = {(10, 20): 5.0, (30, 20): -5.0, (30, 10): 3.0,
+                   (50, 20): (-1.0, 2.0, -1.0, 1.5)[s]}[(m, k)]          # above, below, around 0
+            rows += [{**base, "algorithm": "greedy", "sdc": 100.0 + s, "discounted_return": 10.0 + s},
+                     {**base, "algorithm": "rla", "sdc": 100.0 + s + gap, "discounted_return": 10.0 + s + gap}]
+    table = objective_table(pd.DataFrame(rows), n_resamples=200)
+    labels = point_labels(table)
+    assert list(labels.values()) == ["M=10", "M=50", "K=10", "default (M=30, P_max=0.1, K=20)"]
+    grid = md.verdict_grid(table, ("discounted_return", "sdc"))
+    assert list(grid.columns) == ["pair", "M=10", "M=50", "K=10", "default"]
+    open_ = table[(table["M"] == 50) & (table["metric"] == "sdc")].iloc[0]
+    diffs = np.array([-1.0, 2.0, -1.0, 1.5])
+    assert open_["outcome"] == "unresolved" and open_["spread"] == pytest.approx(diffs.std(ddof=1))
+    assert open_["seeds_needed"] == st.seeds_needed(diffs.mean(), diffs.std(ddof=1))
+    n = int(open_["seeds_needed"])
+    assert grid.values.tolist() == [["RLA vs greedy (ref.)", "▲ / ▲", f"· {n} / · {n}", "▲ / ▲", "▼ / ▼"]]
+    assert table.loc[table["outcome"] != "unresolved", "seeds_needed"].isna().all()
+
+
+def test_seeds_needed_is_the_smallest_n_whose_t_test_has_the_power():
+    from scipy import stats as sp
+    for effect, spread in ((1.0, 1.0), (0.3, 1.0), (-2.0, 0.5), (40.0, 151.0)):
+        n, ratio = st.seeds_needed(effect, spread), abs(effect) / spread
+        enough = [np.sqrt(k) * ratio >= sp.t.ppf(0.975, k - 1) + sp.t.ppf(st.POWER, k - 1) for k in (n - 1, n)]
+        assert enough[1] and (n == 2 or not enough[0])
+        # near the normal-approximation answer ((z_0.975 + z_0.8) s / d)^2, a little above it
+        z = ((sp.norm.ppf(0.975) + sp.norm.ppf(st.POWER)) * spread / abs(effect)) ** 2
+        assert z <= n <= z + 4
+    assert st.seeds_needed(1.0, 1.0) == 10
+    assert st.seeds_needed(0.0, 1.0) is None and st.seeds_needed(np.nan, 1.0) is None
+    assert st.seeds_needed(1e-4, 1.0) is None                    # beyond MAX_SEEDS
+    assert st.seeds_needed(1.0, 0.0) == 2
+    # the spread an interval implies: a t interval's width back to the seeds' deviation
+    x = np.array([1.0, 3.0, 2.0, 6.0, 4.0])
+    half = sp.t.ppf(0.975, 4) * x.std(ddof=1) / np.sqrt(5)
+    assert st.interval_spread(x.mean() - half, x.mean() + half, 5) == pytest.approx(x.std(ddof=1))
+    assert np.isnan(st.interval_spread(0.0, 1.0, 1))
+
+
+def test_the_comparison_figures_draw_each_point_with_its_interval_and_verdict():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from reports import plots
+    from reports.objective import objective_table, point_labels
+    runs = _runs("fig_antenna", "M", (10, 30), algorithms=("alo", "greedy"))
+    codebook = runs[runs["algorithm"] == "greedy"].assign(algorithm="greedy_codebook")
+    runs = pd.concat([runs, codebook.assign(sdc=codebook["sdc"] * 0.8)], ignore_index=True)
+    runs["discounted_return"] = runs["sdc"] / 1e9
+    table = objective_table(runs, n_resamples=100)
+    labels = point_labels(table)
+    fig, axes = plt.subplots(2, 2, squeeze=False)
+    plots.plot_comparison(table, labels, ("discounted_return", "sdc"), axes, {"sdc": "SDC"})
+    # a row per heuristic, a column per metric; per point one interval and one estimate marker
+    sdc = table[(table["heuristic"] == "greedy") & (table["metric"] == "sdc")]
+    lines = [ln for ln in axes[0, 1].get_lines() if ln.get_linestyle() == "-"]
+    estimates = sorted(ln.get_xdata()[0] for ln in lines if len(ln.get_xdata()) == 1)
+    assert estimates == pytest.approx(sorted(sdc["estimate"] / 1e9))
+    colours = {tuple(ln.get_color()) if not isinstance(ln.get_color(), str) else ln.get_color() for ln in lines}
+    assert colours == {plots.VERDICT_COLOURS[o] for o in sdc["outcome"]}
+    assert [t.get_text() for t in axes[0, 0].get_yticklabels()] == list(labels.values())
+    assert "greedy-CB (ref.)" in axes[1, 0].get_xlabel() and "SDC [Gbit]" in axes[0, 1].get_xlabel()
+    plt.close(fig)
