@@ -25,7 +25,13 @@ class DataCollectionEnv(gym.Env):
     d_th of the UAV are scheduled and transmit; the UAV separates them with a receive beamformer
     (``mmse``: closed-form optimum of the inner problem P2; ``sca``: the paper's SCA-SDR;
     ``codebook``: DFT beams picked by the agent (ALO); ``fixed``: beams from the geometry alone
-    (FBS), see ``Scenario.fixed_beams``).
+    (FBS), see ``Scenario.fixed_beams``; or any rule registered in
+    :data:`uavdc.beamforming.BEAMFORMERS`).
+
+    This env is the one-copy view of :class:`uavdc.vec_env.VecDataCollectionEnv`, where the MDP
+    is written (``self.vector``): ``reset`` starts its one copy on this env's ``np_random`` and
+    ``step`` steps it, so a copy of the vector env given the same seed, layout and actions is
+    this env bit for bit.
 
     ## Slot timing (``Scenario.slot_timing``; docs/readings.md)
 
@@ -99,8 +105,9 @@ class DataCollectionEnv(gym.Env):
     slot transmitted, ``velocity`` (2,), ``acceleration_projected`` and ``out_of_area`` (bool),
     ``sdc`` cumulative bits, ``coverage_reward`` the coverage term of this slot's reward; on
     reset ``position``, ``gn_positions`` (K, 2), ``served`` and
-    ``scheduled`` (coverage at the start). With ``sca`` also ``sca_failures`` this slot. With
-    ``codebook`` the beam diagnostic, (K,) int, -1 for GNs that did not transmit:
+    ``scheduled`` (coverage at the start). With ``sca`` also ``sca_failures`` this slot (a
+    registered rule may report its own diagnostics the same way). With a beamformer whose beams
+    the agent picks (``codebook``) the beam diagnostic, (K,) int, -1 for GNs that did not transmit:
     ``beam_chosen`` (the agent's DFT beam), ``beam_best`` (the DFT beam with the largest
     |w^H h_k|^2 on this slot's channel, i.e. the max-SNR beam ignoring interference) and
     ``beam_geometric`` (the DFT beam nearest the geometric AoA from the transmitting position).
