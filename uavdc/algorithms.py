@@ -156,7 +156,7 @@ def check_agent_config(name: str, agent) -> None:
     if algorithm.learner is None:
         return                                               # a heuristic trains nothing
     cfg = agent.replace(**dict(algorithm.agent_overrides)) if algorithm.agent_overrides else agent
-    cfg.check_variants(beam_branches=algorithm.beamformer == "codebook", what=f"algorithm {name!r}")
+    cfg.check_variants(beam_branches=BEAMFORMERS[algorithm.beamformer].agent_beams, what=f"algorithm {name!r}")
 
 
 def get_algorithm(name: str) -> Algorithm:

@@ -19,7 +19,7 @@ import torch
 from threadpoolctl import threadpool_limits
 
 from . import metrics
-from .algorithms import check_agent_config, get_algorithm
+from .algorithms import BEAMFORMERS, check_agent_config, get_algorithm
 from .config import AgentConfig, Scenario
 from .evaluation import EpisodeResult, PerCopy, evaluate_stack, summarise
 from .policies import POLICIES, make_policy
@@ -88,7 +88,7 @@ def make_run_agent(learner: str, scenario: Scenario, config: AgentConfig, beamfo
     return make_agent(learner, env.observation_space.shape[0], env.action_space.nvec.tolist(), config,
                       total_steps=config.episodes * N, seeds=seeds,
                       learning_starts=config.learning_starts or max(N, config.episodes * N // 50),
-                      beam_branches=scenario.num_gns if beamformer == "codebook" else 0,
+                      beam_branches=scenario.num_gns if BEAMFORMERS[beamformer].agent_beams else 0,
                       gn_index=env.observation_layout.gn_index, gn_names=env.observation_layout.gn_names)
 
 
