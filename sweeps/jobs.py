@@ -209,7 +209,7 @@ BEAMFORMER_FACTOR = {"sca": 5.0}
 steps of the default network (README, ``python -m benchmarks.sca_timing``)"""
 SHARED_BEAM_HEAD_FACTOR = 1.7
 """per-step cost of a learner with the shared beam head (``alo_plus``: 86 s a paper run against
-ALO's 51 s at the 64 x 64 trunk, tuning round 5)"""
+ALO's 51 s at the 64 x 64 trunk)"""
 REFERENCE_STEP_COST = 0.01
 """a heuristic's evaluation step against a training step (a reference run is ~1 s)"""
 
