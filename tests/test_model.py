@@ -204,8 +204,8 @@ def test_beamformer_inputs_rejected(case):
 def test_to_dict_writes_every_field_at_every_value_and_config_from_dict_needs_them_all():
     """Run records, MLflow params and run keys hold the whole configuration: every Scenario and
     AgentConfig field at any value (slot_timing and fixed_beams at move_then_transmit /
-    geometric and the variant fields at their defaults too, which run-key schema 1 left out),
-    and config_from_dict rebuilds it. A record that lacks a field (written under schema 1) is
+    geometric and the variant fields at their defaults too), and config_from_dict rebuilds it.
+    A record that lacks a field without a neutral value (uavdc.config.NEUTRAL_VALUES) is
     refused by name, not completed with today's default."""
     import dataclasses
 
@@ -222,8 +222,8 @@ def test_to_dict_writes_every_field_at_every_value_and_config_from_dict_needs_th
     del older["slot_timing"]
     with pytest.raises(ValueError, match=r"missing config field.*scenario\.slot_timing"):
         config_from_dict(older, agent.to_dict())
-    with pytest.raises(ValueError, match=r"missing config field.*agent\.beam_head"):
-        config_from_dict(Scenario().to_dict(), {k: v for k, v in agent.to_dict().items() if k != "beam_head"})
+    with pytest.raises(ValueError, match=r"missing config field.*agent\.lr"):
+        config_from_dict(Scenario().to_dict(), {k: v for k, v in agent.to_dict().items() if k != "lr"})
 
 
 def test_nearest_and_strongest_beam_hand_cases():
