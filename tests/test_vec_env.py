@@ -104,6 +104,24 @@ def test_episode_end_autoresets_on_the_next_step():
     assert np.array_equal(venv.step(actions)[0], twin.step(actions)[0])
 
 
+def test_gymnasium_vector_wrappers_see_episodes_end_and_restart():
+    """RecordEpisodeStatistics (which reads the autoreset mode) reports each copy's return and
+    length at the N-th step; the next step is the autoreset one."""
+    venv = gym.make_vec(uavdc.ENV_ID, num_envs=2, vectorization_mode="vector_entry_point", scenario=SMALL)
+    env = gym.wrappers.vector.RecordEpisodeStatistics(venv)
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    total = np.zeros(2)
+    for _ in range(SMALL.num_slots):
+        _, reward, terminated, _, infos = env.step(env.action_space.sample())
+        total += reward
+    assert terminated.all() and infos["_episode"].all()
+    np.testing.assert_allclose(infos["episode"]["r"], total)
+    assert list(infos["episode"]["l"]) == [SMALL.num_slots] * 2
+    _, reward, terminated, _, _ = env.step(env.action_space.sample())
+    assert not reward.any() and not terminated.any()
+
+
 def test_infos_are_vector_style_and_one_copy_reads_as_the_gymnasium_info():
     from uavdc.vec_env import copy_info
 
