@@ -173,16 +173,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m reports.build", formatter_class=argparse.RawDescriptionHelpFormatter,
         description="Build the report (REPORT.md, figures/, tables/) from the sweep export.",
-        epilog="Every table is checked before it is summarised: its columns and types, a partly "
-               "written last line, and one row per\ngrid point x algorithm x seed. A truncated or "
-               "garbled table is refused with one line naming the table,\nthe row and the column "
-               "(exit status 1, nothing written); a complete table with fewer seeds, grid points or\n"
-               "algorithms than its preset is built and listed as such in the report's summary.")
+        epilog="Every table is checked before it is summarised: its columns and types, a partly written\n"
+               "last line, and one row per grid point x algorithm x seed. A truncated or garbled table is\n"
+               "refused with one line naming the table, the row and the column (exit status 1, nothing\n"
+               "written); a complete table with fewer seeds, grid points or algorithms than its preset is\n"
+               "built and listed as such in the report's summary.")
     parser.add_argument("--results", type=Path, default=ROOT / "results" / "paper",
                         help="folder with the sweep export *.csv, or a folder whose paper/ "
                              "subfolder has it (default: %(default)s)")
     parser.add_argument("--out", type=Path, default=ROOT / "reports",
-                        help="writes OUT/REPORT.md and OUT/figures/*.png (default: %(default)s)")
+                        help="writes OUT/REPORT.md, OUT/figures/*.png and OUT/tables/*.csv (default: %(default)s)")
     parser.add_argument("--tuning", type=Path, default=ROOT / "results" / "tuning",
                         help="folder whose <study>/summary.csv tables the report lists as tuning "
                              "studies (default: %(default)s; a missing folder lists none)")

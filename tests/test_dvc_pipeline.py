@@ -59,12 +59,16 @@ def test_dvc_repro_smoke_in_a_clone(tmp_path):
     assert repro.returncode == 0, (f"dvc repro failed:\n{repro.stdout[-6000:]}\n"
                                    f"{repro.stderr[-6000:]}")
 
-    for name in FIGURES:
+    # the paper's figures, the comparison figures (RLA+ in its own section) and the CSV tables
+    for name in (*FIGURES, "cmp_rla", "cmp_alo", "cmp_rla_plus"):
         png = clone / "reports" / "figures" / f"{name}.png"
         assert png.is_file() and png.stat().st_size > 0, f"{name}.png missing"
+    for name in ("claims_comparisons", "objective_points", "variants_points", "fig_antenna"):
+        assert (clone / "reports" / "tables" / f"{name}.csv").is_file(), f"tables/{name}.csv missing"
     report = (clone / "reports" / "REPORT.md").read_text()
     assert "## Paper claims" in report and "smoke" in report
     assert "Missing inputs" not in report, "a sweep did not export one of its tables"
+    assert "Smaller than their preset" not in report, "a smoke table is smaller than the smoke preset"
 
     status = _run([sys.executable, "-m", "dvc", "status", "--json"], clone, env, timeout=300)
     assert status.returncode == 0, status.stderr
