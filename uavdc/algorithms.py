@@ -99,20 +99,17 @@ ALGORITHMS: dict[str, Algorithm] = {a.name: a for a in (
     Algorithm("alo_vdn", "codebook", "fdqn", label="ALO-VDN (ours)",
               agent_overrides=(("q_decomposition", "vdn"),)),
     # ALO with beam branches that learn, drawn beside the paper's lines in every comparison
-    # figure: a shared beam head with per-GN credit (round 4) that reads the observed strongest
-    # beam as a one-hot and learns only from GNs that transmitted (round 6, confirmed on seeds
-    # 110-119: best-beam hits 0.21 -> 0.79, SDC 95 -> 180 Gbit against greedy_codebook's 233),
-    # warmed up on the greedy_codebook reference's flights instead of uniform actions (round 10,
-    # confirmed on seeds 110-119: hits 0.9996, SDC 0.985 x greedy_codebook's)
+    # figure: a beam head shared across GNs with per-GN credit, which reads each GN's observed
+    # strongest beam as a one-hot and learns only from GNs that transmitted, its noisy layers'
+    # scales floored at 0.5, warmed up on the greedy_codebook reference's flights instead of
+    # uniform actions (docs/agents.md; its tuning: results/tuning/README.md)
     Algorithm("alo_plus", "codebook", "fdqn", label="ALO+ (ours)", figure_line=True,
               agent_overrides=(("beam_head", "shared"), ("beam_credit", "per_gn"), ("noisy_sigma_floor", 0.5),
                                ("beam_input", "onehot"), ("beam_loss", "transmitting"),
                                ("warmup_policy", "greedy_codebook"))),
-    # RLA with four updates per environment step and model selection every 10 episodes on 10
-    # validation episodes (round 11's u4_v10_ve10, chosen on seeds 100-109, confirmed on
-    # 110-119: SDC +138.8 [+108.9, +197.3] Gbit over greedy, 10/10 seeds; discounted return
-    # +14.6 [-5.4, +44.2], 5/10). Round 8's two updates, selection every 25 on 5 episodes
-    # before it: +90.1 [+56.3, +121.7] Gbit, 10/10; discounted return -9.8 [-30.0, +12.1], 4/10
+    # RLA with four updates per environment step (a replay ratio of 4) and model selection: every
+    # 10 episodes the greedy policy plays 10 validation episodes and the best network is the
+    # one evaluated (docs/agents.md; its tuning: results/tuning/README.md)
     Algorithm("rla_plus", "mmse", "fdqn", label="RLA+ (ours)",
               agent_overrides=(("updates_per_step", 4), ("validation_every", 10),
                                ("validation_episodes", 10))),
