@@ -441,11 +441,13 @@ class Tracker:
                 return runs
 
     def finished_runs(self) -> dict[str, list]:
-        """run_key -> FINISHED runs with that key."""
+        """run_key -> FINISHED runs with that key, of the runs whose key is today's key of the
+        configuration they record (:func:`recorded_run_key`; the export reads the same runs):
+        a run keyed under another rule, or recording a field today's code lacks, stands for no job."""
         out: dict[str, list] = {}
         for run in self.search("attributes.status = 'FINISHED'"):
             key = run.data.tags.get("run_key")
-            if key:
+            if key and recorded_run_key(run) == key:
                 out.setdefault(key, []).append(run)
         return out
 

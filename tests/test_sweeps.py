@@ -218,6 +218,30 @@ def test_a_field_added_at_its_neutral_value_changes_no_key_and_setting_it_does(m
         config_from_dict(sc.to_dict(), record)
 
 
+def test_a_runs_recorded_params_give_its_key_back_under_todays_rule():
+    """Resume and export read a run only when its run_key is today's key of the configuration
+    its params record (sweeps.tracking.recorded_run_key): a param missing at its neutral value is
+    that value; a field today's code lacks, or a missing one without a neutral value, is no
+    configuration of today's code."""
+    import dataclasses
+    from types import SimpleNamespace
+
+    from sweeps.tracking import flatten_params, recorded_run_key
+
+    job = expand_jobs(["fig_training"], "smoke", algorithms=["rla"], seeds=1)[0]
+    job = dataclasses.replace(job, seed=4, scenario=job.scenario.replace(slot_timing="move_then_transmit"),
+                              agent=job.agent.replace(random_warmup=False, hidden=(8, 16), lr=1e-3))
+
+    def key(drop=(), **extra):
+        params = {k: v for k, v in flatten_params(job).items() if k not in drop}
+        return recorded_run_key(SimpleNamespace(data=SimpleNamespace(params={**params, **extra})))
+
+    assert key() == job.run_key
+    assert key(drop=("agent.demo_margin", "agent.updates_per_step")) == job.run_key
+    assert key(drop=("agent.lr",)) is None and key(**{"agent.gone": "1"}) is None
+    assert key(**{"agent.lr": "0.002"}) != job.run_key
+
+
 # -- bad input -------------------------------------------------------------------------------
 
 def test_unknown_figure_lists_the_valid_ones(tmp_path, capsys):
