@@ -171,13 +171,11 @@ def test_cli_refuses_overflowing_values_before_work(item):
 
 
 CODE_HISTORY = re.compile(
-    r"tuning round|\brounds? \d|default until|(until|since) (tuning )?round|\bcommit [0-9a-f]{7}|"
+    r"tuning round|\brounds?[ -]\d|default until|(until|since) (tuning )?round|\bcommit [0-9a-f]{7}|"
     r"\b20\d\d-\d\d-\d\d\b|\bpreviously\b|\bformerly\b|\bused to (be|give|have)\b|"
     r"\b(?=[0-9a-f]*[a-f])(?=[0-9a-f]*\d)([0-9a-f]{7,10}|[0-9a-f]{40})\b", re.IGNORECASE)
 """a tuning diary in code: rounds, "the default until", commit hashes, dates, "used to"; it
 belongs in CHANGELOG.md and results/tuning/ (the studies' declarations and records)"""
-HISTORY_PENDING = {"sweeps/jobs.py"}
-"""files of other areas still to be cleaned (their phrases are listed for their owners)"""
 
 
 def test_the_code_tells_what_it_does_not_its_tuning_history():
@@ -185,14 +183,13 @@ def test_the_code_tells_what_it_does_not_its_tuning_history():
     for package in ("uavdc", "sweeps", "reports", "benchmarks"):
         for path in sorted((ROOT / package).rglob("*.py")):
             name = path.relative_to(ROOT).as_posix()
-            if name in HISTORY_PENDING:
-                continue
             for number, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
                 if match := CODE_HISTORY.search(line):
                     found.append(f"{name}:{number}: {match.group(0)!r} in {line.strip()!r}")
     assert found == []
     assert CODE_HISTORY.search("the default until tuning round 5") and CODE_HISTORY.search("(commit 5e7aab6)")
-    assert not CODE_HISTORY.search("round(x, 1) over 0123456789abcdef")
+    assert CODE_HISTORY.search("at the round-5 defaults") and CODE_HISTORY.search("measured on 2026-12-16")
+    assert not CODE_HISTORY.search("round(x, 1) over 0123456789abcdef, around 0, 1000000 steps")
 
 
 @pytest.mark.parametrize("files, refused", [
