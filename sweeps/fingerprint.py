@@ -59,10 +59,6 @@ SIGNIFICANT_DIGITS = 6
 absorb the last-bit differences another BLAS build could give while any real change to a
 reward, loss or SDC shows"""
 
-_PACKAGES = NUMERIC_PACKAGES
-"""their versions are part of the cache key: an upgrade may change numbers, so it re-probes"""
-
-
 class StaleRunsError(ValueError):
     """FINISHED runs of this sweep were made by code whose fingerprint differs from the
     current one (or is unknown); raised before any job starts."""
@@ -143,14 +139,10 @@ def source_tree_hash(runner: str, package_dirs: Sequence[Path] | None = None) ->
             files.setdefault(f"extra/{extra.name}", extra)
     digest = hashlib.sha256()
     digest.update(json.dumps({"probe": PROBE_VERSION, "runner": runner,
-                              "versions": _versions()}, sort_keys=True).encode())
+                              "versions": package_versions(NUMERIC_PACKAGES)}, sort_keys=True).encode())
     for name in sorted(files):
         digest.update(name.encode() + b"\0" + files[name].read_bytes() + b"\0")
     return digest.hexdigest()
-
-
-def _versions() -> dict[str, str]:
-    return package_versions(_PACKAGES)
 
 
 def cache_dir() -> Path:
