@@ -6,11 +6,13 @@ column (:class:`TableError`); the build then writes nothing. Refused:
 - a file that does not end in a line end, or whose line has another number of fields than the
   header: a partly written last line (a copy or an export interrupted mid-write);
 - an empty file, a header without rows, a missing column the report reads;
-- a value that is not a finite number in a numeric column the report reads, or a fraction in an
-  integer column (``seed``, ``M``, ``K``, ``episode``);
-- a hole: a table holds one row per key (grid point x algorithm x seed for a runs table, see
-  :data:`KEYS`) for every combination of the keys it holds; a missing combination is a table
-  cut between two rows (the export writes its rows sorted by algorithm, grid point and seed).
+- an empty cell in a column the report requires, a value that is not a finite number in a
+  numeric column it reads (:data:`OPTIONAL_NUMERIC` too), a fraction in an integer column
+  (``seed``, ``M``, ``K``, ``episode``);
+- a hole or a repeat: a table holds one row per key (grid point x algorithm x seed for a runs
+  table, see :data:`KEYS`) for every combination of the keys it holds; a missing combination is
+  a table cut between two rows (the export writes its rows sorted by algorithm, grid point and
+  seed), a repeated one two runs that would be averaged as one.
 
 A complete table may still be smaller than the preset it was run on (fewer seeds than the
 preset's, a grid value or an algorithm of the figure missing): :func:`preset_shortfall` says
@@ -31,11 +33,14 @@ from pathlib import Path
 
 import pandas as pd
 
-__all__ = ["TableError", "STRING_COLUMNS", "INTEGER_COLUMNS", "KEYS", "read_table",
+__all__ = ["TableError", "STRING_COLUMNS", "OPTIONAL_NUMERIC", "INTEGER_COLUMNS", "KEYS", "read_table",
            "check_complete", "preset_shortfall"]
 
 STRING_COLUMNS = frozenset({"algorithm", "variant"})
-"""columns the report reads as text; every other column it reads is numeric"""
+"""columns the report reads as text; every other column it requires is numeric"""
+OPTIONAL_NUMERIC = frozenset({"discounted_return", "train_seconds", "eval_seconds"})
+"""numeric columns the report summarises where a table has them: an empty cell is a run that did
+not record it (older exports), any other value must be a finite number"""
 INTEGER_COLUMNS = frozenset({"seed", "M", "K", "episode", "step", "gn"})
 _RUN_KEYS = ("algorithm", "M", "P_max", "K", "seed")
 KEYS: dict[str, tuple[str, ...]] = {
@@ -91,24 +96,38 @@ def read_table(path: Path, label: str, needed: set[str]) -> pd.DataFrame:
     if not rows:
         raise _fail(label, "a header and no rows")
     table = pd.DataFrame(rows, columns=header, dtype=object)
-    for column in sorted(needed - STRING_COLUMNS, key=header.index):
-        values = pd.to_numeric(table[column].str.strip().replace("", None), errors="coerce")
-        bad = ~values.map(lambda v: isinstance(v, (int, float)) and math.isfinite(v))
-        if column in INTEGER_COLUMNS:
-            bad |= ~bad & (values.fillna(0) % 1 != 0)
-        if bad.any():
-            r = int(bad.to_numpy().argmax()) + 1
-            raise _fail(label, f"row {r} (line {r + 1}), column `{column}`: "
-                               f"{table[column].iloc[r - 1]!r} is not "
-                               + ("an integer" if column in INTEGER_COLUMNS else "a finite number"))
-        table[column] = values.astype(int if column in INTEGER_COLUMNS else float)
-    others = [c for c in header if c not in needed]
-    if others:   # the columns the report does not require: read as pandas would
+    for column in header:
+        if column in needed or column in OPTIONAL_NUMERIC:
+            _check_column(table, column, label, required=column in needed)
+    others = [c for c in header if c not in needed and c not in OPTIONAL_NUMERIC]
+    if others:   # the columns the report does not check: read as pandas would
         parsed = pd.read_csv(io.StringIO(text), usecols=others)
         table[others] = parsed[others]
-    for column in STRING_COLUMNS & needed:
-        table[column] = table[column].astype(str)
     return table
+
+
+def _check_column(table: pd.DataFrame, column: str, label: str, required: bool) -> None:
+    """Convert ``column`` in place (text, or numbers) or raise :class:`TableError` naming its
+    first bad cell: an empty one where ``required``, a text that is not a finite number in a
+    numeric column, a fraction in an integer one."""
+    cells = table[column].str.strip()
+    empty = cells == ""
+    if column in STRING_COLUMNS:
+        bad, what = empty, "is empty"
+    else:
+        values = pd.to_numeric(cells.replace("", None), errors="coerce")
+        finite = values.map(lambda v: isinstance(v, (int, float)) and math.isfinite(v)).astype(bool)
+        bad, what = ~finite & (~empty | required), "is not a finite number"
+        if column in INTEGER_COLUMNS and not bad.any():
+            bad, what = finite & (values.fillna(0) % 1 != 0), "is not an integer"
+    if bad.any():
+        r = int(bad.to_numpy().argmax()) + 1
+        what = "is empty" if empty.iloc[r - 1] else what
+        raise _fail(label, f"row {r} (line {r + 1}), column `{column}`: {table[column].iloc[r - 1]!r} {what}")
+    if column in STRING_COLUMNS:
+        table[column] = cells.astype(str)
+    else:
+        table[column] = values.astype(int if column in INTEGER_COLUMNS and not empty.any() else float)
 
 
 def _key_text(names: Sequence[str], values: Sequence) -> str:
@@ -126,7 +145,13 @@ def check_complete(table: pd.DataFrame, name: str, label: str) -> None:
     axes = ([sorted(set(map(tuple, table[grid].to_numpy().tolist())))] if grid else []) + \
         [[(v,) for v in sorted(table[k].unique())] for k in rest]
     order = [*grid, *rest]
-    present = set(map(tuple, table[order].to_numpy().tolist()))
+    keyed = list(map(tuple, table[order].to_numpy().tolist()))
+    present = set(keyed)
+    if len(present) < len(keyed):
+        seen: set[tuple] = set()
+        twice = next(k for k in keyed if k in seen or seen.add(k))
+        raise _fail(label, f"two rows for {_key_text(order, twice)}: a table holds one row per "
+                           f"{' x '.join((['grid point'] if grid else []) + rest)}")
     for combo in itertools.product(*axes):
         key = tuple(itertools.chain(*combo))
         if key not in present:

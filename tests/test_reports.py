@@ -424,9 +424,11 @@ def test_build_is_deterministic(tmp_path):
     write_results(tmp_path / "results")
     build(tmp_path / "results", tmp_path / "a", n_resamples=200)
     build(tmp_path / "results", tmp_path / "b", n_resamples=200)
-    for name in FIGURES:
-        a = (tmp_path / "a" / "figures" / f"{name}.png").read_bytes()
-        assert a == (tmp_path / "b" / "figures" / f"{name}.png").read_bytes(), name
+    written = sorted(p.relative_to(tmp_path / "a") for p in (tmp_path / "a").rglob("*.*")
+                     if p.suffix in (".png", ".csv"))
+    assert len(written) > len(FIGURES)          # the comparison figures and the tables too
+    for name in written:
+        assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes(), name
 
 
 def test_build_with_missing_inputs(tmp_path):
@@ -876,6 +878,12 @@ def test_a_table_cut_between_rows_is_refused_naming_the_first_missing_row(tmp_pa
     line = _refused(tmp_path, capsys)
     assert line.startswith("error: results/fig_antenna.csv: no row for M=50, P_max=0.1, K=20, algorithm=greedy, seed=")
     assert f"(3 grid points x 6 algorithms x 3 seeds = 54 rows), it has {len(antenna) - 4}" in line
+    # a row twice: two runs the report would average as one
+    pd.concat([antenna, antenna.iloc[[5]]]).to_csv(tmp_path / "results" / "fig_antenna.csv", index=False)
+    r = antenna.iloc[5]
+    assert _refused(tmp_path, capsys) == (
+        f"error: results/fig_antenna.csv: two rows for M={r.M}, P_max={r.P_max:g}, K={r.K}, "
+        f"algorithm={r.algorithm}, seed={r.seed}: a table holds one row per grid point x algorithm x seed")
 
 
 def test_a_value_that_is_not_a_number_is_refused_naming_the_row_and_the_column(tmp_path, capsys):
@@ -889,6 +897,20 @@ def test_a_value_that_is_not_a_number_is_refused_naming_the_row_and_the_column(t
     power.loc[3, "seed"] = 1.5
     power.to_csv(tmp_path / "results" / "fig_power.csv", index=False)
     assert _refused(tmp_path, capsys).endswith("row 4 (line 5), column `seed`: '1.5' is not an integer")
+    power.loc[3, "seed"] = 0
+    power.loc[5, "algorithm"] = ""                     # an empty cell where the report needs one
+    power.to_csv(tmp_path / "results" / "fig_power.csv", index=False)
+    assert _refused(tmp_path, capsys).endswith("row 6 (line 7), column `algorithm`: '' is empty")
+    # a column the report summarises where a table has it: empty cells are runs that did not
+    # record it, a text is refused
+    power.loc[5, "algorithm"] = tables["fig_power"].loc[5, "algorithm"]
+    power["discounted_return"] = [""] * 3 + [1.0] * (len(power) - 3)
+    power.to_csv(tmp_path / "results" / "fig_power.csv", index=False)
+    assert np.isnan(load_results(tmp_path / "results").tables["fig_power"]["discounted_return"][:3]).all()
+    power.loc[9, "discounted_return"] = "n/a"
+    power.to_csv(tmp_path / "results" / "fig_power.csv", index=False)
+    assert _refused(tmp_path, capsys).endswith(
+        "row 10 (line 11), column `discounted_return`: 'n/a' is not a finite number")
 
 
 @pytest.mark.parametrize("content, message", [
