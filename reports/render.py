@@ -183,23 +183,17 @@ def _trajectory_view(d: dict) -> dict:
             "evaluation": None if ev is None else metrics_table(ev["summary"], "algorithm", ev["order"])}
 
 
-def _inner_loop_rows(per_seed: pd.DataFrame, total: dict, scale: float) -> list[list[str]]:
-    rows = [[str(int(r.seed)), num(r.sdc_mmse / scale), num(r.sdc_sca / scale), f"{r.rel:+.2e}",
-             num(r.seconds_mmse, 3), num(r.seconds_sca, 3), num(r.ratio, 3)]
-            for r in per_seed.itertuples()]
-    rows.append(["all", num(total["sdc_mmse"] / scale), num(total["sdc_sca"] / scale),
-                 f"max abs {total['max_abs_rel']:.2e}", num(total["seconds_mmse"], 3),
-                 num(total["seconds_sca"], 3), f"{total['median_ratio']:.3g} (median)"])
-    return rows
-
-
 def _inner_loop_view(d: dict) -> dict:
+    """The summary rows of both comparisons: mean SDC, the largest relative difference of a
+    seed, mean seconds and their median ratio (every seed: :func:`inner_loop_csv`)."""
     paired = d["paired"]
     scale, unit = si_scale(np.concatenate([paired["sdc_mmse"].to_numpy(),
                                            paired["sdc_sca"].to_numpy()]), "bit")
-    rows = [["each trained with its own", *_inner_loop_rows(paired.iloc[:0], d["paired_all"], scale)[0][1:]]]
-    if d["swap"] is not None:
-        rows.append(["one policy (MMSE), both", *_inner_loop_rows(d["swap"].iloc[:0], d["swap_all"], scale)[0][1:]])
+    rows = [[what, num(total["sdc_mmse"] / scale), num(total["sdc_sca"] / scale),
+             f"max abs {total['max_abs_rel']:.2e}", num(total["seconds_mmse"], 3),
+             num(total["seconds_sca"], 3), f"{total['median_ratio']:.3g} (median)"]
+            for what, total in (("each trained with its own", d["paired_all"]),
+                                ("one policy (MMSE), both", d["swap_all"])) if total is not None]
     return {"unit": unit, "swap": d["swap"] is not None,
             "table": md_table(["inner loops", "SDC, MMSE", "SDC, SCA + SDR", "rel. difference",
                                "s, MMSE", "s, SCA", "SCA / MMSE time"], rows)}
@@ -382,9 +376,10 @@ def claim_table(claim: ClaimResult) -> pd.DataFrame:
 
 
 def claim_facts(claim: ClaimResult) -> dict:
-    """What the claim's result line prints: its deciding comparisons (``deciding``: label,
-    interval text, outcome, seeds needed where unresolved; the failing and unresolved ones, or
-    every one where all hold) and per claim the tallies of its parts."""
+    """What the claim's result line prints: claim 1 its comparisons (``deciding``: part, label,
+    interval text, outcome, seeds needed), claims 3 and 4 their correlations per figure
+    (``figures``), claims 2 and 5 the tallies of their parts; every claim its missing inputs and,
+    when unresolved, the seeds its hardest unresolved comparison needs (``seeds_needed``)."""
     c, facts = claim, {"missing": list(claim.missing), "complete": claim.complete, "tally": {}}
     if c.number == 1:
         facts["missing"] = [_MISSING_LABELS.get(m, m) for m in c.missing]
