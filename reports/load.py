@@ -145,29 +145,23 @@ def load_results(results_dir: Path, *, algorithms: bool = True) -> Inputs:
 
 @dataclass(frozen=True)
 class TuningStudy:
-    """One tuning study (``<tuning>/<name>/summary.csv`` as committed; ``python -m sweeps.studies``
-    declares and reruns each)."""
+    """One tuning study, ``<tuning>/<name>/`` (``python -m sweeps.studies`` declares and reruns each)."""
     name: str
-    about: str | None
-    """its ``about.md`` (what was varied, on which commit), stripped; None if absent"""
     table: pd.DataFrame
     """its ``summary.csv``"""
     path: Path
     """where that table is"""
+    record: Path | None
+    """its ``about.md`` (what was varied, what came of it); None if absent"""
+    confirmations: dict[str, Path]
+    """``FIRST-LAST`` -> ``summary_sFIRST-LAST.csv``, the same table on those other seeds"""
 
 
 def load_tuning(tuning_dir: Path) -> list[TuningStudy]:
     """Every folder of ``tuning_dir`` holding a ``summary.csv``, sorted by name (none if the
-    folder is missing), each followed by its confirmations (``summary_sFIRST-LAST.csv``, the
-    same table on other seeds: ``<study>, seeds FIRST-LAST``), so a tuning-set result is never
-    shown without the held-out seeds' answer."""
-    studies = []
-    for study in sorted(p.parent for p in Path(tuning_dir).glob("*/summary.csv")):
-        about = study / "about.md"
-        about_text = about.read_text(encoding="utf-8").strip() if about.is_file() else None
-        studies.append(TuningStudy(study.name, about_text, pd.read_csv(study / "summary.csv"),
-                                   study / "summary.csv"))
-        for other in sorted(study.glob("summary_s*.csv")):
-            seeds = other.stem.removeprefix("summary_s")
-            studies.append(TuningStudy(f"{study.name}, seeds {seeds}", None, pd.read_csv(other), other))
-    return studies
+    folder is missing), with its confirmations on other seeds, so that a tuning-set result is
+    never shown without the held-out seeds' answer."""
+    return [TuningStudy(d.name, pd.read_csv(d / "summary.csv"), d / "summary.csv",
+                        d / "about.md" if (d / "about.md").is_file() else None,
+                        {p.stem.removeprefix("summary_s"): p for p in sorted(d.glob("summary_s*.csv"))})
+            for d in sorted(p.parent for p in Path(tuning_dir).glob("*/summary.csv"))]

@@ -1,11 +1,8 @@
 """REPORT.md from the report's numbers: the tables here, the sentences in ``reports/templates``.
 
-Pure functions: the tables of the other modules in, markdown tables and the template's context
-out; nothing here reads the results, draws, bootstraps or decides a verdict. The words of the
-page are Jinja2 templates (``reports/templates/*.md.j2``: ``report.md.j2`` the page, one
-template per part); this module gives them tables (:func:`md_table` of a DataFrame) and
-numbers. The per-point tables too long for the page are written as CSV beside it
-(:func:`write_tables`) and linked.
+Pure functions: the other modules' tables in, markdown tables and the templates' context out;
+nothing here reads the results, draws, bootstraps or decides a verdict. The per-point tables
+too long for the page are written as CSV beside it (:func:`write_tables`) and linked.
 """
 
 from __future__ import annotations
@@ -28,25 +25,20 @@ from uavdc.algorithms import (
 
 from . import stats
 from .aggregate import METRICS, si_scale
-from .claims import FINAL_FRACTION, JAIN_HIGH, REWARD_CLOSE_TOL, ClaimResult
+from .claims import FINAL_FRACTION, JAIN_HIGH, REWARD_CLOSE_TOL, UNITS, ClaimResult
 from .load import EXTRA_TABLES, RUN_TABLES, Inputs, TuningStudy, default_readings
 from .objective import LEARNERS, OBJECTIVE, ObjectiveResult, point_labels
 from .sections import Section
 
-__all__ = ["num", "md_table", "frame_table", "cell", "summary_table", "metrics_table",
-           "verdict_text", "claim_table", "claim_facts", "verdict_grid", "objective_view",
-           "table_configurations", "configuration_view", "tuning_table", "write_tables", "sweep_csv",
-           "inner_loop_csv",
-           "render_report", "FINDINGS", "TABLES_DIR", "READING_LABELS", "NOT_RECORDED",
-           "OBJECTIVE_TITLE", "VARIANTS_TITLE", "SYMBOLS"]
+__all__ = ["md_table", "frame_table", "claim_table", "claim_facts", "verdict_text", "verdict_grid",
+           "objective_view", "objective_csv", "configuration_view", "tuning_table", "write_tables",
+           "sweep_csv", "inner_loop_csv", "page_context", "render_report", "FINDINGS", "NOT_RECORDED"]
 
 FINDINGS = "findings.md"
 """hand-written analysis beside REPORT.md (``<out>/findings.md``), included verbatim: why a
 claim fails, with the evidence; the generated parts never interpret, this file does"""
 TABLES_DIR = "tables"
 """``<out>/tables/``: the per-point tables the page links to, as CSV"""
-OBJECTIVE_TITLE = "Learners against the heuristics on their own objective"
-VARIANTS_TITLE = "Our labelled variants against the heuristics (evaluation seeds)"
 SYMBOLS = {stats.HOLDS: "▲", stats.FAILS: "▼", stats.UNRESOLVED: "·"}
 """a comparison's outcome in the verdict grids: above, below, unresolved (followed by the
 seeds it needs); a missing interval is ``–``"""
@@ -104,9 +96,6 @@ def summary_table(summary: pd.DataFrame, x: str | None, scale: float, x_label: s
     return md_table([x_label, *[algorithm_label(a) for a in algs]], rows)
 
 
-_METRIC_UNITS = {"sdc": "bit", "energy_efficiency": "bit/J", "jain": ""}
-
-
 def metrics_table(summary: pd.DataFrame, column: str, order: Sequence[str]) -> str:
     """Rows: SDC, EE, Jain (SI-scaled units); columns: the values of ``column`` in ``order``
     (algorithms labelled); cells mean [CI] (n). ``summary``:
@@ -114,13 +103,17 @@ def metrics_table(summary: pd.DataFrame, column: str, order: Sequence[str]) -> s
     labels = map(algorithm_label, order) if column == "algorithm" else order
     rows = []
     for metric in METRICS:
-        unit = _METRIC_UNITS[metric]
         s = summary[summary["metric"] == metric]
-        scale, scaled = si_scale(s["mean"], unit) if unit else (1.0, "-")
+        scale, scaled = _si(s["mean"], UNITS.get(metric, ""))
         by = _rows_by(s, column)
         rows.append([f"{metric} [{scaled}]",
                      *[cell(by[a], scale) if a in by else "–" for a in order]])
     return md_table(["metric", *labels], rows)
+
+
+def _si(values, unit: str) -> tuple[float, str]:
+    """:func:`reports.aggregate.si_scale` for a unit, ``(1, "-")`` for a dimensionless metric."""
+    return si_scale(values, unit) if unit else (1.0, "-")
 
 
 def _seeds(n) -> str:
@@ -144,9 +137,7 @@ def _band(summary: pd.DataFrame) -> dict:
 
 
 def _sweep_view(d: dict) -> dict:
-    summary = d["summary"]
-    unit = si_scale(summary["mean"], d["unit"])[1] if d["unit"] else "-"
-    return {"band": _band(summary), "unit": unit}
+    return {"band": _band(d["summary"]), "unit": _si(d["summary"]["mean"], d["unit"])[1]}
 
 
 def sweep_csv(section: Section) -> pd.DataFrame:
@@ -154,7 +145,7 @@ def sweep_csv(section: Section) -> pd.DataFrame:
     value the seed mean, its interval (in the figure's SI unit) and the seeds."""
     d = section.data
     s = d["summary"]
-    scale, unit = si_scale(s["mean"], d["unit"]) if d["unit"] else (1.0, "-")
+    scale, unit = _si(s["mean"], d["unit"])
     out = pd.DataFrame({"algorithm": s["algorithm"].map(algorithm_label), d["x"]: s[d["x"]],
                         "metric": s["metric"], "unit": unit, "mean": s["mean"] / scale,
                         "ci_low": s["ci_low"] / scale, "ci_high": s["ci_high"] / scale,
@@ -163,14 +154,18 @@ def sweep_csv(section: Section) -> pd.DataFrame:
     return out.iloc[np.lexsort((s[d["x"]].to_numpy(), s["algorithm"].map(order).to_numpy()))]
 
 
+def _evaluation(d: dict) -> str | None:
+    """The table of the evaluation runs under a figure (none without them)."""
+    ev = d["evaluation"]
+    return None if ev is None else metrics_table(ev["summary"], "algorithm", ev["order"])
+
+
 def _training_view(d: dict) -> dict:
     tail = d["final"]
-    scale, unit = si_scale(tail["mean"], d["unit"]) if d["unit"] else (1.0, "-")
-    ev = d["evaluation"]
+    scale, unit = _si(tail["mean"], d["unit"])
     return {"band": _band(d["curve"]), "unit": unit,
             "final_window": int(tail["window"].max()) if len(tail) else 0,
-            "table": summary_table(tail, None, scale, "final window"),
-            "evaluation": None if ev is None else metrics_table(ev["summary"], "algorithm", ev["order"])}
+            "table": summary_table(tail, None, scale, "final window"), "evaluation": _evaluation(d)}
 
 
 def _trajectory_view(d: dict) -> dict:
@@ -178,9 +173,7 @@ def _trajectory_view(d: dict) -> dict:
     if d["run"] is not None:
         sdc_scale, sdc_unit = si_scale([d["run"]["sdc"]], "bit")
         run = {"sdc": f"{num(d['run']['sdc'] / sdc_scale)} {sdc_unit}", "jain": num(d["run"]["jain"], 3)}
-    ev = d["evaluation"]
-    return {"label": algorithm_label(d["algorithm"]), "run": run,
-            "evaluation": None if ev is None else metrics_table(ev["summary"], "algorithm", ev["order"])}
+    return {"label": algorithm_label(d["algorithm"]), "run": run, "evaluation": _evaluation(d)}
 
 
 def _inner_loop_view(d: dict) -> dict:
@@ -280,16 +273,17 @@ def _comparison(r) -> str:
             f"{_METRIC_WORDS[r.metric]}")
 
 
-def _scaled(values: Sequence[float], unit: str) -> tuple[float, str]:
-    if unit in ("bit", "bit/J"):
-        return si_scale(values, unit)
-    return 1.0, unit or "-"
+def _most_seeds(comparisons: pd.DataFrame, where: pd.Series | bool = True) -> float:
+    """The most seeds that an unresolved comparison among ``where`` needs (inf: more than
+    :data:`reports.stats.MAX_SEEDS`); NaN when none is unresolved."""
+    needed = comparisons.loc[where & (comparisons["outcome"] == stats.UNRESOLVED), "seeds_needed"]
+    return needed.fillna(np.inf).max() if len(needed) else np.nan
 
 
 def _claim_1_table(c: ClaimResult) -> pd.DataFrame:
     rows = []
     for r in c.comparisons.itertuples():
-        scale, unit = _scaled([r.estimate, r.ci_low, r.ci_high], r.unit)
+        scale, unit = _si([r.estimate, r.ci_low, r.ci_high], r.unit)
         rows.append({"part": r.part, "comparison": _comparison(r), "unit": unit,
                      "estimate": r.estimate / scale, "ci_low": r.ci_low / scale,
                      "ci_high": r.ci_high / scale, "method": r.method, "paired": r.paired,
@@ -302,14 +296,10 @@ def _claim_2_table(c: ClaimResult) -> pd.DataFrame:
     """Claim 2's parts (grid point x metric): the means, the weakest pair and its interval
     relative to the benchmark's mean, the verdict and, where unresolved, the seeds the point's
     unresolved pairs need (the most of them)."""
-    t = c.parts
-    needs = []
-    comp = c.comparisons
-    for r in t.itertuples():
-        here = comp[(comp["M"] == r.M) & (comp["P_max"] == r.P_max) & (comp["K"] == r.K)
-                    & (comp["metric"] == r.metric) & (comp["outcome"] == stats.UNRESOLVED)]
-        needs.append(here["seeds_needed"].fillna(np.inf).max() if r.outcome == stats.UNRESOLVED
-                     and len(here) else np.nan)
+    t, comp = c.parts, c.comparisons
+    needs = [_most_seeds(comp, (comp["M"] == r.M) & (comp["P_max"] == r.P_max) & (comp["K"] == r.K)
+                         & (comp["metric"] == r.metric)) if r.outcome == stats.UNRESOLVED else np.nan
+             for r in t.itertuples()]
     return pd.DataFrame({
         "preset": t["preset"], "M": t["M"], "P_max": t["P_max"], "K": t["K"],
         "metric": t["metric"], **{algorithm_label(a): t[f"mean_{a}"] for a in PAPER_ALGORITHMS},
@@ -317,11 +307,7 @@ def _claim_2_table(c: ClaimResult) -> pd.DataFrame:
                     for a, b in zip(t["weakest_algorithm"], t["weakest_baseline"])],
         "weakest_ci_low": t["weakest_ci_low"], "weakest_ci_high": t["weakest_ci_high"],
         "n_seeds": t["n_seeds"], "outcome": t["outcome"], "seeds_needed": needs,
-        **{f"{algorithm_label(p)} beats both": t[f"{p}_beats_both"] for p in PROPOSALS}},
-        columns=["preset", "M", "P_max", "K", "metric",
-                 *[algorithm_label(a) for a in PAPER_ALGORITHMS], "weakest", "weakest_ci_low",
-                 "weakest_ci_high", "n_seeds", "outcome", "seeds_needed",
-                 *[f"{algorithm_label(p)} beats both" for p in PROPOSALS]])
+        **{f"{algorithm_label(p)} beats both": t[f"{p}_beats_both"] for p in PROPOSALS}})
 
 
 def _trend_table(c: ClaimResult) -> pd.DataFrame:
@@ -329,7 +315,7 @@ def _trend_table(c: ClaimResult) -> pd.DataFrame:
     steps = c.parts.set_index(["figure", "algorithm"])
     for r in c.comparisons.itertuples():
         means = c.means[c.means["figure"] == r.figure]
-        scale, unit = si_scale(means["mean"], r.unit) if r.unit else (1.0, "-")
+        scale, unit = _si(means["mean"], r.unit)
         mine = means[means["algorithm"] == r.algorithm].sort_values(r.x)
         values = mine["mean"].to_numpy(float)
         s = steps.loc[(r.figure, r.algorithm)]
@@ -348,10 +334,8 @@ def _trend_table(c: ClaimResult) -> pd.DataFrame:
 
 
 def _claim_5_table(c: ClaimResult) -> pd.DataFrame:
-    t = c.parts
-    comp = c.comparisons
-    needs = [comp.loc[(comp["K"] == k) & (comp["outcome"] == stats.UNRESOLVED), "seeds_needed"]
-             .fillna(np.inf).max() if o == stats.UNRESOLVED else np.nan
+    t, comp = c.parts, c.comparisons
+    needs = [_most_seeds(comp, comp["K"] == k) if o == stats.UNRESOLVED else np.nan
              for k, o in zip(t["K"], t["outcome"])]
     return pd.DataFrame({
         "K": t["K"], **{algorithm_label(a): t[f"mean_{a}"] for a in PAPER_ALGORITHMS},
@@ -360,10 +344,7 @@ def _claim_5_table(c: ClaimResult) -> pd.DataFrame:
            for a in PROPOSALS},
         "min_proposed": t["min_proposed"], "max_benchmark": t["max_benchmark"],
         "above_benchmarks": t["above_benchmarks"], "n_seeds": t["n_seeds"],
-        "outcome": t["outcome"], "seeds_needed": needs},
-        columns=["K", *[algorithm_label(a) for a in PAPER_ALGORITHMS],
-                 *[f"{algorithm_label(a)} CI" for a in PROPOSALS], "min_proposed",
-                 "max_benchmark", "above_benchmarks", "n_seeds", "outcome", "seeds_needed"])
+        "outcome": t["outcome"], "seeds_needed": needs})
 
 
 _CLAIM_TABLES = {1: _claim_1_table, 2: _claim_2_table, 3: _trend_table, 4: _trend_table,
@@ -395,10 +376,16 @@ def claim_facts(claim: ClaimResult) -> dict:
             rows.append({"part": r.part, "what": _comparison(r), "value": text,
                          "outcome": _outcome(r.outcome), "seeds": r.seeds_needed})
         facts["deciding"] = rows
-    elif c.number == 2:
+    elif c.number in (3, 4):
+        table = _trend_table(c)
+        facts["figures"] = {f: [{"what": r.algorithm, "value": f"{r.spearman:+.2f} [{r.ci_low:+.2f}, {r.ci_high:+.2f}]",
+                                 "outcome": _outcome(r.outcome), "seeds": r.seeds_needed}
+                                for r in g.itertuples()] for f, g in table.groupby("figure", sort=False)}
+    else:   # claims 2 and 5: the tally of their parts
         parts = c.parts
         facts["points"] = len(parts)
-        facts["tally"] = _tally(parts["outcome"]) if len(parts) else {}
+        facts["tally"] = _tally(parts["outcome"])
+    if c.number == 2:
         facts["by_metric"] = {label: parts[parts["outcome"] == want].groupby("metric").size().to_dict()
                               for label, want in (("fails", stats.FAILS), ("not resolved", stats.UNRESOLVED))}
         table = _claim_2_table(c)
@@ -409,20 +396,12 @@ def claim_facts(claim: ClaimResult) -> dict:
         facts["beats_both"] = {algorithm_label(p): {m: (int(g[f"{p}_beats_both"].sum()), len(g))
                                                     for m, g in parts.groupby("metric", sort=False)}
                                for p in PROPOSALS} if len(parts) else {}
-    elif c.number in (3, 4):
-        table = _trend_table(c)
-        facts["figures"] = {f: [{"what": r.algorithm, "value": f"{r.spearman:+.2f} [{r.ci_low:+.2f}, {r.ci_high:+.2f}]",
-                                 "outcome": _outcome(r.outcome), "seeds": r.seeds_needed}
-                                for r in g.itertuples()] for f, g in table.groupby("figure", sort=False)}
-    else:
-        parts = c.parts
-        facts["points"] = len(parts)
-        facts["tally"] = _tally(parts["outcome"]) if len(parts) else {}
+    elif c.number == 5:
         facts["min_proposed"] = float(parts["min_proposed"].min()) if len(parts) else np.nan
         facts["at"] = {label: [f"{k:g}" for k in parts.loc[parts["outcome"] == want, "K"]]
                        for label, want in (("fails", stats.FAILS), ("not resolved", stats.UNRESOLVED))}
-    needed = c.comparisons.loc[c.comparisons["outcome"] == stats.UNRESOLVED, "seeds_needed"]
-    facts["seeds_needed"] = needed.fillna(np.inf).max() if c.outcome == stats.UNRESOLVED and len(needed) else None
+    most = _most_seeds(c.comparisons) if c.outcome == stats.UNRESOLVED else np.nan
+    facts["seeds_needed"] = None if np.isnan(most) else most
     return facts
 
 
@@ -446,9 +425,7 @@ def _claim_view(c: ClaimResult) -> dict:
 # -- learners against the heuristics --------------------------------------------------------
 
 def _grid_cell(row) -> str:
-    if row is None or row.n_seeds == 0:
-        return "–"
-    if not isinstance(row.outcome, str):
+    if row is None or row.n_seeds == 0 or not isinstance(row.outcome, str):
         return "–"
     if row.outcome == stats.UNRESOLVED:
         return f"{SYMBOLS[row.outcome]} {_seeds(row.seeds_needed)}"
@@ -484,7 +461,8 @@ def objective_view(result: ObjectiveResult | None, sources: dict[str, str] | Non
     if result is None:
         return None
     sources = sources or {}
-    table = _pair_order(result.table) if not result.table.empty else result.table
+    table = _pair_order(result.table)
+    labels = point_labels(table)
     names = {OBJECTIVE: "discounted return", "sdc": "SDC"}
     summary = []
     by = {(s.learner, s.heuristic, s.metric): s for s in result.summary.itertuples()}
@@ -502,13 +480,11 @@ def objective_view(result: ObjectiveResult | None, sources: dict[str, str] | Non
             "metrics": [names[m] for m in result.metrics], "empty": table.empty,
             "summary": md_table(header, summary),
             "grid": frame_table(verdict_grid(table, result.metrics)) if not table.empty else "",
-            "points": len(point_labels(table)) if not table.empty else 0,
-            "default": next((v for v in point_labels(table).values() if v.startswith("default")), None)
-            if not table.empty else None,
+            "points": len(labels), "default": next((v for v in labels.values() if v.startswith("default")), None),
             "figures": figures or {}, "csv": csv,
             "variants": [{"label": algorithm_label(n), "name": n,
                           "overrides": [f"{k}={v}" for k, v in get_algorithm(n).agent_overrides]}
-                         for n in dict.fromkeys(table["learner"])] if not table.empty else []}
+                         for n in dict.fromkeys(table["learner"])]}
 
 
 def objective_csv(result: ObjectiveResult) -> pd.DataFrame:
@@ -584,23 +560,15 @@ def configuration_view(inputs: Inputs) -> dict | None:
 def tuning_table(studies: Iterable[TuningStudy], link) -> str:
     """One row per tuning study: its rows, configurations and learners, and links to its
     table, its confirmations on other seeds and its record (``link(path) -> str``)."""
-    rows, confirmations = [], {}
-    studies = list(studies)
+    rows = []
     for s in studies:
-        if ", seeds " in s.name:
-            base, seeds = s.name.split(", seeds ")
-            confirmations.setdefault(base, []).append(f"[{seeds}]({link(s.path)})")
-    for s in studies:
-        if ", seeds " in s.name:
-            continue
-        learners = ", ".join(algorithm_label(a) for a in order_algorithms(
-            s.table[next(c for c in ("learner", "algorithm") if c in s.table)].astype(str).unique())) \
-            if {"learner", "algorithm"} & set(s.table.columns) else "–"
-        rows.append([f"`{s.name}`", str(len(s.table)), learners,
-                     f"[summary.csv]({link(s.path)})", ", ".join(confirmations.get(s.name, [])) or "–",
-                     f"[about.md]({link(s.path.parent / 'about.md')})" if s.about is not None else "–"])
-    return md_table(["study", "rows", "learners", "table", "confirmed on seeds",
-                     "record"], rows)
+        column = next((c for c in ("learner", "algorithm") if c in s.table.columns), None)
+        learners = "–" if column is None else ", ".join(
+            algorithm_label(a) for a in order_algorithms(s.table[column].astype(str).unique()))
+        rows.append([f"`{s.name}`", str(len(s.table)), learners, f"[summary.csv]({link(s.path)})",
+                     ", ".join(f"[{seeds}]({link(p)})" for seeds, p in s.confirmations.items()) or "–",
+                     f"[about.md]({link(s.record)})" if s.record else "–"])
+    return md_table(["study", "rows", "learners", "table", "confirmed on seeds", "record"], rows)
 
 
 # -- the page -------------------------------------------------------------------------------

@@ -11,9 +11,11 @@ import pytest
 from reports import objective as ob
 from reports import stats as st
 from reports.build import build
-from reports.render import OBJECTIVE_TITLE, objective_view
+from reports.render import objective_view
 
 BOOT = {"n_resamples": 200}
+OBJECTIVE_TITLE = "Learners against the heuristics on their own objective"   # the sections' headings
+VARIANTS_TITLE = "Our labelled variants against the heuristics (evaluation seeds)"
 SEEDS = (0, 1, 2, 3)
 # per-seed offsets of each learner from its reference, at every grid point
 RLA_MINUS_GREEDY = {"discounted_return": [1.0, 2.0, 3.0, -1.0], "sdc": [-2e9, -1e9, -3e9, -4e9]}
@@ -191,8 +193,6 @@ def test_built_report_has_a_variants_section_from_the_variants_folder(tmp_path):
     """``<results>/variants/``: our labelled variants (here rla_plus, its rows those of the
     synthetic RLA) against the heuristics in a section of their own, the paper learners'
     section unchanged; without the folder there is no such section."""
-    from reports.render import VARIANTS_TITLE
-
     folder = tmp_path / "results"
     (folder / "variants").mkdir(parents=True)
     runs = _runs()

@@ -578,13 +578,14 @@ def test_tuning_studies_are_listed_from_their_summary_tables(tmp_path):
         study / "summary.csv", index=False)
     (study / "about.md").write_text("omega in {1, 4}, seeds 100-102.\n")
     (studies,) = load_tuning(tmp_path)
-    assert studies.about == "omega in {1, 4}, seeds 100-102." and studies.table["sdc_mean"].tolist() == [489.256, 401.5]
-    # a confirmation on other seeds follows its study, named by its seeds
+    assert studies.record == study / "about.md" and studies.table["sdc_mean"].tolist() == [489.256, 401.5]
+    assert studies.name == "omega" and studies.confirmations == {}
+    # a confirmation on other seeds belongs to its study, named by its seeds
     pd.DataFrame({"omega": [4.0], "algorithm": ["rla"], "sdc_mean": [350.25]}).to_csv(
         study / "summary_s110-119.csv", index=False)
     studies = load_tuning(tmp_path)
-    assert [s.name for s in studies] == ["omega", "omega, seeds 110-119"]
-    assert studies[1].path == study / "summary_s110-119.csv"
+    assert [s.name for s in studies] == ["omega"]
+    assert studies[0].confirmations == {"110-119": study / "summary_s110-119.csv"}
     # the page lists each study once, with its rows, learners and links to its tables and record
     table = tuning_table(studies, lambda path: path.relative_to(tmp_path).as_posix())
     assert table.splitlines()[2] == ("| `omega` | 2 | RLA, ALO | [summary.csv](omega/summary.csv) | "
