@@ -163,6 +163,26 @@ def test_mmse_is_generalised_eigen_optimum(seed):
     assert np.all(other <= got * (1 + 1e-12))
 
 
+def test_mmse_sinr_over_the_transmitting_gns_is_the_m_by_m_formula_copy_by_copy():
+    """The n x n solve over the transmitting GNs against a_k = P_k h_k^H R^{-1} h_k with the
+    M x M covariance (rtol 1e-9, channels from -30 to +40 dB); silent GNs get 0; a stack of
+    copies with different numbers of transmitters gives each copy's numbers bit for bit."""
+    rng = np.random.default_rng(4)
+    S, M, K, noise = 7, 12, 6, 1.6e-12
+    H = 1e-6 * (rng.standard_normal((S, M, K)) + 1j * rng.standard_normal((S, M, K))) / np.sqrt(2)
+    H *= 10.0 ** rng.uniform(-1.0, 2.5, (S, 1, K))
+    P = rng.uniform(0.01, 0.1, (S, K)) * (rng.random((S, K)) < np.linspace(0.0, 1.0, S)[:, None])
+    P[-1] = 0.1                                                  # every GN transmits
+    got = bf.mmse_sinr(H, P, noise)
+    for s in range(S):
+        R = (H[s] * P[s]) @ H[s].conj().T + noise * np.eye(M)
+        a = P[s] * np.einsum("mk,mk->k", H[s].conj(), np.linalg.solve(R, H[s])).real
+        np.testing.assert_allclose(got[s], np.where(P[s] > 0, a / (1 - a), 0.0), rtol=1e-9, atol=0)
+        assert np.array_equal(bf.mmse_sinr(H[s:s + 1], P[s:s + 1], noise)[0], got[s])
+        assert np.array_equal(bf.mmse_sinr(H[s], P[s], noise), got[s])
+    assert len({int(n) for n in (P > 0).sum(axis=1)}) >= 4
+
+
 def test_codebook_and_fixed_beams():
     C = bf.codebook(8)
     assert C.shape == (8, 8)

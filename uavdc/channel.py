@@ -65,30 +65,37 @@ class Channel:
         sc = self.scenario
         S, K = links.distance.shape
         C, M = sc.num_paths, sc.num_antennas
-        offsets = np.zeros((S, K, C))                                                # [S, K, C] rad
-        normal = np.zeros((2, S, K, C))                                              # real, imaginary parts
+        offsets = np.zeros((C, S, K))                                                # [C, S, K] rad
+        normal = np.zeros((2, C, S, K))                                              # real, imaginary parts
         for s, rng in enumerate(rngs):
             idx = slice(None) if subsets is None else subsets[s]
             n = K if subsets is None else len(subsets[s])
             if n == 0:
                 continue
             if C > 1:
-                offsets[s, idx, 1:] = rng.uniform(-self._spread, self._spread, size=(n, C - 1))
+                offsets[1:, s, idx] = rng.uniform(-self._spread, self._spread, size=(n, C - 1)).T
             # two draws of n x C normals (real parts, then imaginary) as one call of 2 x n x C:
             # a Generator's normals do not depend on how a stream is cut into calls
-            normal[:, s, idx] = rng.standard_normal((2, n, C))
-        xi = (normal[0] + 1j * normal[1]) * np.sqrt(0.5)                             # [S, K, C] CN(0, 1)
-        sin_rho = np.sin(np.arcsin(links.sin_aoa)[..., None] + offsets)             # [S, K, C]
-        # steering entries e^{j pi m sin rho} = z^m with z = e^{j pi sin rho}: one complex
-        # exponential per path and a running product over the M antennas (about M ulp of
-        # rounding, instead of M cos/sin per path)
+            normal[:, :, s, idx] = rng.standard_normal((2, n, C)).transpose(0, 2, 1)
+        xi = (normal[0] + 1j * normal[1]) * np.sqrt(0.5)                             # [C, S, K] CN(0, 1)
+        sin_rho = np.sin(np.arcsin(links.sin_aoa) + offsets)                        # [C, S, K]
+        # H[s, m, k] = sum_c xi_c z_c^m with z = e^{j pi sin rho} (the steering entries
+        # e^{j pi m sin rho} are powers of z): one complex exponential per path, the terms
+        # xi_c z_c^m by doubling (the first 2^j antennas' terms times z^(2^j) give the next
+        # 2^j), so about log2(M) multiplications of whole blocks, then the sum over the C paths
         z = np.empty(sin_rho.shape, dtype=np.complex128)
         z.real, z.imag = np.cos(np.pi * sin_rho), np.sin(np.pi * sin_rho)
-        theta = np.empty((M, *z.shape), dtype=np.complex128)                         # [M, S, K, C]
-        theta[0] = 1.0
-        theta[1:] = z
-        np.cumprod(theta, axis=0, out=theta)
-        H = np.einsum("mskc,skc->smk", theta, xi) * np.sqrt(links.large_scale / C)[:, None, :]  # [S, M, K]
+        terms = np.empty((M, C, S, K), dtype=np.complex128)                         # [M, C, S, K] xi_c z_c^m
+        terms[0] = xi
+        filled = 1
+        while filled < M:
+            n = min(filled, M - filled)
+            np.multiply(terms[:n], z, out=terms[filled:filled + n])
+            filled += n
+            if filled < M:
+                z = z * z
+        H = np.empty((S, M, K), dtype=np.complex128)
+        np.multiply(terms.sum(axis=1).transpose(1, 0, 2), np.sqrt(links.large_scale / C)[:, None, :], out=H)
         if subsets is not None:
             drawn = np.zeros((S, K), dtype=bool)
             for s, idx in enumerate(subsets):

@@ -14,7 +14,7 @@ import numpy as np
 
 from ._checks import check_beams, check_inputs
 
-__all__ = ["sinr", "mmse", "mmse_sinr", "codebook", "codebook_directions", "nearest_beam",
+__all__ = ["sinr", "mmse", "mmse_sinr", "mmse_sinr_unchecked", "codebook", "codebook_directions", "nearest_beam",
            "strongest_beam", "fixed", "steering"]
 
 
@@ -59,12 +59,40 @@ def mmse(H: np.ndarray, powers: np.ndarray, noise_power: float) -> np.ndarray:
 def mmse_sinr(H: np.ndarray, powers: np.ndarray, noise_power: float) -> np.ndarray:
     """Optimal SINR without forming the beams: gamma_k* = a_k / (1 - a_k), a_k = P_k h_k^H R^{-1} h_k.
 
-    (Matrix inversion lemma on R = R_{-k} + P_k h_k h_k^H.) Returns ``[..., K]``.
+    (Matrix inversion lemma on R = R_{-k} + P_k h_k h_k^H.) Returns ``[..., K]``, 0 for the GNs
+    that do not transmit. See :func:`mmse_sinr_unchecked` for how it is computed.
     """
     H, powers, noise_power = check_inputs(H, powers, noise_power)
-    X = np.linalg.solve(_covariance(H, powers, noise_power), H)     # [..., M, K] R^{-1} h_k
-    a = powers * np.einsum("...mk,...mk->...k", H.conj(), X).real
-    return a / np.maximum(1.0 - a, np.finfo(float).tiny)
+    return mmse_sinr_unchecked(H, powers, noise_power)
+
+
+def mmse_sinr_unchecked(H: np.ndarray, powers: np.ndarray, noise_power: float) -> np.ndarray:
+    """:func:`mmse_sinr` on inputs known to be valid (complex128 H, float64 powers >= 0).
+
+    Only the n transmitting GNs (P_k > 0) enter R. With G = H_tx diag(sqrt(P_tx)) / sigma
+    ``[M, n]`` (noise units) and its Gram matrix T = G^H G ``[n, n]``, the push-through identity
+    G^H (G G^H + I)^{-1} G = (T + I)^{-1} T gives every a_k as a diagonal entry of one n x n
+    solve instead of the M x M one: a_k = [(T + I)^{-1} T]_kk (n = 1: gamma = T_11, the SNR).
+    Copies are grouped by their n and each group is solved as one stack of n x n systems, so a
+    copy's numbers come from its own channels alone, whichever copies share the call.
+    """
+    M, K = H.shape[-2:]
+    G = (H * np.sqrt(powers / noise_power)[..., None, :]).reshape(-1, M, K)   # [B, M, K], B copies
+    tx = powers.reshape(-1, K) > 0                                  # [B, K]
+    counts = tx.sum(axis=1)                                         # [B] n of each copy
+    order = np.argsort(~tx, axis=1, kind="stable")                  # [B, K] transmitting GNs first
+    gamma = np.zeros(tx.shape)
+    for n in np.unique(counts[counts > 0]):
+        rows = np.flatnonzero(counts == n)[:, None]                 # [b, 1] the copies with n transmitters
+        cols = order[rows[:, 0], :n]                                # [b, n] their GNs
+        Gt = G[rows, :, cols]                                       # [b, n, M] G^T
+        T = np.matmul(Gt.conj(), Gt.transpose(0, 2, 1))             # [b, n, n] Gram G^H G
+        if n == 1:
+            gamma[rows, cols] = T[:, :, 0].real
+        else:
+            a = np.diagonal(np.linalg.solve(T + np.eye(n), T), axis1=-2, axis2=-1).real   # [b, n]
+            gamma[rows, cols] = a / np.maximum(1.0 - a, np.finfo(float).tiny)
+    return gamma.reshape(powers.shape)
 
 
 def steering(sin_aoa: np.ndarray, num_antennas: int) -> np.ndarray:

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from .core import fixed, mmse_sinr, nearest_beam, sinr
+from .core import fixed, mmse_sinr_unchecked, nearest_beam, sinr
 
 __all__ = ["Slot", "Beamformer", "BEAMFORMERS", "register_beamformer", "get_beamformer"]
 
@@ -81,8 +81,9 @@ def _beams_sinr(slot: Slot, W: np.ndarray) -> np.ndarray:
 
 
 def _mmse(slot: Slot) -> np.ndarray:
-    """The closed-form optimum of the inner problem P2 (the MMSE receiver), without forming beams."""
-    return mmse_sinr(slot.channels, slot.powers, slot.noise_power)
+    """The closed-form optimum of the inner problem P2 (the MMSE receiver), without forming beams
+    (the environment's arrays, valid by construction)."""
+    return mmse_sinr_unchecked(slot.channels, slot.powers, slot.noise_power)
 
 
 def _sca(slot: Slot) -> np.ndarray:
