@@ -24,11 +24,8 @@ from uavdc.algorithms import order_algorithms
 
 from .stats import CONFIDENCE, N_RESAMPLES, RANDOM_STATE, mean_interval
 
-__all__ = [
-    "METRICS", "seed_summary", "sweep_summary", "metrics_summary", "combine_runs",
-    "smooth_history", "training_curve", "final_window", "final_window_per_seed", "select_preset", "pick_trajectory",
-    "si_scale",
-]
+__all__ = ["METRICS", "seed_summary", "sweep_summary", "metrics_summary", "combine_runs", "training_curve",
+           "final_window", "final_window_per_seed", "select_preset", "pick_trajectory", "si_scale"]
 
 METRICS = ("sdc", "energy_efficiency", "jain")
 """evaluation metrics of a run: [bit], [bit/J], [-]"""
@@ -69,36 +66,25 @@ def seed_summary(runs: pd.DataFrame, by: Sequence[str], value: str, *,
     return pd.DataFrame(rows, columns=cols).sort_values(by, kind="stable").reset_index(drop=True)
 
 
+def metrics_summary(runs: pd.DataFrame, by: str | Sequence[str] = "algorithm",
+                    metrics: Sequence[str] = METRICS, **bootstrap) -> pd.DataFrame:
+    """Per group of ``by`` (a column or columns; algorithms by default): mean and CI of each
+    metric over seeds. Returns the long table ``metric, <by...>, mean, ci_low, ci_high,
+    ci_method, std, n_seeds``, one row per (metric, group); metrics absent from ``runs`` are
+    skipped."""
+    by = [by] if isinstance(by, str) else list(by)
+    parts = [seed_summary(runs, by, m, **bootstrap).assign(metric=m) for m in metrics if m in runs.columns]
+    if not parts:
+        return pd.DataFrame(columns=["metric", *by, "mean", "ci_low", "ci_high", "ci_method", "std", "n_seeds"])
+    out = pd.concat(parts, ignore_index=True)
+    return out[["metric", *[c for c in out.columns if c != "metric"]]]
+
+
 def sweep_summary(runs: pd.DataFrame, x: str, metrics: Sequence[str] = METRICS,
                   **bootstrap) -> pd.DataFrame:
-    """Per algorithm and grid value ``x``: mean and CI of each metric over seeds.
-
-    ``runs``: the runs table of one figure. Returns the long table ``metric, algorithm, x,
-    mean, ci_low, ci_high, ci_method, std, n_seeds``, one row per (metric, algorithm, x); metrics
-    absent from ``runs`` are skipped.
-    """
-    parts = [seed_summary(runs, ["algorithm", x], m, **bootstrap).assign(metric=m)
-             for m in metrics if m in runs.columns]
-    if not parts:
-        return pd.DataFrame(columns=["metric", "algorithm", x, "mean", "ci_low", "ci_high",
-                                     "ci_method", "std", "n_seeds"])
-    out = pd.concat(parts, ignore_index=True)
-    return out[["metric", *[c for c in out.columns if c != "metric"]]]
-
-
-def metrics_summary(runs: pd.DataFrame, column: str = "algorithm",
-                    metrics: Sequence[str] = METRICS, **bootstrap) -> pd.DataFrame:
-    """Per value of ``column`` (algorithms by default): mean and CI of each metric over seeds.
-
-    Returns the long table ``metric, <column>, mean, ci_low, ci_high, ci_method, std,
-    n_seeds``, one row per (metric, value); metrics absent from ``runs`` are skipped."""
-    parts = [seed_summary(runs, [column], m, **bootstrap).assign(metric=m)
-             for m in metrics if m in runs.columns]
-    if not parts:
-        return pd.DataFrame(columns=["metric", column, "mean", "ci_low", "ci_high", "ci_method",
-                                     "std", "n_seeds"])
-    out = pd.concat(parts, ignore_index=True)
-    return out[["metric", *[c for c in out.columns if c != "metric"]]]
+    """One figure's runs per algorithm and grid value ``x``: :func:`metrics_summary` by
+    ``algorithm, x``."""
+    return metrics_summary(runs, ["algorithm", x], metrics, **bootstrap)
 
 
 def combine_runs(tables) -> pd.DataFrame:
@@ -114,49 +100,35 @@ def combine_runs(tables) -> pd.DataFrame:
     return runs.drop_duplicates(subset=key).reset_index(drop=True)
 
 
-def smooth_history(history: pd.DataFrame, value: str, window: int = 1) -> pd.DataFrame:
-    """Trailing moving average of ``value`` over ``window`` episodes, per (algorithm, seed).
+def training_curve(history: pd.DataFrame, value: str, window: int = 1,
+                   **bootstrap) -> pd.DataFrame:
+    """Learning curve: per algorithm and episode, the mean over seeds of ``value`` smoothed per
+    seed by a trailing moving average over ``window`` episodes (episode ``e``: the mean of
+    episodes ``e-window+1 .. e``, fewer at the start; smoothing first, then the seed bootstrap).
 
-    ``history``: columns ``algorithm, seed, episode, value``. Episode ``e`` becomes the mean of
-    episodes ``e-window+1 .. e`` (fewer at the start: ``min_periods=1``); ``window=1`` returns
-    the values unchanged. Returns a copy sorted by algorithm, seed, episode.
+    ``history``: ``algorithm, seed, episode, <value>``. Returns ``algorithm, episode, mean,
+    ci_low, ci_high, ci_method, std, n_seeds``.
     """
     if window < 1:
         raise ValueError(f"window={window!r}: must be >= 1")
-    out = history.sort_values(["algorithm", "seed", "episode"], kind="stable").copy()
-    out[value] = (out.groupby(["algorithm", "seed"], sort=False)[value]
-                  .transform(lambda s: s.rolling(window, min_periods=1).mean()))
-    return out.reset_index(drop=True)
-
-
-def training_curve(history: pd.DataFrame, value: str, window: int = 1,
-                   **bootstrap) -> pd.DataFrame:
-    """Learning curve: per algorithm and episode, the mean over seeds of ``value`` smoothed by
-    :func:`smooth_history` (smoothing first, per seed, then the seed bootstrap).
-
-    Returns ``algorithm, episode, mean, ci_low, ci_high, ci_method, std, n_seeds``.
-    """
-    smoothed = smooth_history(history, value, window)
+    smoothed = history.sort_values(["algorithm", "seed", "episode"], kind="stable").copy()
+    smoothed[value] = (smoothed.groupby(["algorithm", "seed"], sort=False)[value]
+                       .transform(lambda s: s.rolling(window, min_periods=1).mean()))
     return seed_summary(smoothed, ["algorithm", "episode"], value, **bootstrap)
 
 
-def _final_tails(history: pd.DataFrame, fraction: float):
-    """Per algorithm (sorted): its rows in the last ``ceil(fraction * E_max)`` episodes (at least
-    one; ``E_max`` the algorithm's largest episode number) and that window length."""
+def final_window_per_seed(history: pd.DataFrame, value: str, fraction: float = 0.1) -> pd.DataFrame:
+    """Per algorithm and seed: ``value`` averaged over the algorithm's last ``ceil(fraction *
+    E_max)`` training episodes (at least one; ``E_max`` its largest episode number). Returns
+    ``algorithm, seed, <value>, window`` (the window's length in episodes)."""
     if not 0 < fraction <= 1:
         raise ValueError(f"fraction={fraction!r}: must lie in (0, 1]")
+    parts = []
     for _alg, grp in history.groupby("algorithm", sort=True):
         e_max = int(grp["episode"].max())
         w = max(1, int(np.ceil(fraction * e_max)))
-        yield grp[grp["episode"] > e_max - w], w
-
-
-def final_window_per_seed(history: pd.DataFrame, value: str,
-                          fraction: float = 0.1) -> pd.DataFrame:
-    """Per algorithm and seed: ``value`` averaged over the last ``fraction`` of training episodes
-    (the window of :func:`final_window`). Returns ``algorithm, seed, <value>, window``."""
-    parts = [tail.groupby(["algorithm", "seed"], sort=True)[value].mean().reset_index().assign(window=w)
-             for tail, w in _final_tails(history, fraction)]
+        tail = grp[grp["episode"] > e_max - w]
+        parts.append(tail.groupby(["algorithm", "seed"], sort=True)[value].mean().reset_index().assign(window=w))
     if not parts:
         return pd.DataFrame(columns=["algorithm", "seed", value, "window"])
     return pd.concat(parts, ignore_index=True)
@@ -164,18 +136,11 @@ def final_window_per_seed(history: pd.DataFrame, value: str,
 
 def final_window(history: pd.DataFrame, value: str, fraction: float = 0.1,
                  **bootstrap) -> pd.DataFrame:
-    """Per algorithm: the mean over seeds of ``value`` averaged over the last ``fraction`` of
-    training episodes (at least one episode; the window is ``ceil(fraction * E_max)`` episodes
-    with ``E_max`` the algorithm's largest episode number).
-
-    Returns ``algorithm, mean, ci_low, ci_high, ci_method, std, n_seeds, window``.
-    """
-    parts = [seed_summary(tail, ["algorithm"], value, **bootstrap).assign(window=w)
-             for tail, w in _final_tails(history, fraction)]
-    if not parts:
-        return pd.DataFrame(columns=["algorithm", "mean", "ci_low", "ci_high", "ci_method", "std",
-                                     "n_seeds", "window"])
-    return pd.concat(parts, ignore_index=True)
+    """Per algorithm: the mean over seeds of :func:`final_window_per_seed`. Returns
+    ``algorithm, mean, ci_low, ci_high, ci_method, std, n_seeds, window``."""
+    per_seed = final_window_per_seed(history, value, fraction)
+    out = seed_summary(per_seed, ["algorithm"], value, **bootstrap)
+    return out.assign(window=out["algorithm"].map(per_seed.groupby("algorithm")["window"].first()))
 
 
 def select_preset(runs: pd.DataFrame) -> tuple[pd.DataFrame, str | None, list[str]]:

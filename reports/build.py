@@ -1,25 +1,14 @@
 """Build the report: ``python -m reports.build [--results DIR] [--out DIR]``.
 
-Reads the sweep export (``<results>/*.csv``, or ``<results>/paper/*.csv``; our labelled
-variants from ``<results>/variants/``), writes ``<out>/figures/*.png``, ``<out>/tables/*.csv``
-(the per-point tables the page links to) and ``<out>/REPORT.md``. Any input may be missing (a
-user ran only some figures): what exists is built, what is missing is listed in the report.
-Every table that exists is checked first (:mod:`reports.checks`): a truncated or garbled one
-(a partly written last line, a value that is not a number, a missing column, a grid point x
-algorithm x seed without its row) stops the build with one line naming the table, the row and
-the column, exit status 1, and nothing written; a complete table smaller than its preset
-(fewer seeds) is reported as such in the summary. Output is deterministic: the bootstrap seed
-is fixed and PNGs are written without timestamps or version metadata, so the same tables give
-the same bytes (REPORT.md differs only in its provenance: date and commit;
-``SOURCE_DATE_EPOCH`` fixes the date).
-
-The pieces: :mod:`reports.load` and :mod:`reports.checks` (inputs), :mod:`reports.specs` (one
-spec per figure), :mod:`reports.sections` (spec -> PNG and the numbers under it),
-:mod:`reports.plots` (drawing), :mod:`reports.claims` (verdicts, as tidy tables),
-:mod:`reports.objective` and :mod:`reports.diagnostics` (the other sections' numbers),
-:mod:`reports.render` (the page's tables) and ``reports/templates`` (its sentences). Defaults
-are resolved from the project root, not the working directory: ``<project>/results`` and
-``<project>/reports``.
+Reads the sweep export (``<results>/*.csv`` or ``<results>/paper/*.csv``; our labelled variants
+from ``<results>/variants/``) and writes ``<out>/figures/*.png``, ``<out>/tables/*.csv`` (the
+per-point tables the page links to) and ``<out>/REPORT.md``. Any input may be missing: what
+exists is built, what is missing is listed. Every table is checked first (:mod:`reports.checks`):
+one that fails stops the build with one line naming the table, the row and the column, exit
+status 1, and nothing written. The same tables give the same bytes: the bootstrap seed is fixed
+and PNGs carry no timestamp or version metadata (REPORT.md differs only in its provenance;
+``SOURCE_DATE_EPOCH`` fixes the date). Defaults are resolved from the project root, not the
+working directory.
 """
 
 from __future__ import annotations
@@ -58,7 +47,7 @@ from .render import (  # noqa: E402
     tuning_table,
     write_tables,
 )
-from .sections import build_section, comparison_figures, training_window  # noqa: E402
+from .sections import BUILDERS, comparison_figures, training_window  # noqa: E402
 from .specs import FIGURE_SPECS, FIGURES  # noqa: E402
 
 __all__ = ["ROOT", "FIGURES", "INPUTS", "load_results", "training_window", "build",
@@ -108,7 +97,7 @@ def draw_figures(results_dir: Path, tables: Iterable[str] | None = None,
     figures_dir.mkdir(parents=True, exist_ok=True)
     inputs = load_results(results_dir)
     with figure_style():
-        sections = [build_section(spec, inputs, figures_dir, **bootstrap) for spec in specs]
+        sections = [BUILDERS[spec.kind](spec, inputs, figures_dir, **bootstrap) for spec in specs]
     return [figures_dir / f"{s.name}.png" for s in sections if s.png is not None]
 
 
@@ -134,7 +123,7 @@ def build(results_dir: Path = ROOT / "results", out_dir: Path = ROOT / "reports"
     variants = objective_result(v_inputs.tables, EXTRA_ALGORITHMS, **bootstrap) if v_inputs else None
     preset = next((k for k, _ in inputs.presets.values() if k), None)
     with figure_style():
-        sections = [build_section(spec, inputs, figures_dir, **bootstrap) for spec in FIGURE_SPECS]
+        sections = [BUILDERS[spec.kind](spec, inputs, figures_dir, **bootstrap) for spec in FIGURE_SPECS]
         cmp_main = comparison_figures(objective, figures_dir, preset)
         cmp_variants = comparison_figures(variants, figures_dir, preset)
     drawn = {Path(p).name for p in (*[s.png for s in sections if s.png], *cmp_main.values(), *cmp_variants.values())}

@@ -28,7 +28,7 @@ from .objective import OBJECTIVE, ObjectiveResult, point_labels
 from .specs import FigureSpec
 from .stats import N_RESAMPLES
 
-__all__ = ["Section", "BUILDERS", "build_section", "training_window", "comparison_figures"]
+__all__ = ["Section", "BUILDERS", "training_window", "comparison_figures"]
 
 _SAVE = {"dpi": 150, "bbox_inches": "tight", "metadata": {"Software": None}}
 """PNGs without timestamps or version metadata, so the same tables give the same bytes"""
@@ -66,12 +66,6 @@ def _seed_note(summary: pd.DataFrame) -> str:
     return f"{n[0]} seeds" if len(n) == 1 else f"{n[0]}-{n[-1]} seeds"
 
 
-def _preset_title(inputs: Inputs, name: str) -> str:
-    """The preset in a figure's title."""
-    kept = inputs.presets.get(name, (None, []))[0]
-    return f"preset {kept}" if kept else "preset unknown"
-
-
 def _source(inputs: Inputs, name: str) -> dict:
     """How the caption cites a table: its path and the presets kept and dropped."""
     kept, dropped = inputs.presets.get(name, (None, []))
@@ -102,12 +96,12 @@ def sweep_section(spec: FigureSpec, inputs: Inputs, figures_dir: Path, **bootstr
         sec.missing = _missing(inputs, source)
         return sec
     summary = agg.sweep_summary(runs, spec.x, (spec.metric,), **bootstrap)
+    src = _source(inputs, source)
     fig, ax = plt.subplots(figsize=spec.figsize)
     spec.plot(summary, ax=ax)
-    ax.set_title(f"{spec.title} ({_preset_title(inputs, source)}, {_seed_note(summary)})",
-                 fontsize="medium")
+    ax.set_title(f"{spec.title} (preset {src['preset'] or 'unknown'}, {_seed_note(summary)})", fontsize="medium")
     sec.png = _save(fig, figures_dir, spec.name)
-    sec.data = {"source": _source(inputs, source), "summary": summary, "x": spec.x,
+    sec.data = {"source": src, "summary": summary, "x": spec.x,
                 "x_label": spec.axis_label or spec.x, "metric": spec.metric, "unit": spec.unit,
                 "n_resamples": bootstrap.get("n_resamples", N_RESAMPLES), "note": spec.caption}
     return sec
@@ -210,57 +204,44 @@ def inner_loop_section(spec: FigureSpec, inputs: Inputs, figures_dir: Path,
         sec.missing = f"{inputs.path(spec.table)} lacks one of rla, rla_sca"
         return sec
     wide = wide.dropna(subset=[("sdc", "rla"), ("sdc", "rla_sca")])
-    paired = pd.DataFrame({
-        "seed": wide.index.to_numpy(),
-        "sdc_mmse": wide[("sdc", "rla")].to_numpy(float),
-        "sdc_sca": wide[("sdc", "rla_sca")].to_numpy(float),
-        "train_seconds_mmse": wide[("train_seconds", "rla")].to_numpy(float),
-        "train_seconds_sca": wide[("train_seconds", "rla_sca")].to_numpy(float)})
-    sdc_m, sdc_s = paired["sdc_mmse"].to_numpy(), paired["sdc_sca"].to_numpy()
-    t_m, t_s = paired["train_seconds_mmse"].to_numpy(), paired["train_seconds_sca"].to_numpy()
-    rel = (sdc_s - sdc_m) / np.abs(sdc_m)  # per seed, SCA relative to MMSE
-
+    trained = pd.DataFrame({"seed": wide.index.to_numpy(), "sdc_mmse": wide[("sdc", "rla")].to_numpy(float),
+                            "sdc_sca": wide[("sdc", "rla_sca")].to_numpy(float),
+                            "train_seconds_mmse": wide[("train_seconds", "rla")].to_numpy(float),
+                            "train_seconds_sca": wide[("train_seconds", "rla_sca")].to_numpy(float)})
     fig, axes = plt.subplots(1, 2, figsize=spec.figsize)
-    spec.plot(paired, axes=axes)
+    spec.plot(trained, axes=axes)
     kept = inputs.presets.get(spec.table, (None, []))[0]
-    fig.suptitle(f"RLA inner loop (preset {kept}, {len(paired)} seeds)", fontsize="medium")
+    fig.suptitle(f"RLA inner loop (preset {kept}, {len(trained)} seeds)", fontsize="medium")
     fig.tight_layout()
     sec.png = _save(fig, figures_dir, spec.name)
     point = runs.iloc[0]
-    sec.data = {
-        "source": _source(inputs, spec.table), "note": spec.caption,
-        "point": {"M": int(point["M"]), "K": int(point["K"]), "P_max": point["P_max"]},
-        "paired": pd.DataFrame({"seed": paired["seed"], "sdc_mmse": sdc_m, "sdc_sca": sdc_s,
-                                "rel": rel, "seconds_mmse": t_m, "seconds_sca": t_s,
-                                "ratio": t_s / t_m}),
-        "paired_all": {"sdc_mmse": sdc_m.mean(), "sdc_sca": sdc_s.mean(),
-                       "max_abs_rel": np.abs(rel).max(), "seconds_mmse": t_m.mean(),
-                       "seconds_sca": t_s.mean(), "median_ratio": np.median(t_s / t_m)},
-        "swap": None, "swap_all": None, "swap_source": inputs.path("diag_inner_loop")}
-    swap = inputs.get("diag_inner_loop")
-    if swap is not None:  # one trained policy, both inner loops: the beamformer alone
-        rel_s = (swap["sdc_sca"] - swap["sdc_mmse"]) / swap["sdc_mmse"].abs()
-        t_ratio = swap["eval_seconds_sca"] / swap["eval_seconds_mmse"]
-        sec.data["swap"] = pd.DataFrame({
-            "seed": swap["seed"], "sdc_mmse": swap["sdc_mmse"], "sdc_sca": swap["sdc_sca"],
-            "rel": rel_s, "seconds_mmse": swap["eval_seconds_mmse"],
-            "seconds_sca": swap["eval_seconds_sca"], "ratio": t_ratio})
-        sec.data["swap_all"] = {
-            "sdc_mmse": swap["sdc_mmse"].mean(), "sdc_sca": swap["sdc_sca"].mean(),
-            "max_abs_rel": rel_s.abs().max(), "seconds_mmse": swap["eval_seconds_mmse"].mean(),
-            "seconds_sca": swap["eval_seconds_sca"].mean(), "median_ratio": t_ratio.median()}
+    paired, paired_all = _inner_loop_pairs(trained, "train_seconds")
+    sec.data = {"source": _source(inputs, spec.table), "note": spec.caption,
+                "point": {"M": int(point["M"]), "K": int(point["K"]), "P_max": point["P_max"]},
+                "paired": paired, "paired_all": paired_all, "swap": None, "swap_all": None,
+                "swap_source": inputs.path("diag_inner_loop")}
+    if inputs.get("diag_inner_loop") is not None:  # one trained policy, both inner loops: the beamformer alone
+        sec.data["swap"], sec.data["swap_all"] = _inner_loop_pairs(inputs.get("diag_inner_loop"), "eval_seconds")
     return sec
+
+
+def _inner_loop_pairs(table: pd.DataFrame, seconds: str) -> tuple[pd.DataFrame, dict]:
+    """Per seed of ``table`` (``seed, sdc_mmse, sdc_sca, <seconds>_mmse, <seconds>_sca``): both
+    SDCs, ``rel`` = (SCA - MMSE) / |MMSE|, both seconds and their ``ratio`` SCA / MMSE; and the
+    means, ``max_abs_rel`` and ``median_ratio`` over the seeds."""
+    sdc_m, sdc_s = table["sdc_mmse"].to_numpy(float), table["sdc_sca"].to_numpy(float)
+    t_m, t_s = table[f"{seconds}_mmse"].to_numpy(float), table[f"{seconds}_sca"].to_numpy(float)
+    rel = (sdc_s - sdc_m) / np.abs(sdc_m)
+    per_seed = pd.DataFrame({"seed": table["seed"].to_numpy(), "sdc_mmse": sdc_m, "sdc_sca": sdc_s, "rel": rel,
+                             "seconds_mmse": t_m, "seconds_sca": t_s, "ratio": t_s / t_m})
+    return per_seed, {"sdc_mmse": sdc_m.mean(), "sdc_sca": sdc_s.mean(), "max_abs_rel": np.abs(rel).max(),
+                      "seconds_mmse": t_m.mean(), "seconds_sca": t_s.mean(), "median_ratio": np.median(t_s / t_m)}
 
 
 BUILDERS: dict[str, Callable[..., Section]] = {
     "sweep": sweep_section, "training": training_section, "trajectory": trajectory_section,
     "inner_loop": inner_loop_section}
 """spec kind -> the builder of its section"""
-
-
-def build_section(spec: FigureSpec, inputs: Inputs, figures_dir: Path, **bootstrap) -> Section:
-    """The section of ``spec``, drawn into ``figures_dir``."""
-    return BUILDERS[spec.kind](spec, inputs, figures_dir, **bootstrap)
 
 
 def comparison_figures(result: ObjectiveResult | None, figures_dir: Path,

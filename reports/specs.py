@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 from . import plots
 
-__all__ = ["FigureSpec", "FIGURE_SPECS", "KINDS", "FIGURES", "spec"]
+__all__ = ["FigureSpec", "FIGURE_SPECS", "KINDS", "FIGURES"]
 
 KINDS = ("sweep", "training", "trajectory", "inner_loop")
 """the section builders (``reports.sections.BUILDERS``)"""
@@ -102,10 +102,3 @@ FIGURE_SPECS: tuple[FigureSpec, ...] = (
 FIGURES = tuple(s.name for s in FIGURE_SPECS)
 """every PNG the report can contain, ``<out>/figures/<name>.png``"""
 
-
-def spec(name: str) -> FigureSpec:
-    """The spec of figure ``name``; unknown names raise ``ValueError`` listing the valid ones."""
-    for s in FIGURE_SPECS:
-        if s.name == name:
-            return s
-    raise ValueError(f"figure={name!r}: unknown; valid: {', '.join(FIGURES)}")

@@ -176,10 +176,14 @@ def test_sweep_summary_long_table():
 def test_training_curve_and_smoothing():
     hist = pd.DataFrame({"algorithm": "a", "seed": [0, 0, 0, 1, 1, 1], "episode": [1, 2, 3] * 2,
                          "reward": [0.0, 2.0, 4.0, 2.0, 4.0, 6.0]})
-    sm = agg.smooth_history(hist, "reward", window=2)
-    assert list(sm["reward"]) == [0.0, 1.0, 3.0, 2.0, 3.0, 5.0]
     curve = agg.training_curve(hist, "reward", window=1)
     assert list(curve["mean"]) == [1.0, 3.0, 5.0] and (curve["n_seeds"] == 2).all()
+    # each seed smoothed first (seed 0: 0, 1, 3; seed 1: 2, 3, 5), then the mean over seeds
+    smooth = agg.training_curve(hist.iloc[::-1], "reward", window=2)   # row order does not matter
+    assert list(smooth["mean"]) == [1.0, 2.0, 4.0]
+    assert list(agg.training_curve(hist[hist["seed"] == 0], "reward", window=2)["mean"]) == [0.0, 1.0, 3.0]
+    with pytest.raises(ValueError, match="window=0"):
+        agg.training_curve(hist, "reward", window=0)
     tail = agg.final_window(hist, "reward", fraction=0.5)  # ceil(1.5) = 2 episodes: 2..3
     assert tail.loc[0, "window"] == 2 and tail.loc[0, "mean"] == pytest.approx((3 + 5) / 2)
 
