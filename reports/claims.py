@@ -1,39 +1,29 @@
 """The paper's claims (docs/model.md section 12), each decided from intervals over seeds.
 
 Pure functions in the style of rliable's ``metrics.py``: runs tables (already preset-filtered)
-in, numbers out, nothing else. Each ``claim_N`` returns a :class:`ClaimResult` that holds tables
-only; no sentence is written here. The report's text (the claim as worded, the rule, the
-one-line result) is its templates', read from these tables (:mod:`reports.render`).
+in, tables out; the words are the templates' (:mod:`reports.render`). Each ``claim_N`` returns a
+:class:`ClaimResult`:
 
-- ``comparisons``: the tidy table, one row per comparison, columns :data:`COMPARISON_COLUMNS`:
-  which claim and part, which table and grid point (``M``, ``P_max``, ``K``; NaN where the
-  comparison pools the table or runs along the grid column ``x``), the metric and its unit
-  before SI scaling (``bit``, ``bit/J``, empty), the statistic (``difference`` of seed means,
-  ``spearman`` rank correlation along ``x``, ``mean`` of seeds), the algorithms (``algorithm``,
-  and ``baseline`` for a difference) with their seed means, the test (``above`` / ``below``
-  ``threshold``, ``at_least`` ``threshold``, ``within`` +- ``threshold`` of the baseline's
-  |mean|), the estimate, its 95% interval ``ci_low, ci_high``, ``method``, ``paired``,
-  ``n_seeds`` and the ``outcome`` (``holds``, ``fails``, ``unresolved``; None without an
-  interval), and for an unresolved comparison the ``spread`` behind it and the
-  ``seeds_needed`` to resolve an effect of its size (:func:`reports.stats.seeds_needed`; the
-  spread is the per-seed standard deviation of the paired differences, of the seed values for
-  a mean, or the one a Spearman interval implies). :func:`claims_table` stacks every claim's
-  rows.
+- ``comparisons``: one row per comparison (:data:`COMPARISON_COLUMNS`): the claim and part, the
+  table and grid point (NaN where the comparison pools the table or runs along the grid column
+  ``x``), the metric and its unit before SI scaling, the statistic (``difference`` of seed
+  means, ``spearman`` rank correlation along ``x``, ``mean`` of seeds), the test (``above`` /
+  ``below`` / ``at_least`` ``threshold``, ``within`` +- ``threshold`` of the baseline's |mean|),
+  the estimate with its 95% interval, the ``outcome`` (None without an interval) and, where it
+  is unresolved, the ``spread`` behind it and the ``seeds_needed`` to resolve an effect of its
+  size (:func:`reports.stats.seeds_needed`; the spread is the per-seed standard deviation of
+  the paired differences, of the seed values for a mean, or the one a Spearman interval implies).
 - ``parts``: one row per part of the claim, the unit its verdict is rolled up from (claim 1:
-  part a-d; claim 2: grid point x metric; claims 3, 4: figure x algorithm; claim 5: K), with the
-  numbers derived from its comparisons and its combined ``outcome``.
-- ``means``: the seed means a trend is read along (claims 3 and 4; seed_summary rows), empty
-  for the other claims.
+  part a-d; claim 2: grid point x metric; claims 3, 4: figure x algorithm; claim 5: K).
+- ``means``: the seed means a trend is read along (claims 3 and 4).
 
-Every comparison is read from a 95% bootstrap interval (:mod:`reports.stats`), never from means
-alone: a comparison *holds* when its interval lies wholly on the claimed side, *fails* when it
-lies wholly on the other side, and is *unresolved* when it straddles (more seeds could decide
-it). Comparisons between algorithms use the interval of the difference of their seed means,
-paired by seed when both ran the same seeds (a seed fixes the GN layout and the evaluation
-fading for every algorithm, so the per-seed difference removes the layout's variance). Trend
-claims ("grows with M") use Spearman's rank correlation between the grid value and the runs'
-metric, with a bootstrap that resamples seeds within each grid point. The intervals are not
-corrected for the number of comparisons.
+Every comparison is read from a 95% bootstrap interval (:func:`reports.stats.verdict`), never from
+means alone. Comparisons between algorithms use the interval of the difference of their seed means,
+paired by seed when both ran the same seeds (a seed fixes the GN layout and the evaluation fading
+for every algorithm, so the per-seed difference removes the layout's variance). Trend claims
+("grows with M") use Spearman's rank correlation between the grid value and the runs' metric,
+with a bootstrap that resamples seeds within each grid point. The intervals are not corrected for
+the number of comparisons.
 
 Verdict of a claim with several parts: ``fails`` as soon as one part fails (a failure is
 decisive even if other data are missing), else ``not evaluated`` if some part could not be

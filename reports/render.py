@@ -7,6 +7,7 @@ too long for the page are written as CSV beside it (:func:`write_tables`) and li
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 
@@ -80,35 +81,28 @@ def cell(row: pd.Series, scale: float) -> str:
             f"(n={int(row['n_seeds'])})")
 
 
-def _rows_by(summary: pd.DataFrame, column: str) -> dict:
-    return {a: r for a, r in zip(summary[column], (r for _, r in summary.iterrows()))}
-
-
-def summary_table(summary: pd.DataFrame, x: str | None, scale: float, x_label: str) -> str:
-    """Rows: grid values of ``x`` (or one row); columns: algorithms; cells mean [CI] (n)."""
-    algs = order_algorithms(summary["algorithm"])
-    keys = sorted(summary[x].unique()) if x else [None]
-    rows = []
-    for k in keys:
-        by_alg = _rows_by(summary if x is None else summary[summary[x] == k], "algorithm")
-        rows.append([num(k) if x else "–",
-                     *[cell(by_alg[a], scale) if a in by_alg else "–" for a in algs]])
-    return md_table([x_label, *[algorithm_label(a) for a in algs]], rows)
+def cells_table(corner: str, rows: Iterable[tuple[str, pd.DataFrame, float]], column: str,
+                order: Sequence[str], labels: Sequence[str] | None = None) -> str:
+    """One row per ``(label, summary, scale)`` of ``rows``, one column per value of ``column``
+    in ``order`` (headed ``labels``, default the values): the :func:`cell` of the summary's row
+    with that value, ``–`` where it has none."""
+    body = []
+    for label, summary, scale in rows:
+        by = {v: r for v, (_, r) in zip(summary[column], summary.iterrows())}
+        body.append([label, *[cell(by[v], scale) if v in by else "–" for v in order]])
+    return md_table([corner, *(order if labels is None else labels)], body)
 
 
 def metrics_table(summary: pd.DataFrame, column: str, order: Sequence[str]) -> str:
     """Rows: SDC, EE, Jain (SI-scaled units); columns: the values of ``column`` in ``order``
-    (algorithms labelled); cells mean [CI] (n). ``summary``:
-    :func:`reports.aggregate.metrics_summary`."""
-    labels = map(algorithm_label, order) if column == "algorithm" else order
+    (algorithms labelled). ``summary``: :func:`reports.aggregate.metrics_summary`."""
     rows = []
     for metric in METRICS:
         s = summary[summary["metric"] == metric]
         scale, scaled = _si(s["mean"], UNITS.get(metric, ""))
-        by = _rows_by(s, column)
-        rows.append([f"{metric} [{scaled}]",
-                     *[cell(by[a], scale) if a in by else "–" for a in order]])
-    return md_table(["metric", *labels], rows)
+        rows.append((f"{metric} [{scaled}]", s, scale))
+    return cells_table("metric", rows, column, order,
+                       [algorithm_label(a) for a in order] if column == "algorithm" else None)
 
 
 def _si(values, unit: str) -> tuple[float, str]:
@@ -163,9 +157,12 @@ def _evaluation(d: dict) -> str | None:
 def _training_view(d: dict) -> dict:
     tail = d["final"]
     scale, unit = _si(tail["mean"], d["unit"])
+    algs = order_algorithms(tail["algorithm"])
     return {"band": _band(d["curve"]), "unit": unit,
             "final_window": int(tail["window"].max()) if len(tail) else 0,
-            "table": summary_table(tail, None, scale, "final window"), "evaluation": _evaluation(d)}
+            "table": cells_table("final window", [("–", tail, scale)], "algorithm", algs,
+                                 [algorithm_label(a) for a in algs]),
+            "evaluation": _evaluation(d)}
 
 
 def _trajectory_view(d: dict) -> dict:
@@ -229,11 +226,8 @@ def _diagnostics_view(diagnostics: dict | None) -> dict:
         by_m = None
         if d["by_m"] is not None:
             scale, unit = d["sdc_scale"]
-            rows = []
-            for m, s in d["by_m"]:
-                s = s.set_index("variant")
-                rows.append([str(m), *[cell(s.loc[v], scale) if v in s.index else "–" for v in d["order"]]])
-            by_m = {"unit": unit, "table": md_table(["M", *d["order"]], rows)}
+            by_m = {"unit": unit, "table": cells_table("M", [(str(m), s, scale) for m, s in d["by_m"]],
+                                                       "variant", d["order"])}
         out["codebook"] = {**d, "table": metrics_table(d["summary"], "variant", d["order"]), "by_m_table": by_m}
     d = diagnostics.get("alo_beams")
     if d:
@@ -574,17 +568,10 @@ def tuning_table(studies: Iterable[TuningStudy], link) -> str:
 # -- the page -------------------------------------------------------------------------------
 
 def _ranges(values: list[int]) -> str:
-    if not values:
-        return "none"
-    out, start, prev = [], values[0], values[0]
-    for v in [*values[1:], None]:
-        if v is not None and v == prev + 1:
-            prev = v
-            continue
-        out.append(str(start) if start == prev else f"{start}-{prev}")
-        if v is not None:
-            start = prev = v
-    return ",".join(out)
+    """``0-4,7``: sorted distinct integers as runs of consecutive ones."""
+    # along a run of consecutive values, value - position is constant
+    runs = [[v for _, v in g] for _, g in itertools.groupby(enumerate(values), lambda iv: iv[1] - iv[0])]
+    return ",".join(str(r[0]) if len(r) == 1 else f"{r[0]}-{r[-1]}" for r in runs) or "none"
 
 
 def _seeds_line(inputs: Inputs) -> str:
