@@ -78,15 +78,16 @@ class Channel:
             # a Generator's normals do not depend on how a stream is cut into calls
             normal[:, :, s, idx] = rng.standard_normal((2, n, C)).transpose(0, 2, 1)
         xi = (normal[0] + 1j * normal[1]) * np.sqrt(0.5)                             # [C, S, K] CN(0, 1)
+        amplitude = xi * np.sqrt(links.large_scale / C)                              # [C, S, K] sqrt(chi / C) xi
         sin_rho = np.sin(np.arcsin(links.sin_aoa) + offsets)                        # [C, S, K]
-        # H[s, m, k] = sum_c xi_c z_c^m with z = e^{j pi sin rho} (the steering entries
-        # e^{j pi m sin rho} are powers of z): one complex exponential per path, the terms
-        # xi_c z_c^m by doubling (the first 2^j antennas' terms times z^(2^j) give the next
-        # 2^j), so about log2(M) multiplications of whole blocks, then the sum over the C paths
+        # H[s, m, k] = sqrt(chi / C) sum_c xi_c z_c^m with z = e^{j pi sin rho} (the steering
+        # entries e^{j pi m sin rho} are powers of z): one complex exponential per path, the
+        # terms by doubling (the first 2^j antennas' terms times z^(2^j) give the next 2^j), so
+        # about log2(M) multiplications of whole blocks, then the sum over the C paths
         z = np.empty(sin_rho.shape, dtype=np.complex128)
         z.real, z.imag = np.cos(np.pi * sin_rho), np.sin(np.pi * sin_rho)
-        terms = np.empty((M, C, S, K), dtype=np.complex128)                         # [M, C, S, K] xi_c z_c^m
-        terms[0] = xi
+        terms = np.empty((M, C, S, K), dtype=np.complex128)                         # [M, C, S, K]
+        terms[0] = amplitude
         filled = 1
         while filled < M:
             n = min(filled, M - filled)
@@ -95,7 +96,7 @@ class Channel:
             if filled < M:
                 z = z * z
         H = np.empty((S, M, K), dtype=np.complex128)
-        np.multiply(terms.sum(axis=1).transpose(1, 0, 2), np.sqrt(links.large_scale / C)[:, None, :], out=H)
+        np.sum(terms, axis=1, out=H.transpose(1, 0, 2))                              # [S, M, K]
         if subsets is not None:
             drawn = np.zeros((S, K), dtype=bool)
             for s, idx in enumerate(subsets):

@@ -167,6 +167,7 @@ class VecDataCollectionEnv(VectorEnv):
         self.observation_layout = self._layout()
 
         self._rngs: list[np.random.Generator] | None = None      # one per copy, set by reset
+        self._beams_of: np.ndarray | None = None                  # the channels _beams last read
         self._n = 0
         self._started = False
 
@@ -302,16 +303,27 @@ class VecDataCollectionEnv(VectorEnv):
                 infos[key] = np.full((S, K), -1, dtype=np.int64)
         if H is None:                                   # summary mode, moved first: draw tx only
             H = self.channel.fading(links, self._rngs, [np.flatnonzero(t) for t in tx])
+        # the codebook's power table when the rule or the observation reads it (once per draw)
+        table = self._beams(H)[0] if self._rule.agent_beams or self.observation_mode == "compact" else None
         slot = bf.Slot(H, P, self._noise, links.sin_aoa, observed_sin, chosen, self._codebook,
-                       sc.fixed_beams, self.sca_options)
+                       sc.fixed_beams, self.sca_options, beam_power=table)
         gamma = self._rule.sinr(slot)                                                # [S, K] eq. (5)
         infos.update(slot.info)
         if self._rule.agent_beams:
             infos["beam_chosen"][tx] = chosen[tx]
-            infos["beam_best"][tx] = bf.strongest_beam(H, self._codebook)[0][tx]
+            infos["beam_best"][tx] = self._beams(H)[1][tx]
             infos["beam_geometric"][tx] = bf.nearest_beam(links.sin_aoa, self._num_beams)[tx]
         data = np.where(tx, sc.tau * sc.bandwidth * np.log2(1.0 + gamma), 0.0)      # [S, K] bit, eqs. (6), (7)
         return data, P
+
+    def _beams(self, H: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The codebook on the channels ``H`` [S, M, K]: the power table |w_i^H h_k|^2
+        [S, |W|, K], the strongest beam [S, K] and its power [S, K]; computed once per channel
+        draw (the transmission and the observation of a slot read the same draw)."""
+        if self._beams_of is not H:
+            table = bf.beam_power(H, self._codebook)
+            self._beams_of, self._beams_read = H, (table, *bf.strongest_of(table))
+        return self._beams_read
 
     def _bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """The Box of one observation, block by block as :meth:`_observe` builds it."""
@@ -369,7 +381,7 @@ class VecDataCollectionEnv(VectorEnv):
             H = self._H_obs                                                          # [S, M, K]
             energy = np.maximum(np.einsum("smk,smk->sk", H.conj(), H).real, np.finfo(float).tiny)  # ||h_k||^2
             inst_db = 10.0 * np.log10(energy * sc.p_max / self._noise)               # [S, K] full-power MRC SNR
-            best, best_power = bf.strongest_beam(H, self._codebook)                  # [S, K], [S, K]
+            _, best, best_power = self._beams(H)                                     # [S, K], [S, K]
             parts += [(inst_db - lo) / (hi - lo), self._beam_sin[best], best_power / energy]
         obs = np.concatenate(parts, axis=1).astype(np.float32)
         # one clip bounds every feature to the Box (gain features to [0, 1], velocity and angle

@@ -6,7 +6,8 @@ environment applies, in training and in evaluation.
 - :func:`sca`: the paper's SCA with semidefinite relaxation (eqs. (16)-(19a)) in cvxpy + Clarabel
   (module :mod:`uavdc.beamforming.sca_sdr`).
 - :func:`codebook`: DFT beams for ALO; :func:`fixed`: geometric beams for FBS;
-  :func:`nearest_beam` (the DFT beam nearest a direction) and :func:`strongest_beam` (the DFT
+  :func:`nearest_beam` (the DFT beam nearest a direction), :func:`beam_power` (every beam's
+  received power on every channel) and :func:`strongest_beam` / :func:`strongest_of` (the DFT
   beam with the most received power on a channel).
 - :func:`sinr`: eq. (5) for any beams.
 
@@ -15,12 +16,24 @@ problem). ``sca`` and ``SCAInfo`` are imported on first use: cvxpy takes ~0.6 s 
 only the SCA inner loop needs it.
 """
 
-from .core import codebook, codebook_directions, fixed, mmse, mmse_sinr, nearest_beam, sinr, steering, strongest_beam
+from .core import (
+    beam_power,
+    codebook,
+    codebook_directions,
+    fixed,
+    mmse,
+    mmse_sinr,
+    nearest_beam,
+    sinr,
+    steering,
+    strongest_beam,
+    strongest_of,
+)
 from .registry import BEAMFORMERS, Beamformer, Slot, get_beamformer, register_beamformer
 
 __all__ = ["sinr", "mmse", "mmse_sinr", "sca", "SCAInfo", "codebook", "codebook_directions",
-           "nearest_beam", "strongest_beam", "fixed", "steering", "BEAMFORMERS", "Beamformer", "Slot",
-           "get_beamformer", "register_beamformer"]
+           "nearest_beam", "beam_power", "strongest_beam", "strongest_of", "fixed", "steering", "BEAMFORMERS",
+           "Beamformer", "Slot", "get_beamformer", "register_beamformer"]
 
 
 def __getattr__(name: str):

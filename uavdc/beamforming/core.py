@@ -14,8 +14,8 @@ import numpy as np
 
 from ._checks import check_beams, check_inputs
 
-__all__ = ["sinr", "mmse", "mmse_sinr", "mmse_sinr_unchecked", "codebook", "codebook_directions", "nearest_beam",
-           "strongest_beam", "fixed", "steering"]
+__all__ = ["sinr", "sinr_from_gains", "mmse", "mmse_sinr", "mmse_sinr_unchecked", "codebook", "codebook_directions",
+           "nearest_beam", "beam_power", "strongest_beam", "strongest_of", "fixed", "steering"]
 
 
 def sinr(H: np.ndarray, powers: np.ndarray, W: np.ndarray, noise_power: float) -> np.ndarray:
@@ -26,10 +26,20 @@ def sinr(H: np.ndarray, powers: np.ndarray, W: np.ndarray, noise_power: float) -
     H, powers, noise_power = check_inputs(H, powers, noise_power)
     W = check_beams(W, H)
     gains = np.abs(np.matmul(W.conj().swapaxes(-1, -2), H)) ** 2   # [..., K, K]: row k = beam k, col j = GN j
+    beam_energy = np.einsum("...mk,...mk->...k", W.conj(), W).real   # [..., K] ||w_k||^2
+    return sinr_from_gains(gains, powers, noise_power, beam_energy)
+
+
+def sinr_from_gains(gains: np.ndarray, powers: np.ndarray, noise_power: float,
+                    beam_energy: np.ndarray | None = None) -> np.ndarray:
+    """Eq. (5) from the beam gains ``[..., K, K]`` (row k: |w_k^H h_j|^2 for every GN j) and the
+    beams' energies ``[..., K]`` ||w_k||^2 (None: unit-norm beams). Returns ``[..., K]``; a zero
+    beam gives SINR 0."""
     received = gains * powers[..., None, :]                          # P_j |w_k^H h_j|^2
     signal = np.diagonal(received, axis1=-2, axis2=-1)               # [..., K]
     interference = received.sum(axis=-1) - signal                    # [..., K]
-    beam_energy = np.einsum("...mk,...mk->...k", W.conj(), W).real   # [..., K] ||w_k||^2
+    if beam_energy is None:
+        return signal / (interference + noise_power)
     out = np.zeros_like(signal)
     np.divide(signal, interference + noise_power * beam_energy, out=out, where=beam_energy > 0)
     return out
@@ -132,14 +142,28 @@ def nearest_beam(sin_aoa: np.ndarray, size: int) -> np.ndarray:
     return np.argmin(np.abs(sin_aoa[..., None] - directions), axis=-1)
 
 
+def beam_power(H: np.ndarray, beams: np.ndarray) -> np.ndarray:
+    """|w_i^H h_k|^2 ``[..., |W|, K]`` of every beam of ``beams`` (M, |W|) on every column of
+    ``H`` ``[..., M, K]``."""
+    y = np.matmul(np.ascontiguousarray(beams.conj().T), H)                  # [..., |W|, K]
+    power = y.real ** 2
+    power += y.imag ** 2
+    return power
+
+
 def strongest_beam(H: np.ndarray, beams: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """For each column h_k of ``H`` ``[..., M, K]``, the beam of ``beams`` (M, |W|, unit-norm
     columns) with the largest received power |w^H h_k|^2, and that power. Returns
     (``[..., K]`` int, ``[..., K]`` float).
 
     With no interference this beam is also the max-SNR one: SNR = P |w^H h|^2 / sigma^2."""
-    power = np.abs(np.matmul(np.ascontiguousarray(beams.conj().T), H)) ** 2   # [..., |W|, K]
-    return np.argmax(power, axis=-2), power.max(axis=-2)
+    return strongest_of(beam_power(H, beams))
+
+
+def strongest_of(power: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`strongest_beam` from the table ``power`` ``[..., |W|, K]`` of :func:`beam_power`."""
+    best = np.argmax(power, axis=-2)                                         # [..., K]
+    return best, np.take_along_axis(power, best[..., None, :], axis=-2)[..., 0, :]
 
 
 def fixed(sin_aoa: np.ndarray, num_antennas: int) -> np.ndarray:

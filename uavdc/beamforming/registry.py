@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from .core import fixed, mmse_sinr_unchecked, nearest_beam, sinr
+from .core import beam_power, fixed, mmse_sinr_unchecked, nearest_beam, sinr, sinr_from_gains
 
 __all__ = ["Slot", "Beamformer", "BEAMFORMERS", "register_beamformer", "get_beamformer"]
 
@@ -35,11 +35,18 @@ class Slot:
     fixed_beams: str                # Scenario.fixed_beams: how geometric beams are read
     options: dict[str, Any] = field(default_factory=dict)  # the beamformer's own options (sca_options)
     info: dict[str, np.ndarray] = field(default_factory=dict)  # diagnostics [S, ...] a rule reports
+    beam_power: np.ndarray | None = None  # [S, |W|, K] |w_i^H h_k|^2 of the codebook, if the caller has it
 
     @property
     def transmitting(self) -> np.ndarray:
         """[S, K] bool: the GNs that transmit this slot."""
         return self.powers > 0
+
+    def codebook_gains(self, beams: np.ndarray) -> np.ndarray:
+        """[S, K, K]: row k the gains |w^H h_j|^2 of the codebook beam ``beams[s, k]`` ([S, K]
+        int) on every GN j, read from the codebook's power table."""
+        table = self.beam_power if self.beam_power is not None else beam_power(self.channels, self.codebook)
+        return np.take_along_axis(table, beams[..., None], axis=-2)
 
 
 @dataclass(frozen=True)
@@ -76,10 +83,6 @@ def get_beamformer(name: str) -> Beamformer:
         raise ValueError(f"beamformer={name!r}: unknown; valid: {list(BEAMFORMERS)}") from None
 
 
-def _beams_sinr(slot: Slot, W: np.ndarray) -> np.ndarray:
-    return sinr(slot.channels, slot.powers, W, slot.noise_power)
-
-
 def _mmse(slot: Slot) -> np.ndarray:
     """The closed-form optimum of the inner problem P2 (the MMSE receiver), without forming beams
     (the environment's arrays, valid by construction)."""
@@ -104,8 +107,8 @@ def _sca(slot: Slot) -> np.ndarray:
 
 
 def _codebook(slot: Slot) -> np.ndarray:
-    """The DFT beams the agent picked (ALO)."""
-    return _beams_sinr(slot, np.moveaxis(slot.codebook[:, slot.chosen_beams], 0, -2))
+    """The DFT beams the agent picked (ALO); the codebook's beams are unit-norm."""
+    return sinr_from_gains(slot.codebook_gains(slot.chosen_beams), slot.powers, slot.noise_power)
 
 
 def _fixed(slot: Slot) -> np.ndarray:
@@ -114,8 +117,8 @@ def _fixed(slot: Slot) -> np.ndarray:
     the observed position (known before the slot's fading and, moving first, before the move)."""
     if slot.fixed_beams == "codebook_geometric":
         nearest = nearest_beam(slot.observed_sin_aoa, slot.codebook.shape[1])      # [S, K]
-        return _beams_sinr(slot, np.moveaxis(slot.codebook[:, nearest], 0, -2))
-    return _beams_sinr(slot, fixed(slot.sin_aoa, slot.codebook.shape[0]))
+        return sinr_from_gains(slot.codebook_gains(nearest), slot.powers, slot.noise_power)
+    return sinr(slot.channels, slot.powers, fixed(slot.sin_aoa, slot.codebook.shape[0]), slot.noise_power)
 
 
 register_beamformer("mmse", _mmse)
