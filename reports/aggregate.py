@@ -1,15 +1,9 @@
 """Seed averages and their intervals (:mod:`reports.stats`): pure functions, pandas in, pandas out.
 
-Every function here takes the sweep's exported tables (or a slice of them) and returns a new
-table; nothing reads files, draws or keeps state. Interval estimates take an explicit
-``random_state`` so a rebuild draws the same bands.
-
-Input tables (the sweep export, ``results/*.csv``):
-
-- *runs*: one row per finished run, at least ``algorithm, seed`` and the metric columns
-  ``sdc`` [bit], ``energy_efficiency`` [bit/J], ``jain`` [-], plus the grid columns ``M``,
-  ``P_max`` [W], ``K`` and the ``preset`` label.
-- *history*: one row per training episode, ``algorithm, seed, episode, reward, sdc``.
+The tables are the sweep's export: *runs* (one row per run: ``algorithm, seed``, the metrics
+``sdc`` [bit], ``energy_efficiency`` [bit/J], ``jain`` [-], the grid ``M``, ``P_max`` [W], ``K``
+and the ``preset`` label) and *history* (one row per training episode: ``algorithm, seed,
+episode, reward, sdc``).
 """
 
 from __future__ import annotations
@@ -88,9 +82,8 @@ def sweep_summary(runs: pd.DataFrame, x: str, metrics: Sequence[str] = METRICS,
 
 
 def combine_runs(tables) -> pd.DataFrame:
-    """Union of runs tables (``tables``: name -> table or None) with runs that several tables
-    share counted once (by ``run_key`` where every row has one, else by preset, algorithm, seed
-    and grid point)."""
+    """Union of runs tables (name -> table or None), a run that several share counted once (by
+    ``run_key`` where every row has one, else by preset, algorithm, seed and grid point)."""
     parts = [t for t in tables.values() if t is not None and not t.empty]
     if not parts:
         return pd.DataFrame()
@@ -163,13 +156,9 @@ def select_preset(runs: pd.DataFrame) -> tuple[pd.DataFrame, str | None, list[st
 
 def pick_trajectory(path: pd.DataFrame, gns: pd.DataFrame | None, algorithm: str = "rla"
                     ) -> tuple[pd.DataFrame, pd.DataFrame, str, int] | None:
-    """The trajectory to draw: ``algorithm``'s lowest seed (if ``algorithm`` is absent, the
-    first algorithm in :data:`ALGORITHM_ORDER` that is present).
-
-    ``path``: ``algorithm, seed, step, x, y, ...``; ``gns``: ``seed, gn, x, y`` (None or empty:
-    no GNs). Returns ``(path rows sorted by step, GN rows of that seed, algorithm, seed)``, or
-    None when ``path`` is empty.
-    """
+    """The trajectory to draw, ``algorithm``'s lowest seed (else the first algorithm present in
+    the algorithms' order): ``(path rows sorted by step, the GN rows of that seed, algorithm,
+    seed)``; None when ``path`` is empty."""
     if path is None or path.empty:
         return None
     present = order_algorithms(path["algorithm"].astype(str))

@@ -1,24 +1,16 @@
 """Every input table is checked before the report summarises it.
 
 A table the report cannot trust is refused with one line that names the table, the row and the
-column (:class:`TableError`); the build then writes nothing. Refused:
+column (:class:`TableError`); the build then writes nothing. Refused: a partly written last
+line (no line end, or fewer fields than the header: a copy or export interrupted mid-write); an
+empty file, a header without rows, a missing column; an empty cell in a required column, a value
+that is not a finite number in a numeric one, a fraction in an integer one; a hole or a repeat
+among the combinations of the table's keys (:data:`KEYS`): a missing one is a table cut between
+two rows (the export writes its rows sorted by its keys), a repeated one two runs that would be
+averaged as one.
 
-- a file that does not end in a line end, or whose line has another number of fields than the
-  header: a partly written last line (a copy or an export interrupted mid-write);
-- an empty file, a header without rows, a missing column the report reads;
-- an empty cell in a column the report requires, a value that is not a finite number in a
-  numeric column it reads (:data:`OPTIONAL_NUMERIC` too), a fraction in an integer column
-  (``seed``, ``M``, ``K``, ``episode``);
-- a hole or a repeat: a table holds one row per key (grid point x algorithm x seed for a runs
-  table, see :data:`KEYS`) for every combination of the keys it holds; a missing combination is
-  a table cut between two rows (the export writes its rows sorted by algorithm, grid point and
-  seed), a repeated one two runs that would be averaged as one.
-
-A complete table may still be smaller than the preset it was run on (fewer seeds than the
-preset's, a grid value or an algorithm of the figure missing): :func:`preset_shortfall` says
-how, and the report's summary lists it. The presets (``uavdc.config.PRESETS``: seeds per
-point) and the figures' grids and algorithms (``sweeps.figures.FIGURES``) are read from where
-the sweep reads them.
+A complete table may still be smaller than its preset (:func:`preset_shortfall`); the summary
+lists it. The presets and the figures' grids are read from where the sweep reads them.
 """
 
 from __future__ import annotations
@@ -33,8 +25,7 @@ from pathlib import Path
 
 import pandas as pd
 
-__all__ = ["TableError", "STRING_COLUMNS", "OPTIONAL_NUMERIC", "INTEGER_COLUMNS", "KEYS", "read_table",
-           "check_complete", "preset_shortfall"]
+__all__ = ["TableError", "KEYS", "read_table", "check_complete", "preset_shortfall"]
 
 STRING_COLUMNS = frozenset({"algorithm", "variant"})
 """columns the report reads as text; every other column it requires is numeric"""

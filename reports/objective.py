@@ -11,10 +11,7 @@ with an observation of the channel) every slot draws the whole channel whatever 
 so a learner and a heuristic of one seed see the same layouts and fading
 (``tests/test_evaluation.py``). Each comparison is therefore paired by seed.
 
-Pure functions, as in :mod:`reports.claims`: :func:`paired_comparison` (arrays in, numbers
-out), :func:`objective_table`, :func:`objective_summary` (tables in, tables out) and
-:func:`objective_result` (everything the section shows). The section's sentences are written
-in the report's templates (:mod:`reports.render`), from those tables.
+Pure functions, as in :mod:`reports.claims`; the section's sentences are the templates'.
 """
 
 from __future__ import annotations
@@ -30,9 +27,8 @@ from uavdc.algorithms import FIGURE_ALGORITHMS, get_algorithm
 from .aggregate import combine_runs
 from .stats import CONFIDENCE, FAILS, HOLDS, UNRESOLVED, difference_interval, seeds_needed, verdict
 
-__all__ = ["OBJECTIVE", "LEARNERS", "SOURCES", "TABLE_COLUMNS", "ObjectiveResult",
-           "heuristics_for", "paired_comparison", "objective_table", "objective_summary",
-           "objective_availability", "loose_pairing_runs", "objective_result", "point_labels"]
+__all__ = ["OBJECTIVE", "LEARNERS", "TABLE_COLUMNS", "ObjectiveResult", "heuristics_for", "paired_comparison",
+           "objective_table", "objective_summary", "objective_result", "point_labels"]
 
 OBJECTIVE = "discounted_return"
 """the runs tables' column of the learner's own objective"""
@@ -55,14 +51,10 @@ def heuristics_for(learner: str) -> tuple[str, ...]:
 
 
 def paired_comparison(learner: np.ndarray, heuristic: np.ndarray, **bootstrap) -> dict:
-    """One learner against one heuristic on one metric: ``learner[i]``, ``heuristic[i]`` are
-    seed i's values (same order, finite). Returns ``n_seeds``, ``wins`` (seeds where the learner
-    is strictly higher), ``estimate`` (mean paired difference learner - heuristic), its 95%
-    interval ``ci_low, ci_high`` (BCa, paired bootstrap over seeds; NaN with one seed),
-    ``method``, ``outcome`` (:func:`reports.stats.verdict` of "difference > 0": ``holds``,
-    ``fails``, ``unresolved``, None without an interval), ``spread`` (standard deviation of the
-    per-seed differences, ddof=1) and, where unresolved, ``seeds_needed``
-    (:func:`reports.stats.seeds_needed`; NaN otherwise)."""
+    """One learner against one heuristic on one metric, ``learner[i]``, ``heuristic[i]`` seed i's
+    values: the seeds, the ``wins`` (seeds where the learner is strictly higher), the mean paired
+    difference learner - heuristic with its paired BCa interval, the verdict of "difference > 0",
+    the ``spread`` of the per-seed differences (ddof=1) and, where unresolved, the seeds needed."""
     a, b = np.asarray(learner, dtype=float), np.asarray(heuristic, dtype=float)
     if a.shape != b.shape or a.ndim != 1:
         raise ValueError(f"paired values need two equal 1-D arrays, got {a.shape} and {b.shape}")
@@ -94,11 +86,9 @@ def _paired_values(runs: pd.DataFrame, learner: str, heuristic: str,
 
 def objective_table(runs: pd.DataFrame, metrics: tuple[str, ...] = (OBJECTIVE, "sdc"),
                     learners: tuple[str, ...] = LEARNERS, **bootstrap) -> pd.DataFrame:
-    """Every grid point (``M, P_max, K``) x learner (of ``learners``) x its heuristics x metric
-    of ``runs`` (one preset, runs shared by several tables counted once):
-    :func:`paired_comparison`'s numbers, columns :data:`TABLE_COLUMNS`. A metric missing from
-    ``runs`` gives no rows; a pair without a seed in common at a point gives a row with
-    ``n_seeds`` 0."""
+    """:func:`paired_comparison` at every grid point x learner x its heuristics x metric of
+    ``runs`` (columns :data:`TABLE_COLUMNS`); a pair without a seed in common at a point gives a
+    row with ``n_seeds`` 0."""
     rows = []
     if runs is None or runs.empty:
         return pd.DataFrame(rows, columns=TABLE_COLUMNS)
@@ -142,26 +132,19 @@ def objective_summary(table: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=cols)
 
 
-# -- what the section is computed from (its words are the templates') ----------------------
-
 @dataclass(frozen=True)
 class ObjectiveResult:
-    """The section's data: :func:`objective_result`'s answer."""
+    """The section's data (:func:`objective_result`)."""
     used: tuple[str, ...]
     """the :data:`SOURCES` tables read"""
     runs: pd.DataFrame
     """their runs, shared runs once"""
     availability: dict
-    """:func:`objective_availability` of ``runs``"""
     loose_pairs: int
-    """:func:`loose_pairing_runs` of ``runs``"""
     metrics: tuple[str, ...]
-    """the metrics compared: (``discounted_return``, ``sdc``), or (``sdc``,) when the column is
-    unusable"""
+    """(``discounted_return``, ``sdc``), or (``sdc``,) when the column is unusable"""
     table: pd.DataFrame
-    """:func:`objective_table`"""
     summary: pd.DataFrame
-    """:func:`objective_summary`"""
 
 
 def objective_availability(runs: pd.DataFrame, learners: tuple[str, ...] = LEARNERS) -> dict:

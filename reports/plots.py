@@ -23,10 +23,9 @@ from uavdc.algorithms import REFERENCE_ALGORITHMS, algorithm_label, order_algori
 
 from .aggregate import si_scale
 
-__all__ = ["algorithm_style", "plot_lines", "plot_training", "plot_antenna", "plot_power",
-           "plot_energy", "plot_energy_antenna", "plot_jain", "plot_inner_loop",
-           "plot_trajectory_2d", "plot_trajectory_3d", "horizontal_coverage_radius",
-           "plot_comparison", "VERDICT_COLOURS"]
+__all__ = ["algorithm_style", "plot_lines", "plot_training", "plot_antenna", "plot_power", "plot_energy",
+           "plot_energy_antenna", "plot_jain", "plot_inner_loop", "plot_trajectory_2d", "plot_trajectory_3d",
+           "horizontal_coverage_radius", "plot_comparison", "VERDICT_COLOURS"]
 
 _PALETTE = sns.color_palette("colorblind", 10)
 _COLOURS = {"rla": _PALETTE[0], "alo": _PALETTE[1], "ddqn_alo": _PALETTE[2], "fbs": _PALETTE[3],
@@ -65,10 +64,7 @@ def plot_lines(summary: pd.DataFrame, x: str, *, ax: Axes | None = None, scale: 
                xlabel: str = "", ylabel: str = "", logx: bool = False,
                markers: bool = True) -> Axes:
     """One line per algorithm through ``mean / scale`` against ``x``, with the band
-    ``[ci_low, ci_high] / scale`` (no band where a CI is NaN, i.e. a single seed).
-
-    ``summary``: columns ``algorithm, x, mean, ci_low, ci_high``, one row per (algorithm, x).
-    """
+    ``[ci_low, ci_high] / scale`` (none where a CI is NaN, i.e. a single seed)."""
     ax = _axes(ax)
     for alg in order_algorithms(summary["algorithm"]):
         d = summary[summary["algorithm"] == alg].sort_values(x)
@@ -98,13 +94,9 @@ def plot_lines(summary: pd.DataFrame, x: str, *, ax: Axes | None = None, scale: 
 
 def plot_training(curve: pd.DataFrame, metric: str = "reward", ax: Axes | None = None,
                   window: int = 1, references: pd.DataFrame | None = None) -> Axes:
-    """Learning curve: ``metric`` (``reward`` [-] or ``sdc`` [bit]) against the training episode.
-
-    ``curve``: :func:`reports.aggregate.training_curve` output (``algorithm, episode, mean,
-    ci_low, ci_high``); ``window`` is only named in the axis label. ``references``: optional
-    ``algorithm, mean`` rows (same unit as ``metric``) drawn as horizontal lines, for the
-    heuristics that do not train (their evaluation value).
-    """
+    """Learning curve (:func:`reports.aggregate.training_curve`) of ``metric`` (``reward`` [-] or
+    ``sdc`` [bit]); ``window`` is only named in the axis label. ``references``: ``algorithm, mean``
+    rows drawn as level lines, for the heuristics that do not train (their evaluation value)."""
     refs = references if references is not None else pd.DataFrame(columns=["algorithm", "mean"])
     if metric == "sdc":
         scale, unit = si_scale(pd.concat([curve["mean"], refs["mean"]]), "bit")
@@ -166,12 +158,9 @@ def plot_jain(summary: pd.DataFrame, ax: Axes | None = None) -> Axes:
 
 
 def plot_inner_loop(paired: pd.DataFrame, axes: Sequence[Axes] | None = None) -> Sequence[Axes]:
-    """RLA with the MMSE inner loop against RLA with SCA + SDR, one seed per row.
-
-    ``paired``: ``seed, sdc_mmse, sdc_sca`` [bit], ``train_seconds_mmse, train_seconds_sca``
-    [s]. Left: evaluation SDC of the two, one dot per seed, dotted diagonal = equal. Right:
-    training wall time per seed, log scale. ``axes``: two Axes (None: a new 1 x 2 figure).
-    """
+    """RLA with the MMSE inner loop against RLA with SCA + SDR (``paired``: ``seed, sdc_mmse,
+    sdc_sca`` [bit], ``train_seconds_mmse, train_seconds_sca`` [s]). Left: evaluation SDC, one dot
+    per seed, dotted diagonal = equal. Right: training wall time per seed, log scale."""
     if axes is None:
         _, axes = plt.subplots(1, 2, figsize=(8.5, 3.8))
     left, right = axes
@@ -221,13 +210,9 @@ def _endpoints(ax: Axes, xs, ys, zs=None) -> None:
 
 def plot_trajectory_2d(path: pd.DataFrame, gns: pd.DataFrame, ax: Axes | None = None,
                        algorithm: str = "rla") -> Axes:
-    """Top view of one trajectory over the GNs.
-
-    ``path``: one trajectory, ``step, x, y, altitude, coverage_radius, area`` [m] (the lowest
-    step is the start); ``gns``: ``gn, x, y`` [m]. Each GN gets the circle (horizontal radius
-    :func:`horizontal_coverage_radius`) inside which the UAV schedules it; the square is the
-    flying area.
-    """
+    """Top view of one trajectory (``step, x, y, altitude, coverage_radius, area`` [m]) over the
+    GNs (``gn, x, y`` [m]), each with the circle inside which the UAV schedules it
+    (:func:`horizontal_coverage_radius`); the square is the flying area."""
     ax = _axes(ax)
     path = path.sort_values("step")
     area = float(path["area"].max())
@@ -256,11 +241,8 @@ def plot_trajectory_2d(path: pd.DataFrame, gns: pd.DataFrame, ax: Axes | None = 
 
 def plot_trajectory_3d(path: pd.DataFrame, gns: pd.DataFrame, ax: Axes | None = None,
                        algorithm: str = "rla") -> Axes:
-    """3-D view: the trajectory at its altitude [m], its ground shadow, the GNs at z = 0.
-
-    Tables as in :func:`plot_trajectory_2d`; ``ax`` must be a 3-D Axes (``projection="3d"``)
-    or None.
-    """
+    """3-D view: the trajectory at its altitude [m], its ground shadow, the GNs at z = 0 (tables
+    as in :func:`plot_trajectory_2d`; ``ax`` a 3-D Axes or None)."""
     ax = _axes(ax, projection="3d")
     path = path.sort_values("step")
     xs, ys, zs = (path[c].to_numpy(float) for c in ("x", "y", "altitude"))
@@ -292,14 +274,10 @@ VERDICT_COLOURS = {"holds": _PALETTE[2], "fails": _PALETTE[3], "unresolved": "0.
 
 def plot_comparison(table: pd.DataFrame, labels: dict[tuple, str], metrics: Sequence[str],
                     axes: np.ndarray, metric_names: dict[str, str] | None = None) -> np.ndarray:
-    """A forest plot of one learner against its heuristics: one row of panels per heuristic,
-    one column per metric; in each, the mean paired difference learner - heuristic at every
-    grid point (``labels``: ``(M, P_max, K)`` -> the y tick, in order) with its interval,
-    coloured by the verdict (:data:`VERDICT_COLOURS`), and a dotted line at 0.
-
-    ``table``: :func:`reports.objective.objective_table` rows of one learner (SDC in bit,
-    drawn SI-scaled); ``axes``: ``[heuristics, metrics]`` Axes.
-    """
+    """A forest plot of one learner's :func:`reports.objective.objective_table` rows: a row of
+    panels (``axes``) per heuristic, a column per metric; in each, the mean paired difference at
+    every grid point (``labels``: ``(M, P_max, K)`` -> the y tick, in order) with its interval,
+    coloured by the verdict (:data:`VERDICT_COLOURS`), and a dotted line at 0."""
     names = metric_names or {}
     heuristics = list(dict.fromkeys(table["heuristic"]))
     ys = {point: i for i, point in enumerate(labels)}

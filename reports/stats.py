@@ -65,7 +65,7 @@ METHOD_NOTE = ("95% BCa bootstrap interval over seeds (scipy.stats.bootstrap, bi
 def _bootstrap(data: tuple[np.ndarray, ...], statistic, *, paired: bool, n_resamples: int,
                confidence: float, random_state: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """BCa bounds of ``statistic`` over the last axis of ``data``, percentile where BCa is NaN.
-    Returns ``(low, high, is_bca)`` with the batch shape of ``data``."""
+    Returns ``(low, high, method)`` with the batch shape of ``data``."""
     kw = dict(axis=-1, vectorized=True, paired=paired, n_resamples=n_resamples,
               confidence_level=confidence, random_state=random_state)
     with warnings.catch_warnings():  # degenerate BCa (equal jackknife values) is handled below
@@ -78,11 +78,7 @@ def _bootstrap(data: tuple[np.ndarray, ...], statistic, *, paired: bool, n_resam
             pct = stats.bootstrap(data, statistic, method="percentile", **kw).confidence_interval
             low = np.where(is_bca, low, np.atleast_1d(pct.low))
             high = np.where(is_bca, high, np.atleast_1d(pct.high))
-    return low, high, is_bca
-
-
-def _methods(is_bca: np.ndarray) -> np.ndarray:
-    return np.where(is_bca, "BCa", "percentile")
+    return low, high, np.where(is_bca, "BCa", "percentile")
 
 
 def mean_interval(samples: np.ndarray, *, n_resamples: int = N_RESAMPLES,
@@ -103,8 +99,8 @@ def mean_interval(samples: np.ndarray, *, n_resamples: int = N_RESAMPLES,
     # row's interval depend on its position among the others
     bounds = [_bootstrap((row,), np.mean, paired=False, n_resamples=n_resamples,
                          confidence=confidence, random_state=random_state) for row in samples]
-    low, high, is_bca = (np.concatenate(part) for part in zip(*bounds))
-    return low, high, _methods(is_bca)
+    low, high, method = (np.concatenate(part) for part in zip(*bounds))
+    return low, high, method
 
 
 def difference_interval(a: Sequence[float], b: Sequence[float], *, paired: bool,
@@ -127,9 +123,9 @@ def difference_interval(a: Sequence[float], b: Sequence[float], *, paired: bool,
     def diff(x, y, axis=-1):
         return x.mean(axis=axis) - y.mean(axis=axis)
 
-    low, high, is_bca = _bootstrap((a, b), diff, paired=paired, n_resamples=n_resamples,
+    low, high, method = _bootstrap((a, b), diff, paired=paired, n_resamples=n_resamples,
                                    confidence=confidence, random_state=random_state)
-    return estimate, float(low[0]), float(high[0]), str(_methods(is_bca)[0])
+    return estimate, float(low[0]), float(high[0]), str(method[0])
 
 
 def _spearman_of(xs: Sequence[float]):
@@ -165,10 +161,9 @@ def spearman_interval(groups: Sequence[Sequence[float]], xs: Sequence[float], *,
     rho = float(statistic(*groups)) if len(groups) >= 2 else np.nan
     if len(groups) < 2 or min(len(g) for g in groups) < 2:
         return rho, np.nan, np.nan, "none"
-    low, high, is_bca = _bootstrap(tuple(groups), statistic, paired=False,
-                                   n_resamples=n_resamples, confidence=confidence,
-                                   random_state=random_state)
-    return rho, float(low[0]), float(high[0]), str(_methods(is_bca)[0])
+    low, high, method = _bootstrap(tuple(groups), statistic, paired=False, n_resamples=n_resamples,
+                                   confidence=confidence, random_state=random_state)
+    return rho, float(low[0]), float(high[0]), str(method[0])
 
 
 def verdict(low: float, high: float, *, direction: int = +1, threshold: float = 0.0,
