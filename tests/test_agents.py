@@ -15,6 +15,17 @@ CONFIG = AgentConfig(hidden=(32, 32), batch_size=8, buffer_capacity=500, target_
 LEARNERS = ["fdqn", "ddqn"]
 
 
+@pytest.fixture(autouse=True)
+def one_torch_thread():
+    """torch on one thread, as the trainer runs it (``AgentConfig.torch_threads``): a stack's
+    per-seed numbers are its own on one thread; with several, a product of one seed's slice
+    may be split between threads differently from the same product in a stack."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
 def make(learner, seeds=(0,), config=CONFIG, total_steps=200, sizes=SIZES, obs_dim=OBS_DIM, **kwargs):
     return StackedAgent(learner, obs_dim, sizes, config, total_steps, list(seeds), **kwargs)
 

@@ -101,6 +101,16 @@ def greedy_runs(out: np.ndarray, runs: Sequence[tuple[int, int, int]]) -> np.nda
     return parts[0] if len(parts) == 1 else np.concatenate(parts, axis=1)
 
 
+def _linear(x: torch.Tensor, layer: tuple[torch.Tensor, ...]) -> torch.Tensor:
+    """``[N, R, in]`` -> ``[N, R, out]`` for one layer of :meth:`StackedQNetwork.weights`:
+    x W^T + b, or noisy x mu^T + ((x * eps_in) sigma^T) * eps_out + b."""
+    if len(layer) == 2:
+        w_t, b = layer
+        return torch.baddbmm(b.unsqueeze(1), x, w_t)
+    mu_t, sigma_t, b, eps_in, eps_out = layer
+    return torch.baddbmm(b.unsqueeze(1), x, mu_t).addcmul_(torch.bmm(x * eps_in, sigma_t), eps_out)
+
+
 def beam_onehot(sin_beam: torch.Tensor, n_beams: int) -> torch.Tensor:
     """One-hot ``[..., n_beams]`` of the DFT beam whose direction is ``sin_beam`` ``[...]``:
     beam i points at sin(rho_i) = -1 + (2i + 1) / n_beams (``beamforming.codebook_directions``),
@@ -258,16 +268,18 @@ class StackedQNetwork:
         torch.copysign(x.abs().sqrt_(), x, out=x)
 
     def weights(self, mode: str) -> list[tuple[torch.Tensor, ...]]:
-        """Per layer, what :meth:`head_output` multiplies by, in one of three modes:
+        """Per layer, what :meth:`head_output` multiplies by, in one of two modes:
 
         - ``"mean"``: (W^T ``[S, in, out]``, b ``[S, out]``): the plain layer, or a noisy
           layer's means (acting without noise);
-        - ``"composed"``: noisy layers as (mu + sigma * eps)^T and b, built once, differentiable
-          in mu and sigma (the update's online net);
-        - ``"factorised"``: noisy layers as (mu^T, sigma^T, b, eps_in, eps_out), for
-          x W^T = x mu^T + eps_out * ((x * eps_in) sigma^T) without building W (acting and the
-          target net: no gradient, and two products are cheaper than building W).
-        Without noise every mode is ``"mean"``."""
+        - ``"noisy"``: noisy layers as (mu^T ``[S, in, out]``, sigma^T, b = mu_b + sigma_b *
+          eps_out ``[S, out]``, eps_in ``[S, 1, in]``, eps_out ``[S, 1, out]``), for the
+          factorised product x W^T = x mu^T + ((x * eps_in) sigma^T) * eps_out, which never
+          builds W = mu + sigma * eps_out eps_in^T (differentiable in mu and sigma: the update's
+          online net; without gradient: acting and the target net).
+        Without noise both modes are ``"mean"``."""
+        if mode not in ("mean", "noisy"):
+            raise ValueError(f"mode={mode!r}: 'mean' or 'noisy'")
         out = []
         for i, start, n_in, n_out in self._layout:
             if not self.noisy or mode == "mean":
@@ -278,11 +290,7 @@ class StackedQNetwork:
             eps_in = self.noise[:, start:start + n_in]                            # [S, in]
             eps_out = self.noise[:, start + n_in:start + n_in + n_out]            # [S, out]
             bias = torch.addcmul(b_mu, b_sigma, eps_out)                          # [S, out]
-            if mode == "composed":
-                eps_w = eps_in.unsqueeze(2) * eps_out.unsqueeze(1)                # [S, in, out]
-                out.append((torch.addcmul(w_mu, w_sigma, eps_w), bias))
-            else:
-                out.append((w_mu, w_sigma, bias, eps_in.unsqueeze(1), eps_out.unsqueeze(1)))
+            out.append((w_mu, w_sigma, bias, eps_in.unsqueeze(1), eps_out.unsqueeze(1)))
         return out
 
     def gn_features(self, obs: torch.Tensor) -> torch.Tensor:                # [..., obs] -> [..., K, F']
@@ -293,23 +301,30 @@ class StackedQNetwork:
             return g
         return torch.cat([g, beam_onehot(g[..., self.onehot_feature], self.n_beams)], dim=-1)
 
-    def head_output(self, obs: torch.Tensor, weights, gn_features=None) -> torch.Tensor:
+    def head_output(self, obs: torch.Tensor, weights, gn_features=None, beams: bool = True) -> torch.Tensor:
         """``[S, B, obs_dim]`` -> the flat head output ``[S, B, n_head]`` (V, the advantages,
         then for the shared beam head the K beam blocks), with ``weights`` from :meth:`weights`.
-        ``gn_features``: :meth:`gn_features` of ``obs``, when the caller has them already."""
-        def linear(x, layer):
-            if len(layer) == 2:
-                w_t, b = layer
-                return torch.baddbmm(b.unsqueeze(1), x, w_t)                      # [S, B, out]
-            mu_t, sigma_t, b, eps_in, eps_out = layer
-            return torch.baddbmm(b.unsqueeze(1), x, mu_t).addcmul_(torch.bmm(x * eps_in, sigma_t), eps_out)
-
-        h = F.relu(linear(F.relu(linear(obs, weights[0])), weights[1]))          # [S, B, H2]
-        main = linear(h, weights[2])
-        if self.gn_index is None:
+        ``gn_features``: :meth:`gn_features` of ``obs``, when the caller has them already;
+        ``beams=False``: without the shared beam head's K blocks (``[S, B, n_head - K n_beams]``)."""
+        h = F.relu(_linear(F.relu(_linear(obs, weights[0])), weights[1]))        # [S, B, H2]
+        main = _linear(h, weights[2])
+        if self.gn_index is None or not beams:
             return main
         S, B = obs.shape[:2]
         g = self.gn_features(obs) if gn_features is None else gn_features        # [S, B, K, F']
         g = g.reshape(S, B * self.gn_index.shape[0], -1).contiguous()            # [S, B*K, F']
-        beams = linear(F.relu(linear(g, weights[3])), weights[4])                 # [S, B*K, n_beams]
+        beams = _linear(F.relu(_linear(g, weights[3])), weights[4])               # [S, B*K, n_beams]
         return torch.cat([main, beams.reshape(S, B, -1)], dim=2)
+
+    def beam_chunks(self, rows: torch.Tensor, chunk_seed: torch.Tensor, weights) -> torch.Tensor:
+        """The shared beam head on chunks of GN feature rows: ``rows`` ``[T, C, F']``, chunk t
+        a block of C rows of seed ``chunk_seed[t]`` (int64 ``[T]``) -> ``[T, C, n_beams]``.
+
+        Each chunk is the plain product of its rows with its seed's weights (gathered per
+        chunk), so a row's value depends on its chunk alone; in the backward, seed s's weight
+        gradient is the sum of its own chunks' gradients, added chunk by chunk in order
+        (``index_select``'s backward is a sequential ``index_add_``). Neither depends on how many
+        chunks the other seeds of the stack have."""
+        def pick(layer):
+            return tuple(torch.index_select(p, 0, chunk_seed) for p in layer)
+        return _linear(F.relu(_linear(rows, pick(weights[3]))), pick(weights[4]))

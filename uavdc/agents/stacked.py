@@ -72,7 +72,7 @@ import torch
 import torch.nn.functional as F
 
 from ..config import AgentConfig
-from .networks import StackedQNetwork, greedy_runs
+from .networks import StackedQNetwork, greedy_runs, size_runs
 from .replay import StackedReplay
 
 __all__ = ["Learner", "LEARNER_KINDS", "StackedAgent"]
@@ -112,6 +112,9 @@ class StackedAgent:
     the shared beam head and its one-hot input. ``save`` / ``load`` cover the networks, the
     optimiser, the counters and every RNG state, not the replay buffer.
     """
+
+    BEAM_CHUNK = 32
+    """rows of one chunk of the shared beam head's counted rows (:meth:`_beam_rows`)"""
 
     def __init__(self, learner: str, obs_dim: int, branch_sizes: Sequence[int], config: AgentConfig,
                  total_steps: int, seeds: Sequence[int], *, learning_starts: int | None = None,
@@ -162,6 +165,10 @@ class StackedAgent:
         self.per_gn_credit = cfg.beam_credit == "per_gn"
         self._joint = slice(0, len(sizes) - (self.beam_branches if self.per_gn_credit else 0))
         """the branches of the joint reward (all but the beam branches under per-GN credit)"""
+        self._joint_runs = size_runs(sizes[:self._joint.stop], int(self.dueling))
+        """(first head column, branches, size) of the runs of equal-size joint-reward branches"""
+        self._shared_per_gn = self.per_gn_credit and cfg.beam_head == "shared"
+        """per-GN credit on the shared beam head: the update reads the beam head on counted rows only"""
 
         # -- randomness, networks, optimiser ----------------------------------------------------
         self.generators = [torch.Generator().manual_seed(s) for s in self.seeds]
@@ -222,7 +229,7 @@ class StackedAgent:
         current noise sample when ``training``, on the noise-free means otherwise. Draws
         nothing and leaves the noise as it is."""
         x = torch.as_tensor(obs, dtype=torch.float32).reshape(self.S, 1, self.obs_dim)   # [S, 1, obs_dim]
-        out = self.online.head_output(x, self.online.weights("factorised" if training else "mean"))
+        out = self.online.head_output(x, self.online.weights("noisy" if training else "mean"))
         return greedy_runs(out.reshape(self.S, -1).numpy(), self.online.size_runs)    # [S, nb]
 
     def act(self, obs: np.ndarray, explore: bool = True) -> np.ndarray:
@@ -293,8 +300,8 @@ class StackedAgent:
         """One gradient step for every seed; the per-seed losses ``[S]`` (NaN for failed
         seeds), or None until the buffers hold ``max(learning_starts, batch_size)``."""
         cfg = self.config
-        B = cfg.batch_size
-        live = [s for s in range(self.S) if s not in self.failures]
+        S, B = self.S, cfg.batch_size
+        live = [s for s in range(S) if s not in self.failures]
         if not live or len(self.buffer) < max(self.learning_starts, B):
             return None
         batch = self.buffer.sample(B, self.beta)                                 # [S, B, ...]
@@ -307,16 +314,25 @@ class StackedAgent:
             self.target.reset_noise(self.generators)
             self._fresh_noise = True
 
-        online_w = self.online.weights("composed")                                # with autograd
+        online_w = self.online.weights("noisy")                                   # with autograd
+        # per-GN credit on the shared beam head: the beam branches take no bootstrap and their
+        # loss reads only the stored beam of the GNs it counts, so the next state needs no beam
+        # head and the current state only those GNs' rows (DQfD's margin term reads them all)
+        rows_only = self._shared_per_gn and cfg.demo_loss_weight == 0
+        J = self._joint.stop
         with torch.no_grad():
-            gn_next = self.online.gn_features(next_obs) if self.online.gn_index is not None else None
-            out_next = self.online.head_output(next_obs, online_w, gn_next)      # [S, B, n_head]
+            if self._shared_per_gn:
+                gn_next, beams_next, next_runs = None, False, self._joint_runs
+            else:
+                gn_next = self.online.gn_features(next_obs) if self.online.gn_index is not None else None
+                beams_next, next_runs = True, self.online.size_runs
+            out_next = self.online.head_output(next_obs, online_w, gn_next, beams_next)   # [S, B, n_out]
             next_actions = torch.from_numpy(greedy_runs(
-                out_next.reshape(-1, self.online.n_head).numpy(), self.online.size_runs)).view(self.S, B, -1)
-            target_out = self.target.head_output(next_obs, self.target.weights("factorised"), gn_next)
+                out_next.reshape(S * B, -1).numpy(), next_runs)).view(S, B, -1)
+            target_out = self.target.head_output(next_obs, self.target.weights("noisy"), gn_next, beams_next)
             q_next, joint_next = self.branch_values(target_out, next_actions)
-        out = self.online.head_output(obs, online_w)                            # [S, B, n_head]
-        q, joint = self.branch_values(out, actions)
+        out = self.online.head_output(obs, online_w, beams=not rows_only)        # [S, B, n_out]
+        q, joint = self.branch_values(out, actions[..., :J] if self._shared_per_gn else actions)
         not_done = 1.0 - dones
         if cfg.q_decomposition == "vdn":
             y = rewards + cfg.gamma * not_done * joint_next                       # [S, B]
@@ -325,7 +341,13 @@ class StackedAgent:
             y = rewards + cfg.gamma * not_done * q_next[..., self._joint].mean(2)
             terms = [q[..., self._joint] - y.unsqueeze(2)]                        # [S, B, |J|]
         if self.per_gn_credit:
-            beam_terms = q[..., self._joint.stop:] - gn_rewards                   # [S, B, K]
+            if rows_only:
+                beam_q = self._beam_rows(obs, actions[..., J:], batch.gn_mask, online_w)     # [S, B, K]
+            elif self._shared_per_gn:
+                beam_q = out.gather(2, actions[..., J:] + self.online.branch_offset[J:])
+            else:
+                beam_q = q[..., J:]
+            beam_terms = beam_q - gn_rewards                                      # [S, B, K]
             if batch.gn_mask is not None:                                         # transmitting GNs only
                 beam_terms = beam_terms * torch.from_numpy(batch.gn_mask)
             terms.append(beam_terms)
@@ -398,27 +420,62 @@ class StackedAgent:
         return torch.cat(terms, dim=-1).mean(-1)
 
     def branch_values(self, out: torch.Tensor, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """From a head output ``out`` ``[S, B, n_head]`` and int64 ``actions`` ``[S, B, nb]``: the
+        """From a head output ``out`` ``[S, B, n_out]`` and int64 ``actions`` ``[S, B, nb]``: the
         Q of each taken branch action ``[S, B, nb]`` and the joint Q ``[S, B]`` of the VDN variant.
+        ``actions`` of every branch, or (per-GN credit, ``out`` without the shared beam head's
+        blocks) of the joint-reward branches J only.
 
         Dueling: Q_b = V + A_b(a_b) - mean_a A_b and Q_joint = V + sum_{b in J} (A_b(a_b) -
         mean_a A_b) over the joint-reward branches J; without dueling Q_b = its head column and
         Q_joint = sum_{b in J} Q_b. With per-GN credit the beam branches' Q is their raw
         column (no V: it estimates GN k's reward, not the joint return)."""
-        taken = out.gather(2, actions + self.online.branch_offset)                # [S, B, nb]
+        nb = actions.shape[-1]
+        taken = out.gather(2, actions + self.online.branch_offset[:nb])           # [S, B, nb]
         if not self.dueling:
             return taken, taken[..., self._joint].sum(2)
+        runs = self.online.size_runs if nb == self.n_branches else self._joint_runs
         value = out[..., 0]                                                       # [S, B]
         means = torch.cat([out[..., c:c + k * n].unflatten(-1, (k, n)).mean(-1)
-                           for c, k, n in self.online.size_runs], dim=-1)         # [S, B, nb] mean_a A_b
+                           for c, k, n in runs], dim=-1)                          # [S, B, nb] mean_a A_b
         centred = taken - means                                                   # A_b(a_b) - mean_a A_b
         q = centred + value.unsqueeze(-1)                                         # Q_b = V + centred A_b
         # Q_joint = V + sum_J centred A_b, summed without V inside (a sum over an expanded V
         # in the backward reduces differently at different S)
         joint = value + centred[..., self._joint].sum(2)
-        if self.per_gn_credit:
+        if self.per_gn_credit and nb > self._joint.stop:
             q = torch.cat([q[..., self._joint], taken[..., self._joint.stop:]], dim=2)
         return q, joint
+
+    def _beam_rows(self, obs: torch.Tensor, beam_actions: torch.Tensor, gn_mask: np.ndarray | None,
+                   weights) -> torch.Tensor:
+        """Q_k(s, a_k) of the stored beams ``beam_actions`` ``[S, B, K]`` from the shared beam
+        head, computed on the rows the loss counts only (GN k of transition i where ``gn_mask``
+        ``[S, B, K]`` is set; every row without a mask), zeros elsewhere ``[S, B, K]``.
+
+        Seed s's counted rows, in order, fill ``ceil(R_s / C)`` chunks of C = ``BEAM_CHUNK`` rows
+        (the last padded with zero rows, which reach no loss term), and the chunks of all seeds
+        run as one batch (:meth:`StackedQNetwork.beam_chunks`): the work follows the counted rows
+        (13-19% of the B K in ALO+'s probes), and a seed's numbers stay its own."""
+        net, C = self.online, self.BEAM_CHUNK
+        S, B, K = beam_actions.shape
+        n = B * K
+        counted = np.ones((S, n), dtype=bool) if gn_mask is None else gn_mask.reshape(S, n) > 0
+        seed_of, row = np.nonzero(counted)                                        # sorted by seed, then row
+        counts = counted.sum(1)                                                   # [S] R_s
+        chunks = -(-counts // C)                                                  # [S]
+        first_slot = np.concatenate([[0], np.cumsum(chunks * C)[:-1]])            # [S]
+        rank = np.arange(len(row)) - np.concatenate([[0], np.cumsum(counts)[:-1]])[seed_of]
+        index = np.full(int(chunks.sum()) * C, S * n, dtype=np.int64)             # padding: the zero row S n
+        index[first_slot[seed_of] + rank] = seed_of * n + row
+        index = torch.from_numpy(index)                                           # [T C]
+        g = net.gn_features(obs).reshape(S * n, -1)                               # [S B K, F']
+        g = torch.cat([g, g.new_zeros(1, g.shape[1])])[index].view(-1, C, g.shape[1])   # [T, C, F']
+        chunk_seed = torch.from_numpy(np.repeat(np.arange(S), chunks))            # [T]
+        values = net.beam_chunks(g, chunk_seed, weights).view(-1, net.n_beams)    # [T C, n_beams]
+        taken = torch.cat([beam_actions.reshape(-1), beam_actions.new_zeros(1)])[index]
+        picked = values.gather(1, taken.unsqueeze(1)).squeeze(1)                  # [T C]
+        q = values.new_zeros(S * n + 1).index_put((index,), picked)               # padding lands on S n
+        return q[:S * n].view(S, B, K)
 
     # -- one seed, persistence ----------------------------------------------------------------------
     def _arguments(self, seeds: Sequence[int]) -> dict[str, Any]:
