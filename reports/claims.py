@@ -125,11 +125,6 @@ class ClaimResult:
         n = pd.to_numeric(self.comparisons["n_seeds"], errors="coerce").dropna()
         return int(n.min()) if len(n) else None
 
-    @property
-    def holds(self) -> bool | None:
-        """True if it holds, False if it fails, None if unresolved or not evaluated."""
-        return {HOLDS: True, FAILS: False}.get(self.outcome)
-
 
 def combine(outcomes: Sequence[str | None], complete: bool = True) -> str | None:
     """One outcome from several parts (see the module docstring); ``None`` in ``outcomes`` is a

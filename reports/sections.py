@@ -1,11 +1,9 @@
 """From a :class:`reports.specs.FigureSpec` to a report section: the PNG and the numbers under it.
 
-One builder per spec ``kind`` (:data:`BUILDERS`); each is ``builder(spec, inputs, figures_dir,
-**bootstrap) -> Section``. A builder aggregates with :mod:`reports.aggregate` and draws with the
-spec's plot function; the caption and the tables under the figure are written by the report's
-templates from the section's ``data``. When its input is missing a builder returns the section
-with ``missing`` set and draws nothing. :func:`comparison_figures` draws the forest plots of the
-learners against the heuristics.
+One builder per spec ``kind`` (:data:`BUILDERS`), ``builder(spec, inputs, figures_dir,
+**bootstrap) -> Section``: it aggregates with :mod:`reports.aggregate` and draws with the spec's
+plot function; the templates write the caption and tables from the section's ``data``. When its
+input is missing it returns the section with ``missing`` set and draws nothing.
 """
 
 from __future__ import annotations
@@ -26,7 +24,6 @@ from . import plots
 from .load import Inputs
 from .objective import OBJECTIVE, ObjectiveResult, point_labels
 from .specs import FigureSpec
-from .stats import N_RESAMPLES
 
 __all__ = ["Section", "BUILDERS", "training_window", "comparison_figures"]
 
@@ -76,17 +73,19 @@ def _missing(inputs: Inputs, name: str, default: str | None = "missing") -> str:
     return f"{inputs.path(name)} {inputs.problems.get(name, default)}"
 
 
-def _evaluation(inputs: Inputs, table: str, **bootstrap) -> dict:
-    """A runs table's evaluation metrics per algorithm, as the table under a figure shows them."""
+def _evaluation(inputs: Inputs, table: str | None, **bootstrap) -> dict | None:
+    """A runs table's evaluation metrics per algorithm, as the table under a figure shows them
+    (None without the table)."""
     runs = inputs.get(table)
+    if runs is None:
+        return None
     return {**_source(inputs, table), "order": order_algorithms(runs["algorithm"]),
             "summary": agg.metrics_summary(runs, "algorithm", **bootstrap)}
 
 
 def sweep_section(spec: FigureSpec, inputs: Inputs, figures_dir: Path, **bootstrap) -> Section:
-    """A metric against a grid column: lines with bands. ``data``: ``source`` (path, presets),
-    ``summary`` (:func:`reports.aggregate.sweep_summary`), ``x``, ``x_label``, ``metric``,
-    ``unit``, ``n_resamples``, ``note`` (the spec's caption)."""
+    """A metric against a grid column: lines with bands; ``data`` holds the
+    :func:`reports.aggregate.sweep_summary` drawn."""
     sec = Section(spec.name, spec.title, spec.kind)
     source = spec.table
     if inputs.get(source) is None and spec.fallback and inputs.get(spec.fallback) is not None:
@@ -103,20 +102,18 @@ def sweep_section(spec: FigureSpec, inputs: Inputs, figures_dir: Path, **bootstr
     sec.png = _save(fig, figures_dir, spec.name)
     sec.data = {"source": src, "summary": summary, "x": spec.x,
                 "x_label": spec.axis_label or spec.x, "metric": spec.metric, "unit": spec.unit,
-                "n_resamples": bootstrap.get("n_resamples", N_RESAMPLES), "note": spec.caption}
+                "note": spec.caption}
     return sec
 
 
 def training_section(spec: FigureSpec, inputs: Inputs, figures_dir: Path,
                      **bootstrap) -> Section:
-    """Learning curve of ``spec.metric`` per algorithm; with ``evaluation_table``, the
-    references' evaluation as level lines. ``data``: ``source``, ``e_max``, ``window``,
-    ``curve`` (:func:`reports.aggregate.training_curve`), ``final``
-    (:func:`reports.aggregate.final_window`), ``metric``, ``unit``, ``n_resamples``, ``note``,
-    and ``evaluation`` (path, presets, ``order``, ``summary``; None without the table)."""
+    """Learning curve of ``spec.metric`` per algorithm (``data``: the curve and its final
+    window); with ``evaluation_table``, the references' evaluation as level lines and the
+    evaluation runs' table."""
     sec = Section(spec.name, spec.title, spec.kind)
     history = inputs.get(spec.table)
-    runs = inputs.get(spec.evaluation_table) if spec.evaluation_table else None
+    runs = inputs.get(spec.evaluation_table)
     if history is None:
         sec.missing = _missing(inputs, spec.table, None)
     else:
@@ -132,23 +129,16 @@ def training_section(spec: FigureSpec, inputs: Inputs, figures_dir: Path,
         ax.set_title(f"{spec.title} ({_seed_note(curve)})", fontsize="medium")
         sec.png = _save(fig, figures_dir, spec.name)
         sec.data = {"source": _source(inputs, spec.table), "e_max": e_max, "window": window,
-                    "curve": curve, "final": agg.final_window(history, spec.metric, 0.1,
-                                                              **bootstrap),
-                    "metric": spec.metric, "unit": spec.unit,
-                    "n_resamples": bootstrap.get("n_resamples", N_RESAMPLES),
-                    "note": spec.caption}
-    sec.data["evaluation"] = (_evaluation(inputs, spec.evaluation_table, **bootstrap)
-                              if runs is not None else None)
+                    "curve": curve, "final": agg.final_window(history, spec.metric, 0.1, **bootstrap),
+                    "metric": spec.metric, "unit": spec.unit, "note": spec.caption}
+    sec.data["evaluation"] = _evaluation(inputs, spec.evaluation_table, **bootstrap)
     return sec
 
 
 def trajectory_section(spec: FigureSpec, inputs: Inputs, figures_dir: Path,
                        **bootstrap) -> Section:
-    """One run's flight (RLA's lowest seed), drawn by ``spec.plot`` on 2-D or 3-D axes.
-    ``data``: ``algorithm``, ``seed``, ``three_d``, ``positions``, ``altitude``,
-    ``coverage_radius`` and ``horizontal_radius`` [m], ``gns`` (None, or the GN table's path and
-    why it has no GN of this seed), ``run`` (this run's ``sdc``, ``jain``; None if absent),
-    ``note``, ``evaluation`` (None without ``evaluation_table``)."""
+    """One run's flight (RLA's lowest seed), drawn by ``spec.plot`` on 2-D or 3-D axes; ``data``:
+    the run, its altitude and coverage radii [m], its SDC and Jain index where recorded."""
     three_d = spec.projection == "3d"
     sec = Section(spec.name, spec.title, spec.kind)
     picked = agg.pick_trajectory(inputs.get(spec.table), inputs.get("fig_trajectory_gns"))
@@ -170,7 +160,6 @@ def trajectory_section(spec: FigureSpec, inputs: Inputs, figures_dir: Path,
     ax.set_title(title, fontsize="medium")
     sec.title = title + (", 3-D" if three_d else ", top view")
     sec.png = _save(fig, figures_dir, spec.name)
-    table = spec.evaluation_table
     sec.data = {"algorithm": alg, "seed": seed, "three_d": three_d, "positions": len(path),
                 "altitude": path["altitude"].median(),
                 "coverage_radius": path["coverage_radius"].median(),
@@ -179,20 +168,16 @@ def trajectory_section(spec: FigureSpec, inputs: Inputs, figures_dir: Path,
                     "path": inputs.path("fig_trajectory_gns"),
                     "problem": inputs.problems.get("fig_trajectory_gns", "has none for it")},
                 "run": run, "note": spec.caption,
-                "evaluation": (_evaluation(inputs, table, **bootstrap)
-                               if table and inputs.get(table) is not None else None)}
+                "evaluation": _evaluation(inputs, spec.evaluation_table, **bootstrap)}
     return sec
 
 
 def inner_loop_section(spec: FigureSpec, inputs: Inputs, figures_dir: Path,
                        **bootstrap) -> Section:
     """RLA with the MMSE inner loop against the SCA + SDR inner loop, paired by seed; with
-    ``diag_inner_loop``, one trained policy evaluated with both. ``data``: ``source``,
-    ``point`` (M, K, P_max), ``note``, ``paired`` (per seed: ``sdc_mmse``, ``sdc_sca``, ``rel``
-    = (SCA - MMSE) / |MMSE|, ``seconds_mmse``, ``seconds_sca`` of training, ``ratio``) and
-    ``paired_all`` (means, ``max_abs_rel``, ``median_ratio``); ``swap``, ``swap_all``,
-    ``swap_source`` the same for the evaluation seconds of ``diag_inner_loop`` (None without
-    it)."""
+    ``diag_inner_loop``, one trained policy evaluated with both (``swap``; None without it).
+    ``data``: each comparison's :func:`_inner_loop_pairs`, the seconds of training or of
+    evaluation."""
     sec = Section(spec.name, spec.title, spec.kind)
     runs = inputs.get(spec.table)
     if runs is None:

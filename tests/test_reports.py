@@ -225,7 +225,7 @@ def test_all_claims_hold_on_consistent_data():
     res = cl.evaluate_claims(_synthetic())
     assert [c.number for c in res] == [1, 2, 3, 4, 5]
     for c in res:
-        assert c.holds is True, (c.number, md.claim_facts(c))
+        assert c.outcome == st.HOLDS, (c.number, md.claim_facts(c))
         assert not c.comparisons.empty and not md.claim_table(c).empty
         assert c.comparisons["seeds_needed"].isna().all()          # nothing unresolved
 
@@ -234,14 +234,14 @@ def test_claim_1_fails_when_alo_reward_far_or_sdc_higher():
     hist = _history()
     hist.loc[hist["algorithm"] == "alo", "reward"] *= 0.5  # 50% below RLA
     c = cl.claim_1(hist, _runs("fig_training", None, None))
-    assert c.holds is False
+    assert c.outcome == st.FAILS
     row = next(r for r in md.claim_facts(c)["deciding"] if r["part"] == "c")
     assert row["outcome"] == "fails" and row["value"].endswith("of RLA's reward (tolerance 10%)")
     part_c = c.comparisons.set_index("part").loc["c"]
     assert part_c["outcome"] == "fails" and part_c["estimate"] < 0
     runs = _runs("fig_training", None, None)
     runs.loc[runs["algorithm"] == "alo", "sdc"] *= 2  # ALO beats RLA on SDC
-    assert cl.claim_1(_history(), runs).holds is False
+    assert cl.claim_1(_history(), runs).outcome == st.FAILS
 
 
 def test_claim_1_writes_sdc_in_gbit():
@@ -257,7 +257,7 @@ def test_claim_1_writes_sdc_in_gbit():
 
 def test_claim_1_undecided_without_history():
     c = cl.claim_1(None, _runs("fig_training", None, None))
-    assert c.holds is None and md.claim_facts(c)["missing"] == ["training history"]
+    assert c.outcome is None and md.claim_facts(c)["missing"] == ["training history"]
     assert c.missing == ("fig_training_history",)
 
 
@@ -266,7 +266,7 @@ def test_claim_2_fails_at_one_grid_point():
     jain = t["fig_jain"]
     jain.loc[(jain["algorithm"] == "fbs") & (jain["K"] == 30), "jain"] = 0.99
     c = cl.claim_2({"fig_jain": jain})
-    assert c.holds is False
+    assert c.outcome == st.FAILS
     bad = c.parts[c.parts["outcome"] != "holds"]
     assert list(bad["metric"]) == ["jain"] and list(bad["K"]) == [30]
     assert list(bad["outcome"]) == ["fails"] and bad["weakest_baseline"].item() == "fbs"
@@ -308,7 +308,7 @@ def test_claim_5_is_not_resolved_when_the_interval_straddles_the_threshold():
     alo = runs["algorithm"] == "alo"
     runs.loc[alo, "jain"] = runs.loc[alo, "seed"].map({0: 0.3, 1: 0.6, 2: 0.75})  # mean 0.55
     c = cl.claim_5(runs)
-    assert md.verdict_text(c) == "not resolved by 3 seeds" and c.holds is None
+    assert md.verdict_text(c) == "not resolved by 3 seeds" and c.outcome == st.UNRESOLVED
     assert md.claim_facts(c)["at"]["not resolved"] == ["10", "20"]
     alo_rows = c.comparisons[c.comparisons["algorithm"] == "alo"]
     # the mean's distance from the threshold against the seeds' spread (ddof=1)
@@ -336,7 +336,7 @@ def test_claim_2_counts_shared_runs_once():
 
 def test_claim_2_undecided_without_benchmarks():
     runs = _runs("fig_antenna", "M", (10, 30), algorithms=("rla", "alo"))
-    assert cl.claim_2({"fig_antenna": runs}).holds is None
+    assert cl.claim_2({"fig_antenna": runs}).outcome is None
 
 
 def test_claim_3_fails_when_sdc_falls_with_m():
@@ -344,7 +344,7 @@ def test_claim_3_fails_when_sdc_falls_with_m():
     mask = runs["algorithm"] == "fbs"
     runs.loc[mask, "sdc"] = runs.loc[mask, "sdc"] * (60 - runs.loc[mask, "M"]) ** 2  # falls with M
     c = cl.claim_3(runs, _runs("fig_power", "P_max", (0.01, 0.1)))
-    assert c.holds is False
+    assert c.outcome == st.FAILS
     fbs = next(r for r in md.claim_facts(c)["figures"]["fig_antenna"] if r["what"] == "FBS")
     assert fbs["outcome"] == "fails"
     row = md.claim_table(c).set_index(["figure", "algorithm"]).loc[("fig_antenna", "FBS")]
@@ -361,28 +361,28 @@ def test_claim_3_fails_when_sdc_falls_with_m():
 
 def test_claim_3_undecided_with_one_figure_missing():
     c = cl.claim_3(_runs("fig_antenna", "M", (10, 30, 50)), None)
-    assert c.holds is None and md.claim_facts(c)["missing"] == ["fig_power"]
+    assert c.outcome is None and md.claim_facts(c)["missing"] == ["fig_power"]
 
 
 def test_claim_4_fails_when_ee_grows():
     runs = _runs("fig_energy", "P_max", (0.01, 0.1, 0.2))
     runs["energy_efficiency"] = runs["P_max"] * 1e8
-    assert cl.claim_4(runs).holds is False
-    assert cl.claim_4(_runs("fig_energy", "P_max", (0.01, 0.1, 0.2))).holds is True
+    assert cl.claim_4(runs).outcome == st.FAILS
+    assert cl.claim_4(_runs("fig_energy", "P_max", (0.01, 0.1, 0.2))).outcome == st.HOLDS
 
 
 def test_claim_5_threshold_and_benchmarks():
     runs = _runs("fig_jain", "K", (10, 20))
-    assert cl.claim_5(runs).holds is True
+    assert cl.claim_5(runs).outcome == st.HOLDS
     low = runs.copy()
     low.loc[low["algorithm"] == "alo", "jain"] = 0.4  # below the 0.5 threshold
     c = cl.claim_5(low)
-    assert c.holds is False and cl.JAIN_HIGH == 0.5 and (c.comparisons["threshold"] == cl.JAIN_HIGH).all()
+    assert c.outcome == st.FAILS and cl.JAIN_HIGH == 0.5 and (c.comparisons["threshold"] == cl.JAIN_HIGH).all()
     beaten = runs.copy()
     beaten.loc[beaten["algorithm"] == "ddqn_alo", "jain"] = 0.99  # a benchmark is fairer:
     c = cl.claim_5(beaten)  # claim 2's business, shown but not part of this verdict
-    assert c.holds is True and not c.parts["above_benchmarks"].any()
-    assert cl.claim_5(None).holds is None
+    assert c.outcome == st.HOLDS and not c.parts["above_benchmarks"].any()
+    assert cl.claim_5(None).outcome is None
 
 
 # -- the build ----------------------------------------------------------------------------
@@ -720,7 +720,7 @@ def test_claim_5_is_not_evaluated_when_a_proposal_has_one_seed_at_some_k():
     runs = _runs("fig_jain", "K", (10, 20))
     runs = runs[~((runs["algorithm"] == "alo") & (runs["K"] == 20) & (runs["seed"] > 0))]
     c = cl.claim_5(runs, n_resamples=100)
-    assert c.outcome is None and c.holds is None and md.verdict_text(c) == "not evaluated"
+    assert c.outcome is None and md.verdict_text(c) == "not evaluated"
     assert md.claim_facts(c)["tally"]["no interval"] == 1
 
 
