@@ -7,6 +7,13 @@ several independent draws. ``sca_vs_mmse_time_ratio`` = median sca time / median
 ``sca_mmse_rate_gap`` = the largest relative rate shortfall (r_mmse - r_sca) / r_mmse over GNs
 and draws (MMSE is the exact optimum, so the gap says how well SCA converges; the baseline is
 mmse itself, gap 0).
+
+``mmse_sinr_stack``: the environment's MMSE rule (``mmse_sinr``, an n x n solve over each
+copy's n transmitting GNs, copies grouped by n) on a stack of S = 10 copies at the default
+M = 30, K = 20, each GN transmitting with probability 0.1 (about the share of scheduled GNs
+with nonzero power under random actions), against the M x M covariance solve of the same
+inputs (a_k = P_k h_k^H R^{-1} h_k, ``numpy.linalg.solve`` of S x M x M systems), alternating
+blocks; the largest relative SINR difference between the two rides along.
 """
 
 from __future__ import annotations
@@ -15,10 +22,11 @@ import time
 from typing import Any
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
-from uavdc.beamforming import mmse, sinr
+from uavdc.beamforming import mmse, mmse_sinr, sinr
 
-from ._common import measurement, median_seconds, pick
+from ._common import measurement, median_seconds, paired_rates, pick, timed_block
 
 NOISE = 1.6e-12
 """sigma^2 [W]"""
@@ -61,8 +69,40 @@ def sca_vs_mmse(num_antennas: int, draws: int, repeats: int, seed: int = 0) -> d
             "sdps_per_call": float(np.mean(iterations))}
 
 
+def covariance_sinr(H: np.ndarray, P: np.ndarray, noise_power: float) -> np.ndarray:
+    """gamma_k = a_k / (1 - a_k), a_k = P_k h_k^H R^{-1} h_k with the M x M covariance
+    R = H diag(P) H^H + sigma^2 I: the baseline of ``mmse_sinr_stack``. ``[S, K]``."""
+    R = np.matmul(H * P[:, None, :], H.conj().transpose(0, 2, 1)) + noise_power * np.eye(H.shape[1])
+    a = P * np.einsum("smk,smk->sk", H.conj(), np.linalg.solve(R, H)).real
+    return a / np.maximum(1.0 - a, np.finfo(float).tiny)
+
+
+def mmse_stack(calls: int, repeats: int, S: int = 10, M: int = 30, K: int = 20, seed: int = 0) -> dict[str, Any]:
+    """``mmse_sinr`` against :func:`covariance_sinr` on 64 stacks of S copies (calls per second)."""
+    rng = np.random.default_rng(seed)
+    stacks = []
+    for _ in range(64):
+        H = 1e-6 * (rng.standard_normal((S, M, K)) + 1j * rng.standard_normal((S, M, K))) / np.sqrt(2)
+        H *= 10.0 ** rng.uniform(-1.5, 1.5, (S, 1, K))              # GNs near and far
+        stacks.append((H, np.where(rng.random((S, K)) < 0.1, 0.1, 0.0)))
+    gap = max(float(np.max(np.abs(mmse_sinr(H, P, NOISE) - g) / np.where(P > 0, g, 1.0)))
+              for H, P in stacks for g in [covariance_sinr(H, P, NOISE)])
+    counter = iter(range(1 << 62))
+
+    def block(fn):
+        return timed_block(lambda: fn(*stacks[next(counter) % 64], NOISE))
+
+    new, old, ratio = paired_rates(block(mmse_sinr), block(covariance_sinr), calls, repeats)
+    return measurement(1e6 / new, "us per call", baseline="M x M covariance solve, same stacks",
+                       baseline_value=1e6 / old, ratio=1.0 / ratio,
+                       note=f"S={S}, M={M}, K={K}, P(transmit)=0.1; max relative SINR difference {gap:.1e}",
+                       max_relative_difference=gap)
+
+
 def run(budget: str) -> dict[str, Any]:
     draws, repeats = pick(budget, (1, 1), (3, 3), (10, 5))
+    with threadpool_limits(limits=1):
+        stack = mmse_stack(*pick(budget, (50, 1), (2000, 5), (5000, 9)))
     time_ratio, rate_gap = {}, {}
     for M in (8, 30):
         r = sca_vs_mmse(M, draws, repeats)
@@ -77,4 +117,5 @@ def run(budget: str) -> dict[str, Any]:
             r["max_gap"], "relative", baseline="mmse rate (exact optimum)", baseline_value=0.0,
             note=f"max over GNs and {draws} draws (median {r['median_gap']:.1e})",
             median_gap=r["median_gap"])
-    return {"sca_vs_mmse_time_ratio": time_ratio, "sca_mmse_rate_gap": rate_gap}
+    return {"sca_vs_mmse_time_ratio": time_ratio, "sca_mmse_rate_gap": rate_gap,
+            "mmse_sinr_stack": stack}

@@ -183,6 +183,25 @@ def test_mmse_sinr_over_the_transmitting_gns_is_the_m_by_m_formula_copy_by_copy(
     assert len({int(n) for n in (P > 0).sum(axis=1)}) >= 4
 
 
+@pytest.mark.parametrize("table", [False, True])
+def test_codebook_rules_from_the_power_table_are_eq_5(table):
+    """The codebook rules read |w^H h|^2 from the codebook's power table (given by the caller
+    or computed): the SINR of eq. (5) with the picked beams formed explicitly, to rounding."""
+    rng = np.random.default_rng(5)
+    S, M, K, noise = 3, 8, 5, 1.6e-12
+    H = 1e-6 * (rng.standard_normal((S, M, K)) + 1j * rng.standard_normal((S, M, K)))
+    P = rng.uniform(0.0, 0.1, (S, K)) * (rng.random((S, K)) < 0.7)
+    W = bf.codebook(M, 12)
+    chosen = rng.integers(0, 12, (S, K))
+    sin_aoa = rng.uniform(-1.0, 1.0, (S, K))
+    for name, fixed_beams, beams in [("codebook", "geometric", chosen),
+                                     ("fixed", "codebook_geometric", bf.nearest_beam(sin_aoa, 12))]:
+        slot = bf.Slot(H, P, noise, sin_aoa, sin_aoa, chosen, W, fixed_beams,
+                       beam_power=bf.beam_power(H, W) if table else None)
+        want = bf.sinr(H, P, np.moveaxis(W[:, beams], 0, -2), noise)
+        np.testing.assert_allclose(bf.get_beamformer(name).sinr(slot), want, rtol=1e-12, atol=0)
+
+
 def test_codebook_and_fixed_beams():
     C = bf.codebook(8)
     assert C.shape == (8, 8)

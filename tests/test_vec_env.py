@@ -58,14 +58,20 @@ def test_copy_0_of_make_vec_is_the_gymnasium_env_bit_for_bit(beamformer, observa
         assert terminated
 
 
-@pytest.mark.parametrize("beamformer,observation,timing",
-                         [("mmse", "compact", "transmit_then_move"), ("mmse", "summary", "move_then_transmit"),
-                          ("mmse", "full", "move_then_transmit"), ("codebook", "compact", "transmit_then_move"),
-                          ("fixed", "summary", "transmit_then_move"), ("fixed", "compact", "move_then_transmit")])
-def test_a_copy_does_not_depend_on_its_stack_mates(beamformer, observation, timing):
+@pytest.mark.parametrize("beamformer,observation,timing,scenario",
+                         [("mmse", "compact", "transmit_then_move", SMALL),
+                          ("mmse", "summary", "move_then_transmit", SMALL),
+                          ("mmse", "full", "move_then_transmit", SMALL),
+                          ("codebook", "compact", "transmit_then_move", SMALL),
+                          ("fixed", "summary", "transmit_then_move", SMALL),
+                          ("fixed", "compact", "move_then_transmit", SMALL),
+                          ("mmse", "compact", "move_then_transmit", Scenario()),
+                          ("codebook", "compact", "move_then_transmit", Scenario())])
+def test_a_copy_does_not_depend_on_its_stack_mates(beamformer, observation, timing, scenario):
     """Copy 2 of a stack of 5 (five layouts) and the same layout and seed alone: bit-identical
-    arrays every slot."""
-    sc = SMALL.replace(slot_timing=timing)
+    arrays every slot (the stack's copies transmit from different numbers of GNs, so the MMSE
+    rule solves them in different groups)."""
+    sc = scenario.replace(slot_timing=timing)
     layouts, faders = [3, 4, 5, 6, 7], [30, 40, 50, 60, 70]
     stack = VecDataCollectionEnv(sc, layouts, beamformer, observation)
     alone = VecDataCollectionEnv(sc, [5], beamformer, observation)
