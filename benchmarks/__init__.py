@@ -10,7 +10,7 @@ package; no module edits ``sys.path``). The suite's groups, ``python -m benchmar
 GROUP`` (a comma list for several; no ``--only``: all), each one module:
 
 - ``beamforming`` (:mod:`benchmarks.bench_beamforming`): ``sca_vs_mmse_time_ratio``,
-  ``sca_mmse_rate_gap``;
+  ``sca_mmse_rate_gap``, ``mmse_sinr_stack``;
 - ``env`` (:mod:`benchmarks.bench_env`): ``env_steps_per_s``, with the observation modes' step
   cost;
 - ``train`` (:mod:`benchmarks.bench_training`): ``train_steps_per_s`` and its tables, of a
