@@ -275,15 +275,13 @@ def _most_seeds(comparisons: pd.DataFrame, where: pd.Series | bool = True) -> fl
 
 
 def _claim_1_table(c: ClaimResult) -> pd.DataFrame:
-    rows = []
-    for r in c.comparisons.itertuples():
-        scale, unit = _si([r.estimate, r.ci_low, r.ci_high], r.unit)
-        rows.append({"part": r.part, "comparison": _comparison(r), "unit": unit,
-                     "estimate": r.estimate / scale, "ci_low": r.ci_low / scale,
-                     "ci_high": r.ci_high / scale, "method": r.method, "paired": r.paired,
-                     "n_seeds": r.n_seeds, "outcome": r.outcome, "seeds_needed": r.seeds_needed})
-    return pd.DataFrame(rows, columns=["part", "comparison", "unit", "estimate", "ci_low", "ci_high",
-                                       "method", "paired", "n_seeds", "outcome", "seeds_needed"])
+    comp = c.comparisons
+    scales = [_si([r.estimate, r.ci_low, r.ci_high], r.unit) for r in comp.itertuples()]
+    factor = np.array([f for f, _ in scales], dtype=float)
+    return pd.DataFrame({"part": comp["part"], "comparison": [_comparison(r) for r in comp.itertuples()],
+                         "unit": [u for _, u in scales],
+                         **{k: comp[k] / factor for k in ("estimate", "ci_low", "ci_high")},
+                         **{k: comp[k] for k in ("method", "paired", "n_seeds", "outcome", "seeds_needed")}})
 
 
 def _claim_2_table(c: ClaimResult) -> pd.DataFrame:
@@ -502,32 +500,21 @@ READING_LABELS = {"slot_timing": "slot timing", "observation": "observation", "h
 """the reading columns of the runs tables (:data:`reports.load.READING_FIELDS`), as the report
 names them"""
 NOT_RECORDED = "not recorded"
+_READING_TEXT = {"omega": lambda v: num(float(v)), "batch_size": lambda v: str(int(v)),
+                 "codebook_size": lambda v: str(int(v))}
+"""how a reading's value is written, where not ``str``"""
 
 
 def _reading_value(values: pd.Series, column: str) -> str:
-    values = values.dropna()
-    if values.empty:
-        return NOT_RECORDED
-    if column == "omega":
-        distinct = sorted({num(float(v)) for v in values})
-    elif column in ("batch_size", "codebook_size"):
-        distinct = sorted({str(int(v)) for v in values})
-    else:
-        distinct = sorted({str(v) for v in values})
-    return " / ".join(distinct)
+    distinct = sorted({_READING_TEXT.get(column, str)(v) for v in values.dropna()})
+    return " / ".join(distinct) or NOT_RECORDED
 
 
 def table_configurations(inputs: Inputs) -> dict[str, dict[str, str]]:
     """Runs table -> {reading column -> its value(s) in the table's rows}, ``not recorded``
     where the table lacks the column (exported before the columns existed)."""
-    out = {}
-    for name in RUN_TABLES:
-        t = inputs.get(name)
-        if t is None:
-            continue
-        out[name] = {c: _reading_value(t[c], c) if c in t.columns else NOT_RECORDED
-                     for c in READING_LABELS}
-    return out
+    return {name: {c: _reading_value(t[c], c) if c in t.columns else NOT_RECORDED for c in READING_LABELS}
+            for name in RUN_TABLES if (t := inputs.get(name)) is not None}
 
 
 def configuration_view(inputs: Inputs) -> dict | None:
@@ -572,26 +559,6 @@ def _ranges(values: list[int]) -> str:
     # along a run of consecutive values, value - position is constant
     runs = [[v for _, v in g] for _, g in itertools.groupby(enumerate(values), lambda iv: iv[1] - iv[0])]
     return ",".join(str(r[0]) if len(r) == 1 else f"{r[0]}-{r[-1]}" for r in runs) or "none"
-
-
-def _seeds_line(inputs: Inputs) -> str:
-    parts = []
-    for name in (*RUN_TABLES, "fig_training_history", "fig_trajectory_path"):
-        t = inputs.get(name)
-        if t is not None:
-            parts.append(f"{name} {_ranges(sorted(int(s) for s in t['seed'].unique()))}")
-    return "; ".join(parts) if parts else "none"
-
-
-def _presets_line(inputs: Inputs) -> str:
-    if not inputs.presets:
-        return "none (no runs tables)"
-    if len(set(map(repr, inputs.presets.values()))) == 1:
-        kept, dropped = next(iter(inputs.presets.values()))
-        return f"{kept or 'unknown'} (every runs table)" + (
-            f"; rows of {', '.join(dropped)} ignored" if dropped else "")
-    return "; ".join(f"{name}: {kept or 'unknown'}" + (f" (ignored: {', '.join(dropped)})" if dropped else "")
-                     for name, (kept, dropped) in inputs.presets.items())
 
 
 def _runs_line(inputs: Inputs) -> str:
@@ -659,7 +626,10 @@ def page_context(sections: list[Section], claims: list[ClaimResult], inputs: Inp
         "sections": [_section_view(s) for s in sections], "built": sum(bool(s.png) for s in sections),
         "claims": views, "counts": counts,
         "unresolved": sorted({v["verdict"] for v in views if v["outcome"] == stats.UNRESOLVED}),
-        "inputs": inputs, "presets_line": _presets_line(inputs), "seeds_line": _seeds_line(inputs),
+        "inputs": inputs, "one_preset": len({repr(v) for v in inputs.presets.values()}) == 1,
+        "seeds": {name: _ranges(sorted(int(s) for s in t["seed"].unique()))
+                  for name in (*RUN_TABLES, "fig_training_history", "fig_trajectory_path")
+                  if (t := inputs.get(name)) is not None},
         "runs_line": _runs_line(inputs), "other_presets": _other_presets(inputs),
         "configuration": configuration_view(inputs), "findings": findings.strip(),
         "findings_name": FINDINGS, "diagnostics": _diagnostics_view(diagnostics),
