@@ -7,8 +7,8 @@ environment applies, in training and in evaluation.
   (module :mod:`uavdc.beamforming.sca_sdr`).
 - :func:`codebook`: DFT beams for ALO; :func:`fixed`: geometric beams for FBS;
   :func:`nearest_beam` (the DFT beam nearest a direction), :func:`beam_power` (every beam's
-  received power on every channel) and :func:`strongest_beam` / :func:`strongest_of` (the DFT
-  beam with the most received power on a channel).
+  received power on every channel) and :func:`strongest_beam` (the DFT beam with the most
+  received power on a channel).
 - :func:`sinr`: eq. (5) for any beams.
 
 Every function takes leading copy axes (``H [..., M, K]``) except :func:`sca` (one (M, K)
@@ -27,12 +27,11 @@ from .core import (
     sinr,
     steering,
     strongest_beam,
-    strongest_of,
 )
 from .registry import BEAMFORMERS, Beamformer, Slot, get_beamformer, register_beamformer
 
 __all__ = ["sinr", "mmse", "mmse_sinr", "sca", "SCAInfo", "codebook", "codebook_directions",
-           "nearest_beam", "beam_power", "strongest_beam", "strongest_of", "fixed", "steering", "BEAMFORMERS",
+           "nearest_beam", "beam_power", "strongest_beam", "fixed", "steering", "BEAMFORMERS",
            "Beamformer", "Slot", "get_beamformer", "register_beamformer"]
 
 

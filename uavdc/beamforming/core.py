@@ -15,7 +15,7 @@ import numpy as np
 from ._checks import check_beams, check_inputs
 
 __all__ = ["sinr", "sinr_from_gains", "mmse", "mmse_sinr", "mmse_sinr_unchecked", "codebook", "codebook_directions",
-           "nearest_beam", "beam_power", "strongest_beam", "strongest_of", "fixed", "steering"]
+           "nearest_beam", "beam_power", "strongest_beam", "fixed", "steering"]
 
 
 def sinr(H: np.ndarray, powers: np.ndarray, W: np.ndarray, noise_power: float) -> np.ndarray:
@@ -157,11 +157,7 @@ def strongest_beam(H: np.ndarray, beams: np.ndarray) -> tuple[np.ndarray, np.nda
     (``[..., K]`` int, ``[..., K]`` float).
 
     With no interference this beam is also the max-SNR one: SNR = P |w^H h|^2 / sigma^2."""
-    return strongest_of(beam_power(H, beams))
-
-
-def strongest_of(power: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`strongest_beam` from the table ``power`` ``[..., |W|, K]`` of :func:`beam_power`."""
+    power = beam_power(H, beams)                                             # [..., |W|, K]
     best = np.argmax(power, axis=-2)                                         # [..., K]
     return best, np.take_along_axis(power, best[..., None, :], axis=-2)[..., 0, :]
 
