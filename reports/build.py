@@ -54,9 +54,8 @@ __all__ = ["ROOT", "FIGURES", "INPUTS", "load_results", "training_window", "buil
            "draw_figures", "figure_style", "provenance", "main"]
 
 VARIANTS_DIR = "variants"
-"""``<results>/variants/``: the sweeps of our labelled variants on the evaluation seeds (stage
-``variants`` of ``dvc.yaml``), which the report compares with the heuristics in a section of
-their own"""
+"""``<results>/variants/``: our labelled variants' sweeps on the evaluation seeds (stage
+``variants`` of ``dvc.yaml``), a section of their own"""
 
 REPORT_PACKAGES = ("uavdc", "numpy", "scipy", "pandas", "matplotlib", "seaborn", "torch",
                    "mlflow", "dvc")
@@ -83,11 +82,9 @@ def figure_style() -> Iterator[None]:
 
 def draw_figures(results_dir: Path, tables: Iterable[str] | None = None,
                  figures_dir: Path | None = None, **bootstrap) -> list[Path]:
-    """Draw the report's figures that read one of ``tables`` (``<results_dir>/<table>.csv``
-    names; every figure if None) as the report draws them, into ``figures_dir`` (default:
-    ``results_dir``, beside the tables); return the PNGs written. A figure whose table is
-    missing is not drawn. The sweep CLI calls this on the tables it exported (``fig_antenna``:
-    ``fig_antenna.png`` and ``fig_antenna_energy.png``)."""
+    """Draw the report's figures that read one of ``tables`` (every figure if None) as the report
+    draws them, into ``figures_dir`` (default: beside the tables); return the PNGs written. The
+    sweep CLI calls this on the tables it exported."""
     results_dir = Path(results_dir)
     figures_dir = results_dir if figures_dir is None else Path(figures_dir)
     wanted = None if tables is None else set(tables)

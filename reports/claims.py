@@ -321,11 +321,11 @@ def _trend(claim: int, runs: pd.DataFrame, figure: str, x: str, metric: str,
               "metric": metric, "unit": unit, "algorithm": r["algorithm"],
               **{c: r[c] for c in ("mean", "ci_low", "ci_high", "ci_method", "n_seeds")}}
              for _, r in summ.iterrows()]
-    rows, parts, complete = [], [], set(PAPER_ALGORITHMS) <= set(summ["algorithm"])
-    for alg, grp in summ.groupby("algorithm", sort=False):
-        grp = grp.sort_values(x)
+    rows, parts, complete = [], [], True
+    for alg in PAPER_ALGORITHMS:
+        grp = summ[summ["algorithm"] == alg].sort_values(x)
         grid_means = grp["mean"].to_numpy(float)
-        if len(grid_means) < 2:
+        if len(grid_means) < 2:     # absent, or a single grid value
             complete = False
             continue
         mine = paper[paper["algorithm"] == alg]
@@ -343,9 +343,6 @@ def _trend(claim: int, runs: pd.DataFrame, figure: str, x: str, metric: str,
                       "down_steps": int((np.diff(grid_means) < 0).sum()),
                       "up_steps": int((np.diff(grid_means) > 0).sum()),
                       "n_seeds": n_seeds, "outcome": outcome})
-    order = {a: i for i, a in enumerate(PAPER_ALGORITHMS)}
-    rows.sort(key=lambda r: order[r["algorithm"]])
-    parts.sort(key=lambda r: order[r["algorithm"]])
     return rows, parts, means, complete
 
 

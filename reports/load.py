@@ -1,10 +1,7 @@
 """Read the sweep export: which tables the report uses, which columns each must have.
 
-Any input may be missing (a user ran only some figures): :func:`load_results` returns what is
-there and lists the rest as missing. A table that is there is checked before it is used
-(:mod:`reports.checks`): a garbled or partly written one raises
-:class:`reports.checks.TableError`, one that is complete but smaller than its preset is listed
-in ``Inputs.shortfalls``. Runs tables keep one preset each
+Any input may be missing (a user ran only some figures); one that is there is checked before it
+is used (:mod:`reports.checks`). Runs tables keep one preset each
 (:func:`reports.aggregate.select_preset`), so seeds of different budgets are never averaged
 together.
 """
@@ -101,8 +98,7 @@ class Inputs:
 
 def find_results_dir(results_dir: Path) -> Path:
     """``results_dir`` itself if it holds any known table, else its ``paper/`` subfolder if that
-    does (the export may write ``results/<preset>/``), else ``results_dir`` (everything will be
-    reported missing)."""
+    does (the export writes ``results/<preset>/``), else ``results_dir``."""
     results_dir = Path(results_dir)
     for candidate in (results_dir, results_dir / "paper"):
         if any((candidate / f"{name}.csv").is_file() for name in INPUTS):
@@ -110,21 +106,14 @@ def find_results_dir(results_dir: Path) -> Path:
     return results_dir
 
 
-def _source_label(folder: Path) -> str:
-    folder = folder.resolve()
-    try:
-        return folder.relative_to(ROOT).as_posix()
-    except ValueError:
-        return folder.name or str(folder)
-
-
 def load_results(results_dir: Path, *, algorithms: bool = True) -> Inputs:
     """Read and check every known input of ``results_dir`` (see :func:`find_results_dir`);
     runs tables keep one preset each. Raises :class:`reports.checks.TableError` on the first
     table that fails a check; ``algorithms``: a figure's table lacking one of the figure's
     algorithms is a shortfall (off for a sweep run with ``--algorithms``, as the variants')."""
-    folder = find_results_dir(results_dir)
-    inputs = Inputs(source=_source_label(folder))
+    folder = find_results_dir(results_dir).resolve()
+    inside = folder.is_relative_to(ROOT)       # cited from the project root when inside it
+    inputs = Inputs(source=folder.relative_to(ROOT).as_posix() if inside else folder.name or str(folder))
     for name, needed in INPUTS.items():
         path = folder / f"{name}.csv"
         if not path.is_file():

@@ -32,6 +32,8 @@ __all__ = ["OBJECTIVE", "LEARNERS", "TABLE_COLUMNS", "ObjectiveResult", "heurist
 
 OBJECTIVE = "discounted_return"
 """the runs tables' column of the learner's own objective"""
+METRIC_NAMES = {OBJECTIVE: "discounted return", "sdc": "SDC"}
+"""the compared metrics as the section names them"""
 LEARNERS = FIGURE_ALGORITHMS
 """the learners compared: rla, alo, ddqn_alo, fbs, alo_plus"""
 SOURCES = ("fig_training", "fig_antenna", "fig_power", "fig_jain")

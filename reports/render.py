@@ -28,7 +28,7 @@ from . import stats
 from .aggregate import METRICS, si_scale
 from .claims import FINAL_FRACTION, JAIN_HIGH, REWARD_CLOSE_TOL, UNITS, ClaimResult
 from .load import EXTRA_TABLES, RUN_TABLES, Inputs, TuningStudy, default_readings
-from .objective import LEARNERS, OBJECTIVE, ObjectiveResult, point_labels
+from .objective import LEARNERS, METRIC_NAMES, ObjectiveResult, point_labels
 from .sections import Section
 
 __all__ = ["md_table", "frame_table", "claim_table", "claim_facts", "verdict_text", "verdict_grid",
@@ -218,10 +218,9 @@ def _section_view(section: Section) -> dict:
 
 # -- diagnostics ----------------------------------------------------------------------------
 
-def _diagnostics_view(diagnostics: dict | None) -> dict:
-    diagnostics = diagnostics or {}
+def _diagnostics_view(diagnostics: dict) -> dict:
     out = {"codebook": None, "alo_beams": None}
-    d = diagnostics.get("codebook")
+    d = diagnostics["codebook"]
     if d:
         by_m = None
         if d["by_m"] is not None:
@@ -229,7 +228,7 @@ def _diagnostics_view(diagnostics: dict | None) -> dict:
             by_m = {"unit": unit, "table": cells_table("M", [(str(m), s, scale) for m, s in d["by_m"]],
                                                        "variant", d["order"])}
         out["codebook"] = {**d, "table": metrics_table(d["summary"], "variant", d["order"]), "by_m_table": by_m}
-    d = diagnostics.get("alo_beams")
+    d = diagnostics["alo_beams"]
     if d:
         own = md_table(["algorithm", "seed", "transmissions", "pick = q[n] beam",
                         "pick = other end's beam", "pick within 1 of q[n] beam"],
@@ -455,7 +454,6 @@ def objective_view(result: ObjectiveResult | None, sources: dict[str, str] | Non
     sources = sources or {}
     table = _pair_order(result.table)
     labels = point_labels(table)
-    names = {OBJECTIVE: "discounted return", "sdc": "SDC"}
     summary = []
     by = {(s.learner, s.heuristic, s.metric): s for s in result.summary.itertuples()}
     for lrn, h in dict.fromkeys(zip(table["learner"], table["heuristic"])):
@@ -466,10 +464,10 @@ def objective_view(result: ObjectiveResult | None, sources: dict[str, str] | Non
                        f"{s.wins}/{s.seed_pairs}; {s.above} ▲, {s.below} ▼, {s.unresolved} ·"
                        + (f", {s.no_interval} –" if s.no_interval else ""))
         summary.append(row)
-    header = ["learner", "against", *[f"{names[m]}: seeds higher; points" for m in result.metrics]]
+    header = ["learner", "against", *[f"{METRIC_NAMES[m]}: seeds higher; points" for m in result.metrics]]
     return {"used": [sources.get(n, f"{n}.csv") for n in result.used],
             "availability": result.availability, "loose_pairs": result.loose_pairs,
-            "metrics": [names[m] for m in result.metrics], "empty": table.empty,
+            "metrics": [METRIC_NAMES[m] for m in result.metrics], "empty": table.empty,
             "summary": md_table(header, summary),
             "grid": frame_table(verdict_grid(table, result.metrics)) if not table.empty else "",
             "points": len(labels), "default": next((v for v in labels.values() if v.startswith("default")), None),
@@ -616,7 +614,7 @@ def render_report(context: dict) -> str:
 def page_context(sections: list[Section], claims: list[ClaimResult], inputs: Inputs,
                  prov: dict[str, str], findings: str = "", tuning: str = "", *,
                  objective: dict | None = None, variants: dict | None = None,
-                 diagnostics: dict | None = None, links: dict[str, str] | None = None,
+                 diagnostics: dict, links: dict[str, str] | None = None,
                  **bootstrap) -> dict:
     """Everything the templates print: the views of this module over the report's results."""
     counts = {v or "none": sum(c.outcome == v for c in claims)

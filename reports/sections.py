@@ -22,7 +22,7 @@ from uavdc.algorithms import REFERENCE_ALGORITHMS, algorithm_label, order_algori
 from . import aggregate as agg
 from . import plots
 from .load import Inputs
-from .objective import OBJECTIVE, ObjectiveResult, point_labels
+from .objective import METRIC_NAMES, ObjectiveResult, point_labels
 from .specs import FigureSpec
 
 __all__ = ["Section", "BUILDERS", "training_window", "comparison_figures"]
@@ -237,13 +237,12 @@ def comparison_figures(result: ObjectiveResult | None, figures_dir: Path,
     if result is None or result.table.empty:
         return {}
     labels = point_labels(result.table)
-    names = {OBJECTIVE: "discounted return", "sdc": "SDC"}
     out = {}
     for learner, table in result.table.groupby("learner", sort=False):
         heuristics = list(dict.fromkeys(table["heuristic"]))
         fig, axes = plt.subplots(len(heuristics), len(result.metrics), squeeze=False, sharey=True,
                                  figsize=(3.6 * len(result.metrics) + 1.6, 0.26 * len(labels) * len(heuristics) + 1.3))
-        plots.plot_comparison(table, labels, result.metrics, axes, names)
+        plots.plot_comparison(table, labels, result.metrics, axes, METRIC_NAMES)
         seeds = int(table["n_seeds"].max())
         fig.suptitle(f"{algorithm_label(learner)} against the heuristics, paired by seed "
                      f"({'preset ' + preset + ', ' if preset else ''}{seeds} seeds, 95% BCa)",

@@ -1,16 +1,11 @@
 """The report's figures as data: one :class:`FigureSpec` per PNG, in report order.
 
 A spec says which results table a figure reads, what it puts on the axes and which plot function
-of :mod:`reports.plots` draws it; ``kind`` picks the section builder of
-:mod:`reports.sections` that turns it into a figure, a caption and tables:
-
-- ``sweep``: a metric against a grid column (``x``), mean over seeds with its interval per
-  algorithm; the plot function is ``f(summary, ax=None) -> Axes`` with ``summary`` from
-  :func:`reports.aggregate.sweep_summary`. Adding such a figure is one entry here and one plot
-  function (``docs/extending.md``).
-- ``training``: a learning curve from the training history (``metric``: reward or sdc).
-- ``trajectory``: one run's flight, drawn by ``f(path, gns, ax=None, algorithm=...)``.
-- ``inner_loop``: RLA with MMSE against RLA with SCA + SDR, paired by seed.
+of :mod:`reports.plots` draws it; ``kind`` picks the section builder of :mod:`reports.sections`:
+``sweep`` (a metric against a grid column ``x``, drawn by ``f(summary, ax=None) -> Axes`` from
+:func:`reports.aggregate.sweep_summary`: adding one is an entry here and a plot function,
+``docs/extending.md``), ``training`` (a learning curve), ``trajectory`` (one run's flight) or
+``inner_loop`` (RLA with MMSE against RLA with SCA + SDR, paired by seed).
 """
 
 from __future__ import annotations
