@@ -97,14 +97,14 @@ def test_the_weight_modes_compute_the_plain_network(noisy, dueling):
     network = net(0, 1, noisy=noisy, dueling=dueling)
     obs = torch.randn(2, 6, OBS, generator=torch.Generator().manual_seed(1))
     n_head = sum(SIZES) + dueling
-    for mode in ("mean", "noisy"):
+    for mode in ("mean", "composed", "factorised"):
         out = network.head_output(obs, network.weights(mode))
         assert out.shape == (2, 6, n_head)
         for s in range(2):
             torch.testing.assert_close(out[s], dense_head(network, s, obs[s], mode), rtol=1e-5, atol=1e-6)
     if noisy:   # the noise matters in training modes, not in the means
         mean = network.head_output(obs, network.weights("mean"))
-        assert not torch.allclose(network.head_output(obs, network.weights("noisy")), mean)
+        assert not torch.allclose(network.head_output(obs, network.weights("factorised")), mean)
         network.reset_noise(gens(5, 6))
         assert torch.equal(network.head_output(obs, network.weights("mean")), mean)
 
@@ -112,7 +112,7 @@ def test_the_weight_modes_compute_the_plain_network(noisy, dueling):
 def test_noisy_gradients_reach_mu_and_sigma_by_the_chain_rule():
     """d/d sigma_ij = eps_ij * d/d mu_ij for the factorised noise."""
     network = net(0)
-    out = network.head_output(torch.ones(1, 3, OBS), network.weights("noisy"))
+    out = network.head_output(torch.ones(1, 3, OBS), network.weights("composed"))
     grads = torch.autograd.grad(out.sum(), network.params)
     n_in, n_out = network.layers[2]
     start = sum(a + b for a, b in network.layers[:2])
@@ -143,12 +143,12 @@ def test_shared_beam_head_is_gn_permutation_equivariant_and_reads_the_gn_feature
                               beam_hidden=6)
     assert network.layers[2] == (8, 1 + 4) and network.layers[3:] == [(2, 6), (6, 5)]
     obs = torch.randn(1, 4, 8, generator=torch.Generator().manual_seed(0))
-    h = network.head_output(obs, network.weights("noisy"))
+    h = network.head_output(obs, network.weights("factorised"))
     assert h.shape == (1, 4, 1 + 4 + 3 * 5)
     swapped = obs.clone()
     swapped[..., 2:4], swapped[..., 4:6] = obs[..., 4:6], obs[..., 2:4]          # GN 0 <-> GN 1
     g_swapped = network.gn_features(swapped)
-    beams = network.head_output(obs, network.weights("noisy"), network.gn_features(swapped))[..., 5:]
+    beams = network.head_output(obs, network.weights("factorised"), network.gn_features(swapped))[..., 5:]
     assert torch.equal(g_swapped[..., 0, :], network.gn_features(obs)[..., 1, :])
     torch.testing.assert_close(beams[..., 0:5], h[..., 10:15])
     torch.testing.assert_close(beams[..., 5:10], h[..., 5:10])

@@ -290,3 +290,38 @@ def test_a_seeds_mean_over_episodes_or_updates_does_not_depend_on_its_stack():
             assert alone.shape == (1,) and alone[0] == _mean_over_rows(rows)[s]
             pairwise_differs |= np.mean(rows[:, s:s + 1], axis=0)[0] != np.mean(rows, axis=0)[s]
     assert pairwise_differs      # what the helper is for: numpy's own mean does differ here
+
+
+def test_the_counted_beam_rows_are_the_full_beam_heads_values_and_gradients():
+    """ALO+'s update reads the shared beam head on the counted rows only (the transmitting GNs,
+    in per-seed chunks): the stored beams' values there are the full head's, zero elsewhere,
+    and a loss on them has the full head's gradient, to float rounding (same mathematics). One
+    seed counts no row, one more rows than a chunk holds."""
+    from uavdc.training import make_agent
+
+    cfg = SMOKE.agent.replace(beam_head="shared", beam_credit="per_gn", beam_input="onehot",
+                              beam_loss="transmitting", batch_size=8)
+    venv = VecDataCollectionEnv(SMOKE.scenario, [0], "codebook", "compact")
+    layout, nvec = venv.observation_layout, venv.single_action_space.nvec
+    K, S, B = SMOKE.scenario.num_gns, 3, 8
+    agent = make_agent("fdqn", venv.single_observation_space.shape[0], nvec.tolist(), cfg, 100, [1, 2, 3], 4,
+                       beam_branches=K, gn_index=layout.gn_index, gn_names=layout.gn_names)
+    rng = np.random.default_rng(0)
+    obs = torch.from_numpy(rng.uniform(-1, 1, (S, B, venv.single_observation_space.shape[0])).astype(np.float32))
+    actions = torch.from_numpy(np.stack([[rng.integers(0, nvec) for _ in range(B)] for _ in range(S)]))
+    mask = (rng.random((S, B, K)) < np.array([0.0, 0.2, 0.9])[:, None, None]).astype(np.float32)
+    assert mask[0].sum() == 0 and mask[2].sum() > agent.BEAM_CHUNK
+    J = agent._joint.stop
+    weights = agent.online.weights("composed")
+    rows = agent._beam_rows(obs, actions[..., J:], mask, weights)
+    full = agent.online.head_output(obs, weights).gather(2, actions[..., J:] + agent.online.branch_offset[J:])
+    full = full * torch.from_numpy(mask)
+    torch.testing.assert_close(rows, full, rtol=1e-5, atol=1e-6)
+    assert torch.equal(rows[torch.from_numpy(mask) == 0], torch.zeros(int((mask == 0).sum())))
+    w = torch.from_numpy(rng.standard_normal((S, B, K)).astype(np.float32))
+    g_rows = torch.autograd.grad((rows * w).sum(), agent.online.params, allow_unused=True, retain_graph=True)
+    g_full = torch.autograd.grad((full * w).sum(), agent.online.params, allow_unused=True)
+    for p, a, b in zip(agent.online.params, g_rows, g_full):              # None: no gradient at all
+        torch.testing.assert_close(torch.zeros_like(p) if a is None else a, torch.zeros_like(p) if b is None else b,
+                                   rtol=1e-4, atol=1e-6)
+    assert g_rows[-1].abs().sum() > 0                                       # the beam head does learn

@@ -268,18 +268,20 @@ class StackedQNetwork:
         torch.copysign(x.abs().sqrt_(), x, out=x)
 
     def weights(self, mode: str) -> list[tuple[torch.Tensor, ...]]:
-        """Per layer, what :meth:`head_output` multiplies by, in one of two modes:
+        """Per layer, what :meth:`head_output` multiplies by, in one of three modes:
 
         - ``"mean"``: (W^T ``[S, in, out]``, b ``[S, out]``): the plain layer, or a noisy
           layer's means (acting without noise);
-        - ``"noisy"``: noisy layers as (mu^T ``[S, in, out]``, sigma^T, b = mu_b + sigma_b *
-          eps_out ``[S, out]``, eps_in ``[S, 1, in]``, eps_out ``[S, 1, out]``), for the
-          factorised product x W^T = x mu^T + ((x * eps_in) sigma^T) * eps_out, which never
-          builds W = mu + sigma * eps_out eps_in^T (differentiable in mu and sigma: the update's
-          online net; without gradient: acting and the target net).
-        Without noise both modes are ``"mean"``."""
-        if mode not in ("mean", "noisy"):
-            raise ValueError(f"mode={mode!r}: 'mean' or 'noisy'")
+        - ``"composed"``: noisy layers as (mu + sigma * eps_out eps_in^T)^T and b = mu_b +
+          sigma_b * eps_out, built once, differentiable in mu and sigma (the update's online
+          net: one product per layer and pass, and W serves both of its passes);
+        - ``"factorised"``: noisy layers as (mu^T, sigma^T, b, eps_in ``[S, 1, in]``, eps_out
+          ``[S, 1, out]``), for x W^T = x mu^T + ((x * eps_in) sigma^T) * eps_out without
+          building W (acting and the target net: no gradient, and for one row or one pass two
+          products cost less than building W).
+        Without noise every mode is ``"mean"``."""
+        if mode not in ("mean", "composed", "factorised"):
+            raise ValueError(f"mode={mode!r}: 'mean', 'composed' or 'factorised'")
         out = []
         for i, start, n_in, n_out in self._layout:
             if not self.noisy or mode == "mean":
@@ -290,7 +292,11 @@ class StackedQNetwork:
             eps_in = self.noise[:, start:start + n_in]                            # [S, in]
             eps_out = self.noise[:, start + n_in:start + n_in + n_out]            # [S, out]
             bias = torch.addcmul(b_mu, b_sigma, eps_out)                          # [S, out]
-            out.append((w_mu, w_sigma, bias, eps_in.unsqueeze(1), eps_out.unsqueeze(1)))
+            if mode == "composed":
+                eps_w = eps_in.unsqueeze(2) * eps_out.unsqueeze(1)                # [S, in, out]
+                out.append((torch.addcmul(w_mu, w_sigma, eps_w), bias))
+            else:
+                out.append((w_mu, w_sigma, bias, eps_in.unsqueeze(1), eps_out.unsqueeze(1)))
         return out
 
     def gn_features(self, obs: torch.Tensor) -> torch.Tensor:                # [..., obs] -> [..., K, F']
@@ -313,8 +319,8 @@ class StackedQNetwork:
         S, B = obs.shape[:2]
         g = self.gn_features(obs) if gn_features is None else gn_features        # [S, B, K, F']
         g = g.reshape(S, B * self.gn_index.shape[0], -1).contiguous()            # [S, B*K, F']
-        beams = _linear(F.relu(_linear(g, weights[3])), weights[4])               # [S, B*K, n_beams]
-        return torch.cat([main, beams.reshape(S, B, -1)], dim=2)
+        beam_out = _linear(F.relu(_linear(g, weights[3])), weights[4])            # [S, B*K, n_beams]
+        return torch.cat([main, beam_out.reshape(S, B, -1)], dim=2)
 
     def beam_chunks(self, rows: torch.Tensor, chunk_seed: torch.Tensor, weights) -> torch.Tensor:
         """The shared beam head on chunks of GN feature rows: ``rows`` ``[T, C, F']``, chunk t

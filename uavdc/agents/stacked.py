@@ -229,7 +229,7 @@ class StackedAgent:
         current noise sample when ``training``, on the noise-free means otherwise. Draws
         nothing and leaves the noise as it is."""
         x = torch.as_tensor(obs, dtype=torch.float32).reshape(self.S, 1, self.obs_dim)   # [S, 1, obs_dim]
-        out = self.online.head_output(x, self.online.weights("noisy" if training else "mean"))
+        out = self.online.head_output(x, self.online.weights("factorised" if training else "mean"))
         return greedy_runs(out.reshape(self.S, -1).numpy(), self.online.size_runs)    # [S, nb]
 
     def act(self, obs: np.ndarray, explore: bool = True) -> np.ndarray:
@@ -314,7 +314,7 @@ class StackedAgent:
             self.target.reset_noise(self.generators)
             self._fresh_noise = True
 
-        online_w = self.online.weights("noisy")                                   # with autograd
+        online_w = self.online.weights("composed")                                # with autograd
         # per-GN credit on the shared beam head: the beam branches take no bootstrap and their
         # loss reads only the stored beam of the GNs it counts, so the next state needs no beam
         # head and the current state only those GNs' rows (DQfD's margin term reads them all)
@@ -329,7 +329,7 @@ class StackedAgent:
             out_next = self.online.head_output(next_obs, online_w, gn_next, beams_next)   # [S, B, n_out]
             next_actions = torch.from_numpy(greedy_runs(
                 out_next.reshape(S * B, -1).numpy(), next_runs)).view(S, B, -1)
-            target_out = self.target.head_output(next_obs, self.target.weights("noisy"), gn_next, beams_next)
+            target_out = self.target.head_output(next_obs, self.target.weights("factorised"), gn_next, beams_next)
             q_next, joint_next = self.branch_values(target_out, next_actions)
         out = self.online.head_output(obs, online_w, beams=not rows_only)        # [S, B, n_out]
         q, joint = self.branch_values(out, actions[..., :J] if self._shared_per_gn else actions)
