@@ -16,7 +16,7 @@ GROUPS = ("beamforming", "env", "train", "workers", "runs", "stacked")
 """in run order (``runs`` uses the worker scaling measured by ``workers``)"""
 
 KEYS = {
-    "beamforming": ("sca_vs_mmse_time_ratio", "sca_mmse_rate_gap"),
+    "beamforming": ("sca_vs_mmse_time_ratio", "sca_mmse_rate_gap", "mmse_sinr_stack"),
     "env": ("env_steps_per_s",),
     "train": ("train_steps_per_s", "train_steps_per_s_by_size", "train_steps_per_s_by_observation",
               "alo_train_steps_per_s"),
