@@ -142,13 +142,11 @@ def build(results_dir: Path = ROOT / "results", out_dir: Path = ROOT / "reports"
     def link(path: Path) -> str:
         return Path(os.path.relpath(Path(path).resolve(), out_dir.resolve())).as_posix()
 
-    sources = {name: inputs.path(name) for name in inputs.tables}
     context = page_context(
         sections, claims, inputs, provenance(ROOT), findings,
         tuning_table(studies, link) if studies else "",
-        objective=objective_view(objective, sources, cmp_main, links.get("objective_points")),
-        variants=objective_view(variants, {n: v_inputs.path(n) for n in v_inputs.tables} if v_inputs else {},
-                                cmp_variants, links.get("variants_points")),
+        objective=objective_view(objective, inputs, cmp_main, links.get("objective_points")),
+        variants=objective_view(variants, v_inputs, cmp_variants, links.get("variants_points")),
         diagnostics=diagnostics_data(inputs, **bootstrap), links=links, **bootstrap)
     report = out_dir / "REPORT.md"
     report.write_text(render_report(context), encoding="utf-8")

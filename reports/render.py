@@ -445,13 +445,13 @@ def _pair_order(table: pd.DataFrame) -> pd.DataFrame:
                                             kind="stable").drop(columns="_o")
 
 
-def objective_view(result: ObjectiveResult | None, sources: dict[str, str] | None = None,
+def objective_view(result: ObjectiveResult | None, inputs: Inputs | None = None,
                    figures: dict[str, str] | None = None, csv: str | None = None) -> dict | None:
-    """The learners-against-heuristics section's context: the tally per pair and metric
-    (``summary``), the verdict grid, the figures (learner -> PNG) and the CSV of every point."""
+    """The learners-against-heuristics section's context: the tables read (cited as ``inputs``
+    cites them), the tally per pair and metric (``summary``), the verdict grid, the figures
+    (learner -> PNG) and the CSV of every point."""
     if result is None:
         return None
-    sources = sources or {}
     table = _pair_order(result.table)
     labels = point_labels(table)
     summary = []
@@ -465,7 +465,7 @@ def objective_view(result: ObjectiveResult | None, sources: dict[str, str] | Non
                        + (f", {s.no_interval} –" if s.no_interval else ""))
         summary.append(row)
     header = ["learner", "against", *[f"{METRIC_NAMES[m]}: seeds higher; points" for m in result.metrics]]
-    return {"used": [sources.get(n, f"{n}.csv") for n in result.used],
+    return {"used": [inputs.path(n) if inputs else f"{n}.csv" for n in result.used],
             "availability": result.availability, "loose_pairs": result.loose_pairs,
             "metrics": [METRIC_NAMES[m] for m in result.metrics], "empty": table.empty,
             "summary": md_table(header, summary),

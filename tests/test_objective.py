@@ -11,6 +11,7 @@ import pytest
 from reports import objective as ob
 from reports import stats as st
 from reports.build import build
+from reports.load import Inputs
 from reports.render import objective_view
 
 BOOT = {"n_resamples": 200}
@@ -98,13 +99,13 @@ def test_objective_table_pairs_only_seeds_both_have():
     assert ob.objective_table(runs, ("sdc",), **BOOT)["metric"].unique().tolist() == ["sdc"]
 
 
-def _section(tables, sources=None, **bootstrap) -> dict:
+def _section(tables, inputs=None, **bootstrap) -> dict:
     """The section's context as the report builds it: the numbers, then the tables."""
-    return objective_view(ob.objective_result(tables, **bootstrap), sources)
+    return objective_view(ob.objective_result(tables, **bootstrap), inputs)
 
 
 def test_section_with_the_column():
-    view = _section({"fig_antenna": _runs()}, {"fig_antenna": "results/x/fig_antenna.csv"}, **BOOT)
+    view = _section({"fig_antenna": _runs()}, Inputs(source="results/x"), **BOOT)
     assert view["used"] == ["results/x/fig_antenna.csv"] and view["availability"]["state"] == "ok"
     assert view["metrics"] == ["discounted return", "SDC"] and view["points"] == 2
     lines = view["summary"].splitlines()
