@@ -101,13 +101,9 @@ def draw_figures(results_dir: Path, tables: Iterable[str] | None = None,
 def build(results_dir: Path = ROOT / "results", out_dir: Path = ROOT / "reports",
           tuning_dir: Path = ROOT / "results" / "tuning", **bootstrap) -> Path:
     """Write ``<out_dir>/figures/*.png``, ``<out_dir>/tables/*.csv`` and ``<out_dir>/REPORT.md``;
-    return the report path.
-
-    ``bootstrap``: ``n_resamples``, ``confidence``, ``random_state`` of every interval
-    (:mod:`reports.stats`). Raises :class:`reports.checks.TableError` before writing anything
-    when a table fails its checks. Figures whose inputs are missing are not drawn, and a PNG or
-    CSV of the folders that this build did not write is removed, so they always match the report.
-    """
+    return the report path. ``bootstrap``: ``n_resamples``, ``confidence``, ``random_state`` of
+    every interval. A PNG or CSV of those folders that this build did not write is removed, so
+    they always match the report."""
     results_dir, out_dir = Path(results_dir), Path(out_dir)
     inputs = load_results(results_dir)                       # every check before any output
     variants_dir = find_results_dir(results_dir) / VARIANTS_DIR   # beside the tables read

@@ -135,18 +135,17 @@ def check_complete(table: pd.DataFrame, name: str, label: str) -> None:
     rest = [k for k in keys if k not in _GRID]
     axes = ([sorted(set(map(tuple, table[grid].to_numpy().tolist())))] if grid else []) + \
         [[(v,) for v in sorted(table[k].unique())] for k in rest]
-    order = [*grid, *rest]
+    order, words = [*grid, *rest], (["grid point"] if grid else []) + rest
     keyed = list(map(tuple, table[order].to_numpy().tolist()))
     present = set(keyed)
     if len(present) < len(keyed):
         seen: set[tuple] = set()
         twice = next(k for k in keyed if k in seen or seen.add(k))
         raise _fail(label, f"two rows for {_key_text(order, twice)}: a table holds one row per "
-                           f"{' x '.join((['grid point'] if grid else []) + rest)}")
+                           f"{' x '.join(words)}")
     for combo in itertools.product(*axes):
         key = tuple(itertools.chain(*combo))
         if key not in present:
-            words = (["grid point"] if grid else []) + rest
             sizes = " x ".join(f"{len(a)} {w}s" for a, w in zip(axes, words))
             raise _fail(label, f"no row for {_key_text(order, key)}: a complete table holds one row "
                                f"per {' x '.join(words)} ({sizes} = {math.prod(map(len, axes))} rows), "

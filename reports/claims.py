@@ -422,10 +422,8 @@ def claim_5(jain_runs: pd.DataFrame | None, **bootstrap) -> ClaimResult:
 
 
 def evaluate_claims(tables: Mapping[str, pd.DataFrame | None], **bootstrap) -> list[ClaimResult]:
-    """All five claims from the results tables (keys: ``fig_training``, ``fig_training_history``,
-    ``fig_antenna``, ``fig_power``, ``fig_energy``, ``fig_jain``; missing keys or ``None`` are
-    missing data). ``fig_energy`` falls back to ``fig_power`` (same runs). ``bootstrap``:
-    ``n_resamples``, ``confidence``, ``random_state`` of every interval."""
+    """All five claims from the results tables (name -> table; a missing name or None is missing
+    data). ``fig_energy`` falls back to ``fig_power`` (the same runs)."""
     get = tables.get
     energy = get("fig_energy") if _usable(get("fig_energy")) else get("fig_power")
     sweeps = {k: get(k) for k in _CLAIM_INPUTS[2]}

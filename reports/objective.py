@@ -16,6 +16,7 @@ Pure functions, as in :mod:`reports.claims`; the section's sentences are the tem
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -97,19 +98,13 @@ def objective_table(runs: pd.DataFrame, metrics: tuple[str, ...] = (OBJECTIVE, "
     grid = [c for c in GRID if c in runs.columns]
     metrics = tuple(m for m in metrics if m in runs.columns)
     present = set(runs["algorithm"])
+    pairs = [(lrn, h) for lrn in learners if lrn in present for h in heuristics_for(lrn) if h in present]
     for key, point in runs.groupby(grid, sort=True) if grid else [((), runs)]:
         key = dict(zip(grid, key if isinstance(key, tuple) else (key,)))
-        for learner in learners:
-            if learner not in present:
-                continue
-            for heuristic in heuristics_for(learner):
-                if heuristic not in present:
-                    continue
-                for metric in metrics:
-                    a, b = _paired_values(point, learner, heuristic, metric)
-                    rows.append({**{c: key.get(c, np.nan) for c in GRID}, "learner": learner,
-                                 "heuristic": heuristic, "metric": metric,
-                                 **paired_comparison(a, b, **bootstrap)})
+        for (learner, heuristic), metric in itertools.product(pairs, metrics):
+            a, b = _paired_values(point, learner, heuristic, metric)
+            rows.append({**{c: key.get(c, np.nan) for c in GRID}, "learner": learner, "heuristic": heuristic,
+                         "metric": metric, **paired_comparison(a, b, **bootstrap)})
     return pd.DataFrame(rows, columns=TABLE_COLUMNS)
 
 
@@ -159,11 +154,9 @@ def objective_availability(runs: pd.DataFrame, learners: tuple[str, ...] = LEARN
     values = pd.to_numeric(runs[OBJECTIVE], errors="coerce")
     compared = runs["algorithm"].isin([*learners, "greedy", "greedy_codebook"])
     lacking = int((values.isna() & compared).sum())
-    if values[compared].notna().sum() == 0:
-        return {"usable": False, "state": "empty", "lacking": lacking,
-                "compared": int(compared.sum())}
-    return {"usable": True, "state": "partial" if lacking else "ok", "lacking": lacking,
-            "compared": int(compared.sum())}
+    usable = bool(values[compared].notna().any())
+    return {"usable": usable, "state": "empty" if not usable else "partial" if lacking else "ok",
+            "lacking": lacking, "compared": int(compared.sum())}
 
 
 def loose_pairing_runs(runs: pd.DataFrame) -> int:

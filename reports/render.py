@@ -125,7 +125,7 @@ def _interval(estimate: float, low: float, high: float, scale: float = 1.0, sign
 
 def _band(summary: pd.DataFrame) -> dict:
     """How many groups of a seed summary fell back to the percentile interval, of how many."""
-    methods = summary["ci_method"] if "ci_method" in summary else pd.Series(dtype=str)
+    methods = summary["ci_method"]
     return {"percentile": int((methods == "percentile").sum()),
             "groups": int((methods != "none").sum())}
 

@@ -168,14 +168,9 @@ def spearman_interval(groups: Sequence[Sequence[float]], xs: Sequence[float], *,
 
 def verdict(low: float, high: float, *, direction: int = +1, threshold: float = 0.0,
             inclusive: bool = False) -> str | None:
-    """Read a claim from an interval: is the quantity above ``threshold`` (``direction=+1``) or
-    below it (``-1``)?
-
-    ``holds`` if the whole interval is on the claimed side, ``fails`` if it is wholly on the
-    other side, ``unresolved`` if it straddles the threshold; ``None`` if a bound is NaN (no
-    interval: a single seed). ``inclusive``: a bound equal to the threshold counts as on the
-    claimed side (for "at least" claims), else it straddles.
-    """
+    """Is the quantity above ``threshold`` (``direction=+1``) or below it (``-1``)? The outcome
+    of the interval (module docstring); None if a bound is NaN (a single seed). ``inclusive``: a
+    bound equal to the threshold counts as on the claimed side (for "at least" claims)."""
     if direction not in (+1, -1):
         raise ValueError(f"direction={direction!r}: must be +1 or -1")
     if not (np.isfinite(low) and np.isfinite(high)):
