@@ -137,12 +137,10 @@ def final_window(history: pd.DataFrame, value: str, fraction: float = 0.1,
 
 
 def select_preset(runs: pd.DataFrame) -> tuple[pd.DataFrame, str | None, list[str]]:
-    """Keep the rows of one preset, so seeds of different budgets are never averaged together.
-
-    The preset kept is the one with the most rows; ties go to the larger budget (``paper`` >
-    ``quick`` > ``smoke`` > others, alphabetically). Returns ``(rows, kept, dropped)``; a table
-    without a ``preset`` column is returned whole with ``kept=None``.
-    """
+    """Keep the rows of one preset, so seeds of different budgets are never averaged together:
+    the one with the most rows, ties to the larger budget (``paper`` > ``quick`` > ``smoke`` >
+    others, alphabetically). Returns ``(rows, kept, dropped)``; without a ``preset`` column the
+    whole table, ``kept=None``."""
     if "preset" not in runs.columns or runs.empty:
         return runs, None, []
     counts = runs["preset"].astype(str).value_counts()

@@ -404,11 +404,11 @@ def _tally(outcomes: pd.Series) -> dict[str, int]:
 
 def _claim_view(c: ClaimResult) -> dict:
     table = claim_table(c)
-    if "seeds_needed" in table and not (table["outcome"] == stats.UNRESOLVED).any():
+    unresolved = table["outcome"] == stats.UNRESOLVED
+    if unresolved.any():
+        table["seeds_needed"] = [_seeds(n) if u else "" for n, u in zip(table["seeds_needed"], unresolved)]
+    else:
         table = table.drop(columns="seeds_needed")       # nothing unresolved: no column for it
-    elif "seeds_needed" in table:
-        table["seeds_needed"] = [_seeds(n) if o == stats.UNRESOLVED else ""
-                                 for n, o in zip(table["seeds_needed"], table["outcome"])]
     return {"number": c.number, "verdict": verdict_text(c), "outcome": c.outcome,
             "facts": claim_facts(c), "table": table, "rows": len(table)}
 
