@@ -20,8 +20,8 @@ GROUP`` (a comma list for several; no ``--only``: all), each one module:
   :mod:`benchmarks.sweeps_bench`;
 - ``runs`` (:mod:`benchmarks.bench_runs`): ``seconds_per_paper_run``, ``paper_preset_hours``,
   ``peak_rss_mb_per_run``;
-- ``stacked`` (:mod:`benchmarks.bench_stacked`): ``stacked_train_cost``, ``stacked_train_cost_alo``, ``vec_env_cost``,
-  ``paper_preset_hours_stacked``, ``stack_peak_rss_mb``.
+- ``stacked`` (:mod:`benchmarks.bench_stacked`): ``stacked_train_cost``, ``stacked_train_cost_alo``,
+  ``stacked_train_cost_alo_plus``, ``vec_env_cost``, ``paper_preset_hours_stacked``, ``stack_peak_rss_mb``.
 
 What the suite does not run has a command of its own (``--help`` for the options):
 

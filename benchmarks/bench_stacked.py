@@ -2,7 +2,8 @@
 steps per second per seed, the paper preset in hours from stacked runs, and the peak memory
 of a stack.
 
-``stacked_train_cost`` (RLA) and ``stacked_train_cost_alo`` (ALO, S = 1 and 10):
+``stacked_train_cost`` (RLA), ``stacked_train_cost_alo`` (ALO) and ``stacked_train_cost_alo_plus``
+(ALO+, the largest share of the preset; both S = 1 and 10):
 ``uavdc.training.train_stack`` on the paper preset's scenario and
 agent, for S seeds at once, timed per training episode with its ``progress`` callback over
 the learning episodes only (after the warm-up episodes, so set-up and the uniform warm-up do
@@ -201,6 +202,8 @@ def run(budget: str) -> dict[str, Any]:
     results = {"stacked_train_cost": stacked_train_cost(budget),
                # the codebook learner: a head of K x M more outputs, more arithmetic per update
                "stacked_train_cost_alo": stacked_train_cost(budget, "alo", (1, 10)),
+               # the shared beam head with per-GN credit, on the transmitting GNs' rows
+               "stacked_train_cost_alo_plus": stacked_train_cost(budget, "alo_plus", (1, 10)),
                "vec_env_cost": vec_env_cost(budget)}
     results.update(paper_preset_hours_stacked(budget))
     results.update(stack_peak_rss(budget))

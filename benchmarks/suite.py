@@ -22,8 +22,8 @@ KEYS = {
               "alo_train_steps_per_s"),
     "workers": ("worker_scaling",),
     "runs": ("seconds_per_paper_run", "paper_preset_hours", "peak_rss_mb_per_run"),
-    "stacked": ("stacked_train_cost", "stacked_train_cost_alo", "vec_env_cost", "paper_preset_hours_stacked",
-                "stack_peak_rss_mb"),
+    "stacked": ("stacked_train_cost", "stacked_train_cost_alo", "stacked_train_cost_alo_plus", "vec_env_cost",
+                "paper_preset_hours_stacked", "stack_peak_rss_mb"),
 }
 """the result keys each group reports (``peak_rss_mb_per_run`` not at the tiny budget)"""
 
