@@ -57,14 +57,11 @@ def paired_comparison(learner: np.ndarray, heuristic: np.ndarray, **bootstrap) -
     """One learner against one heuristic on one metric, ``learner[i]``, ``heuristic[i]`` seed i's
     values: the seeds, the ``wins`` (seeds where the learner is strictly higher), the mean paired
     difference learner - heuristic with its paired BCa interval, the verdict of "difference > 0",
-    the ``spread`` of the per-seed differences (ddof=1) and, where unresolved, the seeds needed."""
+    the ``spread`` of the per-seed differences (ddof=1) and, where unresolved, the seeds needed
+    (no seed in common: NaNs and no outcome)."""
     a, b = np.asarray(learner, dtype=float), np.asarray(heuristic, dtype=float)
     if a.shape != b.shape or a.ndim != 1:
         raise ValueError(f"paired values need two equal 1-D arrays, got {a.shape} and {b.shape}")
-    if a.size == 0:
-        return {"n_seeds": 0, "wins": 0, "estimate": np.nan, "ci_low": np.nan,
-                "ci_high": np.nan, "method": "none", "outcome": None, "spread": np.nan,
-                "seeds_needed": np.nan}
     est, low, high, method = difference_interval(a, b, paired=True, **bootstrap)
     outcome = verdict(low, high)
     spread = float(np.std(a - b, ddof=1)) if a.size > 1 else np.nan

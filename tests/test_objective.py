@@ -50,7 +50,9 @@ def test_paired_comparison_hand_computed():
     assert c["estimate"] == pytest.approx(1.25)
     assert c["ci_low"] <= 1.25 <= c["ci_high"] and c["method"] in ("BCa", "percentile")
     assert ob.paired_comparison(np.array([1.0]), np.array([0.0]))["outcome"] is None  # one seed
-    assert ob.paired_comparison(np.array([]), np.array([]))["n_seeds"] == 0
+    none = ob.paired_comparison(np.array([]), np.array([]))          # no seed in common
+    assert (none["n_seeds"], none["wins"], none["method"], none["outcome"]) == (0, 0, "none", None)
+    assert np.isnan([none["estimate"], none["ci_low"], none["ci_high"], none["seeds_needed"]]).all()
     with pytest.raises(ValueError, match="equal"):
         ob.paired_comparison(np.array([1.0, 2.0]), np.array([1.0]))
 
