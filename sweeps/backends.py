@@ -19,7 +19,8 @@ import os
 import socket
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
-from contextlib import contextmanager
+from concurrent.futures import FIRST_COMPLETED, wait
+from contextlib import ExitStack, contextmanager
 from typing import Any
 from urllib.parse import urlsplit
 
@@ -107,9 +108,12 @@ def probe_scheduler(address: str, timeout: float, security: Any = None) -> None:
     try:
         asyncio.run(asyncio.wait_for(handshake(), timeout))
     except (OSError, TimeoutError, ValueError, TypeError) as exc:
-        raise BackendError(f"--scheduler={address}: Dask scheduler unreachable within {timeout:g} s "
-                           f"({type(exc).__name__}: {exc or 'no handshake'}). Start one with "
-                           f"`dask scheduler` and workers with `dask worker {address}`.") from None
+        raise _unreachable(address, timeout, f"{type(exc).__name__}: {exc or 'no handshake'}") from None
+
+
+def _unreachable(address: str | None, timeout: float, why: str) -> BackendError:
+    return BackendError(f"--scheduler={address}: Dask scheduler unreachable within {timeout:g} s ({why}). "
+                        f"Start one with `dask scheduler` and workers with `dask worker {address}`.")
 
 
 @contextmanager
@@ -124,29 +128,21 @@ def dask_client(scheduler: str | None, workers: int, timeout: float,
     scheduler whose security does not match refuses the handshake: ``BackendError``."""
     from distributed import Client, LocalCluster
 
-    cluster = None
-    try:
+    with ExitStack() as stack:
         if scheduler is None:
             tls = {} if security is None else {"security": security, "protocol": "tls"}
-            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                   host="127.0.0.1", dashboard_address=None, **tls)
-            address = cluster.scheduler_address
+            address = stack.enter_context(LocalCluster(
+                n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                dashboard_address=None, **tls)).scheduler_address
         else:
             probe_scheduler(scheduler, timeout, security)
             address = scheduler
         try:
             client = Client(address, timeout=timeout, security=security)
         except (OSError, TimeoutError) as exc:
-            raise BackendError(f"--scheduler={scheduler}: Dask scheduler unreachable within "
-                               f"{timeout:g} s ({exc}). Start one with `dask scheduler` and "
-                               f"workers with `dask worker {scheduler}`.") from None
-        try:
+            raise _unreachable(scheduler, timeout, str(exc)) from None
+        with client:
             yield client
-        finally:
-            client.close()
-    finally:
-        if cluster is not None:
-            cluster.close()
 
 
 def worker_addresses(client: Any) -> list[str]:
@@ -173,53 +169,14 @@ THREAD_ENV = {name: "1" for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", 
 
 
 def _loky_executor(workers: int) -> Any:
+    """joblib's loky process pool (the executor joblib's loky backend drives), used directly
+    rather than through ``joblib.Parallel``, whose ``n_jobs=1`` runs in the calling process: here
+    every stack runs in a worker process whatever ``--workers`` is, so a dying job never takes
+    the sweep with it and the sweep's process never imports torch. It hands stacks to free
+    workers in submission order (the longest-first schedule)."""
     from joblib.externals.loky import get_reusable_executor
 
     return get_reusable_executor(max_workers=workers, timeout=300, env=THREAD_ENV)
-
-
-class _LokyPool:
-    """joblib's loky process pool (``joblib.externals.loky``, the executor joblib's loky backend
-    drives), used directly rather than through ``joblib.Parallel``, whose ``n_jobs=1`` runs in the
-    calling process: here every stack runs in a worker process whatever ``--workers`` is, so a
-    dying job never takes the sweep with it and the sweep's process never imports torch. The
-    executor hands stacks to free workers in submission order (the longest-first schedule)."""
-
-    def __init__(self, workers: int) -> None:
-        self.executor = _loky_executor(workers)
-
-    def submit(self, *args: Any) -> Any:
-        return self.executor.submit(*args)
-
-    def wait(self, futures: Iterable[Any], timeout: float) -> set:
-        from concurrent.futures import FIRST_COMPLETED, wait
-
-        return wait(list(futures), timeout=timeout, return_when=FIRST_COMPLETED).done
-
-    def stop(self, futures: Iterable[Any]) -> None:
-        self.executor.shutdown(wait=False, kill_workers=True)  # (fails the queued futures too)
-
-
-class _DaskPool:
-    """The stacks as tasks of a ``distributed.Client`` (``pure=False``: a stack resubmitted
-    after a crash is a new task); its parallelism is the cluster's."""
-
-    def __init__(self, client: Any) -> None:
-        self.client = client
-
-    def submit(self, fn: Callable, *args: Any) -> Any:
-        return self.client.submit(fn, *args, pure=False)
-
-    def wait(self, futures: Iterable[Any], timeout: float) -> set:
-        from distributed import wait
-
-        try:
-            return wait(list(futures), timeout=timeout, return_when="FIRST_COMPLETED").done
-        except TimeoutError:
-            return set()
-
-    def stop(self, futures: Iterable[Any]) -> None:
-        self.client.cancel(list(futures))
 
 
 def run_stacks(stacks: Sequence[tuple[Any, ...]], *, runner: str = DEFAULT_RUNNER, workers: int = 1,
@@ -241,13 +198,15 @@ def run_stacks(stacks: Sequence[tuple[Any, ...]], *, runner: str = DEFAULT_RUNNE
     alone = False
     while pending:
         batch = list(pending.values())[:1] if alone else list(pending.values())
-        pool = _LokyPool(workers) if client is None else _DaskPool(client)
+        # both executors' futures are concurrent.futures ones; Dask's parallelism is the
+        # cluster's, and pure=False makes a stack resubmitted after a crash a new task
+        pool = _loky_executor(workers) if client is None else client.get_executor(pure=False)
         futures = {pool.submit(execute_stack, stack, runner, progress_dir): stack for stack in batch}
         broke: BaseException | None = None
         returned = False
         try:
             while futures:
-                done = pool.wait(futures, interval)
+                done = wait(futures, timeout=interval, return_when=FIRST_COMPLETED).done
                 if idle is not None:
                     idle()
                 for future in done:
@@ -260,7 +219,7 @@ def run_stacks(stacks: Sequence[tuple[Any, ...]], *, runner: str = DEFAULT_RUNNE
                         broke = broke or future.exception()
         finally:
             if futures:          # interrupted or closed early: leave no job running behind the sweep
-                pool.stop(futures)
+                pool.shutdown(wait=False, **({"kill_workers": True} if client is None else {}))
         if broke is None:
             continue
         if len(batch) > 1:

@@ -62,8 +62,8 @@ from uavdc.policies import GreedyPolicy, RandomPolicy
 from uavdc.provenance import project_root
 from uavdc.training import greedy_policy, train
 
-__all__ = ["CODEBOOK_VARIANTS", "ALO_BEAM_VARIANTS", "CODEBOOK_LEARNERS", "codebook_table",
-           "inner_loop_table", "alo_beam_table", "main"]
+__all__ = ["CODEBOOK_VARIANTS", "ALO_BEAM_VARIANTS", "codebook_table", "inner_loop_table", "alo_beam_table",
+           "main"]
 
 ROOT = project_root()
 
@@ -80,10 +80,9 @@ CODEBOOK_VARIANTS = {
 
 def codebook_table(seeds: Sequence[int], episodes: int = 10, preset: str = "paper",
                    antennas: Sequence[int] | None = None) -> pd.DataFrame:
-    """One row per (M, seed, variant): evaluation means over ``episodes`` fresh-fading episodes
-    on the layout of ``seed`` (the same layout and fading draws for every variant), for each
-    number of antennas in ``antennas`` (default: the preset's M alone). The evaluation fading
-    is the one ``train`` uses for that seed, so the MMSE row is the ``greedy`` reference run."""
+    """One row per (M, seed, variant) of :data:`CODEBOOK_VARIANTS`, M in ``antennas`` (default:
+    the preset's). The evaluation fading is the one ``train`` uses for that seed, so the MMSE
+    row is the ``greedy`` reference run."""
     # the question (what the slot's own move costs a beam aimed from where the UAV was) exists
     # only when the move comes before the transmission; under transmit_then_move both aims
     # are the transmitting position
@@ -104,8 +103,7 @@ def codebook_table(seeds: Sequence[int], episodes: int = 10, preset: str = "pape
 
 
 def inner_loop_table(seeds: Sequence[int], preset: str = "quick") -> pd.DataFrame:
-    """One row per seed: RLA trained with MMSE, its greedy policy evaluated with MMSE and with
-    SCA + SDR beams on the same evaluation fading (``preset``'s evaluation episodes)."""
+    """The ``inner_loop`` table of the module docstring, one row per seed."""
     base = get_preset(preset)
     rows = []
     for seed in seeds:
@@ -137,14 +135,10 @@ ALO_BEAM_VARIANTS = {
 
 
 class _BeamOverride:
-    """Wraps a learned codebook policy: acts as it does but replaces its K beam indices
-    (``aim="transmit"``: the DFT beam nearest each GN's direction from q[n], where the slot's
-    GNs transmit; ``"other_end"``: from the other end of the slot's move; ``"mmse"``: drops
-    them, for an MMSE env; ``None``: keeps them). Under ``move_then_transmit`` the slot
-    transmits where its move ends (the other end is q[n-1]); under ``transmit_then_move`` where
-    it starts (the other end is q[n+1]). Counts, over the GNs that transmit in a slot, how often
-    the policy's own pick is the q[n] beam, the other end's beam, or within one index of the
-    q[n] beam."""
+    """Wraps a learned codebook policy: acts as it does but replaces its K beam indices by the
+    DFT beam nearest each GN's direction from q[n] (``aim="transmit"``) or from the move's other
+    end (``"other_end"``), drops them for an MMSE env (``"mmse"``) or keeps them (``None``), and
+    counts how often its own pick for a transmitting GN is each of those beams (module docstring)."""
 
     def __init__(self, policy, env: DataCollectionEnv, aim: str | None):
         self.policy, self.env, self.aim = policy, env.unwrapped, aim
@@ -202,10 +196,8 @@ CODEBOOK_LEARNERS = ("alo", "ddqn_alo")
 
 def alo_beam_table(seeds: Sequence[int], preset: str = "paper",
                    algorithms: Sequence[str] = CODEBOOK_LEARNERS) -> pd.DataFrame:
-    """One row per (algorithm, seed, variant) of :data:`ALO_BEAM_VARIANTS`: each codebook
-    learner trained as in ``fig_training`` on ``preset``, its greedy policy evaluated on that
-    run's evaluation fading (``preset``'s evaluation episodes) with its beams kept or
-    overridden."""
+    """The ``alo_beams`` table of the module docstring: one row per (algorithm, seed, variant) of
+    :data:`ALO_BEAM_VARIANTS`."""
     base = get_preset(preset)
     scenario, cfg = base.scenario, base.agent
     rows = []

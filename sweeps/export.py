@@ -42,14 +42,12 @@ from .tracking import (
     TrackingError,
     default_tracking_uri,
     flatten_params,
+    newest,
     project_root,
-    recorded_run_key,
 )
 
-__all__ = ["RESULT_COLUMNS", "EVAL_COLUMNS", "READING_COLUMNS", "HISTORY_COLUMNS", "PATH_COLUMNS",
-           "GN_COLUMNS", "ExportError",
-           "default_results_dir", "results_dir_for", "check_results_dir", "finished_runs_for",
-           "export_figure", "export_figures", "reading_values", "default_readings", "main"]
+__all__ = ["RESULT_COLUMNS", "EVAL_COLUMNS", "READING_COLUMNS", "default_results_dir", "check_results_dir",
+           "export_figures", "default_readings", "store_arguments", "main"]
 
 EVAL_COLUMNS = ["reward", "discounted_return", "coverage_return", "served", "beam_hit_best",
                 "beam_hit_geometric", "beam_chance"]
@@ -76,17 +74,15 @@ class ExportError(RuntimeError):
     """A table could not be written (the runs it holds are safe in the tracking store)."""
 
 
-def default_results_dir(preset: str) -> Path:
-    """``<project root>/results/<preset label>``: each preset (``paper``, ``quick``,
+def default_results_dir(preset: str, results_dir: Path | None = None) -> Path:
+    """``results_dir`` when given (``--results-dir``: that folder exactly), else
+    ``<project root>/results/<preset label>``: each preset (``paper``, ``quick``,
     ``quick-<hash>`` with ``--set`` overrides, ...) exports into a folder of its own."""
+    if results_dir is not None:
+        return Path(results_dir)
     if not preset or "/" in preset or "\\" in preset or preset in (".", ".."):
         raise ValueError(f"preset={preset!r}: not usable as a folder name under results/")
     return project_root() / "results" / preset
-
-
-def results_dir_for(preset: str, results_dir: Path | None = None) -> Path:
-    """``results_dir`` when given (``--results-dir``: that folder exactly), else the preset's."""
-    return Path(results_dir) if results_dir is not None else default_results_dir(preset)
 
 
 def check_results_dir(path: Path, *, option: str = "--results-dir") -> Path:
@@ -111,32 +107,13 @@ def check_results_dir(path: Path, *, option: str = "--results-dir") -> Path:
     return path
 
 
-def finished_runs_for(tracker: Tracker, figure: str, preset: str, left_out: list | None = None) -> list:
-    """FINISHED runs tagged with ``figure`` and ``preset`` whose ``run_key`` tag is the key of
-    their recorded configuration under today's rule (:func:`sweeps.tracking.recorded_run_key`),
-    newest per run_key, in a stable order (algorithm, M, P_max, K, seed). Any other run is left
-    out (appended to ``left_out`` if given): keyed under another rule, or recording a
-    configuration today's code does not have, it would stand beside today's run of the same
-    configuration as a second row."""
-    runs = tracker.search(f"attributes.status = 'FINISHED' and tags.`figure.{figure}` = 'true' "
-                          f"and tags.`preset.{preset}` = 'true'")
-    newest: dict[str, Any] = {}
-    for run in runs:
-        key = run.data.tags.get("run_key")
-        if key is None or recorded_run_key(run) != key:
-            if left_out is not None:
-                left_out.append(run)
-            continue
-        if key not in newest or (run.info.end_time or 0) > (newest[key].info.end_time or 0):
-            newest[key] = run
-    return sorted(newest.values(), key=lambda r: (
-        r.data.tags.get("algorithm", ""), _num(r, "scenario.num_antennas", int),
-        _num(r, "scenario.p_max", float), _num(r, "scenario.num_gns", int),
-        _num(r, "seed", int)))
-
-
 def _num(run: Any, param: str, kind: type) -> Any:
     return kind(run.data.params[param])
+
+
+def _table_order(run: Any) -> tuple:
+    return (run.data.tags.get("algorithm", ""), _num(run, "scenario.num_antennas", int),
+            _num(run, "scenario.p_max", float), _num(run, "scenario.num_gns", int), _num(run, "seed", int))
 
 
 def _result_row(run: Any, figure: str, preset: str) -> dict[str, Any]:
@@ -155,8 +132,11 @@ def _result_row(run: Any, figure: str, preset: str) -> dict[str, Any]:
 
 def reading_values(params: Mapping[str, str]) -> dict[str, Any]:
     """The reading columns of a run logged with ``params`` (its MLflow params, as
-    :func:`sweeps.tracking.flatten_params` writes them)."""
-    return {column: _reading(params, param) for column, param in READING_COLUMNS.items()}
+    :func:`sweeps.tracking.flatten_params` writes them; None where they lack one)."""
+    values = {column: params.get(param) for column, param in READING_COLUMNS.items()}
+    if values["hidden"] is not None:
+        values["hidden"] = "x".join(str(v) for v in json.loads(values["hidden"]))   # "[64, 64]" -> "64x64"
+    return values
 
 
 def default_readings() -> dict[str, Any]:
@@ -166,14 +146,6 @@ def default_readings() -> dict[str, Any]:
 
     default_job = SimpleNamespace(algorithm="rla", seed=0, scenario=Scenario(), agent=AgentConfig())
     return reading_values(flatten_params(default_job))
-
-
-def _reading(params: Mapping[str, str], param: str) -> Any:
-    """A run's value of a reading param (None if its params lack it)."""
-    value = params.get(param)
-    if param == "agent.hidden" and value is not None:
-        value = "x".join(str(v) for v in json.loads(value))            # "[64, 64]" -> "64x64"
-    return value
 
 
 def _history_rows(tracker: Tracker, run: Any) -> list[dict[str, Any]]:
@@ -205,74 +177,75 @@ def _write(frame: pd.DataFrame, path: Path) -> Path:
     return path
 
 
-def export_figure(tracker: Tracker, figure: str, preset: str, results_dir: Path) -> dict[Path, int]:
-    """Write ``figure``'s tables; returns ``{path: rows}`` (empty, writing nothing, when the
-    figure has no finished run with this preset)."""
-    if figure not in FIGURES:
-        raise ValueError(f"figure={figure!r}: unknown figure; valid: {', '.join(FIGURES)}")
-    left_out: list = []
-    runs = finished_runs_for(tracker, figure, preset, left_out)
-    if left_out:
-        print(f"warning: {figure}, preset {preset!r}: {len(left_out)} FINISHED run(s) left out whose "
-              f"run_key is not today's key of their recorded configuration (keyed under another "
-              f"rule, or with a field today's code lacks): run the sweep again to record them",
-              file=sys.stderr)
-    out: dict[Path, int] = {}
-    if not runs:  # never replace another preset's tables with empty ones
-        return out
-    rows = pd.DataFrame([_result_row(r, figure, preset) for r in runs], columns=RESULT_COLUMNS)
-    out[_write(rows, results_dir / f"{figure}.csv")] = len(rows)
-    if figure == "fig_training":
-        history = pd.DataFrame([row for r in runs for row in _history_rows(tracker, r)],
-                               columns=HISTORY_COLUMNS)
-        out[_write(history, results_dir / "fig_training_history.csv")] = len(history)
-    if figure == "fig_trajectory":
-        path_rows, gn_rows = [], {}
-        for run in runs:
-            data, seed = _trajectory(tracker, run), _num(run, "seed", int)
-            path_rows += [{"algorithm": run.data.tags["algorithm"], "seed": seed, "step": step,
-                           "x": x, "y": y, "altitude": data["altitude"],
-                           "coverage_radius": data["coverage_radius"], "area": data["area"]}
-                          for step, (x, y) in enumerate(data["trajectory"], start=1)]
-            for gn, (x, y) in enumerate(data["gn_positions"], start=1):
-                gn_rows[(seed, gn)] = {"seed": seed, "gn": gn, "x": x, "y": y}  # one layout per seed
-        out[_write(pd.DataFrame(path_rows, columns=PATH_COLUMNS),
-                   results_dir / "fig_trajectory_path.csv")] = len(path_rows)
-        gns = pd.DataFrame([gn_rows[k] for k in sorted(gn_rows)], columns=GN_COLUMNS)
-        out[_write(gns, results_dir / "fig_trajectory_gns.csv")] = len(gns)
-    return out
-
-
 def export_figures(tracker: Tracker, figures: Sequence[str], preset: str,
                    results_dir: Path | None = None) -> dict[Path, int]:
-    """Every figure's tables into ``results_dir`` (default ``results/<preset>/``); raises
-    :class:`ExportError` at the first table that cannot be written."""
-    results_dir = results_dir_for(preset, results_dir)
+    """Every figure's tables into ``results_dir`` (default ``results/<preset>/``); returns
+    ``{path: rows}``, nothing for a figure without a finished run of this preset (another
+    preset's tables are never replaced by empty ones). Raises :class:`ExportError` at the first
+    table that cannot be written."""
+    results_dir = default_results_dir(preset, results_dir)
     out: dict[Path, int] = {}
     for figure in figures:
-        out.update(export_figure(tracker, figure, preset, results_dir))
+        if figure not in FIGURES:
+            raise ValueError(f"figure={figure!r}: unknown figure; valid: {', '.join(FIGURES)}")
+        # the newest FINISHED run per run_key of today's key rule (any other would stand beside
+        # today's run of its configuration as a second row), in the order algorithm, M, P_max, K, seed
+        left_out: list = []
+        found = tracker.finished_runs({f"figure.{figure}": "true", f"preset.{preset}": "true"}, left_out)
+        runs = sorted(map(newest, found.values()), key=_table_order)
+        if left_out:
+            print(f"warning: {figure}, preset {preset!r}: {len(left_out)} FINISHED run(s) left out whose "
+                  f"run_key is not today's key of their recorded configuration (keyed under another "
+                  f"rule, or with a field today's code lacks): run the sweep again to record them",
+                  file=sys.stderr)
+        if not runs:
+            continue
+        rows = pd.DataFrame([_result_row(r, figure, preset) for r in runs], columns=RESULT_COLUMNS)
+        out[_write(rows, results_dir / f"{figure}.csv")] = len(rows)
+        if figure == "fig_training":
+            history = pd.DataFrame([row for r in runs for row in _history_rows(tracker, r)],
+                                   columns=HISTORY_COLUMNS)
+            out[_write(history, results_dir / "fig_training_history.csv")] = len(history)
+        if figure == "fig_trajectory":
+            path_rows, gn_rows = [], {}
+            for run in runs:
+                data, seed = _trajectory(tracker, run), _num(run, "seed", int)
+                path_rows += [{"algorithm": run.data.tags["algorithm"], "seed": seed, "step": step,
+                               "x": x, "y": y, "altitude": data["altitude"],
+                               "coverage_radius": data["coverage_radius"], "area": data["area"]}
+                              for step, (x, y) in enumerate(data["trajectory"], start=1)]
+                for gn, (x, y) in enumerate(data["gn_positions"], start=1):
+                    gn_rows[(seed, gn)] = {"seed": seed, "gn": gn, "x": x, "y": y}  # one layout per seed
+            out[_write(pd.DataFrame(path_rows, columns=PATH_COLUMNS),
+                       results_dir / "fig_trajectory_path.csv")] = len(path_rows)
+            gns = pd.DataFrame([gn_rows[k] for k in sorted(gn_rows)], columns=GN_COLUMNS)
+            out[_write(gns, results_dir / "fig_trajectory_gns.csv")] = len(gns)
     return out
 
 
-def presets_with_runs(tracker: Tracker, figure: str) -> list[str]:
-    runs = tracker.search(f"attributes.status = 'FINISHED' and tags.`figure.{figure}` = 'true'")
-    return sorted({t[len("preset."):] for r in runs for t in r.data.tags if t.startswith("preset.")})
+def store_arguments(parser: argparse.ArgumentParser) -> None:
+    """The arguments ``sweeps.run`` and ``sweeps.export`` share: the figures, the store and the
+    results folder."""
+    parser.add_argument("figures", nargs="+", metavar="FIGURE", help=f"one or more of {', '.join(FIGURES)}, or all")
+    parser.add_argument("--tracking-uri", default=None,
+                        help="MLflow tracking URI (default: sqlite:///<project root>/mlflow.db)")
+    parser.add_argument("--experiment", default=DEFAULT_EXPERIMENT, help="default: %(default)s")
+    parser.add_argument("--results-dir", type=Path, default=None,
+                        help="folder for the tables (default: <project root>/results/<preset>, "
+                             "e.g. results/quick; studies give their own)")
+    parser.add_argument("--connect-timeout", type=float, default=5.0,
+                        help="seconds to reach the tracking server or scheduler (default: %(default)s)")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m sweeps.export", description=__doc__.split("\n\n")[0],
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("figures", nargs="+", metavar="FIGURE", help=f"one of {', '.join(FIGURES)}, or all")
+    store_arguments(parser)
     parser.add_argument("--preset", default="paper", help="preset tag to export (default: paper)")
-    parser.add_argument("--tracking-uri", default=None, help="default: sqlite:///<project root>/mlflow.db")
-    parser.add_argument("--experiment", default=DEFAULT_EXPERIMENT, help="default: %(default)s")
-    parser.add_argument("--results-dir", type=Path, default=None,
-                        help="default: <project root>/results/<preset>")
-    parser.add_argument("--connect-timeout", type=float, default=5.0, help="seconds (default: %(default)s)")
     args = parser.parse_args(argv)
     try:
         figures = resolve_figures(args.figures)
-        results_dir = check_results_dir(results_dir_for(args.preset, args.results_dir))
+        results_dir = check_results_dir(default_results_dir(args.preset, args.results_dir))
         tracker = Tracker(args.tracking_uri or default_tracking_uri(), args.experiment,
                           timeout=args.connect_timeout)
     except (ValueError, TrackingError) as exc:
@@ -286,7 +259,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"{path}: {rows} rows")
     for figure in figures:
         if results_dir / f"{figure}.csv" not in written:
-            others = [p for p in presets_with_runs(tracker, figure) if p != args.preset]
+            runs = tracker.search(f"attributes.status = 'FINISHED' and tags.`figure.{figure}` = 'true'")
+            others = sorted({t[len("preset."):] for r in runs for t in r.data.tags
+                             if t.startswith("preset.") and t != f"preset.{args.preset}"})
             print(f"warning: no finished runs of {figure} with preset {args.preset!r}, nothing written"
                   + (f"; presets with runs: {', '.join(others)}" if others else ""), file=sys.stderr)
     return 0

@@ -11,7 +11,7 @@ hashed. A docstring, comment or pure refactor leaves the numbers, hence the fing
 unchanged; a change to what the code computes for the probe changes it.
 
 Every run is tagged ``fingerprint`` (its algorithm's value) and ``fingerprint.source_tree``.
-At the start of a sweep (:func:`classify`), a FINISHED run whose tag differs from the current
+At the start of a sweep (:func:`sweeps.resume.plan`), a FINISHED run whose tag differs from the current
 fingerprint of its algorithm, or that has no tag (recorded before fingerprints existed), is
 *stale*: the sweep stops with :class:`StaleRunsError` unless told to re-run
 (``--rerun-stale``) or accept (``--accept-stale``: re-tag with the current fingerprint,
@@ -30,18 +30,16 @@ import hashlib
 import json
 import math
 import os
+from collections import Counter
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
-from dataclasses import dataclass, field
 from importlib.util import find_spec
 from pathlib import Path
 from typing import Any
 
 from uavdc.provenance import NUMERIC_PACKAGES, package_versions
 
-__all__ = ["FINGERPRINT_TAG", "SOURCE_TAG", "ACCEPTED_FROM_TAG", "PROBE_VERSION",
-           "SIGNIFICANT_DIGITS", "StaleRunsError", "probe_jobs", "result_fingerprint",
-           "outcome_fingerprint", "source_tree_hash", "cache_dir", "compute_fingerprints",
-           "Classification", "classify", "stale_message"]
+__all__ = ["FINGERPRINT_TAG", "SOURCE_TAG", "ACCEPTED_FROM_TAG", "StaleRunsError", "result_fingerprint",
+           "source_tree_hash", "compute_fingerprints", "stale_message"]
 
 FINGERPRINT_TAG = "fingerprint"
 SOURCE_TAG = "fingerprint.source_tree"
@@ -66,24 +64,11 @@ class StaleRunsError(ValueError):
 
 # -- the probe -------------------------------------------------------------------------------
 
-def probe_jobs(algorithms: Iterable[str]) -> list:
-    """One :class:`sweeps.jobs.Job` per algorithm: the smoke preset's default point, seed 0."""
-    from uavdc.config import get_preset
-
-    from .jobs import Job
-
-    preset = get_preset(PROBE_PRESET)
-    return [Job(algorithm, preset.scenario, preset.agent, PROBE_SEED, "fingerprint-probe",
-                ("fingerprint",)) for algorithm in dict.fromkeys(algorithms)]
-
-
 def _rounded(value: Any) -> Any:
     """JSON data with every float rounded to :data:`SIGNIFICANT_DIGITS` significant digits
     (as text, so the hash sees no float formatting differences); NaN and inf kept by name."""
-    if isinstance(value, bool) or value is None or isinstance(value, str):
-        return value
-    if isinstance(value, int):
-        return value
+    if hasattr(value, "tolist"):  # numpy arrays and scalars
+        value = value.tolist()
     if isinstance(value, float):
         if not math.isfinite(value):
             return repr(value)
@@ -92,9 +77,7 @@ def _rounded(value: Any) -> Any:
         return {str(k): _rounded(v) for k, v in sorted(value.items())}
     if isinstance(value, (list, tuple)):
         return [_rounded(v) for v in value]
-    if hasattr(value, "tolist"):  # numpy arrays and scalars
-        return _rounded(value.tolist())
-    return repr(value)
+    return value if value is None or isinstance(value, (bool, int, str)) else repr(value)
 
 
 def result_fingerprint(result: Mapping[str, Any]) -> str:
@@ -110,8 +93,8 @@ def outcome_fingerprint(outcome: Mapping[str, Any]) -> str:
     raised is fingerprinted by its error type and message, so it is deterministic too."""
     if outcome.get("ok"):
         return result_fingerprint(outcome["result"])
-    error = (outcome.get("error") or "").splitlines()[0] if outcome.get("error") else ""
-    return "error-" + hashlib.sha256(error.encode()).hexdigest()[:10]
+    error = (outcome.get("error") or "").splitlines()[:1]
+    return "error-" + hashlib.sha256("".join(error).encode()).hexdigest()[:10]
 
 
 # -- the cache -------------------------------------------------------------------------------
@@ -145,14 +128,6 @@ def source_tree_hash(runner: str, package_dirs: Sequence[Path] | None = None) ->
     return digest.hexdigest()
 
 
-def cache_dir() -> Path:
-    explicit = os.environ.get("UAVDC_FINGERPRINT_CACHE")
-    if explicit:
-        return Path(explicit)
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(base) / "uavdc" / "fingerprints"
-
-
 def _read_cache(path: Path) -> dict[str, str]:
     try:
         data = json.loads(path.read_text())
@@ -173,8 +148,8 @@ def _write_cache(path: Path, values: dict[str, str]) -> None:
         pass
 
 
-_PROCESS_CACHE: dict[tuple[str, str], str] = {}
-"""(source tree hash, algorithm) -> fingerprint, for this process"""
+_PROCESS_CACHE: dict[str, dict[str, str]] = {}
+"""source tree hash -> {algorithm: fingerprint}, for this process"""
 
 
 def compute_fingerprints(algorithms: Iterable[str], runner: str,
@@ -185,70 +160,43 @@ def compute_fingerprints(algorithms: Iterable[str], runner: str,
     a list of probe jobs and yields ``(job, outcome)`` (the sweep passes its backend)."""
     tree = tree_hash or source_tree_hash(runner)
     wanted = list(dict.fromkeys(algorithms))
-    path = cache_dir() / f"{tree[:32]}.json"
-    known = {a: _PROCESS_CACHE[(tree, a)] for a in wanted if (tree, a) in _PROCESS_CACHE}
-    if len(known) < len(wanted):
-        on_disk = _read_cache(path)
-        known.update({a: on_disk[a] for a in wanted if a in on_disk and a not in known})
+    cache = os.environ.get("UAVDC_FINGERPRINT_CACHE") or Path(
+        os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache", "uavdc", "fingerprints")
+    path = Path(cache, f"{tree[:32]}.json")
+    known = _PROCESS_CACHE.setdefault(tree, {})
+    if any(a not in known for a in wanted):
+        known.update({a: f for a, f in _read_cache(path).items() if a in wanted and a not in known})
         missing = [a for a in wanted if a not in known]
-        if missing:
-            for job, outcome in execute_jobs(probe_jobs(missing)):
+        if missing:  # one probe job per algorithm: the smoke preset's default point, seed 0
+            from uavdc.config import get_preset
+
+            from .jobs import Job
+
+            preset = get_preset(PROBE_PRESET)
+            probes = [Job(a, preset.scenario, preset.agent, PROBE_SEED, "fingerprint-probe", ("fingerprint",))
+                      for a in missing]
+            for job, outcome in execute_jobs(probes):
                 known[job.algorithm] = outcome_fingerprint(outcome)
             _write_cache(path, {**_read_cache(path), **{a: known[a] for a in missing}})
-    for algorithm in wanted:
-        _PROCESS_CACHE[(tree, algorithm)] = known[algorithm]
     return {a: known[a] for a in wanted}, tree
 
 
 # -- stale runs ------------------------------------------------------------------------------
 
-@dataclass
-class Classification:
-    """The FINISHED runs of a sweep's jobs, split by fingerprint."""
-
-    current: dict[str, Any] = field(default_factory=dict)
-    """run_key -> the newest FINISHED run whose fingerprint is the current one"""
-    stale: dict[str, list] = field(default_factory=dict)
-    """run_key -> its FINISHED runs, none with the current fingerprint"""
-
-    def stale_jobs(self, jobs: Sequence[Any]) -> list:
-        return [j for j in jobs if j.run_key in self.stale]
-
-
-def classify(jobs: Sequence[Any], finished: Mapping[str, list],
-             fingerprints: Mapping[str, str]) -> Classification:
-    out = Classification()
-    for job in jobs:
-        runs = finished.get(job.run_key)
-        if not runs:
-            continue
-        matching = [r for r in runs if r.data.tags.get(FINGERPRINT_TAG) == fingerprints[job.algorithm]]
-        if matching:
-            out.current[job.run_key] = max(matching, key=lambda r: r.info.end_time or 0)
-        else:
-            out.stale[job.run_key] = runs
-    return out
-
-
-def _counts(values: Iterable[str]) -> str:
-    counts: dict[str, int] = {}
-    for value in values:
-        counts[value] = counts.get(value, 0) + 1
-    return ", ".join(f"{k} ({n})" for k, n in counts.items())
-
-
-def stale_message(jobs: Sequence[Any], classification: Classification) -> str:
-    """The error for :class:`StaleRunsError`: how many, which algorithms and figures, why, and
+def stale_message(stale_jobs: Sequence[Any], stale_runs: Mapping[str, list]) -> str:
+    """The error for :class:`StaleRunsError` (``stale_runs``: run_key -> the FINISHED runs of a
+    job, none with the current fingerprint): how many, which algorithms and figures, why, and
     the two ways out."""
-    stale = classification.stale_jobs(jobs)
-    newest = [max(classification.stale[j.run_key], key=lambda r: r.info.end_time or 0) for j in stale]
-    untagged = sum(FINGERPRINT_TAG not in r.data.tags for r in newest)
-    figures = sorted({f for j in stale for f in j.figures})
-    return (f"{len(stale)} job(s) have FINISHED runs made by code that behaves differently from "
-            f"the current code on the fingerprint probe ({len(stale) - untagged} with another "
+    from .tracking import newest
+
+    untagged = sum(FINGERPRINT_TAG not in newest(stale_runs[j.run_key]).data.tags for j in stale_jobs)
+    algorithms = Counter(j.algorithm for j in stale_jobs)
+    return (f"{len(stale_jobs)} job(s) have FINISHED runs made by code that behaves differently from "
+            f"the current code on the fingerprint probe ({len(stale_jobs) - untagged} with another "
             f"fingerprint, {untagged} recorded before fingerprints existed): algorithms "
-            f"{_counts(j.algorithm for j in stale)}; figures {', '.join(figures)}; preset "
-            f"{', '.join(sorted({j.preset for j in stale}))}. Nothing was run. Add --rerun-stale "
+            f"{', '.join(f'{a} ({n})' for a, n in algorithms.items())}; figures "
+            f"{', '.join(sorted({f for j in stale_jobs for f in j.figures}))}; preset "
+            f"{', '.join(sorted({j.preset for j in stale_jobs}))}. Nothing was run. Add --rerun-stale "
             f"to run them again with the current code, or --accept-stale to keep the old runs "
             f"(they are re-tagged with the current fingerprint; right only if the change did not "
             f"alter their numbers, e.g. runs recorded before fingerprints by the same code).")

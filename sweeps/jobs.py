@@ -21,15 +21,16 @@ from dataclasses import dataclass
 from functools import cached_property
 from typing import Any
 
-from uavdc.algorithms import check_agent_config
+from uavdc.algorithms import ALGORITHMS, check_agent_config, get_algorithm
+from uavdc.beamforming import BEAMFORMERS
 from uavdc.config import NEUTRAL_VALUES, AgentConfig, Scenario, get_preset
-from uavdc.overrides import coerce_value, parse_overrides, parse_value
+from uavdc.overrides import coerce_value, parse_value
 
 from .figures import FIGURES, GRID_COLUMNS, resolve_figures
 
-__all__ = ["Job", "run_key", "key_of_record", "canonical_config", "expand_jobs", "valid_algorithms", "parse_value",
-           "parse_overrides", "parse_grid", "training_episodes", "estimated_cost", "longest_first",
-           "stack_jobs"]
+__all__ = ["Job", "run_key", "key_of_record", "canonical_config", "preset_label", "expand_jobs", "parse_grid",
+           "training_episodes", "estimated_cost", "longest_first", "stack_jobs", "LEARNER_FACTOR",
+           "DEFAULT_LEARNER_FACTOR"]
 
 
 def canonical_config(algorithm: str, scenario: Scenario, agent: AgentConfig, seed: int) -> dict:
@@ -104,12 +105,6 @@ def parse_grid(text: str) -> list[Any]:
 
 # -- expansion -------------------------------------------------------------------------------
 
-def valid_algorithms() -> list[str]:
-    """Names in the algorithm registry ``uavdc.algorithms.ALGORITHMS``."""
-    from uavdc.algorithms import ALGORITHMS
-    return sorted(ALGORITHMS)
-
-
 def preset_label(preset: str, overrides: Mapping[str, Any]) -> str:
     """The preset name, or ``name-<8 hex>`` when ``--set`` changed its configuration, so runs of
     a modified preset are never exported as if they were the named one."""
@@ -148,14 +143,12 @@ def expand_jobs(figures: Sequence[str], preset: str = "paper", *, seeds: int | N
     if isinstance(first_seed, bool) or not isinstance(first_seed, int) or first_seed < 0:
         raise ValueError(f"--first-seed={first_seed!r}: must be an integer >= 0")
     if algorithms is not None:
-        algorithms = list(dict.fromkeys(algorithms))
+        algorithms, valid = list(dict.fromkeys(algorithms)), ", ".join(sorted(ALGORITHMS))
         if not algorithms:
-            raise ValueError("--algorithms: give at least one algorithm; valid: "
-                             + ", ".join(valid_algorithms()))
-        valid = valid_algorithms()
+            raise ValueError(f"--algorithms: give at least one algorithm; valid: {valid}")
         for name in algorithms:
-            if name not in valid:
-                raise ValueError(f"algorithm={name!r}: unknown algorithm; valid: {', '.join(valid)}")
+            if name not in ALGORITHMS:
+                raise ValueError(f"algorithm={name!r}: unknown algorithm; valid: {valid}")
 
     overrides = dict(overrides or {})
     scenario_changes = {k.split(".", 1)[1]: v for k, v in overrides.items() if k.startswith("scenario.")}
@@ -216,8 +209,6 @@ REFERENCE_STEP_COST = 0.01
 
 def training_episodes(job: Job) -> int:
     """Episodes a job trains (0 for a heuristic reference, which only evaluates)."""
-    from uavdc.algorithms import get_algorithm
-
     return 0 if get_algorithm(job.algorithm).learner is None else job.agent.episodes
 
 
@@ -227,14 +218,12 @@ def estimated_cost(job: Job) -> float:
     x learner and beamformer factors; a reference costs 0.01 per evaluation step. Only the order matters.
 
     Branch outputs: distance levels + heading levels + power levels x K, plus codebook beams x K
-    for the codebook learners (ALO, DDQN-ALO: 713 at M = 30, K = 20, against RLA's 113)."""
-    from uavdc.algorithms import get_algorithm
-
+    for the learners that pick the beams (ALO, DDQN-ALO: 713 at M = 30, K = 20, against RLA's 113)."""
     algorithm, sc = get_algorithm(job.algorithm), job.scenario
     if algorithm.learner is None:
         return REFERENCE_STEP_COST * job.agent.eval_episodes * sc.num_slots
     outputs = sc.distance_levels + sc.heading_levels + sc.power_levels * sc.num_gns
-    if algorithm.beamformer == "codebook":
+    if BEAMFORMERS[algorithm.beamformer].agent_beams:
         outputs += sc.num_codebook_beams * sc.num_gns
     learner_factor = LEARNER_FACTOR.get(algorithm.learner, DEFAULT_LEARNER_FACTOR)
     per_step = ((1.0 + outputs / OUTPUTS_PER_STEP_UNIT) * learner_factor
@@ -257,8 +246,6 @@ def stack_jobs(jobs: Iterable[Job], stack_size: int) -> list[tuple[Job, ...]]:
     ``stack_size`` seeds each, in increasing seed order; heuristic references and everything
     with ``stack_size`` 1 stay alone. Stacks come in the order of their first job in
     ``jobs`` (the caller's longest-first schedule: the seeds of a group cost alike)."""
-    from uavdc.algorithms import get_algorithm
-
     if isinstance(stack_size, bool) or not isinstance(stack_size, int) or stack_size < 1:
         raise ValueError(f"--stack-size={stack_size!r}: must be an integer >= 1")
     groups: dict[Any, list[Job]] = {}

@@ -22,9 +22,10 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from .fingerprint import StaleRunsError, classify, stale_message
+from .fingerprint import FINGERPRINT_TAG, StaleRunsError, stale_message
+from .tracking import newest
 
-__all__ = ["STALE_POLICIES", "Plan", "plan"]
+__all__ = ["STALE_POLICIES", "plan"]
 
 STALE_POLICIES = ("refuse", "rerun", "accept")
 
@@ -56,12 +57,19 @@ def plan(tracker: Any, jobs: Sequence[Any], fingerprints: Mapping[str, str], *, 
          stale: str, sweep_id: str) -> Plan:
     """Steps 1-3 of the module docstring; raises ``StaleRunsError`` (a ``ValueError``) before
     anything is written when stale runs meet the ``refuse`` policy."""
-    if stale not in STALE_POLICIES:
-        raise ValueError(f"stale={stale!r}: valid: {', '.join(STALE_POLICIES)}")
-    split = classify(jobs, tracker.finished_runs(), fingerprints)
-    stale_jobs = split.stale_jobs(jobs)
+    finished = tracker.finished_runs()
+    current: dict[str, Any] = {}      # run_key -> the newest FINISHED run with the current fingerprint
+    stale_runs: dict[str, list] = {}  # run_key -> its FINISHED runs, none with the current fingerprint
+    for job in jobs:
+        runs = finished.get(job.run_key, [])
+        matching = [r for r in runs if r.data.tags.get(FINGERPRINT_TAG) == fingerprints[job.algorithm]]
+        if matching:
+            current[job.run_key] = newest(matching)
+        elif runs:
+            stale_runs[job.run_key] = runs
+    stale_jobs = [j for j in jobs if j.run_key in stale_runs]
     if stale_jobs and stale == "refuse" and not force:
-        raise StaleRunsError(stale_message(jobs, split))
+        raise StaleRunsError(stale_message(stale_jobs, stale_runs))
     out = Plan([], stale=len(stale_jobs))
     out.killed = tracker.kill([r.info.run_id for r in tracker.running_runs()],
                               f"left RUNNING by a dead sweep; found by {sweep_id}")
@@ -69,9 +77,9 @@ def plan(tracker: Any, jobs: Sequence[Any], fingerprints: Mapping[str, str], *, 
         out.pending = list(jobs)
         return out
     for job in jobs:
-        run = split.current.get(job.run_key)
-        if run is None and job.run_key in split.stale and stale == "accept":
-            run = max(split.stale[job.run_key], key=lambda r: r.info.end_time or 0)
+        run = current.get(job.run_key)
+        if run is None and job.run_key in stale_runs and stale == "accept":
+            run = newest(stale_runs[job.run_key])
             tracker.accept_fingerprint(run, fingerprints[job.algorithm])
             out.accepted += 1
         if run is None:

@@ -32,8 +32,7 @@ import tempfile
 import time
 from collections.abc import Sequence
 from contextlib import ExitStack
-from dataclasses import dataclass, field
-from importlib.util import find_spec
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from statistics import mean
 from typing import Any, TextIO
@@ -54,8 +53,8 @@ from .backends import (
     scheduler_host,
     worker_addresses,
 )
-from .export import check_results_dir, export_figures, results_dir_for
-from .figures import FIGURES, resolve_figures
+from .export import check_results_dir, default_results_dir, export_figures, store_arguments
+from .figures import resolve_figures
 from .fingerprint import compute_fingerprints
 from .jobs import Job, expand_jobs, longest_first, parse_grid, stack_jobs
 from .lock import sweep_lock
@@ -69,7 +68,7 @@ from .tracking import (
     root_cause_line,
     sweep_context,
 )
-from .worker import DEFAULT_RUNNER, resolve_stack_runner
+from .worker import DEFAULT_RUNNER, check_runner, resolve_stack_runner
 
 __all__ = ["SweepOptions", "SweepReport", "sweep", "dry_run", "options_from_args", "tls_security", "main",
            "build_parser"]
@@ -133,7 +132,7 @@ class SweepOptions:
         if self.stale not in resume.STALE_POLICIES:
             raise ValueError(f"stale={self.stale!r}: valid: {', '.join(resume.STALE_POLICIES)}")
         stack_jobs([], self.stack_size)  # validates --stack-size
-        _check_runner(self.runner)
+        check_runner(self.runner)
 
     def jobs(self) -> list[Job]:
         """Stage 1: the job list (``ValueError`` naming the bad value)."""
@@ -201,7 +200,7 @@ def sweep(options: SweepOptions, out: TextIO | None = None) -> SweepReport:
     uri = opts.tracking_uri or default_tracking_uri()
     if opts.backend == "dask":
         check_tracking_for_cluster(uri, opts.scheduler)
-    report = SweepReport(jobs, results_dir=check_results_dir(results_dir_for(preset, opts.results_dir)))
+    report = SweepReport(jobs, results_dir=check_results_dir(default_results_dir(preset, opts.results_dir)))
     warning = oversubscription_warning(opts.workers) if opts.local_workers else None
     if warning:
         print(warning, file=sys.stderr)
@@ -332,20 +331,6 @@ def _failure_line(info: dict) -> str:
     return line if len(line) <= 400 else line[:397] + "..."
 
 
-def _check_runner(spec: str) -> None:
-    """Fail in the parent, not in every worker, for a runner that cannot be found (the module is
-    located, not imported: the parent never needs torch)."""
-    module, sep, attr = spec.partition(":")
-    if not sep or not module or not attr:
-        raise ValueError(f"--runner={spec!r}: expected MODULE:FUNCTION, e.g. {DEFAULT_RUNNER}")
-    try:
-        found = find_spec(module)
-    except (ImportError, ValueError):
-        found = None
-    if found is None:
-        raise ValueError(f"--runner={spec!r}: module {module!r} not found")
-
-
 def tls_security(*, ca_file: str | None, cert: str | None, key: str | None, backend: str,
                  scheduler: str | None) -> Any:
     """The ``distributed.security.Security`` of ``--tls-ca-file``/``--tls-cert``/``--tls-key``
@@ -382,6 +367,10 @@ def tls_security(*, ca_file: str | None, cert: str | None, key: str | None, back
     return Security(tls_ca_file=ca_file, require_encryption=True, **roles)
 
 
+def _comma_list(text: str) -> list[str]:
+    return [item.strip() for item in text.split(",") if item.strip()]
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m sweeps.run", description=__doc__.split("\n\n")[0],
@@ -390,8 +379,7 @@ def build_parser() -> argparse.ArgumentParser:
                "  python -m sweeps.run fig_power --backend dask --scheduler tcp://10.0.0.5:8786 "
                "--tracking-uri http://10.0.0.5:5000",
         formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("figures", nargs="+", metavar="FIGURE",
-                        help=f"one or more of {', '.join(FIGURES)}, or all")
+    store_arguments(parser)
     parser.add_argument("--preset", default="paper", help=f"one of {', '.join(PRESETS)} (default: paper)")
     parser.add_argument("--seeds", type=int, default=None,
                         help="seeds 0..N-1 (default, or 0: the preset's; paper 10)")
@@ -399,7 +387,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="start the seeds here instead of 0 (tuning studies: keep them off "
                              "the evaluation seeds 0..N-1; export them with --experiment and "
                              "--results-dir of their own)")
-    parser.add_argument("--algorithms", default=None,
+    parser.add_argument("--algorithms", default=None, type=_comma_list,
                         help="comma list replacing every figure's algorithms and references "
                              "(default: rla,alo,ddqn_alo,fbs and the heuristic references "
                              "random,greedy; rla for fig_trajectory)")
@@ -431,18 +419,12 @@ def build_parser() -> argparse.ArgumentParser:
                         help="this client's TLS certificate (may hold its key too)")
     parser.add_argument("--tls-key", default=None, metavar="PEM",
                         help="the key of --tls-cert, when not in that file")
-    parser.add_argument("--tracking-uri", default=None,
-                        help="MLflow tracking URI (default: sqlite:///<project root>/mlflow.db)")
-    parser.add_argument("--experiment", default=DEFAULT_EXPERIMENT, help="default: %(default)s")
-    parser.add_argument("--results-dir", type=Path, default=None,
-                        help="folder for the tables (default: <project root>/results/<preset>, "
-                             "e.g. results/quick; studies give their own)")
     parser.add_argument("--force", action="store_true", help="rerun jobs that already have a FINISHED run")
     stale = parser.add_mutually_exclusive_group()
-    stale.add_argument("--rerun-stale", action="store_true",
+    stale.add_argument("--rerun-stale", dest="stale", action="store_const", const="rerun", default="refuse",
                        help="rerun jobs whose FINISHED runs were made by code with another "
                             "behavioural fingerprint (default: stop with exit 2 and list them)")
-    stale.add_argument("--accept-stale", action="store_true",
+    stale.add_argument("--accept-stale", dest="stale", action="store_const", const="accept",
                        help="keep such runs: re-tag them with the current fingerprint and skip them")
     parser.add_argument("--wait", action="store_true",
                         help="when another sweep holds the experiment (store busy), wait for it "
@@ -451,30 +433,21 @@ def build_parser() -> argparse.ArgumentParser:
                         help="first remove the experiment's sweep lock on a server or database "
                              "store, left by a sweep that died (check it is gone first)")
     parser.add_argument("--dry-run", action="store_true", help="print the job list (JSON lines), run nothing")
-    parser.add_argument("--connect-timeout", type=float, default=5.0,
-                        help="seconds to reach the tracking server or scheduler (default: %(default)s)")
     parser.add_argument("--runner", default=DEFAULT_RUNNER, metavar="MODULE:FUNCTION",
                         help="function that runs one job (default: %(default)s)")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bar")
     return parser
 
 
 def options_from_args(args: argparse.Namespace) -> SweepOptions:
     """The :class:`SweepOptions` of parsed command-line arguments (``ValueError`` naming the
     option that is wrong)."""
-    return SweepOptions(
-        args.figures, preset=args.preset, seeds=args.seeds or None, first_seed=args.first_seed,
-        algorithms=([a.strip() for a in args.algorithms.split(",") if a.strip()]
-                    if args.algorithms is not None else None),
-        grid=parse_grid(args.grid) if args.grid is not None else None,
-        overrides=parse_overrides(args.overrides), workers=args.workers, backend=args.backend,
-        scheduler=args.scheduler, stack_size=args.stack_size, runner=args.runner,
-        security=tls_security(ca_file=args.tls_ca_file, cert=args.tls_cert, key=args.tls_key,
-                              backend=args.backend, scheduler=args.scheduler),
-        connect_timeout=args.connect_timeout, tracking_uri=args.tracking_uri, experiment=args.experiment,
-        results_dir=args.results_dir, wait=args.wait, break_lock=args.break_lock, force=args.force,
-        stale="rerun" if args.rerun_stale else "accept" if args.accept_stale else "refuse",
-        progress=not args.no_progress)
+    given = {f.name: getattr(args, f.name) for f in fields(SweepOptions) if hasattr(args, f.name)}
+    return SweepOptions(**{
+        **given, "seeds": args.seeds or None, "overrides": parse_overrides(args.overrides),
+        "grid": parse_grid(args.grid) if args.grid is not None else None,
+        "security": tls_security(ca_file=args.tls_ca_file, cert=args.tls_cert, key=args.tls_key,
+                                 backend=args.backend, scheduler=args.scheduler)})
 
 
 def dry_run(options: SweepOptions) -> int:

@@ -37,7 +37,7 @@ import pandas as pd
 
 from uavdc.provenance import project_root
 
-__all__ = ["Rule", "Config", "Study", "STUDIES", "load_study", "load_studies", "sweep_argv", "run_study",
+__all__ = ["Rule", "Config", "Study", "STUDIES", "TUNING", "load_study", "load_studies", "sweep_argv", "run_study",
            "summarise_study", "history_commits", "main"]
 
 TUNING = project_root() / "results" / "tuning"
@@ -390,25 +390,16 @@ def run_study(study: Study, *, only: Sequence[str] | None = None, seeds: tuple[i
 
 # -- summaries -------------------------------------------------------------------------------
 
-def reference_for(learner: str) -> str:
-    """The heuristic a study holds ``learner`` against: the closest of the report's
-    (:func:`reports.objective.heuristics_for`): greedy_codebook for a codebook learner, else
-    greedy (same layouts and fading at the same seed)."""
-    from reports.objective import heuristics_for
-
-    return heuristics_for(learner)[-1]
-
-
 def summarise_study(study: Study, seeds: tuple[int, int] | None = None, root: Path = TUNING) -> pd.DataFrame:
     """One row per configuration and learner of ``study`` (its exported ``fig_training.csv``):
     mean SDC [Gbit] and discounted return (the learner's own objective, gamma as trained; where
-    the table has it) over the seeds, and against the heuristic of :func:`reference_for` on the
-    same seeds the wins and the mean paired difference with its 95% BCa interval, the mean
-    per-seed SDC ratio, for the codebook learners the best-beam hit rate, and on a
-    configuration's own seeds whether it meets its :class:`Rule`; written to
-    ``results/tuning/<study>/summary[_sFIRST-LAST].csv``. ``seeds``: every configuration on
-    these (default: each on its own)."""
-    from reports.objective import paired_comparison
+    the table has it) over the seeds, and against the closest of the report's heuristics on the
+    same seeds (:func:`reports.objective.heuristics_for`: same layouts and fading) the wins and
+    the mean paired difference with its 95% BCa interval, the mean per-seed SDC ratio, for the
+    codebook learners the best-beam hit rate, and on a configuration's own seeds whether it
+    meets its :class:`Rule`; written to ``results/tuning/<study>/summary[_sFIRST-LAST].csv``.
+    ``seeds``: every configuration on these (default: each on its own)."""
+    from reports.objective import heuristics_for, paired_comparison
     from uavdc.algorithms import get_algorithm
 
     suffix = "" if seeds is None or seeds == study.seeds else f"_s{seeds[0]}-{seeds[1] - 1}"
@@ -424,7 +415,7 @@ def summarise_study(study: Study, seeds: tuple[int, int] | None = None, root: Pa
         present = set(runs["algorithm"])
         metrics = [m for m in METRICS if m in runs]
         for learner in sorted(a for a in present if get_algorithm(a).learner is not None):
-            reference = reference_for(learner)
+            reference = heuristics_for(learner)[-1]
             if reference not in present:
                 continue
             wide = runs[runs["algorithm"].isin([learner, reference])].pivot_table(

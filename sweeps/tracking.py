@@ -38,7 +38,7 @@ import urllib.error
 import urllib.parse
 import urllib.request
 import uuid
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -46,10 +46,10 @@ from uavdc.provenance import git_commit, git_dirty, package_versions, project_ro
 
 from .jobs import key_of_record
 
-__all__ = ["DEFAULT_EXPERIMENT", "TrackingError", "Tracker", "Recorder", "project_root",
-           "default_tracking_uri", "is_server_uri", "check_tracking_uri", "check_sqlite_file",
-           "sweep_context", "result_metrics", "flatten_params", "recorded_run_key", "run_name", "describe_error",
-           "root_cause_line", "pid_alive", "TRACKING_SCHEMES", "EXPERIMENT_KIND", "RUNS_VIEW_QUERY", "runs_view_url"]
+__all__ = ["DEFAULT_EXPERIMENT", "GBIT", "TrackingError", "Tracker", "Recorder", "project_root",
+           "default_tracking_uri", "is_server_uri", "runs_view_url", "sweep_context", "newest",
+           "result_metrics", "flatten_params", "recorded_run_key", "describe_error", "root_cause_line",
+           "pid_alive"]
 
 DEFAULT_EXPERIMENT = "uavdc"
 SERVER_SCHEMES = ("http", "https", "databricks")
@@ -74,6 +74,11 @@ GBIT = 1e9
 _PARAMS_PER_BATCH = 100
 _METRICS_PER_BATCH = 1000
 _TAG_MAX = 8000
+
+
+def newest(runs: Iterable[Any]) -> Any:
+    """The run that ended last (the first of them on a tie)."""
+    return max(runs, key=lambda r: r.info.end_time or 0)
 
 
 def pid_alive(pid: int) -> bool:
@@ -164,11 +169,6 @@ def check_sqlite_file(db: Path, uri: str) -> None:
                             f"--tracking-uri")
 
 
-def run_name(job: Any) -> str:
-    """The run's name in the MLflow UI: the preset first, so quick and smoke runs differ."""
-    return f"{job.preset}/{job.name}"
-
-
 def describe_error(exc: BaseException) -> str:
     """``Type: first line`` of ``exc``, and of its root cause (the end of its ``__cause__`` /
     ``__context__`` chain) where that is another exception."""
@@ -206,14 +206,6 @@ def _sqlite_path(uri: str) -> Path | None:
     if not sep or scheme.lower().split("+", 1)[0] != "sqlite":
         return None
     return Path(rest.split("?", 1)[0])
-
-
-def configure_http(timeout: float) -> None:
-    """Bound MLflow's HTTP retries (its default retries a dead server for minutes). Explicit
-    settings in the environment win."""
-    os.environ.setdefault("MLFLOW_HTTP_REQUEST_MAX_RETRIES", "2")
-    os.environ.setdefault("MLFLOW_HTTP_REQUEST_BACKOFF_FACTOR", "1")
-    os.environ.setdefault("MLFLOW_HTTP_REQUEST_TIMEOUT", str(max(30, math.ceil(timeout))))
 
 
 def probe_server(uri: str, timeout: float) -> None:
@@ -390,7 +382,11 @@ class Tracker:
         check_tracking_uri(uri)
         self.uri = uri
         if is_server_uri(uri):
-            configure_http(timeout)
+            # bound MLflow's HTTP retries (its default retries a dead server for minutes);
+            # explicit settings in the environment win
+            os.environ.setdefault("MLFLOW_HTTP_REQUEST_MAX_RETRIES", "2")
+            os.environ.setdefault("MLFLOW_HTTP_REQUEST_BACKOFF_FACTOR", "1")
+            os.environ.setdefault("MLFLOW_HTTP_REQUEST_TIMEOUT", str(max(30, math.ceil(timeout))))
             probe_server(uri, timeout)
         artifact_location = None
         db = _sqlite_path(uri)
@@ -440,15 +436,20 @@ class Tracker:
             if not token:
                 return runs
 
-    def finished_runs(self) -> dict[str, list]:
-        """run_key -> FINISHED runs with that key, of the runs whose key is today's key of the
-        configuration they record (:func:`recorded_run_key`; the export reads the same runs):
-        a run keyed under another rule, or recording a field today's code lacks, stands for no job."""
+    def finished_runs(self, tags: Mapping[str, str] | None = None, left_out: list | None = None) -> dict[str, list]:
+        """run_key -> the FINISHED runs with that key (and ``tags``), of the runs whose key is
+        today's key of the configuration they record (:func:`recorded_run_key`): a run keyed
+        under another rule, or recording a field today's code lacks, stands for no job
+        (appended to ``left_out`` if given)."""
+        query = " and ".join(["attributes.status = 'FINISHED'",
+                              *(f"tags.`{k}` = '{v}'" for k, v in (tags or {}).items())])
         out: dict[str, list] = {}
-        for run in self.search("attributes.status = 'FINISHED'"):
+        for run in self.search(query):
             key = run.data.tags.get("run_key")
             if key and recorded_run_key(run) == key:
                 out.setdefault(key, []).append(run)
+            elif left_out is not None:
+                left_out.append(run)
         return out
 
     def running_runs(self) -> list:
@@ -516,29 +517,11 @@ class Tracker:
                 Path(tmp, name).write_text(json.dumps(data))
             self.client.log_artifacts(run_id, tmp)
 
-    def job_tags(self, job: Any, context: dict[str, str],
-                 extra: dict[str, str] | None = None) -> dict[str, str]:
-        """The tags a run gets when it is created (``extra``: the fingerprint tags)."""
-        tags = dict(context)
-        tags.update({
-            "run_key": job.run_key, "algorithm": job.algorithm, "seed": str(job.seed),
-            "preset": job.preset, f"preset.{job.preset}": "true", "figures": ",".join(job.figures),
-        })
-        tags.update({f"figure.{f}": "true" for f in job.figures})
-        tags.update(extra or {})
-        return tags
-
-    @staticmethod
-    def outcome_tags(outcome: dict) -> dict[str, str]:
-        """The tags only the outcome knows: the worker that ran the job and its versions."""
-        tags = {"worker_host": str(outcome.get("host", "")), "worker_pid": str(outcome.get("pid", ""))}
-        tags.update({f"version.{k}": v for k, v in (outcome.get("versions") or {}).items()})
-        return tags
-
     def create_run(self, job: Any, tags: dict[str, str], start_time: float) -> str:
-        """Create the job's run, status RUNNING, started at ``start_time`` (epoch s)."""
+        """Create the job's run, status RUNNING, started at ``start_time`` (epoch s), named
+        preset first in the MLflow UI, so quick and smoke runs differ."""
         return self.client.create_run(self.experiment_id, start_time=int(start_time * 1000),
-                                      run_name=run_name(job), tags=tags).info.run_id
+                                      run_name=f"{job.preset}/{job.name}", tags=tags).info.run_id
 
     def log_outcome(self, job: Any, outcome: dict, run_id: str) -> tuple[str, str, str | None]:
         """Record one outcome in the job's run ``run_id`` (:meth:`create_run`); returns
@@ -555,7 +538,10 @@ class Tracker:
                 result = outcome["result"]
                 metrics = [Metric(k, v, start_ms, step)
                            for k, v, step in result_metrics(result, outcome["compute_seconds"])]
-            self.client.log_batch(run_id, tags=[RunTag(k, v) for k, v in self.outcome_tags(outcome).items()])
+            # the tags only the outcome knows: the worker that ran the job and its versions
+            tags = {"worker_host": str(outcome.get("host", "")), "worker_pid": str(outcome.get("pid", "")),
+                    **{f"version.{k}": v for k, v in (outcome.get("versions") or {}).items()}}
+            self.client.log_batch(run_id, tags=[RunTag(k, v) for k, v in tags.items()])
             self._log_batches(run_id, params, metrics)
             if outcome["ok"]:
                 ev, sc = result["eval"], job.scenario
@@ -592,10 +578,13 @@ class Recorder:
         """run_key -> run id of the runs created and not yet logged"""
 
     def tags(self, job: Any) -> dict[str, str]:
+        """The tags a run gets when it is created."""
         from .fingerprint import FINGERPRINT_TAG, SOURCE_TAG
 
-        return self.tracker.job_tags(job, self.context, {
-            FINGERPRINT_TAG: self.fingerprints[job.algorithm], SOURCE_TAG: self.source_tree[:16]})
+        return {**self.context, "run_key": job.run_key, "algorithm": job.algorithm, "seed": str(job.seed),
+                "preset": job.preset, f"preset.{job.preset}": "true", "figures": ",".join(job.figures),
+                **{f"figure.{f}": "true" for f in job.figures},
+                FINGERPRINT_TAG: self.fingerprints[job.algorithm], SOURCE_TAG: self.source_tree[:16]}
 
     def started(self, job: Any, start: float) -> None:
         if job.run_key not in self.runs:

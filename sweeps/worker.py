@@ -22,6 +22,7 @@ import time
 import traceback
 from collections.abc import Callable, Sequence
 from functools import lru_cache
+from importlib.util import find_spec
 from pathlib import Path
 from typing import Any
 
@@ -31,30 +32,38 @@ from uavdc.provenance import NUMERIC_PACKAGES, package_versions
 
 from .progress import progress_file
 
-__all__ = ["DEFAULT_RUNNER", "execute", "execute_stack", "resolve_runner", "resolve_stack_runner",
-           "worker_versions", "accepts_progress"]
+__all__ = ["DEFAULT_RUNNER", "execute", "execute_stack", "check_runner", "resolve_stack_runner", "accepts_progress"]
 
 DEFAULT_RUNNER = "uavdc.training:run"
 """``module:function`` with the signature of ``uavdc.training.run(algorithm, scenario, agent,
 seed) -> dict``; tests substitute the stand-ins of ``tests/sweep_runners.py``"""
 
 
-def resolve_runner(spec: str) -> Callable[..., dict]:
+def check_runner(spec: str) -> None:
+    """``ValueError`` naming ``--runner`` unless it is MODULE:FUNCTION of a module that can be
+    found: the sweep's parent fails here, not in every worker (the module is located, not
+    imported: the parent never needs torch)."""
     module, sep, attr = spec.partition(":")
     if not sep or not module or not attr:
-        raise ValueError(f"--runner={spec!r}: expected module:function, e.g. {DEFAULT_RUNNER}")
-    fn = getattr(importlib.import_module(module), attr, None)
-    if not callable(fn):
-        raise ValueError(f"--runner={spec!r}: {module} has no function {attr!r}")
-    return fn
+        raise ValueError(f"--runner={spec!r}: expected MODULE:FUNCTION, e.g. {DEFAULT_RUNNER}")
+    try:
+        found = find_spec(module)
+    except (ImportError, ValueError):
+        found = None
+    if found is None:
+        raise ValueError(f"--runner={spec!r}: module {module!r} not found")
+
+
+def _runner(spec: str, suffix: str = "") -> Any:
+    module, _, attr = spec.partition(":")
+    return getattr(importlib.import_module(module), attr + suffix, None)
 
 
 def resolve_stack_runner(spec: str) -> Callable[..., list] | None:
     """The stacked form of runner ``module:function``: ``module.function_stack(algorithm,
     scenario, agent, seeds) -> [dict | Exception per seed]`` (``uavdc.training.run_stack``),
     or None when the module has none (then a stack runs seed by seed)."""
-    module, _, attr = spec.partition(":")
-    fn = getattr(importlib.import_module(module), f"{attr}_stack", None)
+    fn = _runner(spec, "_stack")
     return fn if callable(fn) else None
 
 
@@ -85,7 +94,9 @@ def execute(job: Any, runner: str = DEFAULT_RUNNER, progress_dir: str | None = N
     result = error = tb = None
     start, t0 = time.time(), time.perf_counter()
     try:
-        fn = resolve_runner(runner)  # the first job of a worker pays the imports (harness time)
+        fn = _runner(runner)  # the first job of a worker pays the imports (harness time)
+        if not callable(fn):
+            raise ValueError(f"--runner={runner!r}: no such function")
         start, t0 = time.time(), time.perf_counter()
         kwargs = {}
         if progress_dir is not None:
@@ -97,14 +108,15 @@ def execute(job: Any, runner: str = DEFAULT_RUNNER, progress_dir: str | None = N
         if not isinstance(result, dict):
             raise TypeError(f"runner {runner} returned {type(result).__name__}, expected dict")
     except Exception as exc:  # noqa: BLE001 - a failing job is data, not a crash
-        result = None
-        error = f"{type(exc).__name__}: {exc}"
-        tb = traceback.format_exc()
-    compute, end = time.perf_counter() - t0, time.time()
-    return {"run_key": job.run_key, "ok": error is None, "result": result, "error": error,
-            "traceback": tb, "start_time": start, "end_time": end,
-            "compute_seconds": compute, "host": socket.gethostname(), "pid": os.getpid(),
-            "versions": worker_versions()}
+        result, error, tb = None, f"{type(exc).__name__}: {exc}", traceback.format_exc()
+    return _outcome(job, result, error, tb, start, time.time(), time.perf_counter() - t0)
+
+
+def _outcome(job: Any, result: dict | None, error: str | None, tb: str | None, start: float, end: float,
+             compute: float, **extra: Any) -> dict[str, Any]:
+    return {"run_key": job.run_key, "ok": error is None, "result": result, "error": error, "traceback": tb,
+            "start_time": start, "end_time": end, "compute_seconds": compute, **extra,
+            "host": socket.gethostname(), "pid": os.getpid(), "versions": worker_versions()}
 
 
 def execute_stack(jobs: Sequence[Any], runner: str = DEFAULT_RUNNER,
@@ -139,13 +151,9 @@ def execute_stack(jobs: Sequence[Any], runner: str = DEFAULT_RUNNER,
     for job, result in zip(jobs, results):
         error = tb = None
         if isinstance(result, Exception):
-            error = f"{type(result).__name__}: {result}"
-            tb = "".join(traceback.format_exception(result))
+            error, tb = f"{type(result).__name__}: {result}", "".join(traceback.format_exception(result))
             result = None
         elif not isinstance(result, dict):
             error, result = f"runner {runner}_stack returned {type(result).__name__}, expected dict", None
-        outcomes.append({"run_key": job.run_key, "ok": error is None, "result": result, "error": error,
-                         "traceback": tb, "start_time": start, "end_time": end, "compute_seconds": compute,
-                         "stack_size": len(jobs), "host": socket.gethostname(), "pid": os.getpid(),
-                         "versions": worker_versions()})
+        outcomes.append(_outcome(job, result, error, tb, start, end, compute, stack_size=len(jobs)))
     return outcomes
