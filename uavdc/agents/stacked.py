@@ -22,7 +22,9 @@ priority of a transition is the mean over its TD terms of |y - Q_b| (+ eps). Our
 (docs/agents.md) change the TD terms: ``q_decomposition='vdn'`` one joint term y - Q_joint,
 ``beam_credit='per_gn'`` one more term r_k - Q_k per beam branch (no bootstrap), masked to the
 GNs that transmitted with ``beam_loss='transmitting'``, and ``demo_loss_weight`` adds DQfD's
-margin loss on the demonstrations.
+margin loss on the demonstrations. With per-GN credit on the shared beam head the update runs
+that head only where the loss reads it: not on the next state (the beam terms take no
+bootstrap) and, on the current state, on the counted GNs' rows only (:meth:`StackedAgent._beam_rows`).
 
 Huber loss (smooth L1, delta = 1) weighted by the importance weights: the reward (cumulative
 SDC so far plus a coverage bonus) makes early TD errors large; the linear tail keeps one bad
