@@ -44,7 +44,7 @@ from uavdc.overrides import apply_overrides, parse_overrides
 from uavdc.provenance import git_commit, git_dirty
 from uavdc.training import run_stack
 
-from .jobs import run_key
+from .jobs import preset_label, run_key
 
 __all__ = ["CONFIG_COLUMNS", "METRIC_COLUMNS", "PROVENANCE_COLUMNS", "SAMPLE_SEED", "VerifyError",
            "RowRun", "read_table", "choose_rows", "rebuild_rows", "rerun", "main"]
@@ -209,17 +209,20 @@ def rebuild_rows(header: Sequence[str], rows: Sequence[dict[str, str]], chosen: 
     for i in chosen:
         row = rows[i]
         where = f"row {i} (line {i + 2})"
-        preset_label = row["preset"].strip()
-        name, dash, suffix = preset_label.rpartition("-")
+        label = row["preset"].strip()
+        name, dash, suffix = label.rpartition("-")
         modified = bool(dash) and len(suffix) == 8 and all(c in "0123456789abcdef" for c in suffix)
         if modified and not overrides:
-            raise VerifyError(f"{where}: preset={preset_label!r} was made with --set overrides the table does "
+            raise VerifyError(f"{where}: preset={label!r} was made with --set overrides the table does "
                               f"not record; give them again (--set FIELD=VALUE, as the sweep or study had them)")
         if overrides and not modified:
-            raise VerifyError(f"{where}: preset={preset_label!r} was made without --set overrides; "
+            raise VerifyError(f"{where}: preset={label!r} was made without --set overrides; "
                               f"drop --set")
+        if modified and preset_label(name, overrides) != label:
+            raise VerifyError(f"{where}: preset={label!r}, but these --set overrides make "
+                              f"{preset_label(name, overrides)!r}: not the ones the table was made with")
         try:
-            preset = get_preset(name if modified else preset_label)
+            preset = get_preset(name if modified else label)
             algorithm = get_algorithm(row["algorithm"].strip()).name
         except ValueError as exc:
             raise VerifyError(f"{where}: {exc}") from None
@@ -235,7 +238,7 @@ def rebuild_rows(header: Sequence[str], rows: Sequence[dict[str, str]], chosen: 
         recorded = {m: None if not row[m].strip() else _cell(row, i, m, float) for m in metrics}
         seconds = (sum(_cell(row, i, c, float) for c in time_columns)
                    if time_columns and all(row[c].strip() for c in time_columns) else None)
-        out.append(RowRun(i, algorithm, seed, preset_label, scenario, agent, recorded,
+        out.append(RowRun(i, algorithm, seed, label, scenario, agent, recorded,
                           {m: row[m].strip() for m in metrics}, row.get("run_key", "").strip() or None,
                           seconds, {c: row[c].strip() for c in PROVENANCE_COLUMNS if c in header and row[c].strip()}))
     return out
@@ -308,8 +311,7 @@ def _plan(path: Path, n_rows: int, runs: Sequence[RowRun], how: str) -> str:
     if len(recorded) == len(runs):
         expected = _duration(sum(recorded))
         lines.append(f"  expected time: {'' if expected.startswith('under') else 'about '}{expected} (the rows' "
-                     "recorded compute seconds on the machine that made the table; a seed rerun in a smaller "
-                     "stack than the sweep's takes longer than its share of that stack)")
+                     "recorded compute seconds, on the machine and under the load that made the table)")
     else:
         lines.append("  expected time: unknown (the table records no compute seconds for some rows)")
     if any(r.run_key is not None for r in runs):

@@ -18,6 +18,7 @@ import pytest
 from sweeps import run as sweeps_run
 from sweeps import verify
 from sweeps.export import EVAL_COLUMNS, RESULT_COLUMNS
+from sweeps.jobs import preset_label
 from sweeps.verify import METRIC_COLUMNS, choose_rows
 from sweeps.verify import main as verify_main
 
@@ -160,6 +161,8 @@ def _variant(kind: str, smoke_table: Path, tmp_path: Path) -> Path:
     ("modified_preset", ["--rows", "0"], "row 0 (line 2): preset='smoke-1a2b3c4d' was made with --set"),
     ("unknown_algorithm", ["--rows", "3"], "row 3 (line 5): algorithm='rla_turbo': unknown"),
     ("table", ["--set", "agent.episodes=5"], "preset='smoke' was made without --set"),
+    ("modified_preset", ["--rows", "0", "--set", "agent.episodes=4"],
+     "preset='smoke-1a2b3c4d', but these --set overrides make 'smoke-"),
     ("table", ["--set", "agent.episode=5"], "unknown field 'agent.episode'"),
 ])
 def test_bad_input_is_one_line_exit_2_before_any_work(kind, args, message, smoke_table, tmp_path, monkeypatch, capsys):
@@ -176,12 +179,13 @@ def test_bad_input_is_one_line_exit_2_before_any_work(kind, args, message, smoke
 
 
 def test_a_modified_preset_reruns_with_its_overrides_given_again(smoke_table, tmp_path, monkeypatch, capsys):
-    """A table of a sweep made with --set: the overrides go into the rebuilt configuration."""
+    """A table of a sweep made with --set: the overrides that make its preset label go into the
+    rebuilt configuration."""
     calls = []
     monkeypatch.setattr(verify, "run_stack", lambda algorithm, scenario, agent, seeds: calls.append(agent) or [
         FloatingPointError("not trained in this test")] * len(seeds))
     rows = read(smoke_table)
-    rows[0]["preset"] = "smoke-1a2b3c4d"
+    rows[0]["preset"] = preset_label("smoke", {"agent.episodes": 5})
     path = write(tmp_path / "t.csv", rows)
     assert verify_main([str(path), "--rows", "0", "--set", "agent.episodes=5"]) == 1
     assert [a.episodes for a in calls] == [5]
