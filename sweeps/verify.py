@@ -5,7 +5,8 @@ records what its run was computed from: the algorithm, the seed, the preset and 
 (``M``, ``P_max``, ``K``). The preset's scenario and agent configuration
 (:func:`uavdc.config.get_preset`) with the grid point put in, and ``--set`` overrides for a
 preset label ``<name>-<hash>`` (a sweep or study made with ``--set``: the table does not record
-the overrides, so they are given again), are the run's whole configuration; the ``run_key``
+the overrides, so they are given again, and must hash to the label), are the run's whole
+configuration; the ``run_key``
 column, where present, checks it (the key of the rebuilt configuration is printed beside the
 recorded one). The chosen rows are trained and evaluated again with the trainer
 (:func:`uavdc.training.run_stack`), the seeds of one configuration as one stack (a seed's
