@@ -319,8 +319,9 @@ class StackedAgent:
         online_w = self.online.weights("composed")                                # with autograd
         # per-GN credit on the shared beam head: the beam branches take no bootstrap and their
         # loss reads only the stored beam of the GNs it counts, so the next state needs no beam
-        # head and the current state only those GNs' rows (DQfD's margin term reads them all)
-        rows_only = self._shared_per_gn and cfg.demo_loss_weight == 0
+        # head and, with the loss masked to the transmitting GNs, the current state only their
+        # rows (DQfD's margin term reads every row)
+        rows_only = self._shared_per_gn and batch.gn_mask is not None and cfg.demo_loss_weight == 0
         J = self._joint.stop
         with torch.no_grad():
             if self._shared_per_gn:
@@ -448,11 +449,11 @@ class StackedAgent:
             q = torch.cat([q[..., self._joint], taken[..., self._joint.stop:]], dim=2)
         return q, joint
 
-    def _beam_rows(self, obs: torch.Tensor, beam_actions: torch.Tensor, gn_mask: np.ndarray | None,
+    def _beam_rows(self, obs: torch.Tensor, beam_actions: torch.Tensor, gn_mask: np.ndarray,
                    weights) -> torch.Tensor:
         """Q_k(s, a_k) of the stored beams ``beam_actions`` ``[S, B, K]`` from the shared beam
         head, computed on the rows the loss counts only (GN k of transition i where ``gn_mask``
-        ``[S, B, K]`` is set; every row without a mask), zeros elsewhere ``[S, B, K]``.
+        ``[S, B, K]`` is set: it transmitted), zeros elsewhere ``[S, B, K]``.
 
         Seed s's counted rows, in order, fill ``ceil(R_s / C)`` chunks of C = ``BEAM_CHUNK`` rows
         (the last padded with zero rows, which reach no loss term), and the chunks of all seeds
@@ -461,7 +462,7 @@ class StackedAgent:
         net, C = self.online, self.BEAM_CHUNK
         S, B, K = beam_actions.shape
         n = B * K
-        counted = np.ones((S, n), dtype=bool) if gn_mask is None else gn_mask.reshape(S, n) > 0
+        counted = gn_mask.reshape(S, n) > 0
         seed_of, row = np.nonzero(counted)                                        # sorted by seed, then row
         counts = counted.sum(1)                                                   # [S] R_s
         chunks = -(-counts // C)                                                  # [S]
