@@ -17,6 +17,7 @@ from __future__ import annotations
 import ipaddress
 import os
 import socket
+import sys
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, wait
@@ -28,7 +29,7 @@ from .tracking import is_server_uri
 from .worker import DEFAULT_RUNNER, execute_stack
 
 __all__ = ["BACKENDS", "BackendError", "run_stacks", "dask_client", "scheduler_host", "is_loopback",
-           "check_tracking_for_cluster", "capped_workers", "oversubscription_warning"]
+           "check_tracking_for_cluster", "capped_workers", "warn_if_oversubscribed"]
 
 BACKENDS = ("loky", "dask")
 
@@ -43,16 +44,15 @@ def capped_workers(requested: int, jobs: int) -> int:
     return max(1, min(requested, jobs))
 
 
-def oversubscription_warning(requested: int, cpus: int | None = None) -> str | None:
-    """A warning when ``--workers`` exceeds this machine's CPU count (``os.cpu_count()``), else
-    None. More processes than cores change no result (every job is single-threaded and seeded)
-    but each run takes longer, and the sweep as a whole no less."""
-    cpus = os.cpu_count() if cpus is None else cpus
-    if cpus is None or requested <= cpus:
-        return None
-    return (f"warning: --workers={requested} exceeds the {cpus} CPUs of this machine "
-            f"(os.cpu_count()): the workers will share cores, each run will take longer and the "
-            f"sweep no less; consider --workers {cpus}")
+def warn_if_oversubscribed(requested: int) -> None:
+    """Warn on stderr when ``--workers`` exceeds this machine's CPU count (``os.cpu_count()``).
+    More processes than cores change no result (every job is single-threaded and seeded) but
+    each run takes longer, and the sweep as a whole no less."""
+    cpus = os.cpu_count()
+    if cpus is not None and requested > cpus:
+        print(f"warning: --workers={requested} exceeds the {cpus} CPUs of this machine (os.cpu_count()): "
+              f"the workers will share cores, each run will take longer and the sweep no less; "
+              f"consider --workers {cpus}", file=sys.stderr)
 
 
 def scheduler_host(address: str) -> str:

@@ -15,8 +15,7 @@ GN, full power), so that only the beams differ:
 - ``codebook, random``: a uniformly random DFT beam per GN (and random flight).
 
 No training: each row is 10 evaluation episodes (fresh fading) of one layout seed. Writes
-``results/diag_codebook.csv`` (``seed, variant, flight, beamformer, sdc, energy_efficiency,
-jain``); the report tabulates it.
+``results/diag_codebook.csv``; the report tabulates it.
 
 ``inner_loop`` (``--inner-loop-seeds N``, default 5): RLA trained once per seed with the MMSE
 inner loop on the quick budget, then its greedy policy evaluated twice on the fading the run
@@ -24,8 +23,7 @@ itself is evaluated on (so the MMSE column is ``fig_inner_loop``'s RLA run of th
 once with MMSE and once with the paper's SCA + SDR beams. It isolates the beamformer from training:
 ``fig_inner_loop`` trains with each inner loop, and two trainings fed rates that differ in the
 ninth digit can part ways at some argmax and end in different policies. Writes
-``results/diag_inner_loop.csv`` (``seed, sdc_mmse, sdc_sca, eval_seconds_mmse,
-eval_seconds_sca``).
+``results/diag_inner_loop.csv``.
 
 ``alo_beams`` (``--alo-seeds N``, default 3; ``--alo-preset``, default ``paper``): ALO and
 DDQN-ALO (the two codebook learners) trained exactly as in ``fig_training`` (same configuration
@@ -37,9 +35,7 @@ from the other end of the slot's move (q[n-1], resp. q[n+1]), or MMSE beams (its
 powers kept). While acting as trained it also records how often the beam it picked for a
 transmitting GN is the DFT beam nearest that GN's direction from q[n], from the move's other
 end, or within one index of the q[n] one (chance: 1/|W| and 3/|W|). It separates "flies badly"
-from "the beam branches learned little". Writes ``results/diag_alo_beams.csv`` (``algorithm,
-seed, variant, sdc, energy_efficiency, jain, pick_is_qn_beam, pick_is_other_end_beam,
-pick_within_1_of_qn, transmissions, chance``).
+from "the beam branches learned little". Writes ``results/diag_alo_beams.csv``.
 """
 
 from __future__ import annotations

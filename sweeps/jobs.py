@@ -24,42 +24,37 @@ from typing import Any
 from uavdc.algorithms import ALGORITHMS, check_agent_config, get_algorithm
 from uavdc.beamforming import BEAMFORMERS
 from uavdc.config import NEUTRAL_VALUES, AgentConfig, Scenario, get_preset
-from uavdc.overrides import coerce_value, parse_value
+from uavdc.overrides import apply_overrides, coerce_value, parse_value
 
 from .figures import FIGURES, GRID_COLUMNS, resolve_figures
 
-__all__ = ["Job", "run_key", "key_of_record", "canonical_config", "preset_label", "expand_jobs", "parse_grid",
+__all__ = ["Job", "run_key", "canonical_config", "preset_label", "expand_jobs", "parse_grid",
            "training_episodes", "estimated_cost", "longest_first", "stack_jobs", "LEARNER_FACTOR",
            "DEFAULT_LEARNER_FACTOR"]
 
 
-def canonical_config(algorithm: str, scenario: Scenario, agent: AgentConfig, seed: int) -> dict:
+Section = Scenario | AgentConfig | Mapping[str, Any]
+"""a configuration section: the dataclass, or its ``to_dict`` form (a run's record)"""
+
+
+def canonical_config(algorithm: str, scenario: Section, agent: Section, seed: int) -> dict:
     """What a run's result depends on, as plain JSON data: the algorithm, the seed and every
     Scenario and AgentConfig field except those at their neutral value
     (``uavdc.config.NEUTRAL_VALUES``), which compute what the code computes without them. So a
     new field whose default is its neutral value changes no key, and setting it does."""
-    return _canonical(algorithm, seed, scenario.to_dict(), agent.to_dict())
-
-
-def _canonical(algorithm: str, seed: int, scenario: Mapping[str, Any], agent: Mapping[str, Any]) -> dict:
     config: dict[str, Any] = {"algorithm": algorithm, "seed": seed}
     for section, values in (("scenario", scenario), ("agent", agent)):
+        values = values if isinstance(values, Mapping) else values.to_dict()
         neutral = NEUTRAL_VALUES[section]
         config[section] = {k: v for k, v in values.items() if not (k in neutral and v == neutral[k])}
     return config
 
 
-def key_of_record(algorithm: str, seed: int, scenario: Mapping[str, Any], agent: Mapping[str, Any]) -> str:
-    """The run key of a configuration in its ``to_dict`` form (a run's record): sha256 (hex) of
-    the canonical JSON (sorted keys, no whitespace) of :func:`canonical_config`."""
-    text = json.dumps(_canonical(algorithm, seed, scenario, agent), sort_keys=True,
+def run_key(algorithm: str, scenario: Section, agent: Section, seed: int) -> str:
+    """sha256 (hex) of the canonical JSON (sorted keys, no whitespace) of :func:`canonical_config`."""
+    text = json.dumps(canonical_config(algorithm, scenario, agent, seed), sort_keys=True,
                       separators=(",", ":"), allow_nan=False)
     return hashlib.sha256(text.encode()).hexdigest()
-
-
-def run_key(algorithm: str, scenario: Scenario, agent: AgentConfig, seed: int) -> str:
-    """:func:`key_of_record` of the job's configuration."""
-    return key_of_record(algorithm, seed, scenario.to_dict(), agent.to_dict())
 
 
 @dataclass(frozen=True)
@@ -151,10 +146,7 @@ def expand_jobs(figures: Sequence[str], preset: str = "paper", *, seeds: int | N
                 raise ValueError(f"algorithm={name!r}: unknown algorithm; valid: {valid}")
 
     overrides = dict(overrides or {})
-    scenario_changes = {k.split(".", 1)[1]: v for k, v in overrides.items() if k.startswith("scenario.")}
-    agent_changes = {k.split(".", 1)[1]: v for k, v in overrides.items() if k.startswith("agent.")}
-    scenario = _build(lambda: base.scenario.replace(**scenario_changes), "--set")
-    agent = _build(lambda: base.agent.replace(**agent_changes), "--set")
+    scenario, agent = _build(lambda: apply_overrides(base.scenario, base.agent, overrides), "--set")
     label = preset_label(base.name, overrides)
 
     grid_fields = {FIGURES[n].field for n in names if FIGURES[n].field is not None}

@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shlex
 import signal
 import sys
 import tempfile
@@ -48,9 +49,9 @@ from .backends import (
     check_tracking_for_cluster,
     dask_client,
     is_loopback,
-    oversubscription_warning,
     run_stacks,
     scheduler_host,
+    warn_if_oversubscribed,
     worker_addresses,
 )
 from .export import check_results_dir, default_results_dir, export_figures, store_arguments
@@ -61,11 +62,14 @@ from .lock import sweep_lock
 from .progress import Progress
 from .tracking import (
     DEFAULT_EXPERIMENT,
+    GBIT,
     Recorder,
     Tracker,
     TrackingError,
     default_tracking_uri,
+    is_server_uri,
     root_cause_line,
+    runs_view_url,
     sweep_context,
 )
 from .worker import DEFAULT_RUNNER, check_runner, resolve_stack_runner
@@ -201,9 +205,8 @@ def sweep(options: SweepOptions, out: TextIO | None = None) -> SweepReport:
     if opts.backend == "dask":
         check_tracking_for_cluster(uri, opts.scheduler)
     report = SweepReport(jobs, results_dir=check_results_dir(default_results_dir(preset, opts.results_dir)))
-    warning = oversubscription_warning(opts.workers) if opts.local_workers else None
-    if warning:
-        print(warning, file=sys.stderr)
+    if opts.local_workers:
+        warn_if_oversubscribed(opts.workers)
 
     with ExitStack() as stack:
         tracker = Tracker(uri, opts.experiment, timeout=opts.connect_timeout)
@@ -296,8 +299,6 @@ SUMMARY_HEADER = ("mean over each algorithm's finished and skipped runs: SDC [Gb
 def _table(report: SweepReport) -> str:
     """The sweep's summary: a header naming the units, then one row per algorithm (the metrics
     arrive in bit and bit/J, as the runs record them, and are shown in Gbit and Gbit/J)."""
-    from .tracking import GBIT
-
     rows = [("algorithm", "jobs", "skipped", "finished", "failed", "SDC [Gbit]", "EE [Gbit/J]", "Jain",
              "compute [s]")]
     formats = {"sdc": (GBIT, "{:.1f}"), "energy_efficiency": (GBIT, "{:.2f}"), "jain": (1.0, "{:.3f}")}
@@ -460,9 +461,8 @@ def dry_run(options: SweepOptions) -> int:
     except BrokenPipeError:  # `| head`: stop quietly
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
-    warning = oversubscription_warning(options.workers) if options.local_workers else None
-    if warning:
-        print(warning, file=sys.stderr)
+    if options.local_workers:
+        warn_if_oversubscribed(options.workers)
     print(f"{len(jobs)} jobs ({sum(len(j.figures) > 1 for j in jobs)} shared by several figures); at "
           f"most {capped_workers(options.workers, len(jobs))} worker(s)", file=sys.stderr)
     return 0
@@ -478,21 +478,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     if __name__ == "__main__":  # the CLI: SIGTERM (a batch scheduler's stop) ends like Ctrl-C,
         signal.signal(signal.SIGTERM, _terminate)  # exporting what finished
 
-    def fail(message: str) -> int:
-        print(f"{parser.prog}: error: {message}", file=sys.stderr)
-        return 2
-
     try:
         options = options_from_args(args)
         if args.dry_run:
             return dry_run(options)
         report = sweep(options)
     except (ValueError, TrackingError, BackendError) as exc:
-        return fail(str(exc))
-    if not report.interrupted:
-        where_things_are(report, args.tracking_uri or default_tracking_uri(), args.experiment)
+        print(f"{parser.prog}: error: {exc}", file=sys.stderr)
+        return 2
     if report.interrupted:
         return 130
+    where_things_are(report, args.tracking_uri or default_tracking_uri(), args.experiment)
     return 0 if report.ok else 1
 
 
@@ -529,10 +525,6 @@ def ui_lines(uri: str, experiment: str) -> list[str]:
     """How to see the runs of ``experiment`` in ``uri``: the ``mlflow ui`` command for a local
     store, and the URL of the experiment's training runs view (``sweeps.tracking.runs_view_url``;
     without its ``workflowType`` MLflow 3.18 opens the GenAI page)."""
-    import shlex
-
-    from .tracking import is_server_uri, runs_view_url
-
     experiment_id = _experiment_id(uri, experiment)
     if experiment_id is None:
         return [f"runs:   experiment {experiment!r} in {uri}"]

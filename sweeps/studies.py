@@ -290,24 +290,24 @@ def history_commits(history: pd.DataFrame, runs: pd.DataFrame) -> pd.Series:
     from one list of runs in one order, so the k-th block of episodes of an (algorithm, seed) is
     the k-th run of that pair (a heuristic's run has no block). Raises ``ValueError`` where the
     two do not match and the pair's runs do not share one commit."""
-    pair = list(zip(history["algorithm"], history["seed"].astype(int), strict=True))
-    starts = [i for i in range(len(pair)) if i == 0 or pair[i] != pair[i - 1]
-              or history["episode"].iloc[i] <= history["episode"].iloc[i - 1]]
     of_pair: dict[tuple[str, int], list[str]] = {}
     for algorithm, seed, commit in zip(runs["algorithm"], runs["seed"].astype(int), runs["commit"], strict=True):
         of_pair.setdefault((algorithm, seed), []).append(commit)
+    pair = list(zip(history["algorithm"], history["seed"].astype(int), strict=True))
+    episode = history["episode"].tolist()
     seen: Counter = Counter()
     commits: list[str] = []
-    for start, stop in zip(starts, [*starts[1:], len(pair)], strict=True):
-        key, k = pair[start], seen[pair[start]]
-        seen[key] += 1
-        candidates = of_pair.get(key, [])
-        if len(set(candidates)) == 1:
-            commits += candidates[:1] * (stop - start)
-        elif k < len(candidates):
-            commits += [candidates[k]] * (stop - start)
-        else:
-            raise ValueError(f"history block {k + 1} of {key} has no run in the runs table")
+    for i, key in enumerate(pair):
+        if i == 0 or key != pair[i - 1] or episode[i] <= episode[i - 1]:   # the next run's block
+            k, candidates = seen[key], of_pair.get(key, [])
+            seen[key] += 1
+            if len(set(candidates)) == 1:
+                commit = candidates[0]
+            elif k < len(candidates):
+                commit = candidates[k]
+            else:
+                raise ValueError(f"history block {k + 1} of {key} has no run in the runs table")
+        commits.append(commit)
     for key, k in seen.items():
         if len(set(of_pair[key])) > 1 and k != len(of_pair[key]):
             raise ValueError(f"{key}: {k} history blocks for {len(of_pair[key])} runs of different commits")

@@ -44,7 +44,7 @@ from typing import Any
 
 from uavdc.provenance import git_commit, git_dirty, package_versions, project_root
 
-from .jobs import key_of_record
+from .jobs import run_key
 
 __all__ = ["DEFAULT_EXPERIMENT", "GBIT", "TrackingError", "Tracker", "Recorder", "project_root",
            "default_tracking_uri", "is_server_uri", "runs_view_url", "sweep_context", "newest",
@@ -114,9 +114,11 @@ def is_server_uri(uri: str) -> bool:
     return uri.split(":", 1)[0].lower() in SERVER_SCHEMES and ":" in uri
 
 
-def check_tracking_uri(uri: str) -> None:
+def check_tracking_uri(uri: str) -> Path | None:
     """``TrackingError`` naming ``--tracking-uri`` unless it has a known scheme (and, for a
-    server, a host). MLflow itself would take ``garbage`` for a directory to create."""
+    server, a host). MLflow itself would take ``garbage`` for a directory to create. Returns the
+    database file of an SQLite URI (``sqlite[+DRIVER]:///PATH``, a ``?query`` left off), None
+    for any other store."""
     example = "e.g. sqlite:///PATH/mlflow.db or http://HOST:5000"
     scheme, sep, rest = uri.partition(":")
     if not sep or not scheme or not scheme.replace("+", "").replace("-", "").isalnum():
@@ -131,11 +133,14 @@ def check_tracking_uri(uri: str) -> None:
                             f"3 keeps it in maintenance mode, and it has no atomic create to lock "
                             f"a sweep with (sweeps/lock.py); use sqlite:///PATH/mlflow.db "
                             f"(`mlflow migrate-filestore` converts an existing one)")
-    if base == "sqlite" and not rest.startswith("///"):
-        raise TrackingError(f"--tracking-uri={uri}: an SQLite URI is sqlite:///RELATIVE/PATH or "
-                            f"sqlite:////ABSOLUTE/PATH (three or four slashes)")
     if base in ("http", "https") and not urllib.parse.urlsplit(uri).netloc:
         raise TrackingError(f"--tracking-uri={uri}: no host; {example}")
+    if base != "sqlite":
+        return None
+    if not rest.startswith("///"):
+        raise TrackingError(f"--tracking-uri={uri}: an SQLite URI is sqlite:///RELATIVE/PATH or "
+                            f"sqlite:////ABSOLUTE/PATH (three or four slashes)")
+    return Path(rest[3:].split("?", 1)[0])
 
 
 def check_sqlite_file(db: Path, uri: str) -> None:
@@ -199,15 +204,6 @@ def root_cause_line(traceback_text: str | None) -> str | None:
     return None
 
 
-def _sqlite_path(uri: str) -> Path | None:
-    """The file of an SQLite URI (``sqlite:///PATH``, ``sqlite+DRIVER:///PATH``, a ``?query``
-    left off); None for any other store."""
-    scheme, sep, rest = uri.partition(":///")
-    if not sep or scheme.lower().split("+", 1)[0] != "sqlite":
-        return None
-    return Path(rest.split("?", 1)[0])
-
-
 def probe_server(uri: str, timeout: float) -> None:
     """Fail within ``timeout`` seconds unless something answers HTTP at ``uri``."""
     if not uri.lower().startswith(("http://", "https://")):
@@ -256,12 +252,13 @@ def flatten_params(job: Any) -> dict[str, str]:
 
 
 def recorded_run_key(run: Any) -> str | None:
-    """The key today's rule (:func:`sweeps.jobs.key_of_record`) gives the configuration ``run``
+    """The key today's rule (:func:`sweeps.jobs.run_key`) gives the configuration ``run``
     recorded as its params (:func:`flatten_params`, each value read back to its ``to_dict``
     form): its ``run_key`` tag when the run was keyed as today's jobs are. None when the params
     are not a configuration of today's code: a field it no longer has, or one missing that has
     no neutral value (``uavdc.config.NEUTRAL_VALUES``) to stand for it."""
     from uavdc.config import NEUTRAL_VALUES, AgentConfig, Scenario
+    from uavdc.overrides import parse_value
 
     params = run.data.params
     record: dict[str, dict[str, Any]] = {}
@@ -273,20 +270,14 @@ def recorded_run_key(run: Any) -> str | None:
             return None
         values = record[section] = {}
         for name, text in given.items():
-            if types[name] == "str":
-                values[name] = text
-            elif types[name] == "bool":
-                values[name] = {"True": True, "False": False}.get(text, text)
-            else:
-                try:
-                    values[name] = json.loads(text)
-                except ValueError:
-                    values[name] = text
+            if types[name] == "bool":  # str(True) -> "True"
+                text = {"True": "true", "False": "false"}.get(text, text)
+            values[name] = text if types[name] == "str" else parse_value(text)
     try:
         seed = int(params.get("seed", ""))
     except ValueError:
         return None
-    return key_of_record(params.get("algorithm", ""), seed, record["scenario"], record["agent"])
+    return run_key(params.get("algorithm", ""), record["scenario"], record["agent"], seed)
 
 
 EVAL_EXTRA_METRICS = ("reward", "discounted_return", "coverage_return", "served", "beam_hit_best",
@@ -379,8 +370,7 @@ class Tracker:
 
         if not experiment:
             raise TrackingError("--experiment='': give a non-empty experiment name")
-        check_tracking_uri(uri)
-        self.uri = uri
+        self.uri, self.db = uri, check_tracking_uri(uri)
         if is_server_uri(uri):
             # bound MLflow's HTTP retries (its default retries a dead server for minutes);
             # explicit settings in the environment win
@@ -389,7 +379,7 @@ class Tracker:
             os.environ.setdefault("MLFLOW_HTTP_REQUEST_TIMEOUT", str(max(30, math.ceil(timeout))))
             probe_server(uri, timeout)
         artifact_location = None
-        db = _sqlite_path(uri)
+        db = self.db
         if db is not None:
             artifact_location = (db.parent.resolve() / "mlartifacts").as_uri()
             if db.exists() or db.is_symlink():
@@ -461,8 +451,7 @@ class Tracker:
     def sqlite_path(self) -> Path | None:
         """The database file of an SQLite store, symlinks resolved (every spelling of one file
         is one store, hence one lock); None for other stores."""
-        db = _sqlite_path(self.uri)
-        return None if db is None else db.resolve()
+        return None if self.db is None else self.db.resolve()
 
     # -- maintenance -------------------------------------------------------------------------
     def add_membership(self, run: Any, job: Any) -> None:

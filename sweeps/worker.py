@@ -3,13 +3,8 @@
 :func:`execute` never raises for a failing job: it returns an outcome dict with the traceback,
 so one bad run cannot take the sweep down, and it never touches MLflow: the parent process logs
 every outcome (see :mod:`sweeps.tracking`), so workers need neither a database nor network
-access to the tracking server.
-
-Progress: given a ``progress_dir``, :func:`execute` writes the job's start time to
-``<progress_dir>/<run_key>`` as the job starts and passes the runner a ``progress(episode, row)``
-callback (when the runner takes one, as ``uavdc.training.run`` does) that appends one byte to
-that file per training episode (:mod:`sweeps.progress`: the sweep creates the job's run from the
-start time and moves its bar by the bytes).
+access to the tracking server. Given a ``progress_dir``, it records the job's start and
+training episodes there (:mod:`sweeps.progress`).
 """
 
 from __future__ import annotations
@@ -86,8 +81,8 @@ def accepts_progress(fn: Callable[..., Any]) -> bool:
 
 def execute(job: Any, runner: str = DEFAULT_RUNNER, progress_dir: str | None = None) -> dict[str, Any]:
     """Run one :class:`sweeps.jobs.Job` with BLAS/OpenMP limited to one thread (torch threads are
-    set by the runner from ``agent.torch_threads``); with ``progress_dir``, record its start and
-    training episodes there (see the module docstring). Returns the outcome:
+    set by the runner from ``agent.torch_threads``); with ``progress_dir``, write its progress
+    file and pass the runner its ``progress`` callback if it takes one. Returns the outcome:
     ``{"run_key", "ok", "result" | None, "error" | None, "traceback" | None, "start_time",
     "end_time" (epoch s: the runner call's), "compute_seconds" (the runner call alone), "host",
     "pid", "versions"}``."""
