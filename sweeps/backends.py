@@ -28,7 +28,7 @@ from urllib.parse import urlsplit
 from .tracking import is_server_uri
 from .worker import DEFAULT_RUNNER, execute_stack
 
-__all__ = ["BACKENDS", "BackendError", "run_stacks", "dask_client", "scheduler_host", "is_loopback",
+__all__ = ["BACKENDS", "BackendError", "run_stacks", "dask_client", "is_local",
            "check_tracking_for_cluster", "capped_workers", "warn_if_oversubscribed"]
 
 BACKENDS = ("loky", "dask")
@@ -55,19 +55,14 @@ def warn_if_oversubscribed(requested: int) -> None:
               f"consider --workers {cpus}", file=sys.stderr)
 
 
-def scheduler_host(address: str) -> str:
-    """``tcp://10.0.0.5:8786`` -> ``10.0.0.5``; ``inproc://...`` -> ``localhost``."""
+def is_local(address: str) -> bool:
+    """Whether a Dask address (``tcp://127.0.0.1:8786``, ``inproc://...``, ``HOST:PORT``) is on
+    this host: a loopback address or name."""
     if address.startswith("inproc://"):
-        return "localhost"
-    parts = urlsplit(address if "://" in address else f"tcp://{address}")
-    return parts.hostname or ""
-
-
-def is_loopback(host: str) -> bool:
-    if host in ("localhost", "ip6-localhost"):
         return True
+    host = urlsplit(address if "://" in address else f"tcp://{address}").hostname or ""
     try:
-        return ipaddress.ip_address(host).is_loopback
+        return host in ("localhost", "ip6-localhost") or ipaddress.ip_address(host).is_loopback
     except ValueError:
         return False
 
@@ -80,7 +75,7 @@ def check_tracking_for_cluster(tracking_uri: str, scheduler: str | None,
     if is_server_uri(tracking_uri):
         return
     remote = [a for a in ([scheduler] if scheduler else []) + list(worker_addresses)
-              if not is_loopback(scheduler_host(a))]
+              if not is_local(a)]
     if remote:
         raise ValueError(
             f"--tracking-uri={tracking_uri}: a local store cannot record a sweep on remote Dask "

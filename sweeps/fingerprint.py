@@ -101,10 +101,9 @@ def outcome_fingerprint(outcome: Mapping[str, Any]) -> str:
 
 def _module_file(module: str) -> Path | None:
     try:
-        spec = find_spec(module)
-    except (ImportError, ValueError):
+        return Path(find_spec(module).origin)
+    except (AttributeError, ImportError, TypeError, ValueError):  # not found, or no file
         return None
-    return Path(spec.origin) if spec is not None and spec.origin else None
 
 
 def source_tree_hash(runner: str, package_dirs: Sequence[Path] | None = None) -> str:

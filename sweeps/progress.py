@@ -67,10 +67,8 @@ class Progress:
 
         self.folder = Path(folder) if folder else None
         self.started = started
-        self.out = {j.run_key: j for j in jobs}
-        """jobs not yet returned"""
-        self.seen: set[str] = set()
-        """jobs whose start was seen"""
+        self.out = {j.run_key: j for j in jobs}  # the jobs not yet returned
+        self.seen: set[str] = set()  # the jobs whose start was seen
         self.weights = {j.run_key: training_episodes(j) for j in jobs}
         unit = "episode"
         if not any(self.weights.values()):

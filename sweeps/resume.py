@@ -71,8 +71,10 @@ def plan(tracker: Any, jobs: Sequence[Any], fingerprints: Mapping[str, str], *, 
     if stale_jobs and stale == "refuse" and not force:
         raise StaleRunsError(stale_message(stale_jobs, stale_runs))
     out = Plan([], stale=len(stale_jobs))
-    out.killed = tracker.kill([r.info.run_id for r in tracker.running_runs()],
-                              f"left RUNNING by a dead sweep; found by {sweep_id}")
+    # RUNNING runs, read before this sweep started any job and with its lock held (sweeps/lock.py):
+    # jobs of a sweep that died
+    running = tracker.search("attributes.status = 'RUNNING'")
+    out.killed = tracker.kill([r.info.run_id for r in running], f"left RUNNING by a dead sweep; found by {sweep_id}")
     if force:
         out.pending = list(jobs)
         return out

@@ -48,9 +48,8 @@ from .backends import (
     capped_workers,
     check_tracking_for_cluster,
     dask_client,
-    is_loopback,
+    is_local,
     run_stacks,
-    scheduler_host,
     warn_if_oversubscribed,
     worker_addresses,
 )
@@ -242,7 +241,7 @@ def sweep(options: SweepOptions, out: TextIO | None = None) -> SweepReport:
         t1 = time.perf_counter()
         # the progress files: only where the workers share this file system (loky, local Dask)
         progress_dir = (stack.enter_context(tempfile.TemporaryDirectory(prefix="uavdc-progress-"))
-                        if stacks and (opts.scheduler is None or is_loopback(scheduler_host(opts.scheduler)))
+                        if stacks and (opts.scheduler is None or is_local(opts.scheduler))
                         else None)
         recorder = stack.enter_context(Recorder(tracker, context, fingerprints, tree))  # 5. record
         progress = Progress(plan.pending, progress_dir, bar=opts.progress, started=recorder.started)

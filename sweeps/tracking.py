@@ -8,8 +8,8 @@ runs meanwhile), and logs each job through :class:`mlflow.MlflowClient` with exp
 1. when the job starts, ``create_run`` (status RUNNING) with all tags, at the job's start time
    as the worker recorded it (:class:`Recorder`; a job whose start the sweep cannot see gets its
    run when its outcome returns, with the same start time), so RUNNING means running;
-2. when the outcome returns: the worker's tags, params, metrics (``log_batch`` in chunks within
-   MLflow's batch limits), artifacts; 3. ``set_terminated`` last, at the job's end time, so a
+2. when the outcome returns: the worker's tags, params, metrics (one ``log_batch``, which
+   MLflow splits within its batch limits), artifacts; 3. ``set_terminated`` last, at the job's end time, so a
    run's MLflow duration is its job's.
 
 A run is FINISHED only once everything is in it, so a SIGKILL at any moment leaves RUNNING runs
@@ -70,9 +70,6 @@ RUNS_VIEW_QUERY = "workflowType=machine_learning"
 takes the browser's last choice, GenAI on a first visit, whatever :data:`EXPERIMENT_KIND` says"""
 GBIT = 1e9
 
-# MLflow's batch limits (mlflow.utils.validation): 100 params or tags, 1000 metrics per call.
-_PARAMS_PER_BATCH = 100
-_METRICS_PER_BATCH = 1000
 _TAG_MAX = 8000
 
 
@@ -195,13 +192,11 @@ def root_cause_line(traceback_text: str | None) -> str | None:
     """The root cause's ``Type: message`` line of a formatted traceback (Python prints a chain
     root first: the first exception line after the first ``Traceback`` header), or None."""
     lines = (traceback_text or "").splitlines()
-    for i, text in enumerate(lines):
-        if text.startswith("Traceback (most recent call last):"):
-            for candidate in lines[i + 1:]:
-                if candidate and not candidate.startswith((" ", "\t")):
-                    return candidate.strip()
-            return None
-    return None
+    header = "Traceback (most recent call last):"
+    if header not in lines:
+        return None
+    return next((text.strip() for text in lines[lines.index(header) + 1:]
+                 if text and not text.startswith((" ", "\t"))), None)
 
 
 def probe_server(uri: str, timeout: float) -> None:
@@ -442,11 +437,6 @@ class Tracker:
                 left_out.append(run)
         return out
 
-    def running_runs(self) -> list:
-        """Every RUNNING run of the experiment: jobs of this sweep in flight, or, read before
-        this sweep started any, jobs of a sweep that died (:mod:`sweeps.lock`)."""
-        return self.search("attributes.status = 'RUNNING'")
-
     @property
     def sqlite_path(self) -> Path | None:
         """The database file of an SQLite store, symlinks resolved (every spelling of one file
@@ -490,13 +480,6 @@ class Tracker:
         return n
 
     # -- writing -----------------------------------------------------------------------------
-    def _log_batches(self, run_id: str, params: list, metrics: list) -> None:
-        """As few ``log_batch`` calls as MLflow's limits allow (one for a small run)."""
-        while params or metrics:
-            p, params = params[:_PARAMS_PER_BATCH], params[_PARAMS_PER_BATCH:]
-            m, metrics = metrics[:_METRICS_PER_BATCH - len(p)], metrics[_METRICS_PER_BATCH - len(p):]
-            self.client.log_batch(run_id, metrics=m, params=p)
-
     def _log_json(self, run_id: str, files: dict[str, Any]) -> None:
         """Several JSON artifacts in one upload."""
         import tempfile
@@ -530,8 +513,8 @@ class Tracker:
             # the tags only the outcome knows: the worker that ran the job and its versions
             tags = {"worker_host": str(outcome.get("host", "")), "worker_pid": str(outcome.get("pid", "")),
                     **{f"version.{k}": v for k, v in (outcome.get("versions") or {}).items()}}
-            self.client.log_batch(run_id, tags=[RunTag(k, v) for k, v in tags.items()])
-            self._log_batches(run_id, params, metrics)
+            self.client.log_batch(run_id, metrics=metrics, params=params,
+                                  tags=[RunTag(k, v) for k, v in tags.items()])
             if outcome["ok"]:
                 ev, sc = result["eval"], job.scenario
                 self._log_json(run_id, {"run.json": result, "trajectory.json": {
