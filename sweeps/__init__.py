@@ -3,8 +3,3 @@
 ``python -m sweeps.run FIGURE`` runs a figure through the stages of :mod:`sweeps.run`;
 ``python -m sweeps.export FIGURE`` rebuilds its CSV tables from MLflow. See docs/sweeps.md.
 """
-
-from .figures import FIGURES, resolve_figures
-from .jobs import Job, expand_jobs, run_key
-
-__all__ = ["FIGURES", "Job", "expand_jobs", "resolve_figures", "run_key"]

@@ -51,9 +51,8 @@ __all__ = ["RESULT_COLUMNS", "EVAL_COLUMNS", "READING_COLUMNS", "default_results
 
 EVAL_COLUMNS = ["reward", "discounted_return", "coverage_return", "served", "beam_hit_best",
                 "beam_hit_geometric", "beam_chance"]
-"""evaluation means after ``run_id`` (return, discounted return from the first slot with the
-run's gamma and reward scale, the return's coverage part, GNs served, codebook beam hit rates),
-empty (NaN) where a run did not record them"""
+"""evaluation means after ``run_id`` (:data:`sweeps.tracking.EVAL_EXTRA_METRICS`), empty (NaN)
+where a run did not record them"""
 READING_COLUMNS = {"slot_timing": "scenario.slot_timing", "observation": "agent.observation",
                    "hidden": "agent.hidden", "batch_size": "agent.batch_size",
                    "omega": "scenario.coverage_bonus", "fixed_beams": "scenario.fixed_beams",
@@ -64,7 +63,6 @@ figure); every run records every field as a param"""
 RESULT_COLUMNS = ["figure", "algorithm", "seed", "M", "P_max", "K", "sdc", "energy_efficiency",
                   "jain", "train_seconds", "eval_seconds", "preset", "run_key", "run_id",
                   *EVAL_COLUMNS, *READING_COLUMNS]
-"""the per-run table"""
 HISTORY_COLUMNS = ["algorithm", "seed", "episode", "reward", "sdc"]
 PATH_COLUMNS = ["algorithm", "seed", "step", "x", "y", "altitude", "coverage_radius", "area"]
 GN_COLUMNS = ["seed", "gn", "x", "y"]

@@ -131,8 +131,7 @@ def expand_jobs(figures: Sequence[str], preset: str = "paper", *, seeds: int | N
     """
     names = resolve_figures(figures)
     base = get_preset(preset)
-    if seeds is None:
-        seeds = base.seeds
+    seeds = base.seeds if seeds is None else seeds
     if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 1:
         raise ValueError(f"--seeds={seeds!r}: must be an integer >= 1")
     if isinstance(first_seed, bool) or not isinstance(first_seed, int) or first_seed < 0:

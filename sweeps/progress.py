@@ -73,8 +73,7 @@ class Progress:
         unit = "episode"
         if not any(self.weights.values()):
             self.weights, unit = {k: 1 for k in self.weights}, "run"
-        self.done = 0
-        self.failed = 0
+        self.done = self.failed = 0  # weight of the returned jobs; how many failed
         # on a terminal the bar redraws twice a second; into a log (dvc repro, CI) a line every 30 s
         self.bar = tqdm(total=sum(self.weights.values()), unit=unit, desc="sweep", file=sys.stderr,
                         dynamic_ncols=True, disable=not bar or not jobs,

@@ -123,9 +123,8 @@ class SweepOptions:
     progress: bool = True
 
     def __post_init__(self) -> None:
-        workers = self.workers
-        if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-            raise ValueError(f"--workers={workers!r}: must be an integer >= 1")
+        if isinstance(self.workers, bool) or not isinstance(self.workers, int) or self.workers < 1:
+            raise ValueError(f"--workers={self.workers!r}: must be an integer >= 1")
         if self.backend not in BACKENDS:
             raise ValueError(f"--backend={self.backend!r}: valid: {', '.join(BACKENDS)}")
         if self.scheduler is not None and self.backend != "dask":
@@ -243,7 +242,8 @@ def sweep(options: SweepOptions, out: TextIO | None = None) -> SweepReport:
         progress_dir = (stack.enter_context(tempfile.TemporaryDirectory(prefix="uavdc-progress-"))
                         if stacks and (opts.scheduler is None or is_local(opts.scheduler))
                         else None)
-        recorder = stack.enter_context(Recorder(tracker, context, fingerprints, tree))  # 5. record
+        recorder = Recorder(tracker, context, fingerprints, tree)                       # 5. record
+        stack.callback(recorder.close)
         progress = Progress(plan.pending, progress_dir, bar=opts.progress, started=recorder.started)
         outcomes = run_stacks(stacks, runner=opts.runner, workers=report.workers or 1,    # 4. run
                               client=client, progress_dir=progress_dir, idle=progress.poll)
@@ -308,8 +308,7 @@ def _table(report: SweepReport) -> str:
                                                   if k in report.skipped]
         cells = []
         for name, (scale, fmt) in formats.items():
-            values = [m.get(name) for m in metrics]
-            values = [v for v in values if v is not None]
+            values = [m[name] for m in metrics if m.get(name) is not None]
             cells.append(fmt.format(mean(values) / scale) if values else "-")
         rows.append((algorithm, str(len(keys)), str(sum(k in report.skipped for k in keys)),
                      str(len(done)), str(sum(k in report.failed for k in keys)), *cells,
@@ -467,15 +466,11 @@ def dry_run(options: SweepOptions) -> int:
     return 0
 
 
-def _terminate(signum: int, frame: Any) -> None:
-    raise KeyboardInterrupt(f"signal {signum}")
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if __name__ == "__main__":  # the CLI: SIGTERM (a batch scheduler's stop) ends like Ctrl-C,
-        signal.signal(signal.SIGTERM, _terminate)  # exporting what finished
+        signal.signal(signal.SIGTERM, signal.default_int_handler)  # exporting what finished
 
     try:
         options = options_from_args(args)

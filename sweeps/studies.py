@@ -332,30 +332,27 @@ def _with_commits(tables: Iterable[Path], tracking_uri: str | None) -> None:
     """Add the ``commit`` column (each run's ``mlflow.source.git.commit`` tag) to the exported
     ``tables``: the runs tables by ``run_id``, a training history from the runs table beside it
     (:func:`history_commits`)."""
-    tables = [Path(t) for t in tables]
-    client = None
-    for table in (t for t in tables if t.name != HISTORY):
+    from .tracking import default_tracking_uri
+
+    client = None  # created on the first runs table (an MlflowClient creates a missing SQLite store)
+    for table in sorted(map(Path, tables), key=lambda t: t.name == HISTORY):  # a history after its runs
         frame = pd.read_csv(table)
-        if "run_id" not in frame or frame.empty:
-            continue
-        if client is None:
+        if table.name == HISTORY:
+            runs_table = table.with_name("fig_training.csv")
+            runs = pd.read_csv(runs_table) if runs_table.exists() else pd.DataFrame()
+            if frame.empty or "commit" not in runs:
+                continue
+            frame["commit"] = history_commits(frame, runs)
+        elif "run_id" in frame and not frame.empty:
             from mlflow import MlflowClient
 
-            from .tracking import default_tracking_uri
-
-            client = MlflowClient(tracking_uri or default_tracking_uri())
-        commits = {rid: client.get_run(rid).data.tags.get("mlflow.source.git.commit", "unknown")
-                   for rid in frame["run_id"].dropna().unique()}
-        frame["commit"] = frame["run_id"].map(commits)
-        frame.to_csv(table, index=False)
-    for table in (t for t in tables if t.name == HISTORY):
-        runs_table = table.with_name("fig_training.csv")
-        history = pd.read_csv(table)
-        runs = pd.read_csv(runs_table) if runs_table.exists() else pd.DataFrame()
-        if history.empty or "commit" not in runs:
+            client = client or MlflowClient(tracking_uri or default_tracking_uri())
+            commits = {rid: client.get_run(rid).data.tags.get("mlflow.source.git.commit", "unknown")
+                       for rid in frame["run_id"].dropna().unique()}
+            frame["commit"] = frame["run_id"].map(commits)
+        else:
             continue
-        history["commit"] = history_commits(history, runs)
-        history.to_csv(table, index=False)
+        frame.to_csv(table, index=False)
 
 
 def run_study(study: Study, *, only: Sequence[str] | None = None, seeds: tuple[int, int] | None = None,

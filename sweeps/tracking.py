@@ -365,7 +365,8 @@ class Tracker:
 
         if not experiment:
             raise TrackingError("--experiment='': give a non-empty experiment name")
-        self.uri, self.db = uri, check_tracking_uri(uri)
+        self.uri = uri
+        self.db = db = check_tracking_uri(uri)  # the SQLite file, or None
         if is_server_uri(uri):
             # bound MLflow's HTTP retries (its default retries a dead server for minutes);
             # explicit settings in the environment win
@@ -374,7 +375,6 @@ class Tracker:
             os.environ.setdefault("MLFLOW_HTTP_REQUEST_TIMEOUT", str(max(30, math.ceil(timeout))))
             probe_server(uri, timeout)
         artifact_location = None
-        db = self.db
         if db is not None:
             artifact_location = (db.parent.resolve() / "mlartifacts").as_uri()
             if db.exists() or db.is_symlink():
@@ -539,8 +539,8 @@ class Recorder:
     """Stage 5 of a sweep: each job's run in the tracking store. :meth:`started` creates it,
     RUNNING, at the job's start (the progress poller saw the job's file); :meth:`log` records
     the outcome into it, or into a run created then with the outcome's start time when the start
-    was not seen. Used as a context manager, it marks KILLED the runs started and never logged
-    (an interrupted sweep)."""
+    was not seen. :meth:`close` marks KILLED the runs started and never logged (an interrupted
+    sweep)."""
 
     def __init__(self, tracker: Tracker, context: dict[str, str], fingerprints: dict[str, str],
                  source_tree: str) -> None:
@@ -576,9 +576,6 @@ class Recorder:
         except Exception as exc:  # noqa: BLE001 - record why, keep sweeping
             return run_id, "FAILED", f"tracking store: {describe_error(exc)}"
 
-    def __enter__(self) -> Recorder:
-        return self
-
-    def __exit__(self, *exc: Any) -> None:
+    def close(self) -> None:
         self.tracker.kill(list(self.runs.values()), "the sweep was interrupted")
         self.runs.clear()
