@@ -565,6 +565,11 @@ def test_every_name_and_path_the_page_gives_exists():
         if "::" in s:
             path, test = s.split("::")
             assert re.search(rf"^def {test}\(", (ROOT / path).read_text(encoding="utf-8"), flags=re.M), s
+    for target, anchor in re.findall(r"\]\(([\w./-]+\.md)(?:#([\w-]+))?\)", text):   # [..](page.md#heading)
+        page = (ROOT / "docs" / target).read_text(encoding="utf-8")
+        headings = re.findall(r"^#+ (.*)$", page, flags=re.M)
+        slugs = {re.sub(r"[^\w\- ]", "", h.strip().lower()).replace(" ", "-") for h in headings}
+        assert not anchor or anchor in slugs, (target, anchor)
     placed = {"uavdc.algorithms": ("ALGORITHMS", "LEARNERS", "PAPER_ALGORITHMS", "PROPOSALS", "BENCHMARKS",
                                    "REFERENCE_ALGORITHMS", "EXTRA_ALGORITHMS", "FIGURE_EXTRAS", "FIGURE_ALGORITHMS",
                                    "ALGORITHM_ORDER"),
