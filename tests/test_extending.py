@@ -1,6 +1,9 @@
-"""What docs/extending.md and docs/model.md promise: one list of beamformers, a new learner that
-a sweep can schedule without further edits, and one equation numbering (the paper's as printed)
-in the docs and in every docstring and comment."""
+"""What docs/extending.md and docs/model.md promise: each recipe of docs/extending.md (an
+algorithm, a figure line, a beamformer, a channel model, a figure; the learner's is
+tests/test_agents.py's) done once as the page says, from the page's own code, with what the page
+says follows from it; every name and path the page gives exists; one list of beamformers; a new
+learner that a sweep can schedule without further edits; and one equation numbering (the paper's
+as printed) in the docs and in every docstring and comment."""
 
 from __future__ import annotations
 
@@ -292,8 +295,8 @@ def _child_algorithm(out: str) -> dict:
         facts[f"rc_{name}"] = main(["train", "--algorithm", name, "--preset", "smoke", "--no-progress",
                                     "--out", f"{out}/{name}.json"])
         facts[name] = json.loads(Path(out, f"{name}.json").read_text())
-    facts["named"] = [j["algorithm"] for j in _dry_run(out, "fig_antenna", "--preset", "smoke",
-                                                       "--algorithms", "rla,alo_mmse")]
+    facts["named"] = [(j["algorithm"], j["figures"]) for j in _dry_run(out, "all", "--preset", "smoke",
+                                                                        "--algorithms", "rla,alo_mmse")]
     facts["default"] = [j["algorithm"] for j in _dry_run(out, "all", "--preset", "smoke")]
     fixed = ("rla", "alo", "ddqn_alo", "fbs", "rla_sca")
     facts["colour"] = algorithm_style("alo_mmse")["color"]
@@ -305,9 +308,9 @@ def test_add_an_algorithm_as_the_page_says(tmp_path):
     """"Add an algorithm: one registry entry": the page's ``alo_mmse`` line appended to the
     registry, and nothing else edited. ``python -m uavdc train --algorithm alo_mmse --preset
     smoke`` trains it (MMSE beams with the FDQN learner and no overrides: RLA's run of the same
-    seed, number for number), ``python -m sweeps.run fig_antenna --algorithms rla,alo_mmse`` lists
-    it, the derived tuples take it as an extra (no paper figure line, no claim), and legends put
-    it after the registry's extras, before the benchmarks."""
+    seed, number for number), ``python -m sweeps.run all --algorithms rla,alo_mmse`` lists it in
+    every figure as often as RLA, the derived tuples take it as an extra (no paper figure line,
+    no claim), and legends put it after the registry's extras, before the benchmarks."""
     line = _page_code("Add an algorithm")[0]
     assert line.strip() == 'Algorithm("alo_mmse", "mmse", "fdqn", label="ALO (MMSE)", role="extra"),'
     facts = _with_registry_line(tmp_path, line, "_child_algorithm")
@@ -327,13 +330,15 @@ def test_add_an_algorithm_as_the_page_says(tmp_path):
     assert mine["algorithm"] == "alo_mmse" and mine["preset"] == rla["preset"] == "smoke"
     assert len(mine["history"]["loss"]) == mine["agent"]["episodes"] > 0
     assert mine["history"] == rla["history"] and mine["eval"] == rla["eval"]
-    # the sweeps: named, it runs at every grid point and seed; the default lists leave an extra out
-
+    # the sweeps: named, it runs in every figure at every grid point and seed; the default lists leave an extra out
     from uavdc import get_preset
 
-    seeds = get_preset("smoke").seeds
-    grid = len(SWEEP_FIGURES["fig_antenna"].smoke_grid)
-    assert facts["named"].count("alo_mmse") == facts["named"].count("rla") == grid * seeds
+    named = {alg: [f for a, figures in facts["named"] if a == alg for f in figures] for alg in ("rla", "alo_mmse")}
+    assert {a for a, _ in facts["named"]} == {"rla", "alo_mmse"}
+    assert sorted(named["alo_mmse"]) == sorted(named["rla"])
+    antenna = len(SWEEP_FIGURES["fig_antenna"].smoke_grid) * get_preset("smoke").seeds
+    assert named["alo_mmse"].count("fig_antenna") == antenna
+    assert set(named["alo_mmse"]) == {name for name, f in SWEEP_FIGURES.items() if f.in_paper}
     assert "alo_mmse" not in facts["default"] and set(facts["default"]) == set(before["FIGURE_ALGORITHMS"]) | set(
         before["REFERENCE_ALGORITHMS"])
     # a colour picked by its name, none of the paper algorithms' or rla_sca's
