@@ -43,7 +43,8 @@ def algorithm_style(name: str) -> dict:
         return {**_REFERENCE_STYLE[name], "label": algorithm_label(name)}
     colour = _COLOURS.get(name)
     if colour is None:  # unknown algorithm: a free palette colour, stable per name
-        free = [c for c in _PALETTE[5:] if c != _PALETTE[7]]
+        # the palette without the fixed colours and its grey (index 7, the references' family)
+        free = [c for c in _PALETTE if c not in _COLOURS.values() and c != _PALETTE[7]]
         colour = free[sum(map(ord, name)) % len(free)]
     return {"color": colour, "linestyle": "-", "marker": _MARKERS.get(name, "o"),
             "label": algorithm_label(name)}

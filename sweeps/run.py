@@ -38,6 +38,7 @@ from pathlib import Path
 from statistics import mean
 from typing import Any, TextIO
 
+from uavdc.algorithms import FIGURE_ALGORITHMS, REFERENCE_ALGORITHMS
 from uavdc.config import PRESETS
 from uavdc.overrides import parse_overrides
 
@@ -388,8 +389,8 @@ def build_parser() -> argparse.ArgumentParser:
                              "--results-dir of their own)")
     parser.add_argument("--algorithms", default=None, type=_comma_list,
                         help="comma list replacing every figure's algorithms and references "
-                             "(default: rla,alo,ddqn_alo,fbs and the heuristic references "
-                             "random,greedy; rla for fig_trajectory)")
+                             f"(default: each figure's own, e.g. {','.join(FIGURE_ALGORITHMS)} and the "
+                             f"heuristic references {','.join(REFERENCE_ALGORITHMS)}; rla for fig_trajectory)")
     parser.add_argument("--grid", default=None, help="comma list replacing the x values of the one "
                         "grid figure asked for, e.g. --grid 10,20,60 for fig_antenna")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="FIELD=VALUE",

@@ -1042,3 +1042,13 @@ def test_the_comparison_figures_draw_each_point_with_its_interval_and_verdict():
     assert [t.get_text() for t in axes[0, 0].get_yticklabels()] == list(labels.values())
     assert "greedy-CB (ref.)" in axes[1, 0].get_xlabel() and "SDC [Gbit]" in axes[0, 1].get_xlabel()
     plt.close(fig)
+
+
+def test_an_algorithm_without_a_fixed_colour_never_takes_a_fixed_one():
+    """A name without an entry in the fixed colours (``rla_plus``, a new extra) is drawn in a
+    colour no fixed algorithm has, so two lines of one figure never share a colour by chance."""
+    from reports.plots import _COLOURS, algorithm_style
+
+    fixed = set(_COLOURS.values())
+    for name in ("rla_plus", "alo_vdn", "rla_zf", "rla_dd", "alo_mmse", "x"):
+        assert algorithm_style(name)["color"] not in fixed, name
