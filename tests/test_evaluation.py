@@ -43,17 +43,14 @@ def _result(rewards, discounted=None) -> EpisodeResult:
                          discounted_return=discounted)
 
 
-def test_summarise_discounted_return_from_rewards_or_stored():
+def test_summarise_discounted_return_is_the_results_own_or_absent():
     results = [_result([1.0, 1.0, 1.0]), _result([2.0, 2.0, 2.0])]
-    s = summarise(results, gamma=0.5)
-    assert s["discounted_return_per_episode"] == pytest.approx([1.75, 3.5])
-    assert s["discounted_return"] == pytest.approx(2.625)
-    assert summarise(results, gamma=0.5, reward_scale=2.0)["discounted_return"] == pytest.approx(5.25)
-    # without gamma: the results' own values, or nothing (the keys of before)
     assert "discounted_return" not in summarise(results)
     assert "discounted_return_per_episode" not in summarise(results)
-    stored = [_result([1.0], 10.0), _result([1.0], 20.0)]
-    assert summarise(stored)["discounted_return"] == pytest.approx(15.0)
+    assert "discounted_return" not in summarise([_result([1.0], 10.0), _result([1.0])])   # one lacks it
+    s = summarise([_result([1.0], 10.0), _result([1.0], 20.0)])
+    assert s["discounted_return"] == pytest.approx(15.0)
+    assert s["discounted_return_per_episode"] == [10.0, 20.0]
 
 
 def test_evaluate_records_per_slot_rewards_and_the_discounted_return():
@@ -70,7 +67,7 @@ def test_evaluate_records_per_slot_rewards_and_the_discounted_return():
             0.01 * sum(0.9 ** n * r for n, r in enumerate(b.rewards)))
     s = summarise(scored)
     assert s["discounted_return"] == pytest.approx(np.mean([r.discounted_return for r in scored]))
-    assert summarise(plain, gamma=0.9, reward_scale=0.01)["discounted_return"] == pytest.approx(s["discounted_return"])
+    assert s["discounted_return_per_episode"] == [discounted_return(r.rewards, 0.9, 0.01) for r in plain]
     assert set(summarise(scored)) - set(summarise(plain)) == {"discounted_return",
                                                               "discounted_return_per_episode"}
     with pytest.raises(ValueError, match="gamma="):

@@ -73,8 +73,6 @@ def test_a_seeds_row_is_the_network_it_gets_alone():
     alone.reset_noise(gens(3))
     assert torch.equal(torch.get_rng_state(), state)                 # never the global RNG
     assert torch.equal(stack.noise[1], alone.noise[0])
-    picked = stack.rows([1])
-    assert torch.equal(picked.flat, alone.flat) and torch.equal(picked.noise, alone.noise)
 
 
 def test_noise_is_sign_sqrt_of_a_gaussian():

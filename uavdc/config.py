@@ -15,11 +15,13 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from .channel import CHANNELS
 
 __all__ = ["Scenario", "AgentConfig", "Preset", "PRESETS", "get_preset", "OBSERVATION_MODES",
            "Range", "SCENARIO_RANGES", "AGENT_RANGES", "MAX_PEAK_SNR_DB", "MIN_REFERENCE_SNR_DB",
-           "SLOT_TIMINGS", "FIXED_BEAMS"]
+           "SLOT_TIMINGS", "FIXED_BEAMS", "check_count"]
 
 OBSERVATION_MODES = ("summary", "full", "compact")
 Q_DECOMPOSITIONS = ("branch_mean", "vdn")
@@ -40,6 +42,15 @@ direction seen from the position the agent observed"""
 
 def _fail(name: str, value: Any, why: str) -> None:
     raise ValueError(f"{name}={value!r}: {why}")
+
+
+def check_count(name: str, value: Any, minimum: int) -> int:
+    """``int(value)`` for an integer (Python or numpy, not ``bool``) >= ``minimum``; otherwise
+    ``ValueError`` naming ``name`` and ``value``. The check of every count argument (seeds,
+    episodes, copies, sizes) outside the dataclasses."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+        _fail(name, value, f"must be an integer >= {minimum}")
+    return int(value)
 
 
 @dataclass(frozen=True)
@@ -535,13 +546,6 @@ class AgentConfig:
             _fail("buffer_capacity", self.buffer_capacity,
                   f"demo_loss_weight={self.demo_loss_weight} needs it >= the {training_steps} training steps, "
                   "so the demonstrations at the head of the replay are never overwritten")
-
-    @property
-    def variant(self) -> bool:
-        """True when a learner variant that changes the network or the loss is on (then the
-        agents update through autograd instead of the written-out backward)."""
-        return (self.q_decomposition != "branch_mean" or self.beam_head != "per_branch"
-                or self.beam_credit != "joint")
 
     def replace(self, **changes: Any) -> AgentConfig:
         unknown = set(changes) - {f.name for f in dataclasses.fields(self)}

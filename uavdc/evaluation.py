@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from . import metrics
+from .config import check_count
 from .vec_env import copy_info
 
 __all__ = ["EpisodeResult", "evaluate", "evaluate_stack", "PerCopy", "summarise", "beam_hit_rates",
@@ -94,8 +95,7 @@ def evaluate_stack(policy, venv, episodes: int, seeds, *, gamma: float | None = 
     ``discounted_return`` is :func:`discounted_return` of its per-slot rewards, the objective
     the learner maximises (a heuristic evaluated with the same values is scored on it too).
     Without ``gamma`` it stays None. Neither changes an action or a draw."""
-    if isinstance(episodes, bool) or not isinstance(episodes, (int, np.integer)) or episodes < 1:
-        raise ValueError(f"episodes={episodes!r}: must be an integer >= 1")
+    episodes = check_count("episodes", episodes, 1)
     if gamma is not None:
         _check_discount(gamma, reward_scale)
     seeds = [int(s) for s in seeds]
@@ -104,7 +104,7 @@ def evaluate_stack(policy, venv, episodes: int, seeds, *, gamma: float | None = 
     sc = venv.scenario
     S, N, K = venv.num_envs, sc.num_slots, sc.num_gns
     results: list[list[EpisodeResult]] = [[] for _ in range(S)]
-    for episode in range(int(episodes)):
+    for episode in range(episodes):
         obs, infos = venv.reset(seed=seeds if episode == 0 else None)
         if hasattr(policy, "reset"):
             policy.reset(infos)
@@ -175,29 +175,17 @@ def beam_hit_rates(results: list[EpisodeResult]) -> dict[str, Any]:
             "beam_transmissions": total}
 
 
-def summarise(results: list[EpisodeResult], *, gamma: float | None = None,
-              reward_scale: float = 1.0) -> dict[str, Any]:
+def summarise(results: list[EpisodeResult]) -> dict[str, Any]:
     """Means over episodes plus the per-episode lists, the per-GN mean totals, the first
     episode's trajectory and, for codebook runs, the beam hit rates (:func:`beam_hit_rates`)
-    (JSON-ready).
-
-    ``discounted_return`` (mean over episodes) and ``discounted_return_per_episode``: with
-    ``gamma`` given, computed from each result's per-slot rewards with ``gamma`` and
-    ``reward_scale``; otherwise the results' own (set by ``evaluate(..., gamma=...)``); left
-    out when neither is available (results evaluated without a discount), so a summary of such
-    results has exactly the keys it had before."""
+    (JSON-ready). ``discounted_return`` (mean over episodes) and
+    ``discounted_return_per_episode`` when every result has one (``evaluate(..., gamma=...)``)."""
     def col(name):
         return [float(getattr(r, name)) for r in results]
-    if gamma is not None:
-        if any(r.rewards is None for r in results):
-            raise ValueError("summarise(gamma=...): a result has no per-slot rewards")
-        discounted = [discounted_return(r.rewards, gamma, reward_scale) for r in results]
-    elif results and all(r.discounted_return is not None for r in results):
-        discounted = col("discounted_return")
-    else:
-        discounted = None
-    extra = ({} if discounted is None else
-             {"discounted_return": float(np.mean(discounted)), "discounted_return_per_episode": discounted})
+    extra = {}
+    if results and all(r.discounted_return is not None for r in results):
+        extra = {"discounted_return": float(np.mean(col("discounted_return"))),
+                 "discounted_return_per_episode": col("discounted_return")}
     return {
         "episodes": len(results),
         "sdc": float(np.mean(col("sdc"))),

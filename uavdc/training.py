@@ -20,7 +20,7 @@ from threadpoolctl import threadpool_limits
 
 from . import metrics
 from .algorithms import BEAMFORMERS, check_agent_config, get_algorithm
-from .config import AgentConfig, Scenario
+from .config import AgentConfig, Scenario, check_count
 from .evaluation import EpisodeResult, PerCopy, evaluate_stack, summarise
 from .policies import POLICIES, make_policy
 from .provenance import package_versions
@@ -77,21 +77,6 @@ def make_agent(learner: str, obs_dim: int, branch_sizes, config: AgentConfig, to
                         gn_names=gn_names)
 
 
-def make_run_agent(learner: str, scenario: Scenario, config: AgentConfig, beamformer: str, env,
-                   seeds: Sequence[int]):
-    """The learner of the runs of Algorithm 1 whose agent seeds are ``seeds``, sized by ``env``
-    (a ``DataCollectionEnv`` or ``VecDataCollectionEnv``: its observation and action spaces
-    and observation layout): E_max N training steps, learning from ``config.learning_starts``
-    transitions (0: 2% of the training steps, at least one episode), beam branches with the
-    codebook beamformer."""
-    N = scenario.num_slots
-    return make_agent(learner, env.observation_space.shape[0], env.action_space.nvec.tolist(), config,
-                      total_steps=config.episodes * N, seeds=seeds,
-                      learning_starts=config.learning_starts or max(N, config.episodes * N // 50),
-                      beam_branches=scenario.num_gns if BEAMFORMERS[beamformer].agent_beams else 0,
-                      gn_index=env.observation_layout.gn_index, gn_names=env.observation_layout.gn_names)
-
-
 def greedy_policy(agent) -> Callable[[np.ndarray, dict], np.ndarray]:
     """The learned policy of a stack of one (``StackedAgent.export``) with exploration off
     (noise-free means, no epsilon), for one observation ``[obs_dim]`` -> ``[nb]``."""
@@ -136,12 +121,6 @@ def _validation_returns(stacked, venv, fading_seeds: list[int], episodes: int, g
     return _mean_over_rows([[r[e].discounted_return for r in results] for e in range(episodes)])
 
 
-def _check_seed(seed: Any) -> int:
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"seed={seed!r}: must be a non-negative integer")
-    return int(seed)
-
-
 def train_stack(algorithm: str, scenario: Scenario, agent_config: AgentConfig, seeds: Sequence[int], *,
                 beamformer: str | None = None,
                 progress: Callable[[int, list[dict]], None] | None = None) -> list[TrainResult | Exception]:
@@ -166,7 +145,7 @@ def train_stack(algorithm: str, scenario: Scenario, agent_config: AgentConfig, s
     check_agent_config(algorithm, agent_config)
     if algo.agent_overrides:                                     # a named variant (ours)
         agent_config = agent_config.replace(**dict(algo.agent_overrides))
-    seeds = [_check_seed(s) for s in seeds]
+    seeds = [check_count("seed", s, 0) for s in seeds]
     if not seeds:
         raise ValueError("seeds: need at least one")
     if len(set(seeds)) != len(seeds):
@@ -191,8 +170,14 @@ def train_stack(algorithm: str, scenario: Scenario, agent_config: AgentConfig, s
         else:
             venv = VecDataCollectionEnv(scenario, seeds, inner, observation)
             nvec = venv.single_action_space.nvec
-            stacked = make_run_agent(algo.learner, scenario, cfg, inner, venv.single(0),
-                                     [agent_seed for _, _, agent_seed, _ in streams])
+            # E_max N training steps; learning from cfg.learning_starts transitions, 0 meaning 2% of
+            # the training steps, at least one episode; beam branches with the codebook beamformer
+            layout = venv.observation_layout
+            stacked = make_agent(algo.learner, venv.single_observation_space.shape[0], nvec.tolist(), cfg,
+                                 total_steps=cfg.episodes * N, seeds=[agent_seed for _, _, agent_seed, _ in streams],
+                                 learning_starts=cfg.learning_starts or max(N, cfg.episodes * N // 50),
+                                 beam_branches=scenario.num_gns if BEAMFORMERS[inner].agent_beams else 0,
+                                 gn_index=layout.gn_index, gn_names=layout.gn_names)
             per_gn_scale = cfg.reward_scale / scenario.reference_volume   # per-GN credit: D_k[n] / D_ref
             warmup_rngs = [np.random.default_rng(w) for *_, w in streams]
             demonstrating = cfg.warmup_policy != "uniform"   # demonstrations (ours: DQfD-style)
@@ -304,7 +289,7 @@ def train(algorithm: str, scenario: Scenario, agent_config: AgentConfig, seed: i
     ``progress(episode, row)`` is called after every training episode. Raises what failed the
     run (``FloatingPointError`` for a non-finite reward or loss).
     """
-    seed = _check_seed(seed)
+    seed = check_count("seed", seed, 0)
     hook = None if progress is None else (lambda episode, rows: progress(episode, rows[0]))
     (result,) = train_stack(algorithm, scenario, agent_config, [seed], beamformer=beamformer, progress=hook)
     if isinstance(result, Exception):

@@ -51,7 +51,7 @@ from gymnasium.vector.utils import batch_space
 
 from . import beamforming as bf
 from .channel import make_channel
-from .config import OBSERVATION_MODES, Scenario
+from .config import OBSERVATION_MODES, Scenario, check_count
 from .geometry import Mover, gn_layout
 
 __all__ = ["VecDataCollectionEnv", "ObservationLayout", "copy_info", "GAIN_DB_RANGE"]
@@ -118,10 +118,7 @@ class VecDataCollectionEnv(VectorEnv):
         if observation not in OBSERVATION_MODES:
             raise ValueError(f"observation={observation!r}: unknown; valid: {list(OBSERVATION_MODES)}")
         if layout_seeds is None:
-            S = 1 if num_envs is None else num_envs
-            if isinstance(S, bool) or not isinstance(S, (int, np.integer)) or S < 1:
-                raise ValueError(f"num_envs={num_envs!r}: must be an integer >= 1")
-            layout_seeds = [layout_seed] * int(S)
+            layout_seeds = [layout_seed] * (1 if num_envs is None else check_count("num_envs", num_envs, 1))
         seeds = [int(s) for s in np.atleast_1d(layout_seeds)]
         if not seeds or min(seeds) < 0:
             raise ValueError(f"layout_seeds={layout_seeds!r}: need >= 1 non-negative seed")

@@ -38,7 +38,6 @@ Shapes: S seeds, B batch, K GNs, F features per GN.
 
 from __future__ import annotations
 
-import copy
 import math
 from collections.abc import Sequence
 
@@ -211,17 +210,6 @@ class StackedQNetwork:
 
     def _views(self) -> list[torch.Tensor]:
         return [self.flat[:, a:b].view(self.S, *shape) for a, b, shape in self.spans]
-
-    def rows(self, index: Sequence[int]) -> StackedQNetwork:
-        """A network of the seeds ``index`` (copies of their rows: parameters and noise)."""
-        net = copy.copy(self)
-        net.S = len(index)
-        net.flat = self.flat.detach()[list(index)].clone().requires_grad_(self.flat.requires_grad)
-        net.params = net._views()
-        if self.noisy:
-            net._noise_buffer = self._noise_buffer[list(index)].clone()
-            net.noise = net._noise_buffer[:, :self.noise.shape[1]]
-        return net
 
     @torch.no_grad()
     def load_(self, flat: torch.Tensor, noise: torch.Tensor | None) -> None:

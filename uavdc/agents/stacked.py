@@ -73,7 +73,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from ..config import AgentConfig
+from ..config import AgentConfig, check_count
 from .networks import StackedQNetwork, greedy_runs, size_runs
 from .replay import StackedReplay
 
@@ -95,11 +95,6 @@ LEARNER_KINDS = {
     "ddqn": Learner(dueling=False, noisy=False, prioritized=False),
 }
 """learner name (``uavdc.algorithms.LEARNERS``) -> its ingredients"""
-
-
-def _check_count(name: str, value: Any, minimum: int) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
-        raise ValueError(f"{name}={value!r}: must be an integer >= {minimum}")
 
 
 class StackedAgent:
@@ -124,19 +119,19 @@ class StackedAgent:
                  gn_names: Sequence[str] | None = None) -> None:
         if learner not in LEARNER_KINDS:
             raise ValueError(f"learner={learner!r}: valid: {', '.join(LEARNER_KINDS)}")
-        _check_count("obs_dim", obs_dim, 1)
+        check_count("obs_dim", obs_dim, 1)
         sizes = [int(n) for n in branch_sizes]
         if not sizes or min(sizes) < 1:
             raise ValueError(f"branch_sizes={list(branch_sizes)!r}: need >= 1 branch, each of size >= 1")
-        _check_count("total_steps", total_steps, 1)
+        check_count("total_steps", total_steps, 1)
         seeds = list(seeds)
         if not seeds:
             raise ValueError("seeds: need at least one")
         for seed in seeds:
-            _check_count("seed", seed, 0)
+            check_count("seed", seed, 0)
         if learning_starts is not None:
-            _check_count("learning_starts", learning_starts, 0)
-        _check_count("beam_branches", beam_branches, 0)
+            check_count("learning_starts", learning_starts, 0)
+        check_count("beam_branches", beam_branches, 0)
         if beam_branches >= len(sizes):
             raise ValueError(f"beam_branches={beam_branches}: must leave >= 1 of the "
                              f"{len(sizes)} branches to the joint reward")
