@@ -55,8 +55,7 @@ def test_reaches_mmse_rates_on_random_instances(seed):
     r, _ = _assert_matches_mmse(H, P, W)
     assert info.converged and np.all(info.converged_per_gn)
     np.testing.assert_allclose(info.rates, r, rtol=1e-12)
-    assert info.objective == pytest.approx(r.sum())
-    assert np.all(info.iterations >= 1) and info.total_iterations == info.iterations.sum()
+    assert np.all(info.iterations >= 1)
 
 
 def test_sca_climbs_from_the_matched_filter_under_strong_interference():
@@ -121,8 +120,9 @@ def test_shape_dtype_and_unit_columns():
     assert W.shape == (7, 3) and np.iscomplexobj(W)
     assert np.all(np.isfinite(W))
     assert np.all(np.linalg.norm(W, axis=0) <= 1 + 1e-12)
-    assert isinstance(sca.last_info, SCAInfo)
-    assert sca.last_info.rates.shape == (3,)
+    W_again, info = sca(H, P, NOISE, return_info=True)
+    np.testing.assert_array_equal(W_again, W)
+    assert isinstance(info, SCAInfo) and info.rates.shape == (3,)
 
 
 def test_zero_power_and_zero_channel_gns():
@@ -146,7 +146,7 @@ def test_all_zero_power():
     H = _channels(rng, 3, 2)
     W, info = sca(H, np.zeros(2), NOISE, return_info=True)
     np.testing.assert_allclose(W, H / np.linalg.norm(H, axis=0))
-    assert info.total_iterations == 0 and info.solver_failures == 0
+    assert info.iterations.sum() == 0 and info.solver_failures == 0
 
 
 # ---------------------------------------------------------------------------------------------
@@ -240,7 +240,6 @@ def test_solver_error_returns_initial_iterate_and_reports(fresh_cache, monkeypat
     assert info.statuses == [["error"] * attempts] * 3
     assert not info.converged and not info.converged_per_gn.any()
     np.testing.assert_allclose(info.rates, info.initial_rates)
-    assert sca.last_info is info
 
 
 def test_one_failed_solve_is_retried_and_counted(fresh_cache, monkeypatch):

@@ -46,7 +46,6 @@ class MoveResult:
 
     position: np.ndarray  # [S, 2] new q[n+1] [m]
     velocity: np.ndarray  # [S, 2] realised v [m/s]
-    requested_velocity: np.ndarray  # [S, 2] v_d [m/s]
     acceleration_projected: np.ndarray  # [S] bool: v_d broke (2)
     out_of_area: np.ndarray  # [S] bool: v_d would have left the area (P_out applies)
 
@@ -90,8 +89,7 @@ class Mover:
         m = self.move_stack(np.asarray(position, dtype=np.float64)[None],
                             None if prev_velocity is None else np.asarray(prev_velocity, dtype=np.float64)[None],
                             np.array([distance_level]), np.array([heading_level]))
-        return MoveResult(m.position[0], m.velocity[0], m.requested_velocity[0],
-                          bool(m.acceleration_projected[0]), bool(m.out_of_area[0]))
+        return MoveResult(m.position[0], m.velocity[0], bool(m.acceleration_projected[0]), bool(m.out_of_area[0]))
 
     def move_stack(self, position: np.ndarray, prev_velocity: np.ndarray | None,
                    distance_levels: np.ndarray, heading_levels: np.ndarray) -> MoveResult:
@@ -128,7 +126,7 @@ class Mover:
                 v[b] = self._closest_admissible(position[b], None if prev_velocity is None else prev_velocity[b],
                                                 int(distance_levels[b]), int(heading_levels[b]))
             new_pos[idx] = np.clip(position[idx] + v[idx] * tau, 0.0, area)
-        return MoveResult(new_pos, v, v_req, accel, out)
+        return MoveResult(new_pos, v, accel, out)
 
     def _closest_admissible(self, position: np.ndarray, prev_velocity: np.ndarray | None,
                             distance_level: int, heading_level: int) -> np.ndarray:

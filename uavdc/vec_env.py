@@ -26,14 +26,8 @@ returns the first observation with reward 0, ``terminated`` and ``truncated`` Fa
 infos. Calling ``reset`` yourself at episode end (as the trainer and the evaluation do) is the same.
 
 Infos are vector-style: a dict of arrays with the leading copy axis, every key present for every
-copy (so there are no ``_key`` masks); :func:`copy_info` takes one copy's dict, the Gymnasium
-env's ``info``. Keys after a step: ``data`` [S, K] bit, ``powers`` [S, K] W actually
-transmitted, ``scheduled``, ``served`` [S, K] bool, ``position``, ``transmit_position``,
-``velocity`` [S, 2], ``acceleration_projected``, ``out_of_area`` [S] bool, ``sdc`` [S] bit
-so far, ``coverage_reward`` [S]; whatever the beamformer reports (``sca_failures`` [S]); for a
-beamformer whose beams the agent picks the beam diagnostic ``beam_chosen``, ``beam_best``,
-``beam_geometric`` [S, K] int (-1 where a GN did not transmit). After a reset: ``position``,
-``gn_positions`` [S, K, 2], ``served``, ``scheduled``.
+copy (so there are no ``_key`` masks): the keys of the Gymnasium env's ``info`` (its "Info"
+section), each ``[S, ...]``; :func:`copy_info` takes one copy's dict, that env's ``info``.
 
 Shapes: S copies, K GNs, M antennas, obs_dim observation entries.
 """

@@ -113,14 +113,13 @@ _CLARABEL_RETRIES = ({"equilibrate_enable": False}, {"max_step_fraction": 0.9})
 
 @dataclass
 class SCAInfo:
-    """Diagnostics of one :func:`sca` call (also kept as ``sca.last_info``).
+    """Diagnostics of one :func:`sca` call (``return_info=True``).
 
     Per-GN arrays have length K in the caller's GN order. Rates are in bit/s/Hz, exact
     (``log2(1 + SINR)`` of the returned beams via eq. (5)), not surrogate values.
     """
 
     iterations: np.ndarray            # (K,) int: SCA iterations (SDPs) per GN (0 if skipped)
-    total_iterations: int             # sum of iterations
     solver_failures: int              # solver calls that raised SolverError or were not 'optimal'
     statuses: list[list[str]]         # per GN, the status of every solver call, retries included
                                       # ('error' if it raised)
@@ -128,7 +127,6 @@ class SCAInfo:
     converged_per_gn: np.ndarray      # (K,) bool
     rates: np.ndarray                 # (K,) final exact rates of the returned beams
     initial_rates: np.ndarray         # (K,) rates of the matched-filter starting beams
-    objective: float                  # sum of rates (objective of P2/P3)
     rate_history: list[list[float]]   # per GN, exact rate after init and after each accepted step
     subspace_dim: int                 # n, the dimension of the SDPs actually solved
     extraction: list[list[str]] = field(default_factory=list)  # per GN per SDP: 'prop1' / 'eig'
@@ -247,7 +245,7 @@ def sca(
     subspace : solve the exactly equivalent SDP in span(H) (+1 dim) instead of the M x M one.
     expansion : ``"normalised"`` (default) or ``"sdr"`` (paper-literal, slow): the scale of the
         expansion point W^(l), see the module docstring.
-    return_info : also return the :class:`SCAInfo` (always available as ``sca.last_info``).
+    return_info : also return the :class:`SCAInfo`.
 
     Returns
     -------
@@ -344,19 +342,16 @@ def sca(
     init = np.array([h[0] if h else 0.0 for h in history])
     info = SCAInfo(
         iterations=iterations,
-        total_iterations=int(iterations.sum()),
         solver_failures=failures,
         statuses=statuses,
         converged=bool(converged.all()),
         converged_per_gn=converged,
         rates=rates,
         initial_rates=init,
-        objective=float(rates.sum()),
         rate_history=history,
         subspace_dim=n,
         extraction=extraction,
     )
-    sca.last_info = info
     return (W_out, info) if return_info else W_out
 
 
@@ -418,5 +413,3 @@ def _extract(Wstar: np.ndarray, g: np.ndarray, A: np.ndarray, B: np.ndarray,
         return prop1, "prop1"
     return eig, "eig"
 
-
-sca.last_info = None
