@@ -94,6 +94,20 @@ def _check_ranges(obj: Any, ranges: dict[str, Range]) -> None:
         rng.check(name, getattr(obj, name), integer=types[name] == "int")
 
 
+def _check_choices(obj: Any, choices: dict[str, tuple[str, ...]]) -> None:
+    for name, valid in choices.items():
+        if getattr(obj, name) not in valid:
+            _fail(name, getattr(obj, name), f"must be one of {valid}")
+
+
+def _replace(obj: Any, section: str, changes: dict[str, Any]) -> Any:
+    """A validated copy of the dataclass ``obj`` with ``changes`` (unknown fields are an error)."""
+    unknown = set(changes) - {f.name for f in dataclasses.fields(obj)}
+    if unknown:
+        raise ValueError(f"unknown {section} field(s): {sorted(unknown)}")
+    return dataclasses.replace(obj, **changes)
+
+
 SCENARIO_RANGES: dict[str, Range] = {
     "area": Range(1.0, 1e5, unit="m"),
     "num_gns": Range(1, 1000),
@@ -232,12 +246,8 @@ class Scenario:
         if self.coverage_radius <= self.altitude:
             _fail("coverage_radius", self.coverage_radius, f"must be > altitude={self.altitude:g} m "
                   "(the 3-D distance to any GN is >= the altitude: none would ever be scheduled)")
-        if self.slot_timing not in SLOT_TIMINGS:
-            _fail("slot_timing", self.slot_timing, f"must be one of {SLOT_TIMINGS}")
-        if self.fixed_beams not in FIXED_BEAMS:
-            _fail("fixed_beams", self.fixed_beams, f"must be one of {FIXED_BEAMS}")
-        if self.channel_model not in CHANNELS:
-            _fail("channel_model", self.channel_model, f"must be one of {tuple(CHANNELS)} (uavdc.channel.CHANNELS)")
+        _check_choices(self, {"slot_timing": SLOT_TIMINGS, "fixed_beams": FIXED_BEAMS,
+                              "channel_model": tuple(CHANNELS)})
         self._check_link_budget()
 
     def _check_link_budget(self) -> None:
@@ -314,10 +324,7 @@ class Scenario:
 
     def replace(self, **changes: Any) -> Scenario:
         """A validated copy with ``changes`` applied (unknown fields are an error)."""
-        unknown = set(changes) - {f.name for f in dataclasses.fields(self)}
-        if unknown:
-            raise ValueError(f"unknown scenario field(s): {sorted(unknown)}")
-        return dataclasses.replace(self, **changes)
+        return _replace(self, "scenario", changes)
 
     def to_dict(self) -> dict[str, Any]:
         """Every field, at every value, as plain JSON data: what run records, MLflow params and
@@ -506,13 +513,9 @@ class AgentConfig:
         if self.batch_size > self.buffer_capacity:
             _fail("batch_size", self.batch_size, f"must be <= buffer_capacity={self.buffer_capacity} "
                   "(the replay would never hold one batch, so no update would ever run)")
-        if self.observation not in OBSERVATION_MODES:
-            _fail("observation", self.observation, f"must be one of {OBSERVATION_MODES}")
-        for name, valid in (("q_decomposition", Q_DECOMPOSITIONS), ("beam_head", BEAM_HEADS),
-                            ("beam_credit", BEAM_CREDITS), ("beam_input", BEAM_INPUTS),
-                            ("beam_loss", BEAM_LOSSES), ("warmup_policy", WARMUP_POLICIES)):
-            if getattr(self, name) not in valid:
-                _fail(name, getattr(self, name), f"must be one of {valid}")
+        _check_choices(self, {"observation": OBSERVATION_MODES, "q_decomposition": Q_DECOMPOSITIONS,
+                              "beam_head": BEAM_HEADS, "beam_credit": BEAM_CREDITS, "beam_input": BEAM_INPUTS,
+                              "beam_loss": BEAM_LOSSES, "warmup_policy": WARMUP_POLICIES})
         if self.demo_loss_weight > 0 and (self.warmup_policy == "uniform" or not self.random_warmup):
             _fail("demo_loss_weight", self.demo_loss_weight,
                   f"needs demonstrations: warmup_policy 'greedy' or 'greedy_codebook' and random_warmup=true (got "
@@ -548,12 +551,11 @@ class AgentConfig:
                   "so the demonstrations at the head of the replay are never overwritten")
 
     def replace(self, **changes: Any) -> AgentConfig:
-        unknown = set(changes) - {f.name for f in dataclasses.fields(self)}
-        if unknown:
-            raise ValueError(f"unknown agent field(s): {sorted(unknown)}")
-        if "hidden" in changes and isinstance(changes["hidden"], list):
+        """A validated copy with ``changes`` applied (``hidden`` may be a list; unknown fields
+        are an error)."""
+        if isinstance(changes.get("hidden"), list):
             changes["hidden"] = tuple(changes["hidden"])
-        return dataclasses.replace(self, **changes)
+        return _replace(self, "agent", changes)
 
     def to_dict(self) -> dict[str, Any]:
         """Every field, at every value, as plain JSON data (``hidden`` as a list): what run
