@@ -6,18 +6,14 @@ way (see :func:`uavdc.training.greedy_policy`), so every policy goes through one
 
 from __future__ import annotations
 
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 
 from .beamforming import BEAMFORMERS, codebook_directions, nearest_beam
 from .env import DataCollectionEnv
 
-__all__ = ["Policy", "RandomPolicy", "GreedyPolicy", "GreedyCodebookPolicy", "POLICIES", "make_policy"]
-
-
-class Policy(Protocol):
-    def __call__(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray: ...
+__all__ = ["RandomPolicy", "GreedyPolicy", "GreedyCodebookPolicy", "POLICIES", "make_policy"]
 
 
 class RandomPolicy:

@@ -260,9 +260,6 @@ class StackedAgent:
         frac = min(1.0, self.steps / self.total_steps)
         return self.config.per_beta0 + (1.0 - self.config.per_beta0) * frac
 
-    def _fail(self, s: int, message: str) -> None:
-        self.failures.setdefault(s, message)
-
     def store(self, obs: np.ndarray, actions: np.ndarray, rewards: np.ndarray, next_obs: np.ndarray,
               terminated: bool, gn_rewards: np.ndarray | None = None, gn_mask: np.ndarray | None = None) -> None:
         """One transition per seed: obs/next_obs ``[S, obs_dim]``, actions ``[S, nb]``, rewards
@@ -283,7 +280,7 @@ class StackedAgent:
         else:
             gn_rewards = None
         for s in np.flatnonzero(~finite):
-            self._fail(int(s), f"non-finite reward {rewards[s]!r} at environment step {self.steps}")
+            self.failures.setdefault(int(s), f"non-finite reward {rewards[s]!r} at environment step {self.steps}")
         if self.failures:                     # a failed seed's slots hold zeros from here on
             rewards = np.where(finite, rewards, 0.0)
             if gn_rewards is not None:
@@ -374,9 +371,9 @@ class StackedAgent:
             for s in live:
                 loss_s, norm_s = pairs[s]
                 if not (math.isfinite(loss_s) and math.isfinite(norm_s)):
-                    self._fail(s, f"non-finite loss {loss_s} (gradient norm {norm_s}) at update "
-                                  f"{self.updates + 1} (environment step {self.steps}); check rewards, "
-                                  f"observations and the learning rate")
+                    self.failures.setdefault(s, f"non-finite loss {loss_s} (gradient norm {norm_s}) at update "
+                                                f"{self.updates + 1} (environment step {self.steps}); check "
+                                                f"rewards, observations and the learning rate")
             dead = None
             if self.failures:
                 dead = torch.zeros(self.S, dtype=torch.bool)

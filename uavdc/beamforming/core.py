@@ -12,10 +12,30 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._checks import check_beams, check_inputs
-
 __all__ = ["sinr", "sinr_from_gains", "mmse", "mmse_sinr", "mmse_sinr_unchecked", "codebook", "codebook_directions",
            "nearest_beam", "beam_power", "strongest_beam", "fixed", "steering"]
+
+
+def check_inputs(H: np.ndarray, powers: np.ndarray, noise_power: float) -> tuple[np.ndarray, np.ndarray, float]:
+    """The contract's ``(H as complex128, powers as float64, noise_power as float)``, or a
+    ``ValueError`` naming the argument with a bad shape, a non-finite entry or a negative power."""
+    H = np.asarray(H)
+    if H.ndim < 2:
+        raise ValueError(f"H: expected an (M, K) or stacked (..., M, K) array, got shape {H.shape}")
+    if not np.all(np.isfinite(H)):
+        raise ValueError("H: contains NaN or inf")
+    powers = np.asarray(powers, dtype=np.float64)
+    if powers.shape != H.shape[:-2] + H.shape[-1:]:
+        raise ValueError(f"powers: expected shape {H.shape[:-2] + H.shape[-1:]} to match H {H.shape}, "
+                         f"got {powers.shape}")
+    if not np.all(np.isfinite(powers)):
+        raise ValueError("powers: contains NaN or inf")
+    if np.any(powers < 0):
+        raise ValueError(f"powers: must be >= 0 W, got min {powers.min():g}")
+    noise_power = float(noise_power)
+    if not np.isfinite(noise_power) or noise_power <= 0:
+        raise ValueError(f"noise_power={noise_power!r}: must be a finite number > 0 W")
+    return H.astype(np.complex128, copy=False), powers, noise_power
 
 
 def sinr(H: np.ndarray, powers: np.ndarray, W: np.ndarray, noise_power: float) -> np.ndarray:
@@ -24,7 +44,12 @@ def sinr(H: np.ndarray, powers: np.ndarray, W: np.ndarray, noise_power: float) -
     Returns ``[..., K]`` float. A zero beam gives SINR 0.
     """
     H, powers, noise_power = check_inputs(H, powers, noise_power)
-    W = check_beams(W, H)
+    W = np.asarray(W)
+    if W.shape != H.shape:
+        raise ValueError(f"W: expected shape {H.shape} to match H, got {W.shape}")
+    if not np.all(np.isfinite(W)):
+        raise ValueError("W: contains NaN or inf")
+    W = W.astype(np.complex128, copy=False)
     gains = np.abs(np.matmul(W.conj().swapaxes(-1, -2), H)) ** 2   # [..., K, K]: row k = beam k, col j = GN j
     beam_energy = np.einsum("...mk,...mk->...k", W.conj(), W).real   # [..., K] ||w_k||^2
     return sinr_from_gains(gains, powers, noise_power, beam_energy)

@@ -99,8 +99,7 @@ from dataclasses import dataclass, field
 import cvxpy as cp
 import numpy as np
 
-from ._checks import check_inputs
-from .core import sinr
+from .core import check_inputs, sinr
 
 __all__ = ["sca", "SCAInfo"]
 
