@@ -1,14 +1,14 @@
 """``uavdc-verify TABLE [--sample N | --rows I ...]``: rerun rows of a results table and compare.
 
 A row of a per-run table (``results/<preset>/<figure>.csv``) records its run's whole
-configuration: algorithm, seed, preset and grid point ``M, P_max, K``. A preset ``<name>-<hash>``
-was made with ``--set`` overrides the table does not record: they are given again and must hash
-to the label. The chosen rows are trained and evaluated again (:func:`uavdc.training.run_stack`,
-the seeds of one configuration as one stack: a seed's numbers do not depend on its stack) and
-every metric column is compared with the table. Identical means equal as float64: the export
-writes each float in its shortest round-trip form, so a cell parses to the float the run logged;
-an empty cell matches a metric the rerun does not have either (a non-codebook run's beam hit
-rates). Timings are not compared.
+configuration: algorithm, seed, preset and grid point ``M, P_max, K``; the ``--set`` overrides of a
+preset ``<name>-<hash>``, which the table does not record, are given again and must hash to the
+label. The chosen rows are trained and evaluated again (:func:`uavdc.training.run_stack`, the
+seeds of one configuration as one stack: a seed's numbers do not depend on its stack) and every
+metric column, timings aside, is compared with the table: identical means equal as float64 (the
+export writes each float in its shortest round-trip form, so a cell parses to the float the run
+logged; an empty cell matches a metric the rerun does not have either, such as a non-codebook
+run's beam hit rates).
 
 Exit status: 0 when every chosen row is identical, 1 when a row changed or its rerun failed, 2
 for bad input, reported in one line before any work.
@@ -59,7 +59,7 @@ class RowRun:
     """0-based data row (line ``index + 2`` of the file)"""
     job: Job
     cells: dict[str, str]
-    """the row as written (stripped)"""
+    """the row (:func:`read_table`)"""
     recorded: dict[str, float | None]
     """metric -> the cell's float64 (None: empty)"""
     seconds: float | None
@@ -83,7 +83,7 @@ def _point(job: Job) -> str:
 # -- input -----------------------------------------------------------------------------------
 
 def read_table(path: Path) -> list[dict[str, str]]:
-    """The rows of a per-run table, column -> the cell as written."""
+    """The rows of a per-run table, column -> the cell as written (stripped)."""
     if not path.is_file():
         raise ValueError("is not a file" if path.exists() else "no such file")
     try:
@@ -104,7 +104,7 @@ def read_table(path: Path) -> list[dict[str, str]]:
                              "(a partly written or garbled line)")
     if not lines:
         raise ValueError("no rows")
-    return [dict(zip(header, cells)) for cells in lines]
+    return [dict(zip(header, map(str.strip, cells))) for cells in lines]
 
 
 def choose_rows(n: int, *, rows: Sequence[str] | None = None, sample: str | int | None = None,
@@ -155,17 +155,19 @@ def rebuild_rows(rows: Sequence[dict[str, str]], chosen: Sequence[int], override
     and its grid point put in; ``ValueError`` naming the row and the column of a bad value."""
     out = []
     for i in chosen:
-        row = {column: text.strip() for column, text in rows[i].items()}
+        row = rows[i]
         label = row["preset"]
-        modified = re.fullmatch(r"(.*)-[0-9a-f]{8}", label)
-        name = modified.group(1) if modified else label
+        name = re.sub(r"-[0-9a-f]{8}$", "", label)   # a preset label <name>-<hash>: made with --set
+        modified = name != label
         try:
-            if (made := preset_label(name, overrides)) != label:   # --set missing, superfluous or other
-                raise ValueError(f"preset={label!r}" + (
-                    " was made with --set overrides the table does not record; give them again "
-                    "(--set FIELD=VALUE, as the sweep or study had them)" if not overrides else
-                    " was made without --set overrides; drop --set" if not modified else
-                    f", but these --set overrides make {made!r}: not the ones the table was made with"))
+            if modified and not overrides:
+                raise ValueError(f"preset={label!r} was made with --set overrides the table does not record; give "
+                                 "them again (--set FIELD=VALUE, as the sweep or study had them)")
+            if overrides and not modified:
+                raise ValueError(f"preset={label!r} was made without --set overrides; drop --set")
+            if preset_label(name, overrides) != label:
+                raise ValueError(f"preset={label!r}, but these --set overrides make {preset_label(name, overrides)!r}: "
+                                 "not the ones the table was made with")
             preset = get_preset(name)
             algorithm = get_algorithm(row["algorithm"]).name
             seed = _cell(row, "seed", int)
@@ -180,12 +182,11 @@ def rebuild_rows(rows: Sequence[dict[str, str]], chosen: Sequence[int], override
             seconds = sum(_cell(row, c, float) for c in timings) if timings and all(map(row.get, timings)) else None
         except ValueError as exc:
             raise ValueError(f"row {i} (line {i + 2}): {exc}") from None
-        job = Job(algorithm, scenario, agent, seed, label, figures=())
-        out.append(RowRun(i, job, row, recorded, seconds))
+        out.append(RowRun(i, Job(algorithm, scenario, agent, seed, label, figures=()), row, recorded, seconds))
     return out
 
 
-# -- the work --------------------------------------------------------------------------------
+# -- rerun and report ------------------------------------------------------------------------
 
 def rerun(stacks: Sequence[Sequence[RowRun]]) -> None:
     """Train and evaluate each stack's runs (one configuration, its seeds) again and fill in
@@ -209,8 +210,6 @@ def rerun(stacks: Sequence[Sequence[RowRun]]) -> None:
             means = {m: result["eval"].get(m) for m in r.recorded}   # a non-finite mean: an empty cell
             r.recomputed = {m: v if v is not None and math.isfinite(v) else None for m, v in means.items()}
 
-
-# -- output ----------------------------------------------------------------------------------
 
 def _duration(seconds: float) -> str:
     if seconds < 60:
@@ -292,8 +291,6 @@ def _verdict(runs: Sequence[RowRun]) -> tuple[str, int]:
     return (f"verdict: NOT REPRODUCED: {len(changed)} of {len(runs)} row(s) changed, {len(failed)} failed: "
             + "; ".join(parts)), 1
 
-
-# -- command line ----------------------------------------------------------------------------
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str):  # one line, exit 2 (argparse's own adds the usage)
