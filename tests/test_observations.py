@@ -32,10 +32,9 @@ def test_layout_covers_every_entry_once(mode, timing):
     env = DataCollectionEnv(SMALL.replace(slot_timing=timing), "codebook", mode)
     layout = env.observation_layout
     K = SMALL.num_gns
-    assert layout.gn_index.shape == (K, len(layout.gn_names)) and layout.num_gns == K
+    assert layout.gn_index.shape == (K, len(layout.gn_names))
     assert layout.global_index.shape == (len(layout.global_names),)
     every = np.concatenate([layout.global_index, layout.gn_index.reshape(-1)])
-    assert layout.size == env.observation_space.shape[0]
     assert np.array_equal(np.sort(every), np.arange(env.observation_space.shape[0]))
 
 

@@ -26,7 +26,9 @@ from .overrides import apply_overrides, parse_overrides
 
 def _configs(args):
     """The preset's scenario and agent with ``--set`` (and the deprecated ``--agent-set``) and
-    the budget flags applied, validated."""
+    the budget flags applied, validated (and the seed checked)."""
+    if args.seed < 0:
+        raise ValueError(f"seed={args.seed}: must be >= 0")
     overrides = parse_overrides(args.set)
     if args.agent_set:
         print("note: --agent-set FIELD=VALUE is deprecated; use --set agent.FIELD=VALUE",
@@ -81,8 +83,6 @@ def cmd_train(args) -> int:
     from .training import train
 
     scenario, agent = _configs(args)
-    if args.seed < 0:
-        raise ValueError(f"seed={args.seed}: must be >= 0")
     out = check_output_path(args.out, "--out")
     checkpoint = check_output_path(args.checkpoint, "--checkpoint")
 
@@ -123,8 +123,6 @@ def cmd_evaluate(args) -> int:
     from .policies import make_policy
 
     scenario, agent = _configs(args)
-    if args.seed < 0:
-        raise ValueError(f"seed={args.seed}: must be >= 0")
     if args.eval_count < 1:
         raise ValueError(f"--episodes={args.eval_count}: must be >= 1")
     out = check_output_path(args.out, "--out")

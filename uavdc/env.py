@@ -123,7 +123,6 @@ class DataCollectionEnv(gym.Env):
         """the one-copy vector env this env is a view of (every step goes through it)"""
         v = self.vector
         self.scenario, self.beamformer, self.observation_mode = v.scenario, v.beamformer, v.observation_mode
-        self.slot_timing, self.sca_options = v.slot_timing, v.sca_options
         self.mover, self.channel = v.mover, v.channel
         self.gn_positions = v.gn_positions[0]                                    # [K, 2] m
         self.action_space = v.single_action_space

@@ -69,15 +69,6 @@ class ObservationLayout:
     global_names: tuple[str, ...]  # (F_global,)
     gn_names: tuple[str, ...]  # (F,)
 
-    @property
-    def num_gns(self) -> int:
-        return int(self.gn_index.shape[0])
-
-    @property
-    def size(self) -> int:
-        """length of the observation vector"""
-        return int(self.global_index.size + self.gn_index.size)
-
 
 def copy_info(infos: dict[str, Any], index: int) -> dict[str, Any]:
     """Copy ``index``'s entries of vector-style ``infos`` (scalars as Python numbers)."""
@@ -122,7 +113,6 @@ class VecDataCollectionEnv(VectorEnv):
         self.beamformer = beamformer
         self._rule = rule
         self.observation_mode = observation
-        self.slot_timing = sc.slot_timing
         self.sca_options = dict(sca_options or {})
         self.layout_seeds = tuple(seeds)
         self.num_envs = S = len(seeds)
