@@ -140,7 +140,7 @@ def choose_rows(n: int, *, rows: Sequence[str] | None = None, sample: str | int 
     return sorted(chosen)
 
 
-def _cell(row: dict[str, str], column: str, kind: type) -> float:
+def _cell(row: dict[str, str], column: str, kind: type) -> int | float:
     try:
         value = kind(row[column])
     except ValueError:
@@ -179,7 +179,7 @@ def rebuild_rows(rows: Sequence[dict[str, str]], chosen: Sequence[int], override
             scenario = scenario.replace(**grid)
             recorded = {m: _cell(row, m, float) if row[m] else None for m in METRIC_COLUMNS if m in row}
             timings = [c for c in ("train_seconds", "eval_seconds") if c in row]
-            seconds = sum(_cell(row, c, float) for c in timings) if timings and all(map(row.get, timings)) else None
+            seconds = sum(_cell(row, c, float) for c in timings) if timings and all(row[c] for c in timings) else None
         except ValueError as exc:
             raise ValueError(f"row {i} (line {i + 2}): {exc}") from None
         out.append(RowRun(i, Job(algorithm, scenario, agent, seed, label, figures=()), row, recorded, seconds))
