@@ -45,6 +45,8 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from ..config import check_count
+
 __all__ = ["StackedQNetwork", "greedy_runs", "beam_onehot"]
 
 _ALIGN = 16
@@ -137,8 +139,7 @@ class StackedQNetwork:
                  gn_index: np.ndarray | None = None, beam_hidden: int = 64, onehot_feature: int | None = None,
                  requires_grad: bool = True) -> None:
         sizes = [int(n) for n in branch_sizes]
-        if obs_dim < 1:
-            raise ValueError(f"obs_dim={obs_dim}: must be >= 1")
+        check_count("obs_dim", obs_dim, 1)
         if not sizes or min(sizes) < 1:
             raise ValueError(f"branch_sizes={list(branch_sizes)}: need at least one branch, each >= 1")
         if len(hidden) != 2 or min(hidden) < 1:

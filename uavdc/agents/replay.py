@@ -21,6 +21,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from ..config import check_count
+
 __all__ = ["ReplaySamples", "StackedSumTree", "StackedReplay"]
 
 
@@ -64,15 +66,11 @@ class StackedSumTree:
     """nodes of the coarse level (a power of two); smaller trees search their leaves directly"""
 
     def __init__(self, num_trees: int, capacity: int) -> None:
-        if num_trees < 1:
-            raise ValueError(f"num_trees={num_trees}: must be >= 1")
-        if capacity < 1:
-            raise ValueError(f"capacity={capacity}: must be >= 1")
-        self.capacity = int(capacity)
+        self.S = check_count("num_trees", num_trees, 1)
+        self.capacity = check_count("capacity", capacity, 1)
         self._leaf0 = 1 << max(0, (self.capacity - 1).bit_length())   # first leaf's node index
         self._coarse = min(self.COARSE, self._leaf0)                   # first node of the coarse level
         self._below = (self._leaf0 // self._coarse).bit_length() - 1   # levels from it to the leaves
-        self.S = int(num_trees)
         self._tree = np.zeros((self.S, 2 * self._leaf0))               # [S, 2 * leaf0]
         self._rows = np.arange(self.S)[:, None]                        # [S, 1]
 

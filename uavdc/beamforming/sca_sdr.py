@@ -99,6 +99,7 @@ from dataclasses import dataclass, field
 import cvxpy as cp
 import numpy as np
 
+from ..config import check_count
 from .core import check_inputs, sinr
 
 __all__ = ["sca", "SCAInfo"]
@@ -256,12 +257,10 @@ def sca(
     a zero channel gets e_1; neither costs a solve. Solver failures never raise (see SCAInfo).
     """
     H, powers, noise_power = check_inputs(H, powers, noise_power)
-    if int(max_iters) < 0:
-        raise ValueError(f"max_iters={max_iters!r}: must be >= 0")
+    max_iters = check_count("max_iters", max_iters, 0)
     tol = float(tol)
     if not np.isfinite(tol) or tol < 0:
         raise ValueError(f"tol={tol!r}: must be a finite number >= 0")
-    max_iters = int(max_iters)
     if expansion not in ("normalised", "sdr"):
         raise ValueError(f"expansion={expansion!r}: must be 'normalised' or 'sdr'")
     solver_opts = dict(solver_opts or {})
