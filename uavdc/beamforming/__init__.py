@@ -1,15 +1,8 @@
-"""Receive beamformers behind one contract (see :mod:`uavdc.beamforming.core`), and their one
+"""Receive beamformers behind one contract (:mod:`uavdc.beamforming.core`: eq. (5)'s
+:func:`sinr`, the MMSE receiver, the optimum of (P2) and RLA's default, DFT codebook beams for ALO,
+geometric beams for FBS), the paper's SCA-SDR (:mod:`uavdc.beamforming.sca_sdr`) and their one
 registry (:mod:`uavdc.beamforming.registry`): ``BEAMFORMERS`` maps each name to the rule the
 environment applies, in training and in evaluation.
-
-- :func:`mmse`: closed-form max-SINR receiver, the exact optimum of (P2); RLA's default.
-- :func:`sca`: the paper's SCA with semidefinite relaxation (eqs. (16)-(19a)) in cvxpy + Clarabel
-  (module :mod:`uavdc.beamforming.sca_sdr`).
-- :func:`codebook`: DFT beams for ALO; :func:`fixed`: geometric beams for FBS;
-  :func:`nearest_beam` (the DFT beam nearest a direction), :func:`beam_power` (every beam's
-  received power on every channel) and :func:`strongest_beam` (the DFT beam with the most
-  received power on a channel).
-- :func:`sinr`: eq. (5) for any beams.
 
 Every function takes leading copy axes (``H [..., M, K]``) except :func:`sca` (one (M, K)
 problem). ``sca`` and ``SCAInfo`` are imported on first use: cvxpy takes ~0.6 s to import and
