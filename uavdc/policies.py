@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from .beamforming import BEAMFORMERS, codebook_directions, nearest_beam
+from .beamforming import BEAMFORMERS, nearest_beam
 from .env import DataCollectionEnv
 
 __all__ = ["RandomPolicy", "GreedyPolicy", "GreedyCodebookPolicy", "POLICIES", "make_policy"]
@@ -51,7 +51,6 @@ class GreedyPolicy:
         self._nvec = self.env.action_space.nvec
         self._full = sc.power_levels - 1
         self._delivered = np.zeros(sc.num_gns)
-        self._cb_sin = codebook_directions(sc.num_codebook_beams)  # [|W|]
         headings = self.env.mover.headings
         self._heading_angles = np.arctan2(headings[:, 1], headings[:, 0])  # [Hd] rad
 
@@ -85,7 +84,7 @@ class GreedyPolicy:
         landing = (env.mover.move(q, info.get("velocity"), d_level, h_level).position
                    if self.aim == "landing" and moves_first else q)
         sin_aoa = env.channel.links(landing, env.gn_positions).sin_aoa           # [K]
-        return np.argmin(np.abs(sin_aoa[:, None] - self._cb_sin[None]), axis=1)
+        return nearest_beam(sin_aoa, env.scenario.num_codebook_beams)
 
 
 class GreedyCodebookPolicy(GreedyPolicy):
@@ -113,7 +112,7 @@ class GreedyCodebookPolicy(GreedyPolicy):
 
     def _beams(self, obs, info, q, d_level: int, h_level: int) -> np.ndarray:
         # the feature is the beam's direction sin(rho_i) (float32): the nearest direction is i
-        return nearest_beam(np.asarray(obs, dtype=np.float64)[self._best_sin], self._cb_sin.size)
+        return nearest_beam(np.asarray(obs, dtype=np.float64)[self._best_sin], self.env.scenario.num_codebook_beams)
 
 
 POLICIES = {"random": RandomPolicy, "greedy": GreedyPolicy, "greedy_codebook": GreedyCodebookPolicy}

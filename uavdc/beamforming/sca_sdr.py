@@ -94,7 +94,7 @@ from __future__ import annotations
 
 import threading
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import cvxpy as cp
 import numpy as np
@@ -129,7 +129,6 @@ class SCAInfo:
     initial_rates: np.ndarray         # (K,) rates of the matched-filter starting beams
     rate_history: list[list[float]]   # per GN, exact rate after init and after each accepted step
     subspace_dim: int                 # n, the dimension of the SDPs actually solved
-    extraction: list[list[str]] = field(default_factory=list)  # per GN per SDP: 'prop1' / 'eig'
 
 
 class _Cached:
@@ -277,7 +276,6 @@ def sca(
     active = np.flatnonzero(nz & (powers > 0))
     iterations = np.zeros(K, dtype=int)
     statuses: list[list[str]] = [[] for _ in range(K)]
-    extraction: list[list[str]] = [[] for _ in range(K)]
     history: list[list[float]] = [[] for _ in range(K)]
     converged = np.ones(K, dtype=bool)
     failures = 0
@@ -319,8 +317,7 @@ def sca(
                 if Wstar is None:
                     break
                 Wstar = 0.5 * (Wstar + Wstar.conj().T)
-                cand, how = _extract(Wstar, g, A, B, G, idx)
-                extraction[k].append(how)
+                cand = _extract(Wstar, g, A, B, G, idx)
                 if cand is None:                     # W* numerically zero: nothing to use
                     break
                 rate = float(_rates_of_beams(G, idx, cand[:, None])[0])
@@ -348,7 +345,6 @@ def sca(
         initial_rates=init,
         rate_history=history,
         subspace_dim=n,
-        extraction=extraction,
     )
     return (W_out, info) if return_info else W_out
 
@@ -386,10 +382,10 @@ def _expansion_point(v: np.ndarray, B: np.ndarray, expansion: str) -> np.ndarray
 
 
 def _extract(Wstar: np.ndarray, g: np.ndarray, A: np.ndarray, B: np.ndarray,
-             G: np.ndarray, idx: int) -> tuple[np.ndarray | None, str]:
+             G: np.ndarray, idx: int) -> np.ndarray | None:
     """Proposition 1 with a = h_k; principal eigenvector if that loses rate vs the relaxed W*.
 
-    Returns the candidate beam at its natural scale (||w||^2 <= lambda_max(W*) <= 1) and how.
+    Returns the candidate beam at its natural scale (||w||^2 <= lambda_max(W*) <= 1).
     """
     relaxed = float(np.log2(max(np.real(np.vdot(A, Wstar)), 1e-300)
                             / max(np.real(np.vdot(B, Wstar)), 1e-300)))
@@ -399,15 +395,13 @@ def _extract(Wstar: np.ndarray, g: np.ndarray, A: np.ndarray, B: np.ndarray,
     if prop1 is not None and np.all(np.isfinite(prop1)):
         r1 = float(_rates_of_beams(G, idx, prop1[:, None])[0])
         if r1 >= relaxed - _EXTRACT_TOL:
-            return prop1, "prop1"
+            return prop1
     else:
         r1 = -np.inf
     lam, vecs = np.linalg.eigh(Wstar)
     eig = vecs[:, -1] * np.sqrt(max(lam[-1], 0.0))
     r2 = float(_rates_of_beams(G, idx, eig[:, None])[0]) if lam[-1] > 0 else -np.inf
     if r1 == r2 == -np.inf:
-        return None, "none"
-    if r1 >= r2:
-        return prop1, "prop1"
-    return eig, "eig"
+        return None
+    return prop1 if r1 >= r2 else eig
 
