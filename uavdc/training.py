@@ -151,8 +151,6 @@ def train_stack(algorithm: str, scenario: Scenario, agent_config: AgentConfig, s
     if len(set(seeds)) != len(seeds):
         raise ValueError(f"seeds={seeds}: repeated seed")
     cfg = agent_config
-    if algo.learner is not None:
-        cfg.check_demo_replay(cfg.episodes * scenario.num_slots)       # before any work
     torch.set_num_threads(cfg.torch_threads)
     streams = [_run_seeds(s) for s in seeds]
     # a heuristic that reads a particular observation (greedy_codebook: the compact channel
