@@ -63,7 +63,7 @@ def test_parse_overrides_sections_and_values():
     assert got == {"scenario.num_gns": 10, "scenario.p_max": 1.0, "agent.observation": "full",
                    "agent.hidden": (128, 128), "agent.random_warmup": False, "scenario.num_slots": 20}
     assert isinstance(got["scenario.p_max"], float)
-    # the deprecated --agent-set reads bare names as agent fields
+    # section="agent" reads bare names as agent fields
     assert parse_overrides(["lr=1e-3"], option="--agent-set", section="agent") == {"agent.lr": 1e-3}
 
 
@@ -85,14 +85,11 @@ def test_both_clis_share_one_parser():
     assert uavdc_cli.parse_overrides is overrides.parse_overrides
 
 
-def test_uavdc_set_agent_field_and_deprecated_alias():
+def test_uavdc_set_agent_field():
     res = run("evaluate", "--episodes", "1", "--set", "agent.observation=pixels")
     assert res.returncode == 2 and "observation='pixels'" in res.stderr
-    res = run("evaluate", "--episodes", "1", "--agent-set", "observation=pixels")
-    assert res.returncode == 2 and "observation='pixels'" in res.stderr
-    assert "--agent-set FIELD=VALUE is deprecated; use --set agent.FIELD=VALUE" in res.stderr
-    res = run("evaluate", "--episodes", "1", "--agent-set", "observation=full")
-    assert res.returncode == 0 and res.stderr.count("\n") == 1  # the one-line note
+    res = run("evaluate", "--episodes", "1", "--set", "agent.observation=full")
+    assert res.returncode == 0 and res.stderr == ""
 
 
 def test_sweep_takes_the_same_syntax():

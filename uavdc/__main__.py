@@ -25,15 +25,11 @@ from .overrides import apply_overrides, parse_overrides
 
 
 def _configs(args):
-    """The preset's scenario and agent with ``--set`` (and the deprecated ``--agent-set``) and
-    the budget flags applied, validated (and the seed checked)."""
+    """The preset's scenario and agent with ``--set`` and the budget flags applied, validated
+    (and the seed checked)."""
     if args.seed < 0:
         raise ValueError(f"seed={args.seed}: must be >= 0")
     overrides = parse_overrides(args.set)
-    if args.agent_set:
-        print("note: --agent-set FIELD=VALUE is deprecated; use --set agent.FIELD=VALUE",
-              file=sys.stderr)
-        overrides.update(parse_overrides(args.agent_set, option="--agent-set", section="agent"))
     if getattr(args, "episodes", None) is not None:
         overrides["agent.episodes"] = args.episodes
     if getattr(args, "eval_episodes", None) is not None:  # train only
@@ -157,8 +153,6 @@ def build_parser() -> argparse.ArgumentParser:
                        help="override a Scenario field (--set num_gns=10) or, with the agent. "
                             "prefix, an AgentConfig field (--set agent.lr=1e-3); values are JSON "
                             "or a bare string (repeatable)")
-        p.add_argument("--agent-set", action="append", default=[], metavar="FIELD=VALUE",
-                       help="deprecated: --agent-set FIELD=VALUE is --set agent.FIELD=VALUE")
         p.add_argument("--beamformer", choices=BEAMFORMERS, default=None,
                        help="override the beamformer (e.g. sca for RLA's inner loop)")
         p.add_argument("--out", default=None, help="write the run record as JSON here (its folder "

@@ -80,7 +80,7 @@ def parse_overrides(items: Iterable[str], *, option: str = "--set",
     """``["num_slots=20", "agent.episodes=5"]`` -> ``{"scenario.num_slots": 20, "agent.episodes": 5}``.
 
     A bare ``FIELD`` is a scenario field, ``agent.FIELD`` an agent field. ``section="agent"``
-    reads bare names as agent fields (the deprecated ``--agent-set FIELD=VALUE``). ``option``
+    reads bare names as agent fields (``benchmarks/bench_runs.py``'s ``--agent-set``). ``option``
     is the flag named in error messages. Raises ``ValueError`` for a malformed item or an
     unknown field (with the closest names)."""
     if section is not None and section not in SECTIONS:
