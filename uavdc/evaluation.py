@@ -32,18 +32,6 @@ class EpisodeResult:
     rewards: np.ndarray | None = None  # (N,) r[n] of eq. (13) per slot, unscaled
     discounted_return: float | None = None  # sum_n gamma^(n-1) reward_scale r[n], set by evaluate(gamma=...)
 
-    def to_dict(self) -> dict[str, Any]:
-        out = {"reward": self.reward, "sdc": self.sdc, "energy_efficiency": self.energy_efficiency,
-               "jain": self.jain, "fairness_fraction": self.fairness_fraction,
-               "per_gn": self.per_gn.tolist(), "trajectory": self.trajectory.tolist(),
-               "out_of_area": self.out_of_area, "coverage_return": self.coverage_return,
-               "served": self.served, **self.extra}
-        if self.rewards is not None:
-            out["rewards"] = self.rewards.tolist()
-        if self.discounted_return is not None:
-            out["discounted_return"] = self.discounted_return
-        return out
-
 
 def discounted_return(rewards, gamma: float, reward_scale: float = 1.0) -> float:
     """The return a learner trained with discount ``gamma`` on ``reward_scale * r`` maximises,
