@@ -54,10 +54,6 @@ def coerce_value(cls: type, name: str, value: Any) -> Any:
     return value
 
 
-def _all_names() -> list[str]:
-    return [*_field_types(Scenario), *(f"agent.{n}" for n in _field_types(AgentConfig))]
-
-
 def _unknown(option: str, item: str, key: str, section: str | None) -> ValueError:
     scenario, agent = _field_types(Scenario), _field_types(AgentConfig)
     name = key.rpartition(".")[2]
@@ -66,8 +62,8 @@ def _unknown(option: str, item: str, key: str, section: str | None) -> ValueErro
                           f"--set agent.{item.strip()}")
     if section == "agent" and "." not in key and name in scenario:
         return ValueError(f"{option} {item}: {name!r} is a scenario field; write --set {item.strip()}")
-    candidates = _all_names() if section is None else list(
-        scenario if section == "scenario" else agent)
+    candidates = ([*scenario, *(f"agent.{n}" for n in agent)] if section is None
+                  else list(scenario if section == "scenario" else agent))
     close = difflib.get_close_matches(key, candidates, n=3, cutoff=0.6)
     hint = f"did you mean {' or '.join(close)}? " if close else ""
     return ValueError(f"{option} {item}: unknown field {key!r}; {hint}scenario fields: "

@@ -194,7 +194,7 @@ class StackedQNetwork:
         for s, row in enumerate(rows):
             torch.cat([p.reshape(-1) for p in row], out=self.flat[s, :offsets[-1]])
         self.flat.requires_grad_(requires_grad)
-        self.params = self._views()
+        self.params = [self.flat[:, a:b].view(self.S, *shape) for a, b, shape in self.spans]
         self.noise = None
         if noisy:
             n_noise = sum(n_in + n_out for n_in, n_out in self.layers)
@@ -208,9 +208,6 @@ class StackedQNetwork:
             self._layout.append((i, start, n_in, n_out))
             i += 4 if noisy else 2
             start += n_in + n_out
-
-    def _views(self) -> list[torch.Tensor]:
-        return [self.flat[:, a:b].view(self.S, *shape) for a, b, shape in self.spans]
 
     @torch.no_grad()
     def load_(self, flat: torch.Tensor, noise: torch.Tensor | None) -> None:

@@ -70,13 +70,6 @@ def sinr_from_gains(gains: np.ndarray, powers: np.ndarray, noise_power: float,
     return out
 
 
-def _covariance(H: np.ndarray, powers: np.ndarray, noise_power: float) -> np.ndarray:
-    """R = H diag(P) H^H + sigma^2 I: ``[..., M, M]`` received covariance."""
-    R = np.matmul(H * powers[..., None, :], H.conj().swapaxes(-1, -2))   # sum_j P_j h_j h_j^H
-    R += noise_power * np.eye(H.shape[-2])
-    return R
-
-
 def mmse(H: np.ndarray, powers: np.ndarray, noise_power: float) -> np.ndarray:
     """The max-SINR (MMSE) receiver, unit-norm columns ``[..., M, K]``.
 
@@ -85,7 +78,9 @@ def mmse(H: np.ndarray, powers: np.ndarray, noise_power: float) -> np.ndarray:
     solve serves every GN: O(M^3 + M^2 K).
     """
     H, powers, noise_power = check_inputs(H, powers, noise_power)
-    W = np.linalg.solve(_covariance(H, powers, noise_power), H)     # [..., M, K]
+    R = np.matmul(H * powers[..., None, :], H.conj().swapaxes(-1, -2))   # [..., M, M] sum_j P_j h_j h_j^H
+    R += noise_power * np.eye(H.shape[-2])
+    W = np.linalg.solve(R, H)                                        # [..., M, K]
     norms = np.linalg.norm(W, axis=-2, keepdims=True)
     norms[norms == 0] = 1.0
     return W / norms
