@@ -1,23 +1,10 @@
-"""The algorithms of the paper and its benchmarks: one registry by name (docs/model.md section 7).
+"""The algorithms of the paper and its benchmarks: one registry by name (docs/model.md, section 7,
+tabulates each one's outer loop and beamforming).
 
 Everything that names an algorithm reads it from here: the CLI and the training loop (what to
 build), the sweeps (which algorithms a figure runs), the reports (labels, legend order, which
 algorithms a claim compares). Adding an algorithm is one :class:`Algorithm` line appended to
 the tuple that builds :data:`ALGORITHMS` (``docs/extending.md``).
-
-| name      | role      | outer loop                           | beamforming                       |
-|-----------|-----------|--------------------------------------|-----------------------------------|
-| rla       | proposal  | FDQN                                 | inner loop, closed-form MMSE      |
-| alo       | proposal  | FDQN with K codebook branches        | DFT codebook index per GN         |
-| ddqn_alo  | benchmark | double DQN, epsilon-greedy, uniform  | DFT codebook index per GN         |
-| fbs       | benchmark | FDQN                                 | fixed geometric beams             |
-| rla_sca   | extra     | FDQN                                 | inner loop, the paper's SCA-SDR   |
-| greedy    | reference | nearest unserved GN, full power      | MMSE                              |
-| random    | reference | uniform random actions               | MMSE                              |
-| greedy_codebook | reference | greedy's flight, full power | strongest DFT beam of the observed channel |
-| alo_vdn   | extra     | FDQN, joint (VDN) TD error           | DFT codebook index per GN         |
-| alo_plus  | extra, figure line | FDQN, shared beam head, per-GN credit, greedy-CB warm-up | codebook index per GN |
-| rla_plus  | extra     | FDQN, 4 updates per step, model selection (validation) | inner loop, MMSE |
 
 Roles: ``proposal`` (the paper's own algorithms), ``benchmark`` (what the paper compares them
 with), ``reference`` (heuristics that do not train, not in the paper; drawn grey and dashed),

@@ -132,9 +132,8 @@ class DataCollectionEnv(gym.Env):
 
     @property
     def observed_channel(self) -> np.ndarray | None:
-        """The M x K channel the current observation describes (a copy): under
-        ``transmit_then_move`` the one the next step transmits on; under ``move_then_transmit``
-        the last slot's draw (None in ``summary`` mode, which draws only transmitting GNs)."""
+        """The M x K channel the current observation describes: the one copy of
+        :attr:`uavdc.vec_env.VecDataCollectionEnv.observed_channel`."""
         H = self.vector.observed_channel
         return None if H is None else H[0]
 

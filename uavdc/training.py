@@ -279,14 +279,9 @@ def train_stack(algorithm: str, scenario: Scenario, agent_config: AgentConfig, s
 
 def train(algorithm: str, scenario: Scenario, agent_config: AgentConfig, seed: int, *,
           beamformer: str | None = None, progress: Callable[[int, dict], None] | None = None) -> TrainResult:
-    """Train ``algorithm`` for ``agent_config.episodes`` episodes and evaluate its greedy policy
-    over ``agent_config.eval_episodes`` episodes on fresh fading: :func:`train_stack` with one
-    seed, so a run alone has the numbers it has inside any stack.
-
-    ``beamformer`` overrides the algorithm's inner loop (e.g. ``"sca"`` for RLA).
-    ``progress(episode, row)`` is called after every training episode. Raises what failed the
-    run (``FloatingPointError`` for a non-finite reward or loss).
-    """
+    """:func:`train_stack` with one seed (so a run alone has the numbers it has inside any
+    stack): its :class:`TrainResult`, ``progress(episode, row)`` called with its row. Raises
+    what failed the run (``FloatingPointError`` for a non-finite reward or loss)."""
     seed = check_count("seed", seed, 0)
     hook = None if progress is None else (lambda episode, rows: progress(episode, rows[0]))
     (result,) = train_stack(algorithm, scenario, agent_config, [seed], beamformer=beamformer, progress=hook)

@@ -124,11 +124,9 @@ class StackedAgent:
         if not sizes or min(sizes) < 1:
             raise ValueError(f"branch_sizes={list(branch_sizes)!r}: need >= 1 branch, each of size >= 1")
         check_count("total_steps", total_steps, 1)
-        seeds = list(seeds)
+        seeds = [check_count("seed", seed, 0) for seed in seeds]
         if not seeds:
             raise ValueError("seeds: need at least one")
-        for seed in seeds:
-            check_count("seed", seed, 0)
         if learning_starts is not None:
             check_count("learning_starts", learning_starts, 0)
         check_count("beam_branches", beam_branches, 0)
@@ -153,7 +151,7 @@ class StackedAgent:
         self._sizes = np.asarray(sizes, dtype=np.int64)                          # [nb]
         self.config = cfg = config
         self.total_steps = int(total_steps)
-        self.seeds = [int(s) for s in seeds]
+        self.seeds = seeds
         self.S = len(seeds)
         self.learning_starts = int(config.learning_starts if learning_starts is None else learning_starts)
         self.beam_branches = int(beam_branches)
