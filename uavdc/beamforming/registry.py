@@ -37,6 +37,11 @@ class Slot:
     info: dict[str, np.ndarray] = field(default_factory=dict)  # diagnostics [S, ...] a rule reports
     beam_power: np.ndarray | None = None  # [S, |W|, K] |w_i^H h_k|^2 of the codebook, if the caller has it
 
+    @property
+    def transmitting(self) -> np.ndarray:
+        """[S, K] bool: the GNs that transmit this slot."""
+        return self.powers > 0
+
     def codebook_gains(self, beams: np.ndarray) -> np.ndarray:
         """[S, K, K]: row k the gains |w^H h_j|^2 of the codebook beam ``beams[s, k]`` ([S, K]
         int) on every GN j, read from the codebook's power table."""
