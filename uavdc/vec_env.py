@@ -303,8 +303,9 @@ class VecDataCollectionEnv(VectorEnv):
         draw (the transmission and the observation of a slot read the same draw)."""
         if self._beams_of is not H:
             table = bf.beam_power(H, self._codebook)
+            best = np.argmax(table, axis=1)                                          # [S, K]
             self._beams_of = H
-            self._beams_read = (table, *bf.strongest_beam(H, self._codebook, table))
+            self._beams_read = table, best, np.take_along_axis(table, best[:, None], axis=1)[:, 0]
         return self._beams_read
 
     def _bounds(self) -> tuple[np.ndarray, np.ndarray]:

@@ -171,15 +171,13 @@ def beam_power(H: np.ndarray, beams: np.ndarray) -> np.ndarray:
     return power
 
 
-def strongest_beam(H: np.ndarray, beams: np.ndarray, power: np.ndarray | None = None
-                   ) -> tuple[np.ndarray, np.ndarray]:
+def strongest_beam(H: np.ndarray, beams: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """For each column h_k of ``H`` ``[..., M, K]``, the beam of ``beams`` (M, |W|, unit-norm
     columns) with the largest received power |w^H h_k|^2, and that power. Returns
-    (``[..., K]`` int, ``[..., K]`` float). ``power``: :func:`beam_power` of ``H``, when the
-    caller has it.
+    (``[..., K]`` int, ``[..., K]`` float).
 
     With no interference this beam is also the max-SNR one: SNR = P |w^H h|^2 / sigma^2."""
-    power = beam_power(H, beams) if power is None else power                # [..., |W|, K]
+    power = beam_power(H, beams)                                             # [..., |W|, K]
     best = np.argmax(power, axis=-2)                                         # [..., K]
     return best, np.take_along_axis(power, best[..., None, :], axis=-2)[..., 0, :]
 
