@@ -92,6 +92,10 @@ def test_resume_is_right_with_more_than_one_search_page_of_runs(tmp_path):
     again = subprocess.run(base, cwd=ROOT, env=subprocess_env(), capture_output=True, text=True, timeout=600)
     assert again.returncode == 0, again.stdout + again.stderr
     assert f"0 finished, 0 failed, {len(jobs)} skipped" in again.stdout, again.stdout
-    finished = Tracker(uri).finished_runs()
-    assert len(finished) == len(jobs) + SEARCH_PAGE + 1
+    # every page was read: the fillers (keyed under no rule, so standing for no job) are all
+    # seen and left out, and each of the sweep's own runs is found once
+    left_out: list = []
+    finished = Tracker(uri).finished_runs(left_out=left_out)
+    assert len(left_out) == SEARCH_PAGE + 1
+    assert len(finished) == len(jobs)
     assert all(len(finished[j.run_key]) == 1 for j in jobs)
