@@ -607,7 +607,7 @@ def write_tables(out_dir: Path, tables: dict[str, pd.DataFrame]) -> dict[str, st
 
 
 def render_report(context: dict) -> str:
-    """The REPORT.md text from the page's context (:func:`reports.build.report_context`)."""
+    """The REPORT.md text from the page's context (:func:`page_context`)."""
     return _ENV.get_template("report.md.j2").render(**context)
 
 

@@ -133,7 +133,8 @@ class SweepOptions:
         if not self.connect_timeout > 0:
             raise ValueError(f"--connect-timeout={self.connect_timeout!r}: must be > 0")
         if self.stale not in resume.STALE_POLICIES:
-            raise ValueError(f"stale={self.stale!r}: valid: {', '.join(resume.STALE_POLICIES)}")
+            raise ValueError(f"stale={self.stale!r} (--rerun-stale / --accept-stale): valid: "
+                             f"{', '.join(resume.STALE_POLICIES)}")
         stack_jobs([], self.stack_size)  # validates --stack-size
         check_runner(self.runner)
 
@@ -470,8 +471,8 @@ def dry_run(options: SweepOptions) -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    if __name__ == "__main__":  # the CLI: SIGTERM (a batch scheduler's stop) ends like Ctrl-C,
-        signal.signal(signal.SIGTERM, signal.default_int_handler)  # exporting what finished
+    if argv is None:  # the CLI (python -m or the uavdc-sweep script): SIGTERM (a batch scheduler's
+        signal.signal(signal.SIGTERM, signal.default_int_handler)  # stop) ends like Ctrl-C, exporting what finished
 
     try:
         options = options_from_args(args)

@@ -217,3 +217,25 @@ def test_greedy_codebook_trains_through_the_registry():
     p = PRESETS["smoke"]
     r = train("greedy_codebook", p.scenario.replace(slot_timing="transmit_then_move"), p.agent, seed=0).to_dict()
     assert r["eval"]["beam_hit_best"] == 1.0 and r["eval"]["sdc"] > 0
+
+
+def test_a_bad_action_is_named_as_the_caller_gave_it():
+    """The Gymnasium env's errors name its own action (shape (nb,), index action[i]), not the
+    one-copy stack it steps through."""
+    env = DataCollectionEnv(Scenario())
+    env.reset(seed=0)
+    nb = env.action_space.shape[0]
+    with pytest.raises(ValueError, match=rf"^action: expected an integer array of shape \({nb},\)"):
+        env.step(np.zeros(nb))
+    bad = np.zeros(nb, dtype=np.int64)
+    bad[3] = 99
+    with pytest.raises(ValueError, match=r"^action\[3\]=99: outside \[0, "):
+        env.step(bad)
+
+
+def test_a_layout_seed_that_is_not_a_non_negative_integer_is_refused():
+    from uavdc.vec_env import VecDataCollectionEnv
+
+    for bad in (1.7, True, -1):
+        with pytest.raises(ValueError, match="layout_seeds="):
+            VecDataCollectionEnv(Scenario(), [bad])

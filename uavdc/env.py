@@ -147,11 +147,7 @@ class DataCollectionEnv(gym.Env):
         if self._state != "running":
             raise RuntimeError("step() called before reset()" if self._state == "unset" else
                                "step() called after the episode terminated; call reset()")
-        a = np.asarray(action)
-        if a.shape != self.action_space.shape:
-            raise ValueError(f"action: expected an integer array of shape {self.action_space.shape}, "
-                             f"got {a.dtype} array of shape {a.shape}")
-        obs, reward, terminated, _, infos = self.vector.step(self.vector.check_actions(a[None], name="action"))
+        obs, reward, terminated, _, infos = self.vector.step(self.vector.check_actions(action, "action", single=True))
         if terminated[0]:
             self._state = "done"
         return obs[0], float(reward[0]), bool(terminated[0]), False, copy_info(infos, 0)

@@ -104,8 +104,8 @@ class VecDataCollectionEnv(VectorEnv):
             raise ValueError(f"observation={observation!r}: unknown; valid: {list(OBSERVATION_MODES)}")
         if layout_seeds is None:
             layout_seeds = [layout_seed] * (1 if num_envs is None else check_count("num_envs", num_envs, 1))
-        seeds = [int(s) for s in np.atleast_1d(layout_seeds)]
-        if not seeds or min(seeds) < 0:
+        seeds = [check_count("layout_seeds", s, 0) for s in np.atleast_1d(layout_seeds).tolist()]
+        if not seeds:
             raise ValueError(f"layout_seeds={layout_seeds!r}: need >= 1 non-negative seed")
         if num_envs is not None and num_envs != len(seeds):
             raise ValueError(f"num_envs={num_envs!r}: {len(seeds)} layout_seeds given")
@@ -251,18 +251,22 @@ class VecDataCollectionEnv(VectorEnv):
         return DataCollectionEnv(self.scenario, self.beamformer, self.observation_mode,
                                  layout_seed=self.layout_seeds[index], sca_options=self.sca_options)
 
-    def check_actions(self, actions, name: str = "actions") -> np.ndarray:
-        """``actions`` as an int array [S, n_branches], or a ValueError naming the bad entry."""
+    def check_actions(self, actions, name: str = "actions", single: bool = False) -> np.ndarray:
+        """``actions`` as an int array [S, n_branches], or a ValueError naming the bad entry.
+        ``single``: ``actions`` is one copy's action [n_branches] (the Gymnasium env's), named
+        and indexed as such in the error, and returned as [1, n_branches]."""
         a = np.asarray(actions)
-        shape = (self.num_envs, self._nvec.size)
+        shape = (self._nvec.size,) if single else (self.num_envs, self._nvec.size)
         if a.shape != shape or not np.issubdtype(a.dtype, np.integer):
-            raise ValueError(f"{name}: expected an integer array of shape {shape}, got {a.dtype} {a.shape}")
+            raise ValueError(f"{name}: expected an integer array of shape {shape}, "
+                             f"got {a.dtype} array of shape {a.shape}")
         bad = (a < 0) | (a >= self._nvec)
         if bad.any():
-            s, i = (int(x) for x in np.argwhere(bad)[0])
-            raise ValueError(f"{name}[{s}, {i}]={int(a[s, i])}: outside [0, {int(self._nvec[i]) - 1}] "
-                             f"(action space {self.single_action_space})")
-        return a
+            where = tuple(int(x) for x in np.argwhere(bad)[0])
+            i = where[-1]
+            raise ValueError(f"{name}[{', '.join(map(str, where))}]={int(a[where])}: outside "
+                             f"[0, {int(self._nvec[i]) - 1}] (action space {self.single_action_space})")
+        return a[None] if single else a
 
     # -- internals --------------------------------------------------------------------------------
     def _move(self, a: np.ndarray):
