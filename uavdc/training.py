@@ -211,7 +211,7 @@ def train_stack(algorithm: str, scenario: Scenario, agent_config: AgentConfig, s
                     next_obs, reward, terminated, _, infos = venv.step(actions)
                     stacked.store(obs, actions, cfg.reward_scale * reward, next_obs, bool(terminated[0]),
                                   per_gn_scale * infos["data"] if stacked.per_gn_credit else None,
-                                  gn_mask=infos["powers"] > 0)
+                                  gn_mask=infos["powers"] > 0 if stacked.buffer.gn_mask is not None else None)
                     if stacked.steps % cfg.train_every == 0:
                         for _ in range(cfg.updates_per_step):
                             loss = stacked.update()

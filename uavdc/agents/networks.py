@@ -95,8 +95,8 @@ def size_runs(sizes: Sequence[int], first_column: int) -> tuple[tuple[int, int, 
 def greedy_runs(out: np.ndarray, runs: Sequence[tuple[int, int, int]]) -> np.ndarray:
     """Per-branch argmax ``[B, nb]`` int64 of flat per-branch values ``out`` ``[B, columns]``
     (C-contiguous rows), one numpy argmax over a ``[B, branches, size]`` view per run of
-    equal-size branches: no padded ``[B, nb, max size]`` tensor is built (ALO's 42 branches
-    padded to 30 would be 1,260 entries for 713 outputs). Ties: the first maximum."""
+    equal-size branches: no padded ``[B, nb, max size]`` tensor is built (branches of unequal
+    sizes, as ALO's power and beam branches, would pad most of it). Ties: the first maximum."""
     B = out.shape[0]
     parts = [out[:, c:c + k * n].reshape(B, k, n).argmax(2) for c, k, n in runs]
     return parts[0] if len(parts) == 1 else np.concatenate(parts, axis=1)

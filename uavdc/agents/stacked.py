@@ -448,7 +448,7 @@ class StackedAgent:
         Seed s's counted rows, in order, fill ``ceil(R_s / C)`` chunks of C = ``BEAM_CHUNK`` rows
         (the last padded with zero rows, which reach no loss term), and the chunks of all seeds
         run as one batch (:meth:`StackedQNetwork.beam_chunks`): the work follows the counted rows
-        (13-19% of the B K in ALO+'s probes), and a seed's numbers stay its own."""
+        (the transmitting GNs, a small share of B K), and a seed's numbers stay its own."""
         net, C = self.online, self.BEAM_CHUNK
         S, B, K = beam_actions.shape
         n = B * K
