@@ -50,7 +50,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from uavdc.beamforming import codebook_directions
+from uavdc.beamforming import nearest_beam
 from uavdc.config import get_preset
 from uavdc.env import DataCollectionEnv
 from uavdc.evaluation import evaluate, summarise
@@ -140,13 +140,13 @@ class _BeamOverride:
         self.policy, self.env, self.aim = policy, env.unwrapped, aim
         sc = self.env.scenario
         self._K, self._radius = sc.num_gns, sc.coverage_radius
-        self._cb_sin = codebook_directions(sc.num_codebook_beams)               # [|W|]
+        self._num_beams = sc.num_codebook_beams
         self._moves_first = sc.slot_timing == "move_then_transmit"
         self.counts = {"qn": 0, "other_end": 0, "within_1": 0, "transmissions": 0}
 
     def _nearest_beams(self, position: np.ndarray):
         links = self.env.channel.links(position, self.env.gn_positions)
-        beams = np.argmin(np.abs(links.sin_aoa[:, None] - self._cb_sin[None]), axis=1)  # [K]
+        beams = nearest_beam(links.sin_aoa, self._num_beams)                      # [K]
         return beams, links.distance
 
     def __call__(self, obs: np.ndarray, info: dict) -> np.ndarray:
