@@ -49,7 +49,12 @@ def sinr(H: np.ndarray, powers: np.ndarray, W: np.ndarray, noise_power: float) -
         raise ValueError(f"W: expected shape {H.shape} to match H, got {W.shape}")
     if not np.all(np.isfinite(W)):
         raise ValueError("W: contains NaN or inf")
-    W = W.astype(np.complex128, copy=False)
+    return sinr_unchecked(H, powers, W.astype(np.complex128, copy=False), noise_power)
+
+
+def sinr_unchecked(H: np.ndarray, powers: np.ndarray, W: np.ndarray, noise_power: float) -> np.ndarray:
+    """:func:`sinr` without its input checks, for the environment's rules, whose arrays are
+    valid by construction (complex128 H and W, float64 powers >= 0)."""
     gains = np.abs(np.matmul(W.conj().swapaxes(-1, -2), H)) ** 2   # [..., K, K]: row k = beam k, col j = GN j
     beam_energy = np.einsum("...mk,...mk->...k", W.conj(), W).real   # [..., K] ||w_k||^2
     return sinr_from_gains(gains, powers, noise_power, beam_energy)

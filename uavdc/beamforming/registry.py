@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from .core import beam_power, fixed, mmse_sinr_unchecked, nearest_beam, sinr, sinr_from_gains
+from .core import beam_power, fixed, mmse_sinr_unchecked, nearest_beam, sinr_from_gains, sinr_unchecked
 
 __all__ = ["Slot", "Beamformer", "BEAMFORMERS", "register_beamformer", "get_beamformer"]
 
@@ -100,7 +100,7 @@ def _sca(slot: Slot) -> np.ndarray:
         idx = np.flatnonzero(P[s] > 0)
         if idx.size:
             W, report = sca(H[s][:, idx], P[s, idx], slot.noise_power, return_info=True, **slot.options)
-            gamma[s, idx] = sinr(H[s][:, idx], P[s, idx], W, slot.noise_power)
+            gamma[s, idx] = sinr_unchecked(H[s][:, idx], P[s, idx], W, slot.noise_power)
             failures[s] = report.solver_failures
     slot.info["sca_failures"] = failures
     return gamma
@@ -118,7 +118,7 @@ def _fixed(slot: Slot) -> np.ndarray:
     if slot.fixed_beams == "codebook_geometric":
         nearest = nearest_beam(slot.observed_sin_aoa, slot.codebook.shape[1])      # [S, K]
         return sinr_from_gains(slot.codebook_gains(nearest), slot.powers, slot.noise_power)
-    return sinr(slot.channels, slot.powers, fixed(slot.sin_aoa, slot.codebook.shape[0]), slot.noise_power)
+    return sinr_unchecked(slot.channels, slot.powers, fixed(slot.sin_aoa, slot.codebook.shape[0]), slot.noise_power)
 
 
 register_beamformer("mmse", _mmse)
