@@ -123,7 +123,7 @@ class DataCollectionEnv(gym.Env):
         """the one-copy vector env this env is a view of (every step goes through it)"""
         v = self.vector
         self.scenario, self.beamformer, self.observation_mode = v.scenario, v.beamformer, v.observation_mode
-        self.mover, self.channel = v.mover, v.channel
+        self.rule, self.mover, self.channel = v.rule, v.mover, v.channel
         self.gn_positions = v.gn_positions[0]                                    # [K, 2] m
         self.action_space = v.single_action_space
         self.observation_space = v.single_observation_space

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from .beamforming import BEAMFORMERS, nearest_beam
+from .beamforming import nearest_beam
 from .env import DataCollectionEnv
 
 __all__ = ["RandomPolicy", "GreedyPolicy", "GreedyCodebookPolicy", "POLICIES", "make_policy"]
@@ -72,7 +72,7 @@ class GreedyPolicy:
         action = np.zeros(self._nvec.shape, dtype=np.int64)
         action[0], action[1] = d_level, h_level
         action[2:2 + sc.num_gns] = self._full
-        if BEAMFORMERS[env.beamformer].agent_beams:
+        if env.rule.agent_beams:
             action[2 + sc.num_gns:] = self._beams(obs, info, q, d_level, h_level)
         return action
 
@@ -100,7 +100,7 @@ class GreedyCodebookPolicy(GreedyPolicy):
     def __init__(self, env: DataCollectionEnv, seed: int = 0):
         super().__init__(env, seed)
         base = self.env
-        if not BEAMFORMERS[base.beamformer].agent_beams:
+        if not base.rule.agent_beams:
             raise ValueError(f"beamformer={base.beamformer!r}: policy greedy_codebook picks DFT beams; "
                              "it needs a beamformer whose beams the agent picks ('codebook')")
         if base.observation_mode != self.required_observation:

@@ -111,7 +111,9 @@ class VecDataCollectionEnv(VectorEnv):
             raise ValueError(f"num_envs={num_envs!r}: {len(seeds)} layout_seeds given")
         self.scenario = sc = scenario
         self.beamformer = beamformer
-        self._rule = rule
+        self.rule = rule
+        """the registered :class:`~uavdc.beamforming.Beamformer` of ``beamformer`` (its SINR rule and
+        whether the agent picks beams)"""
         self.observation_mode = observation
         self.sca_options = dict(sca_options or {})
         self.layout_seeds = tuple(seeds)
@@ -282,19 +284,19 @@ class VecDataCollectionEnv(VectorEnv):
         S, K = self.num_envs, sc.num_gns
         tx = scheduled & (requested > 0)                                             # [S, K]
         P = np.where(tx, requested, 0.0)                                             # [S, K] W
-        chosen = a[:, 2 + K:] if self._rule.agent_beams else None                   # [S, K]
-        if self._rule.agent_beams:
+        chosen = a[:, 2 + K:] if self.rule.agent_beams else None                   # [S, K]
+        if self.rule.agent_beams:
             for key in ("beam_chosen", "beam_best", "beam_geometric"):
                 infos[key] = np.full((S, K), -1, dtype=np.int64)
         if H is None:                                   # summary mode, moved first: draw tx only
             H = self.channel.fading(links, self._rngs, [np.flatnonzero(t) for t in tx])
         # the codebook's power table when the rule or the observation reads it (once per draw)
-        table = self._beams(H)[0] if self._rule.agent_beams or self.observation_mode == "compact" else None
+        table = self._beams(H)[0] if self.rule.agent_beams or self.observation_mode == "compact" else None
         slot = bf.Slot(H, P, self._noise, links.sin_aoa, observed_sin, chosen, self._codebook,
                        sc.fixed_beams, self.sca_options, beam_power=table)
-        gamma = self._rule.sinr(slot)                                                # [S, K] eq. (5)
+        gamma = self.rule.sinr(slot)                                                # [S, K] eq. (5)
         infos.update(slot.info)
-        if self._rule.agent_beams:
+        if self.rule.agent_beams:
             infos["beam_chosen"][tx] = chosen[tx]
             infos["beam_best"][tx] = self._beams(H)[1][tx]
             infos["beam_geometric"][tx] = bf.nearest_beam(links.sin_aoa, self._num_beams)[tx]
