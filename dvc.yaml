@@ -240,6 +240,7 @@ stages:
       - reports/checks.py
       - reports/claims.py
       - reports/diagnostics.py
+      - reports/drift.py
       - reports/load.py
       - reports/objective.py
       - reports/plots.py

@@ -19,7 +19,6 @@ import csv
 import io
 import itertools
 import math
-import re
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -159,10 +158,11 @@ def preset_shortfall(table: pd.DataFrame, preset: str | None, *, algorithms: boo
     overrides: the named preset's grid and seeds)."""
     from sweeps.figures import FIGURES, GRID_COLUMNS
     from uavdc.config import PRESETS
+    from uavdc.overrides import preset_name
 
     if not preset:
         return None
-    base = re.split(r"[+-]", preset)[0]
+    base = preset_name(preset)
     if base not in PRESETS:
         return f"preset {preset} is none of {', '.join(PRESETS)}, so the table is not checked against one"
     gaps = []

@@ -24,7 +24,7 @@ from typing import Any
 from uavdc.algorithms import ALGORITHMS, check_agent_config, get_algorithm
 from uavdc.beamforming import BEAMFORMERS
 from uavdc.config import NEUTRAL_VALUES, AgentConfig, Scenario, get_preset
-from uavdc.overrides import apply_overrides, coerce_value, parse_value
+from uavdc.overrides import apply_overrides, coerce_value, parse_value, preset_label
 
 from .figures import FIGURES, GRID_COLUMNS, resolve_figures
 
@@ -99,15 +99,6 @@ def parse_grid(text: str) -> list[Any]:
 
 
 # -- expansion -------------------------------------------------------------------------------
-
-def preset_label(preset: str, overrides: Mapping[str, Any]) -> str:
-    """The preset name, or ``name-<8 hex>`` when ``--set`` changed its configuration, so runs of
-    a modified preset are never exported as if they were the named one."""
-    if not overrides:
-        return preset
-    digest = hashlib.sha256(json.dumps(dict(overrides), sort_keys=True).encode()).hexdigest()
-    return f"{preset}-{digest[:8]}"
-
 
 def _build(make, what: str) -> Any:
     try:

@@ -19,7 +19,6 @@ from __future__ import annotations
 import argparse
 import csv
 import math
-import re
 import sys
 import time
 from collections.abc import Sequence
@@ -30,13 +29,13 @@ import numpy as np
 
 from uavdc.algorithms import get_algorithm
 from uavdc.config import get_preset
-from uavdc.overrides import apply_overrides, parse_overrides
+from uavdc.overrides import apply_overrides, parse_overrides, preset_label, preset_name
 from uavdc.provenance import git_commit, git_dirty
 from uavdc.training import run_stack
 
 from .export import EVAL_COLUMNS
 from .figures import GRID_COLUMNS
-from .jobs import Job, preset_label
+from .jobs import Job
 
 __all__ = ["CONFIG_COLUMNS", "METRIC_COLUMNS", "SAMPLE_SEED", "RowRun", "read_table", "choose_rows", "rebuild_rows",
            "rerun", "main"]
@@ -157,7 +156,7 @@ def rebuild_rows(rows: Sequence[dict[str, str]], chosen: Sequence[int], override
     for i in chosen:
         row = rows[i]
         label = row["preset"]
-        name = re.sub(r"-[0-9a-f]{8}$", "", label)   # a preset label <name>-<hash>: made with --set
+        name = preset_name(label)   # a preset label <name>-<hash>: made with --set
         modified = name != label
         try:
             if modified and not overrides:

@@ -18,9 +18,9 @@ import pytest
 from sweeps import run as sweeps_run
 from sweeps import verify
 from sweeps.export import EVAL_COLUMNS, RESULT_COLUMNS
-from sweeps.jobs import preset_label
 from sweeps.verify import METRIC_COLUMNS, choose_rows
 from sweeps.verify import main as verify_main
+from uavdc.overrides import preset_label
 
 ROOT = Path(__file__).resolve().parents[1]
 

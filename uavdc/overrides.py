@@ -15,14 +15,16 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import hashlib
 import json
+import re
 from collections.abc import Iterable, Mapping
 from typing import Any
 
 from .config import AgentConfig, Scenario
 
 __all__ = ["SECTIONS", "apply_overrides", "coerce_value", "parse_overrides", "parse_value",
-           "split_overrides"]
+           "preset_label", "preset_name", "split_overrides"]
 
 SECTIONS: dict[str, type] = {"scenario": Scenario, "agent": AgentConfig}
 """override prefix -> the dataclass whose fields it names (no prefix: ``scenario``)"""
@@ -114,3 +116,22 @@ def apply_overrides(scenario: Scenario, agent: AgentConfig,
     """Validated copies of ``scenario`` and ``agent`` with ``overrides`` applied."""
     scenario_changes, agent_changes = split_overrides(overrides)
     return scenario.replace(**scenario_changes), agent.replace(**agent_changes)
+
+
+def preset_label(preset: str, overrides: Mapping[str, Any]) -> str:
+    """The label runs of ``preset`` with ``overrides`` carry: the preset name, or
+    ``name-<8 hex>`` (a hash of the overrides) when ``--set`` changed its configuration, so runs
+    of a modified preset are never exported as if they were the named one."""
+    if not overrides:
+        return preset
+    digest = hashlib.sha256(json.dumps(dict(overrides), sort_keys=True).encode()).hexdigest()
+    return f"{preset}-{digest[:8]}"
+
+
+_HASH_SUFFIX = re.compile(r"-[0-9a-f]{8}$")
+
+
+def preset_name(label: str) -> str:
+    """The preset a :func:`preset_label` names: ``paper-<8 hex>`` -> ``paper``, ``paper`` ->
+    ``paper``."""
+    return _HASH_SUFFIX.sub("", label)
