@@ -33,7 +33,7 @@ from uavdc.provenance import build_date, format_versions, git_commit, git_dirty,
 from .checks import TableError  # noqa: E402
 from .claims import claims_table, evaluate_claims  # noqa: E402
 from .diagnostics import diagnostics_data  # noqa: E402
-from .load import INPUTS, ROOT, find_results_dir, load_results, load_tuning  # noqa: E402
+from .load import INPUTS, ROOT, find_results_dir, load_code_drift, load_results, load_tuning  # noqa: E402
 from .objective import objective_result  # noqa: E402
 from .render import (  # noqa: E402
     FINDINGS,
@@ -109,6 +109,7 @@ def build(results_dir: Path = ROOT / "results", out_dir: Path = ROOT / "reports"
     variants_dir = find_results_dir(results_dir) / VARIANTS_DIR   # beside the tables read
     v_inputs = load_results(variants_dir, algorithms=False) if variants_dir.is_dir() else None
     studies = load_tuning(tuning_dir)
+    code_drift = load_code_drift(results_dir)
     figures_dir = out_dir / "figures"
     figures_dir.mkdir(parents=True, exist_ok=True)
     claims = evaluate_claims(inputs.tables, **bootstrap)
@@ -143,7 +144,7 @@ def build(results_dir: Path = ROOT / "results", out_dir: Path = ROOT / "reports"
         tuning_table(studies, link) if studies else "",
         objective=objective_view(objective, inputs, cmp_main, links.get("objective_points")),
         variants=objective_view(variants, v_inputs, cmp_variants, links.get("variants_points")),
-        diagnostics=diagnostics_data(inputs, **bootstrap), links=links, **bootstrap)
+        diagnostics=diagnostics_data(inputs, **bootstrap), links=links, code_drift=code_drift, **bootstrap)
     report = out_dir / "REPORT.md"
     report.write_text(render_report(context), encoding="utf-8")
     return report

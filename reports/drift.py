@@ -15,7 +15,9 @@ run on one code: ``fig_training.csv`` (one row per run) and, optionally,
 training SDC differs by more than ``--rtol`` relative is given per seed.
 
 Writes ``<out>/drift_runs.csv`` (per algorithm and seed) and ``<out>/drift_summary.csv`` (per
-algorithm and metric) and prints the summary.
+algorithm and metric; ``--before-code``/``--after-code`` name what made each side, e.g. the
+commits) and prints the summary. The report lists a ``code_drift/drift_summary.csv`` beside the
+tables it reads in its Provenance section.
 """
 
 from __future__ import annotations
@@ -109,6 +111,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--before", type=Path, required=True, help="export folder of the previous code")
     parser.add_argument("--after", type=Path, required=True, help="export folder of the new code")
     parser.add_argument("--out", type=Path, required=True, help="folder for drift_runs.csv, drift_summary.csv")
+    parser.add_argument("--before-code", default=None,
+                        help="what made --before, e.g. its commit (a column of the summary; default: the folder)")
+    parser.add_argument("--after-code", default=None, help="what made --after (default: the folder)")
     parser.add_argument("--rtol", type=float, default=1e-6,
                         help="relative SDC difference that counts as two histories parting (default 1e-6)")
     args = parser.parse_args(argv)
@@ -128,6 +133,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"error: {err}", file=sys.stderr)
         return 1
     summary = drift_summary(paired)
+    summary.insert(0, "before_code", args.before_code or str(args.before))
+    summary.insert(1, "after_code", args.after_code or str(args.after))
     args.out.mkdir(parents=True, exist_ok=True)
     paired.to_csv(args.out / "drift_runs.csv", index=False)
     summary.to_csv(args.out / "drift_summary.csv", index=False)

@@ -16,10 +16,11 @@ import pandas as pd
 from uavdc.provenance import project_root
 
 from .aggregate import select_preset
-from .checks import check_complete, preset_shortfall, read_table
+from .checks import TableError, check_complete, preset_shortfall, read_table
 
 __all__ = ["ROOT", "INPUTS", "RUN_TABLES", "EXTRA_TABLES", "READING_FIELDS", "Inputs",
-           "TuningStudy", "load_results", "find_results_dir", "default_readings", "load_tuning"]
+           "TuningStudy", "load_results", "find_results_dir", "default_readings", "load_tuning",
+           "CODE_DRIFT", "load_code_drift"]
 
 ROOT = project_root()
 """the project root (the folder holding ``reports/``)"""
@@ -130,6 +131,24 @@ def load_results(results_dir: Path, *, algorithms: bool = True) -> Inputs:
                 inputs.shortfalls[name] = shortfall
         inputs.tables[name] = table
     return inputs
+
+
+CODE_DRIFT = "code_drift/drift_summary.csv"
+"""beside the tables: the check of the code that made them against the code before it
+(``python -m reports.drift``), which the report's Provenance lists when it is there"""
+
+
+def load_code_drift(results_dir: Path) -> pd.DataFrame | None:
+    """The :data:`CODE_DRIFT` summary beside ``results_dir``'s tables, checked; None without one."""
+    path = find_results_dir(results_dir) / CODE_DRIFT
+    if not path.is_file():
+        return None
+    needed = {"algorithm", "seeds", "mean_before", "mean_after", "difference", "low", "high"}
+    table = read_table(path, str(path), needed)
+    lacking = sorted({"metric", "bias", "before_code", "after_code"} - set(table.columns))
+    if lacking:
+        raise TableError(f"{path}: no column `{lacking[0]}`; the report reads it")
+    return table
 
 
 @dataclass(frozen=True)

@@ -615,7 +615,7 @@ def page_context(sections: list[Section], claims: list[ClaimResult], inputs: Inp
                  prov: dict[str, str], findings: str = "", tuning: str = "", *,
                  objective: dict | None = None, variants: dict | None = None,
                  diagnostics: dict, links: dict[str, str] | None = None,
-                 **bootstrap) -> dict:
+                 code_drift: pd.DataFrame | None = None, **bootstrap) -> dict:
     """Everything the templates print: the views of this module over the report's results."""
     counts = {v or "none": sum(c.outcome == v for c in claims)
               for v in (stats.HOLDS, stats.FAILS, stats.UNRESOLVED, None)}
@@ -638,8 +638,26 @@ def page_context(sections: list[Section], claims: list[ClaimResult], inputs: Inp
         "random_state": bootstrap.get("random_state", stats.RANDOM_STATE),
         "confidence": bootstrap.get("confidence", stats.CONFIDENCE),
         "final_fraction": FINAL_FRACTION, "reward_tol": REWARD_CLOSE_TOL, "jain_high": JAIN_HIGH,
-        "label": algorithm_label,
+        "label": algorithm_label, "code_drift": _code_drift_view(code_drift),
     }
+
+
+def _code_drift_view(table: pd.DataFrame | None) -> dict | None:
+    """The code-drift check (:mod:`reports.drift`) as the Provenance lists it: one row per
+    algorithm, a column per metric, ``difference [low, high]`` and whether the interval holds 0."""
+    if table is None or table.empty:
+        return None
+    metrics = list(dict.fromkeys(table["metric"]))
+    body = []
+    for algorithm, group in table.groupby("algorithm", sort=True):
+        by = {r["metric"]: r for _, r in group.iterrows()}
+        body.append([algorithm_label(algorithm), str(int(group["seeds"].iloc[0])),
+                     *[f"{num(by[m]['difference'])} [{num(by[m]['low'])}, {num(by[m]['high'])}] "
+                       f"({by[m]['bias']})" if m in by else "–" for m in metrics]])
+    header = ["algorithm", "seeds", *[f"{m}: after - before [95%]" for m in metrics]]
+    return {"before": str(table["before_code"].iloc[0]), "after": str(table["after_code"].iloc[0]),
+            "table": md_table(header, body),
+            "biased": sorted(algorithm_label(a) for a in table.loc[table["bias"] != "none found", "algorithm"].unique())}
 
 
 _ENV.filters.update(num=num, table=frame_table, label=algorithm_label, seeds=_seeds,

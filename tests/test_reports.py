@@ -15,6 +15,7 @@ from reports import claims as cl
 from reports import render as md
 from reports import stats as st
 from reports.build import FIGURES, build, load_results, main, training_window
+from reports.checks import TableError
 
 ALGS = ("rla", "alo", "ddqn_alo", "fbs")
 # SDC level per algorithm [bit], Jain per algorithm: claim-consistent ordering
@@ -1052,3 +1053,31 @@ def test_an_algorithm_without_a_fixed_colour_never_takes_a_fixed_one():
     fixed = set(_COLOURS.values())
     for name in ("rla_plus", "alo_vdn", "rla_zf", "rla_dd", "alo_mmse", "x"):
         assert algorithm_style(name)["color"] not in fixed, name
+
+
+def test_provenance_lists_the_code_drift_check_and_names_a_bias(tmp_path):
+    """A ``code_drift/drift_summary.csv`` beside the tables (``python -m reports.drift``) is listed
+    in Provenance; an interval that excludes 0 is named, one that holds it is not."""
+    from reports import drift
+
+    results = tmp_path / "results"
+    write_results(results)
+    for side, shift in (("before", 0.0), ("after", 7e9)):
+        runs = _runs("fig_training", None, None, algorithms=("rla", "alo"), seeds=tuple(range(110, 116)))
+        runs["discounted_return"] = runs["sdc"] / 1e9
+        runs.loc[runs.algorithm == "rla", "sdc"] += shift          # rla moves by 7 Gbit on every seed
+        (tmp_path / side).mkdir()
+        runs.to_csv(tmp_path / side / "fig_training.csv", index=False)
+    assert drift.main(["--before", str(tmp_path / "before"), "--after", str(tmp_path / "after"),
+                       "--out", str(results / "code_drift"), "--before-code", "commit aaa",
+                       "--after-code", "commit bbb"]) == 0
+    text = build(results, tmp_path / "out", n_resamples=100).read_text()
+    line = next(t for t in text.splitlines() if t.startswith("- Code drift"))
+    assert "made by commit bbb" in line and "as commit aaa" in line
+    assert "an interval excludes 0 for RLA" in line and "ALO" not in line.split("excludes 0 for")[1]
+    assert "| RLA | 6 | 7 [7, 7] (up) |" in text
+
+    summary = results / "code_drift" / "drift_summary.csv"
+    pd.read_csv(summary).drop(columns="bias").to_csv(summary, index=False)
+    with pytest.raises(TableError, match="no column `bias`"):
+        build(results, tmp_path / "out2", n_resamples=100)
