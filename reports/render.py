@@ -655,9 +655,9 @@ def _code_drift_view(table: pd.DataFrame | None) -> dict | None:
                      *[f"{num(by[m]['difference'])} [{num(by[m]['low'])}, {num(by[m]['high'])}] "
                        f"({by[m]['bias']})" if m in by else "–" for m in metrics]])
     header = ["algorithm", "seeds", *[f"{m}: after - before [95%]" for m in metrics]]
+    biased = table.loc[table["bias"] != "none found", "algorithm"].unique()
     return {"before": str(table["before_code"].iloc[0]), "after": str(table["after_code"].iloc[0]),
-            "table": md_table(header, body),
-            "biased": sorted(algorithm_label(a) for a in table.loc[table["bias"] != "none found", "algorithm"].unique())}
+            "table": md_table(header, body), "biased": sorted(algorithm_label(a) for a in biased)}
 
 
 _ENV.filters.update(num=num, table=frame_table, label=algorithm_label, seeds=_seeds,
