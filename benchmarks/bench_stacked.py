@@ -15,14 +15,8 @@ against S = 1 of the same trainer in the same run (the target: S = 10 at most 1/
 scenario, MMSE inner loop), seconds per seed-step at S = 1, 5, 10, against S = 1 (target: S =
 10 at most 1/4), and the Gymnasium env's single step as a second baseline.
 
-``paper_preset_hours_stacked``: every job of ``sweeps.run all --preset paper`` (the
-learners of ``FIGURE_ALGORITHMS`` at 13 grid points x 10 seeds, in stacks of the 10 seeds of a
-grid point, and the three references), on 2 workers: 13 x sum over learners of (seconds of a
-stack of 10 at the default point, extrapolated to 500 episodes + 10 evaluation episodes per
-seed) / 2, plus the references at their measured seconds per run. The other grid points are
-taken to cost what the default point costs (M, P_max and K move the cost both ways). Compared
-with 4.7 h, what the same 1,040 jobs took one seed per process (recorded from the sweeps' own
-summary lines).
+``paper_preset_hours_stacked``: what ``dvc repro`` of the paper preset takes, from probes of
+every distinct stack (:mod:`benchmarks.preset_estimate`).
 
 ``stack_peak_rss_mb``: a stack of 10 RLA seeds of the paper preset, a few learning episodes,
 in a fresh interpreter that reports its peak RSS (``VmHWM``), against one seed alone.
@@ -39,16 +33,12 @@ from typing import Any
 
 import numpy as np
 
-from uavdc.algorithms import FIGURE_ALGORITHMS, REFERENCE_ALGORITHMS
 from uavdc.config import get_preset
 
 from ._common import measurement, pick
+from .preset_estimate import paper_preset_hours_stacked
 
 STACK_SIZES = (1, 5, 10)
-PREVIOUS_PRESET_HOURS = 4.7
-"""the paper preset's 1,040 jobs one seed per process (recorded from the sweep summaries)"""
-GRID_POINTS = 13
-SEEDS = 10
 
 
 def _stack_episode_seconds(algorithm: str, S: int, episodes: int, first_seed: int = 100) -> dict[str, float]:
@@ -138,36 +128,6 @@ def vec_env_cost(budget: str) -> dict[str, Any]:
         out[f"S={S}"] = measurement(value * 1e6, "us per seed-step", baseline="S=1", baseline_value=base * 1e6,
                                     note=f"{1 / value:,.0f} seed-steps/s" + ("; target <= 0.25" if S == 10 else ""))
     return out
-
-
-def paper_preset_hours_stacked(budget: str) -> dict[str, Any]:
-    from uavdc.training import train
-
-    episodes = pick(budget, 3, 10, 20)
-    seeds = pick(budget, 2, SEEDS, SEEDS)           # tiny: a stack of 2 (numbers meaningless)
-    preset = get_preset("paper")
-    E, V = preset.agent.episodes, preset.agent.eval_episodes
-    per_learner = {}
-    for algorithm in FIGURE_ALGORITHMS:
-        m = _stack_episode_seconds(algorithm, seeds, episodes)
-        warm = m["warm_episodes"]
-        stack_seconds = m["head_s"] + (E - warm - 1) * m["learning_episode_s"] + seeds * V * m["eval_episode_s"]
-        per_learner[algorithm] = stack_seconds * SEEDS / seeds
-    reference_seconds = {}
-    for algorithm in REFERENCE_ALGORITHMS:
-        t0 = time.perf_counter()
-        train(algorithm, preset.scenario, preset.agent, 0)
-        reference_seconds[algorithm] = time.perf_counter() - t0
-    workers = 2
-    total = (GRID_POINTS * sum(per_learner.values())
-             + GRID_POINTS * SEEDS * sum(reference_seconds.values())) / workers
-    hours = total / 3600
-    return {"paper_preset_hours_stacked": measurement(
-        hours, "h", baseline="one seed per process (recorded)", baseline_value=PREVIOUS_PRESET_HOURS,
-        note=f"1,040 jobs on 2 workers, stacks of 10 seeds, extrapolated from {episodes} episodes; "
-             f"target <= 1.25 h",
-        stack_seconds={k: round(v, 1) for k, v in per_learner.items()},
-        reference_seconds={k: round(v, 2) for k, v in reference_seconds.items()})}
 
 
 _RSS_CHILD = """

@@ -168,3 +168,27 @@ def test_paper_run_extrapolation_for_another_agent_config():
     scenario = subprocess.run([sys.executable, "-m", "benchmarks.bench_runs", "--budget", "tiny",
                                "--set", "num_gns=10"], cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert scenario.returncode == 2 and "agent fields only" in scenario.stderr
+
+
+def test_the_preset_estimate_replays_the_sweeps_job_lists_and_schedule():
+    """benchmarks.preset_estimate: the stages of dvc.yaml expand to the sweep's own stacks, a
+    run an earlier stage of the same experiment trains is not paid twice, and the schedule is
+    the first free worker of two."""
+    from benchmarks.preset_estimate import _schedule, stage_stacks, sweep_stages
+    from sweeps.jobs import expand_jobs
+
+    stages = stage_stacks(sweep_stages())
+    by_name = dict(stages)
+    assert [n for n, _ in stages] == ["fig_training", "fig_antenna", "fig_power", "fig_jain", "variants",
+                                      "fig_trajectory", "fig_inner_loop"]
+    assert by_name["fig_trajectory"] == []            # fig_training's RLA runs, resumed
+    main = [j for name in ("fig_training", "fig_antenna", "fig_power", "fig_jain")
+            for stack in by_name[name] for j in stack]
+    keys = [j.run_key for j in main]
+    assert len(keys) == len(set(keys))
+    every = expand_jobs(["fig_training", "fig_antenna", "fig_power", "fig_jain"], "paper")
+    assert set(keys) == {j.run_key for j in every}
+    assert all(len(s) <= 10 for _, stacks in stages for s in stacks)
+    variants = {j.algorithm for stack in by_name["variants"] for j in stack}
+    assert "rla_plus" in variants and not variants & {"rla", "alo"}
+    assert _schedule([5, 3, 3, 1]) == 6 and _schedule([4], workers=2) == 4 and _schedule([]) == 0
