@@ -37,6 +37,9 @@ __all__ = ["METRICS", "pair_runs", "first_divergent_episode", "drift_summary", "
 
 METRICS = {"sdc": 1e-9, "discounted_return": 1.0}
 """metric column -> the scale it is reported in (SDC in Gbit)"""
+ROUNDING = 1e-9
+"""a metric whose every per-seed difference is at most this, relative, moved at float rounding
+only: the two trainings did not part (its interval says nothing about bias)"""
 KEY = ["algorithm", "seed"]
 
 
@@ -93,16 +96,24 @@ def first_divergent_episode(before: pd.DataFrame, after: pd.DataFrame, rtol: flo
 
 def drift_summary(paired: pd.DataFrame) -> pd.DataFrame:
     """Per algorithm and metric: mean before, mean after, mean paired difference after -
-    before with its interval, and whether that interval holds 0."""
+    before with its interval, the seeds whose training parted (with histories), and the
+    verdict ``bias``: ``rounding only`` (every seed within :data:`ROUNDING`), ``none found``
+    (the interval holds 0), or ``up`` / ``down``."""
     rows = []
     for algorithm, group in paired.groupby("algorithm", sort=True):
+        parted = (int(group["first_divergent_episode"].notna().sum())
+                  if "first_divergent_episode" in group else None)
         for metric in METRICS:
             b, a = group[f"{metric}_before"].to_numpy(), group[f"{metric}_after"].to_numpy()
             estimate, low, high, method = difference_interval(a, b, paired=True)
+            scale = np.maximum(np.abs(a), np.abs(b))
+            if np.all(np.abs(a - b) <= ROUNDING * scale):
+                bias = "rounding only"
+            else:
+                bias = "none found" if low <= 0 <= high else ("up" if low > 0 else "down")
             rows.append({"algorithm": algorithm, "metric": metric, "seeds": len(group),
-                         "mean_before": b.mean(), "mean_after": a.mean(), "difference": estimate,
-                         "low": low, "high": high, "method": method,
-                         "bias": "none found" if low <= 0 <= high else ("up" if low > 0 else "down")})
+                         "seeds_parted": parted, "mean_before": b.mean(), "mean_after": a.mean(),
+                         "difference": estimate, "low": low, "high": high, "method": method, "bias": bias})
     return pd.DataFrame(rows)
 
 

@@ -24,7 +24,7 @@ from uavdc.algorithms import (
     order_algorithms,
 )
 
-from . import stats
+from . import drift, stats
 from .aggregate import METRICS, si_scale
 from .claims import FINAL_FRACTION, JAIN_HIGH, REWARD_CLOSE_TOL, UNITS, ClaimResult
 from .load import EXTRA_TABLES, RUN_TABLES, Inputs, TuningStudy, default_readings
@@ -644,7 +644,8 @@ def page_context(sections: list[Section], claims: list[ClaimResult], inputs: Inp
 
 def _code_drift_view(table: pd.DataFrame | None) -> dict | None:
     """The code-drift check (:mod:`reports.drift`) as the Provenance lists it: one row per
-    algorithm, a column per metric, ``difference [low, high]`` and whether the interval holds 0."""
+    algorithm, a column per metric, ``difference [low, high]`` and its verdict (rounding only,
+    none found, up or down)."""
     if table is None or table.empty:
         return None
     metrics = list(dict.fromkeys(table["metric"]))
@@ -655,9 +656,10 @@ def _code_drift_view(table: pd.DataFrame | None) -> dict | None:
                      *[f"{num(by[m]['difference'])} [{num(by[m]['low'])}, {num(by[m]['high'])}] "
                        f"({by[m]['bias']})" if m in by else "–" for m in metrics]])
     header = ["algorithm", "seeds", *[f"{m}: after - before [95%]" for m in metrics]]
-    biased = table.loc[table["bias"] != "none found", "algorithm"].unique()
+    biased = table.loc[table["bias"].isin(["up", "down"]), "algorithm"].unique()
     return {"before": str(table["before_code"].iloc[0]), "after": str(table["after_code"].iloc[0]),
-            "table": md_table(header, body), "biased": sorted(algorithm_label(a) for a in biased)}
+            "table": md_table(header, body), "biased": sorted(algorithm_label(a) for a in biased),
+            "rounding": f"{drift.ROUNDING:g}"}
 
 
 _ENV.filters.update(num=num, table=frame_table, label=algorithm_label, seeds=_seeds,

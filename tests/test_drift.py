@@ -34,8 +34,21 @@ def test_a_shift_on_every_seed_is_named_as_a_bias_and_rounding_is_not(tmp_path, 
     sdc = summary.loc["sdc"]
     assert sdc["bias"] == "up" and sdc["low"] > 4.5 and sdc["high"] < 5.5
     assert sdc["difference"] == pytest.approx(5 + 0.1 * noise.mean())
-    assert summary.loc["discounted_return", "bias"] == "none found"
+    assert summary.loc["discounted_return", "bias"] == "rounding only"
     assert "rla" in capsys.readouterr().out
+
+
+def test_runs_that_parted_both_ways_find_no_bias(tmp_path):
+    rng = np.random.default_rng(5)
+    base = 200 + 40 * rng.standard_normal(10)
+    _export(tmp_path / "b", base, base)
+    _export(tmp_path / "a", base + 30 * rng.standard_normal(10), base)
+    assert drift.main(["--before", str(tmp_path / "b"), "--after", str(tmp_path / "a"),
+                       "--out", str(tmp_path / "o")]) == 0
+    summary = pd.read_csv(tmp_path / "o" / "drift_summary.csv").set_index("metric")
+    assert summary.loc["sdc", "low"] < 0 < summary.loc["sdc", "high"]
+    assert summary.loc["sdc", "bias"] == "none found"
+    assert summary.loc["discounted_return", "bias"] == "rounding only"   # identical
 
 
 def test_the_first_divergent_episode_is_read_from_the_histories(tmp_path):
@@ -49,6 +62,7 @@ def test_the_first_divergent_episode_is_read_from_the_histories(tmp_path):
     assert runs.loc[runs.seed == 110, "first_divergent_episode"].item() == 3
     assert runs.loc[runs.seed != 110, "first_divergent_episode"].isna().all()   # 1e-9 is rounding
     assert (runs["episodes"] == 4).all()
+    assert (pd.read_csv(tmp_path / "o" / "drift_summary.csv")["seeds_parted"] == 1).all()
 
 
 def test_an_unpaired_seed_is_refused_naming_it(tmp_path, capsys):
