@@ -29,8 +29,8 @@ against the 2 h target, which was set for the paper's four (``paper_four_hours``
 the entry). The runs of the other grid points (M, P_max and K varied) are taken to cost what
 the default point costs. The references train nothing (about 1 s a run) and are left out. It
 is the figure of one seed per process (``sweeps.run --stack-size 1``); sweeps train the 10
-seeds of a grid point as one stack by default, which ``paper_preset_hours_stacked``
-(:mod:`benchmarks.bench_stacked`) extrapolates.
+seeds of a grid point as one stack by default, and what ``dvc repro`` of the preset takes so is
+``paper_preset_hours_stacked`` (:mod:`benchmarks.preset_estimate`).
 
 ``peak_rss_mb_per_run``: one RLA run of the paper preset with a reduced episode count in a
 fresh interpreter, which reports its own peak RSS at exit (``VmHWM`` of ``/proc/self/status``:

@@ -652,10 +652,12 @@ def _code_drift_view(table: pd.DataFrame | None) -> dict | None:
     body = []
     for algorithm, group in table.groupby("algorithm", sort=True):
         by = {r["metric"]: r for _, r in group.iterrows()}
+        parted = group["seeds_parted"].iloc[0] if "seeds_parted" in group else None
         body.append([algorithm_label(algorithm), str(int(group["seeds"].iloc[0])),
+                     "–" if parted is None or pd.isna(parted) else str(int(parted)),
                      *[f"{num(by[m]['difference'])} [{num(by[m]['low'])}, {num(by[m]['high'])}] "
                        f"({by[m]['bias']})" if m in by else "–" for m in metrics]])
-    header = ["algorithm", "seeds", *[f"{m}: after - before [95%]" for m in metrics]]
+    header = ["algorithm", "seeds", "trainings parted", *[f"{m}: after - before [95%]" for m in metrics]]
     biased = table.loc[table["bias"].isin(["up", "down"]), "algorithm"].unique()
     return {"before": str(table["before_code"].iloc[0]), "after": str(table["after_code"].iloc[0]),
             "table": md_table(header, body), "biased": sorted(algorithm_label(a) for a in biased),

@@ -1075,7 +1075,7 @@ def test_provenance_lists_the_code_drift_check_and_names_a_bias(tmp_path):
     line = next(t for t in text.splitlines() if t.startswith("- Code drift"))
     assert "made by commit bbb" in line and "as commit aaa" in line
     assert "an interval excludes 0 for RLA" in line and "ALO" not in line.split("excludes 0 for")[1]
-    assert "| RLA | 6 | 7 [7, 7] (up) |" in text
+    assert "| RLA | 6 | – | 7 [7, 7] (up) |" in text
 
     summary = results / "code_drift" / "drift_summary.csv"
     pd.read_csv(summary).drop(columns="bias").to_csv(summary, index=False)
