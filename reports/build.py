@@ -105,6 +105,7 @@ def build(results_dir: Path = ROOT / "results", out_dir: Path = ROOT / "reports"
     every interval. A PNG or CSV of those folders that this build did not write is removed, so
     they always match the report."""
     results_dir, out_dir = Path(results_dir), Path(out_dir)
+    prov = provenance(ROOT)     # before this build rewrites its own tracked outputs (figures, tables)
     inputs = load_results(results_dir)                       # every check before any output
     variants_dir = find_results_dir(results_dir) / VARIANTS_DIR   # beside the tables read
     v_inputs = load_results(variants_dir, algorithms=False) if variants_dir.is_dir() else None
@@ -140,7 +141,7 @@ def build(results_dir: Path = ROOT / "results", out_dir: Path = ROOT / "reports"
         return Path(os.path.relpath(Path(path).resolve(), out_dir.resolve())).as_posix()
 
     context = page_context(
-        sections, claims, inputs, provenance(ROOT), findings,
+        sections, claims, inputs, prov, findings,
         tuning_table(studies, link) if studies else "",
         objective=objective_view(objective, inputs, cmp_main, links.get("objective_points")),
         variants=objective_view(variants, v_inputs, cmp_variants, links.get("variants_points")),
