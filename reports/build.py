@@ -28,7 +28,7 @@ import matplotlib.pyplot as plt  # noqa: E402  (after the backend is chosen)
 import seaborn as sns  # noqa: E402
 
 from uavdc.algorithms import EXTRA_ALGORITHMS  # noqa: E402
-from uavdc.provenance import build_date, format_versions, git_commit, git_dirty, package_versions  # noqa: E402
+from uavdc.provenance import build_date, format_versions, git, git_commit, package_versions  # noqa: E402
 
 from .checks import TableError  # noqa: E402
 from .claims import claims_table, evaluate_claims  # noqa: E402
@@ -64,11 +64,18 @@ REPORT_PACKAGES = ("uavdc", "numpy", "scipy", "pandas", "matplotlib", "seaborn",
 _RC = {"svg.hashsalt": "uavdc", "figure.max_open_warning": 0}
 
 
-def provenance(root: Path = ROOT) -> dict[str, str]:
-    """Commit, date (UTC; ``SOURCE_DATE_EPOCH`` if set) and package versions."""
+def provenance(root: Path = ROOT, outputs: Sequence[Path] = ()) -> dict[str, str]:
+    """Commit, date (UTC; ``SOURCE_DATE_EPOCH`` if set) and package versions. The commit is
+    marked as having uncommitted changes when a tracked file other than ``outputs`` (this
+    build's own figures, tables and page, which ``dvc repro`` deletes before it rebuilds them)
+    differs from it."""
     commit = git_commit(root)
-    if commit and git_dirty(root):
-        commit += " (with uncommitted changes to tracked files)"
+    if commit:
+        inside = [Path(o).resolve() for o in outputs if Path(o).resolve().is_relative_to(Path(root).resolve())]
+        excludes = [f":(exclude){o.relative_to(Path(root).resolve()).as_posix()}" for o in inside]
+        status = git("status", "--porcelain", "--untracked-files=no", "--", ".", *excludes, root=root)
+        if status:
+            commit += " (with uncommitted changes to tracked files)"
     return {"commit": commit or "unknown (no git repository)", "date": build_date(),
             "versions": format_versions(package_versions(REPORT_PACKAGES))}
 
@@ -105,7 +112,7 @@ def build(results_dir: Path = ROOT / "results", out_dir: Path = ROOT / "reports"
     every interval. A PNG or CSV of those folders that this build did not write is removed, so
     they always match the report."""
     results_dir, out_dir = Path(results_dir), Path(out_dir)
-    prov = provenance(ROOT)     # before this build rewrites its own tracked outputs (figures, tables)
+    prov = provenance(ROOT, [out_dir / "figures", out_dir / "tables", out_dir / "REPORT.md"])
     inputs = load_results(results_dir)                       # every check before any output
     variants_dir = find_results_dir(results_dir) / VARIANTS_DIR   # beside the tables read
     v_inputs = load_results(variants_dir, algorithms=False) if variants_dir.is_dir() else None

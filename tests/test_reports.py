@@ -1081,3 +1081,29 @@ def test_provenance_lists_the_code_drift_check_and_names_a_bias(tmp_path):
     pd.read_csv(summary).drop(columns="bias").to_csv(summary, index=False)
     with pytest.raises(TableError, match="no column `bias`"):
         build(results, tmp_path / "out2", n_resamples=100)
+
+
+def test_provenance_marks_changes_outside_the_builds_own_outputs_only(tmp_path):
+    """``dvc repro`` deletes the report's outputs before it rebuilds them: that alone is no
+    uncommitted change; an edit anywhere else is."""
+    import subprocess
+
+    from reports.build import provenance
+
+    def run(*args):
+        subprocess.run(["git", "-C", str(tmp_path), *args], check=True, capture_output=True)
+
+    (tmp_path / "out" / "figures").mkdir(parents=True)
+    (tmp_path / "out" / "figures" / "a.png").write_text("png")
+    (tmp_path / "out" / "REPORT.md").write_text("page")
+    (tmp_path / "code.py").write_text("x = 1\n")
+    run("init", "-q")
+    run("-c", "user.name=t", "-c", "user.email=t@t", "add", ".")
+    run("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "c")
+    outputs = [tmp_path / "out" / "figures", tmp_path / "out" / "tables", tmp_path / "out" / "REPORT.md"]
+    (tmp_path / "out" / "figures" / "a.png").unlink()
+    (tmp_path / "out" / "REPORT.md").write_text("new page")
+    assert "uncommitted" not in provenance(tmp_path, outputs)["commit"]
+    assert "uncommitted" in provenance(tmp_path)["commit"]
+    (tmp_path / "code.py").write_text("x = 2\n")
+    assert "uncommitted" in provenance(tmp_path, outputs)["commit"]
