@@ -36,29 +36,19 @@ import numpy as np
 from uavdc.config import get_preset
 
 from ._common import measurement, pick
-from .preset_estimate import paper_preset_hours_stacked
+from .preset_estimate import paper_preset_hours_stacked, probe_stack
 
 STACK_SIZES = (1, 5, 10)
 
 
 def _stack_episode_seconds(algorithm: str, S: int, episodes: int, first_seed: int = 100) -> dict[str, float]:
-    """Per-episode wall time of a stack of S seeds: set-up plus warm-up (the episodes before
-    learning starts) and the mean learning episode, plus one evaluation episode per seed."""
-    from uavdc.training import train_stack
-
+    """Per-episode wall time of a stack of S seeds of the paper preset: set-up plus warm-up
+    (the episodes before learning starts) and the mean learning episode, plus one evaluation
+    episode per seed (:func:`benchmarks.preset_estimate.probe_stack`)."""
     preset = get_preset("paper")
-    agent = preset.agent.replace(episodes=episodes, eval_episodes=1)
-    stamps: list[float] = []
-    t0 = time.perf_counter()
-    results = train_stack(algorithm, preset.scenario, agent, list(range(first_seed, first_seed + S)),
-                          progress=lambda e, rows: stamps.append(time.perf_counter()))
-    N = preset.scenario.num_slots
-    warm = -(-max(N, episodes * N // 50) // N)          # episodes before the updates start
-    warm = min(warm, len(stamps) - 2)
-    learn = (stamps[-1] - stamps[warm]) / (len(stamps) - 1 - warm)
-    evals = [r.timing["eval_seconds"] for r in results if not isinstance(r, Exception)]
-    return {"head_s": stamps[warm] - t0, "learning_episode_s": learn,
-            "eval_episode_s": float(np.mean(evals)), "warm_episodes": warm}
+    m = probe_stack(algorithm, preset.scenario, preset.agent, range(first_seed, first_seed + S), episodes)
+    return {"head_s": m["head_s"], "learning_episode_s": float(np.mean(m["episode_s"])),
+            "eval_episode_s": m["eval_episode_s"], "warm_episodes": m["warm_episodes"]}
 
 
 def stacked_train_cost(budget: str, algorithm: str = "rla", sizes: tuple[int, ...] = STACK_SIZES) -> dict[str, Any]:

@@ -82,12 +82,33 @@ def stage_stacks(stages: Sequence[dict[str, Any]]) -> list[tuple[str, list[tuple
     return out
 
 
+def probe_stack(algorithm: str, scenario, agent, seeds: Sequence[int], episodes: int) -> dict[str, Any]:
+    """A short run of :func:`uavdc.training.train_stack`: ``episodes`` training episodes of
+    ``seeds`` on ``scenario`` and ``agent`` (the algorithm's own overrides applied by the trainer),
+    one evaluation episode each. Returns ``head_s`` (set-up and the warm-up episodes before the
+    updates start), ``episode_s`` (the learning episodes' durations [s]), ``eval_episode_s`` (per
+    seed) and ``warm_episodes``."""
+    from uavdc.training import train_stack
+
+    effective = agent.replace(**dict(get_algorithm(algorithm).agent_overrides))
+    stamps: list[float] = []
+    t0 = time.perf_counter()
+    results = train_stack(algorithm, scenario, agent.replace(episodes=episodes, eval_episodes=1), list(seeds),
+                          progress=lambda e, rows: stamps.append(time.perf_counter()))
+    N = scenario.num_slots
+    warm_steps = effective.learning_starts or max(N, episodes * N // 50)   # the trainer's rule
+    warm = min(-(-warm_steps // N), len(stamps) - 2)
+    evals = [r.timing["eval_seconds"] for r in results if not isinstance(r, Exception)]
+    return {"head_s": stamps[warm] - t0, "episode_s": np.diff(stamps[warm:]),
+            "eval_episode_s": float(np.mean(evals)), "warm_episodes": warm}
+
+
 def _probe(stack: tuple, episodes: int, seeds: int | None) -> dict[str, float]:
     """Seconds of ``stack`` (one of :func:`stage_stacks`) extrapolated from a probe of
     ``episodes`` training episodes over ``seeds`` of its seeds (None: all)."""
     import torch
 
-    from uavdc.training import train, train_stack
+    from uavdc.training import train
 
     job = stack[0]
     torch.set_num_threads(job.agent.torch_threads)
@@ -96,25 +117,18 @@ def _probe(stack: tuple, episodes: int, seeds: int | None) -> dict[str, float]:
         train(job.algorithm, job.scenario, job.agent, job.seed)
         return {"seconds": time.perf_counter() - t0}
     members = [j.seed for j in stack][:seeds or len(stack)]
-    agent = job.agent.replace(episodes=episodes, eval_episodes=1)
-    if agent.validation_every:
-        agent = agent.replace(validation_every=episodes)        # one pass, at the probe's last episode
-    stamps: list[float] = []
-    t0 = time.perf_counter()
-    results = train_stack(job.algorithm, job.scenario, agent, members,
-                          progress=lambda e, rows: stamps.append(time.perf_counter()))
-    N = job.scenario.num_slots
-    warm = min(-(-max(N, episodes * N // 50) // N), len(stamps) - 3)   # episodes before updates start
-    durations = np.diff(stamps[warm:])                                  # learning episodes
+    m = probe_stack(job.algorithm, job.scenario, job.agent, members, episodes)
+    durations = m["episode_s"]
     learn = float(np.median(durations[:-1]))
-    validation = max(0.0, float(durations[-1]) - learn) if job.agent.validation_every else 0.0
-    evals = [r.timing["eval_seconds"] for r in results if not isinstance(r, Exception)]
+    # the trainer validates at its last episode too, so a probe shorter than validation_every
+    # runs exactly one model-selection pass, in its last episode
+    every = job.agent.replace(**dict(get_algorithm(job.algorithm).agent_overrides)).validation_every
+    validation = max(0.0, float(durations[-1]) - learn) if every else 0.0
     E, V = job.agent.episodes, job.agent.eval_episodes
-    passes = (E // job.agent.validation_every + (E % job.agent.validation_every > 0)
-              if job.agent.validation_every else 0)
+    passes = -(-E // every) if every else 0
     scale = len(stack) / len(members)
-    seconds = (stamps[warm] - t0) * scale + (E - warm - 1) * learn * scale + passes * validation * scale
-    seconds += len(stack) * V * float(np.mean(evals))
+    seconds = (m["head_s"] + (E - m["warm_episodes"] - 1) * learn + passes * validation) * scale
+    seconds += len(stack) * V * m["eval_episode_s"]
     return {"seconds": seconds}
 
 
