@@ -26,7 +26,7 @@ import pandas as pd
 
 __all__ = ["TableError", "KEYS", "read_table", "check_complete", "preset_shortfall"]
 
-STRING_COLUMNS = frozenset({"algorithm", "variant"})
+STRING_COLUMNS = frozenset({"algorithm", "variant", "metric", "bias", "before_code", "after_code"})
 """columns the report reads as text; every other column it requires is numeric"""
 OPTIONAL_NUMERIC = frozenset({"discounted_return", "train_seconds", "eval_seconds"})
 """numeric columns the report summarises where a table has them: an empty cell is a run that did

@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .checks import TableError, read_table
+from .checks import TableError, check_complete, read_table
 from .stats import difference_interval
 
 __all__ = ["METRICS", "pair_runs", "first_divergent_episode", "drift_summary", "main"]
@@ -53,10 +53,7 @@ def _runs(folder: Path, label: str) -> pd.DataFrame:
     points = table[[c for c in ("M", "P_max", "K") if c in table]].drop_duplicates()
     if len(points) > 1:
         raise TableError(f"{label} {path}: {len(points)} grid points; the check pairs one point's runs")
-    duplicated = table.duplicated(KEY)
-    if duplicated.any():
-        row = table[duplicated].iloc[0]
-        raise TableError(f"{label} {path}: algorithm {row['algorithm']!r} seed {row['seed']} appears twice")
+    check_complete(table, "fig_training", f"{label} {path}")     # one row per algorithm x seed
     return table
 
 

@@ -16,7 +16,7 @@ import pandas as pd
 from uavdc.provenance import project_root
 
 from .aggregate import select_preset
-from .checks import TableError, check_complete, preset_shortfall, read_table
+from .checks import check_complete, preset_shortfall, read_table
 
 __all__ = ["ROOT", "INPUTS", "RUN_TABLES", "EXTRA_TABLES", "READING_FIELDS", "Inputs",
            "TuningStudy", "load_results", "find_results_dir", "default_readings", "load_tuning",
@@ -143,12 +143,8 @@ def load_code_drift(results_dir: Path) -> pd.DataFrame | None:
     path = find_results_dir(results_dir) / CODE_DRIFT
     if not path.is_file():
         return None
-    needed = {"algorithm", "seeds", "mean_before", "mean_after", "difference", "low", "high"}
-    table = read_table(path, str(path), needed)
-    lacking = sorted({"metric", "bias", "before_code", "after_code"} - set(table.columns))
-    if lacking:
-        raise TableError(f"{path}: no column `{lacking[0]}`; the report reads it")
-    return table
+    return read_table(path, str(path), {"algorithm", "metric", "seeds", "mean_before", "mean_after",
+                                        "difference", "low", "high", "bias", "before_code", "after_code"})
 
 
 @dataclass(frozen=True)
